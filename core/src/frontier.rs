@@ -1,0 +1,222 @@
+//! Frontier cells (free cells 8-adjacent to unknown) and their clusters.
+
+use crate::grid::{Cell, CellPos, Grid};
+
+/// The 8 neighbour offsets (row, col).
+pub const NEIGHBOURS_8: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+
+/// Whether the cell at `pos` is a frontier: free with an unknown cell among its
+/// 8 neighbours (cells outside the grid count as unknown).
+pub fn is_frontier(grid: &Grid, pos: CellPos) -> bool {
+    if grid.get(pos) != Some(Cell::Free) {
+        return false;
+    }
+    let (r, c) = (pos.row as i64, pos.col as i64);
+    NEIGHBOURS_8.iter().any(|&(dr, dc)| grid.get_signed(r + dr, c + dc) == Cell::Unknown)
+}
+
+/// Every frontier cell, as linear indices in ascending order.
+pub fn frontier_cells(grid: &Grid) -> Vec<usize> {
+    let w = grid.width() as usize;
+    let h = grid.height() as usize;
+    let cells = grid.cells();
+    let mut out = Vec::new();
+    for r in 0..h {
+        for c in 0..w {
+            let i = r * w + c;
+            if cells[i] != Cell::Free {
+                continue;
+            }
+            let interior = r > 0 && c > 0 && r + 1 < h && c + 1 < w;
+            let frontier = if interior {
+                [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
+                    .iter()
+                    .any(|&j| cells[j] == Cell::Unknown)
+            } else {
+                is_frontier(grid, CellPos::new(r as u32, c as u32))
+            };
+            if frontier {
+                out.push(i);
+            }
+        }
+    }
+    out
+}
+
+/// A connected group of frontier cells.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierCluster {
+    /// The member closest to the cluster's centroid: the goal a robot drives to.
+    pub representative: CellPos,
+    /// Member cells (linear indices, ascending).
+    pub cells: Vec<usize>,
+    /// Centroid of the members (row, col), in cells.
+    pub centroid: (f64, f64),
+}
+
+impl FrontierCluster {
+    /// Number of member cells.
+    pub fn size(&self) -> usize {
+        self.cells.len()
+    }
+}
+
+/// Group frontier cells into clusters: two frontier cells belong to the same
+/// cluster when their Chebyshev distance is at most `link_cells` (1 = plain
+/// 8-connectivity). Clusters larger than `max_extent_cells` across are split
+/// into pieces no wider than that (0 = never split), so one long frontier
+/// along a corridor becomes several goals. Output order is deterministic
+/// (by smallest member index).
+pub fn cluster_frontiers(grid: &Grid, frontier: &[usize], link_cells: u32, max_extent_cells: u32) -> Vec<FrontierCluster> {
+    let w = grid.width() as usize;
+    let mut is_f = vec![false; grid.len()];
+    for &i in frontier {
+        is_f[i] = true;
+    }
+    let mut seen = vec![false; grid.len()];
+    let link = link_cells.max(1) as i64;
+    let mut clusters = Vec::new();
+    let mut stack = Vec::new();
+    for &seed in frontier {
+        if seen[seed] {
+            continue;
+        }
+        seen[seed] = true;
+        stack.push(seed);
+        let mut members = Vec::new();
+        while let Some(i) = stack.pop() {
+            members.push(i);
+            let p = grid.pos(i);
+            for dr in -link..=link {
+                for dc in -link..=link {
+                    let (rr, cc) = (p.row as i64 + dr, p.col as i64 + dc);
+                    if (dr, dc) != (0, 0) && grid.contains(rr, cc) {
+                        let j = rr as usize * w + cc as usize;
+                        if is_f[j] && !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+        }
+        members.sort_unstable();
+        for piece in split_by_extent(grid, members, max_extent_cells) {
+            clusters.push(make_cluster(grid, piece));
+        }
+    }
+    clusters
+}
+
+/// Split a member list into pieces whose bounding box is at most `max_extent`
+/// cells on a side, by bucketing members on a square lattice.
+fn split_by_extent(grid: &Grid, members: Vec<usize>, max_extent: u32) -> Vec<Vec<usize>> {
+    if max_extent == 0 {
+        return vec![members];
+    }
+    let (mut r0, mut r1, mut c0, mut c1) = (u32::MAX, 0, u32::MAX, 0);
+    for &i in &members {
+        let p = grid.pos(i);
+        r0 = r0.min(p.row);
+        r1 = r1.max(p.row);
+        c0 = c0.min(p.col);
+        c1 = c1.max(p.col);
+    }
+    if r1 - r0 < max_extent && c1 - c0 < max_extent {
+        return vec![members];
+    }
+    let mut buckets: std::collections::BTreeMap<(u32, u32), Vec<usize>> = Default::default();
+    for i in members {
+        let p = grid.pos(i);
+        buckets.entry(((p.row - r0) / max_extent, (p.col - c0) / max_extent)).or_default().push(i);
+    }
+    buckets.into_values().collect()
+}
+
+impl FrontierCluster {
+    /// A cluster of the given member cells (non-empty, linear indices).
+    pub fn from_cells(grid: &Grid, cells: Vec<usize>) -> Self {
+        make_cluster(grid, cells)
+    }
+}
+
+fn make_cluster(grid: &Grid, cells: Vec<usize>) -> FrontierCluster {
+    let n = cells.len() as f64;
+    let (sr, sc) = cells.iter().fold((0.0, 0.0), |(sr, sc), &i| {
+        let p = grid.pos(i);
+        (sr + p.row as f64, sc + p.col as f64)
+    });
+    let centroid = (sr / n, sc / n);
+    let mut best = cells[0];
+    let mut best_d = f64::INFINITY;
+    for &i in &cells {
+        let p = grid.pos(i);
+        let d = (p.row as f64 - centroid.0).powi(2) + (p.col as f64 - centroid.1).powi(2);
+        if d < best_d {
+            best_d = d;
+            best = i;
+        }
+    }
+    FrontierCluster { representative: grid.pos(best), cells, centroid }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frontier_cells_border_unknown() {
+        let g = Grid::from_ascii(
+            "
+            ?????
+            ?...#
+            ?...#
+            #####",
+            0.2,
+        )
+        .unwrap();
+        let f: Vec<CellPos> = frontier_cells(&g).into_iter().map(|i| g.pos(i)).collect();
+        // Every free cell of row 1 touches the unknown top row; (2,1) touches (1,0)/(2,0).
+        assert_eq!(f, vec![CellPos::new(1, 1), CellPos::new(1, 2), CellPos::new(1, 3), CellPos::new(2, 1)]);
+        assert!(!is_frontier(&g, CellPos::new(2, 2)));
+        assert!(!is_frontier(&g, CellPos::new(0, 0)), "unknown cells are never frontiers");
+    }
+
+    #[test]
+    fn grid_edge_counts_as_unknown() {
+        let g = Grid::from_ascii("..\n..\n", 0.2).unwrap();
+        assert_eq!(frontier_cells(&g).len(), 4);
+    }
+
+    #[test]
+    fn clusters_are_connected_groups() {
+        let g = Grid::from_ascii(
+            "
+            ??#######??
+            ..#.....#..
+            ..#.....#..
+            ###########",
+            0.2,
+        )
+        .unwrap();
+        let f = frontier_cells(&g);
+        let clusters = cluster_frontiers(&g, &f, 1, 0);
+        assert_eq!(clusters.len(), 2);
+        // (1,0), (1,1) and (2,0) (the grid edge is unknown) on each side.
+        assert_eq!(clusters[0].size(), 3);
+        assert_eq!(clusters[1].size(), 3);
+        for c in &clusters {
+            assert!(c.cells.contains(&g.index(c.representative)));
+        }
+    }
+
+    #[test]
+    fn long_clusters_are_split() {
+        let g = Grid::from_ascii("????????????\n............\n............\n", 0.2).unwrap();
+        let f = frontier_cells(&g);
+        assert_eq!(cluster_frontiers(&g, &f, 1, 0).len(), 1);
+        let pieces = cluster_frontiers(&g, &f, 1, 4);
+        assert_eq!(pieces.len(), 3);
+        assert_eq!(pieces.iter().map(FrontierCluster::size).sum::<usize>(), f.len());
+    }
+}

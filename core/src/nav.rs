@@ -1,0 +1,315 @@
+//! Navigation cost over known-free cells: 8-connected, steps of 1 and √2
+//! cells, no corner cutting past a non-free cell. Dijkstra distance fields for
+//! many goals, A* for one.
+//!
+//! Costs are integers in [`COST_STRAIGHT`] units per cell side so that path
+//! extraction is exact; [`cost_to_m`] converts them to metres.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use crate::frontier::NEIGHBOURS_8;
+use crate::grid::{Cell, CellPos, Grid};
+
+/// Cost of a straight step.
+pub const COST_STRAIGHT: u32 = 70;
+/// Cost of a diagonal step (99/70 = 1.41429 ≈ √2).
+pub const COST_DIAGONAL: u32 = 99;
+/// Distance value of a cell that cannot be reached.
+pub const UNREACHABLE: u32 = u32::MAX;
+
+/// Convert an integer path cost to metres on a grid of `resolution_m`.
+pub fn cost_to_m(cost: u32, resolution_m: f64) -> f64 {
+    cost as f64 / COST_STRAIGHT as f64 * resolution_m
+}
+
+/// Neighbour steps of cell `i` that a robot may take: `(index, cost)`.
+/// A diagonal step needs both orthogonal cells it passes to be free.
+#[inline]
+fn for_each_step(cells: &[Cell], width: usize, height: usize, i: usize, mut f: impl FnMut(usize, u32)) {
+    let r = i / width;
+    let c = i % width;
+    let up = r > 0 && cells[i - width] == Cell::Free;
+    let down = r + 1 < height && cells[i + width] == Cell::Free;
+    let left = c > 0 && cells[i - 1] == Cell::Free;
+    let right = c + 1 < width && cells[i + 1] == Cell::Free;
+    if up {
+        f(i - width, COST_STRAIGHT);
+    }
+    if down {
+        f(i + width, COST_STRAIGHT);
+    }
+    if left {
+        f(i - 1, COST_STRAIGHT);
+    }
+    if right {
+        f(i + 1, COST_STRAIGHT);
+    }
+    if up && left && cells[i - width - 1] == Cell::Free {
+        f(i - width - 1, COST_DIAGONAL);
+    }
+    if up && right && cells[i - width + 1] == Cell::Free {
+        f(i - width + 1, COST_DIAGONAL);
+    }
+    if down && left && cells[i + width - 1] == Cell::Free {
+        f(i + width - 1, COST_DIAGONAL);
+    }
+    if down && right && cells[i + width + 1] == Cell::Free {
+        f(i + width + 1, COST_DIAGONAL);
+    }
+}
+
+/// Shortest-path costs from one source to every free cell.
+#[derive(Debug, Clone)]
+pub struct DistanceField {
+    /// Cost per cell (row-major), [`UNREACHABLE`] where no path exists.
+    pub cost: Vec<u32>,
+    /// The source cell.
+    pub source: CellPos,
+    width: usize,
+}
+
+impl DistanceField {
+    /// Cost to a cell, `None` when unreachable.
+    pub fn cost_at(&self, pos: CellPos) -> Option<u32> {
+        let c = self.cost[pos.row as usize * self.width + pos.col as usize];
+        (c != UNREACHABLE).then_some(c)
+    }
+
+    /// The shortest path from the source to `goal`, both included, by walking
+    /// down the field; `None` when the goal is unreachable.
+    pub fn path_to(&self, grid: &Grid, goal: CellPos) -> Option<Vec<CellPos>> {
+        let (w, h) = (grid.width() as usize, grid.height() as usize);
+        let mut i = grid.index(goal);
+        if self.cost.get(i).copied().unwrap_or(UNREACHABLE) == UNREACHABLE {
+            return None;
+        }
+        let mut path = vec![goal];
+        while self.cost[i] != 0 {
+            let mut next = None;
+            for_each_step(grid.cells(), w, h, i, |j, step| {
+                if next.is_none() && self.cost[j] != UNREACHABLE && self.cost[j] + step == self.cost[i] {
+                    next = Some(j);
+                }
+            });
+            i = next?;
+            path.push(grid.pos(i));
+        }
+        path.reverse();
+        Some(path)
+    }
+}
+
+/// Dijkstra from `source` over free cells. When `stop_after` is non-empty the
+/// search ends once all those cells are settled (others may stay
+/// [`UNREACHABLE`] or hold upper bounds).
+pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> DistanceField {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let mut cost = vec![UNREACHABLE; cells.len()];
+    let s = grid.index(source);
+    if grid.get(source) != Some(Cell::Free) {
+        return DistanceField { cost, source, width: w };
+    }
+    let mut pending = 0usize;
+    let mut is_target = Vec::new();
+    if !stop_after.is_empty() {
+        is_target = vec![false; cells.len()];
+        for &t in stop_after {
+            if t < cells.len() && !is_target[t] && cells[t] == Cell::Free {
+                is_target[t] = true;
+                pending += 1;
+            }
+        }
+    }
+    let mut heap = BinaryHeap::new();
+    cost[s] = 0;
+    heap.push(Reverse((0u32, s as u32)));
+    while let Some(Reverse((d, i))) = heap.pop() {
+        let i = i as usize;
+        if d > cost[i] {
+            continue;
+        }
+        if !is_target.is_empty() && is_target[i] {
+            is_target[i] = false;
+            pending -= 1;
+            if pending == 0 {
+                break;
+            }
+        }
+        for_each_step(cells, w, h, i, |j, step| {
+            let nd = d + step;
+            if nd < cost[j] {
+                cost[j] = nd;
+                heap.push(Reverse((nd, j as u32)));
+            }
+        });
+    }
+    DistanceField { cost, source, width: w }
+}
+
+/// Octile-distance lower bound between two cells, in cost units.
+pub fn octile(a: CellPos, b: CellPos) -> u32 {
+    let dr = a.row.abs_diff(b.row);
+    let dc = a.col.abs_diff(b.col);
+    let (lo, hi) = if dr < dc { (dr, dc) } else { (dc, dr) };
+    lo * COST_DIAGONAL + (hi - lo) * COST_STRAIGHT
+}
+
+/// A* from `start` to `goal` over free cells: the path (both ends included)
+/// and its cost, or `None` when no path exists.
+pub fn astar(grid: &Grid, start: CellPos, goal: CellPos) -> Option<(Vec<CellPos>, u32)> {
+    if grid.get(start) != Some(Cell::Free) || grid.get(goal) != Some(Cell::Free) {
+        return None;
+    }
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let mut g = vec![UNREACHABLE; cells.len()];
+    let mut parent = vec![u32::MAX; cells.len()];
+    let (s, t) = (grid.index(start), grid.index(goal));
+    let mut heap = BinaryHeap::new();
+    g[s] = 0;
+    heap.push(Reverse((octile(start, goal), 0u32, s as u32)));
+    while let Some(Reverse((_, d, i))) = heap.pop() {
+        let i = i as usize;
+        if d > g[i] {
+            continue;
+        }
+        if i == t {
+            let mut path = vec![goal];
+            let mut k = t;
+            while k != s {
+                k = parent[k] as usize;
+                path.push(grid.pos(k));
+            }
+            path.reverse();
+            return Some((path, d));
+        }
+        for_each_step(cells, w, h, i, |j, step| {
+            let nd = d + step;
+            if nd < g[j] {
+                g[j] = nd;
+                parent[j] = i as u32;
+                heap.push(Reverse((nd + octile(grid.pos(j), goal), nd, j as u32)));
+            }
+        });
+    }
+    None
+}
+
+/// Cells reachable from `source` by the same moves a robot makes.
+pub fn reachable_mask(grid: &Grid, source: CellPos) -> Vec<bool> {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let mut seen = vec![false; cells.len()];
+    if grid.get(source) != Some(Cell::Free) {
+        return seen;
+    }
+    let s = grid.index(source);
+    seen[s] = true;
+    let mut stack = vec![s];
+    while let Some(i) = stack.pop() {
+        for_each_step(cells, w, h, i, |j, _| {
+            if !seen[j] {
+                seen[j] = true;
+                stack.push(j);
+            }
+        });
+    }
+    seen
+}
+
+/// Length in metres of a cell path (sum of straight and diagonal steps).
+pub fn path_length_m(path: &[CellPos], resolution_m: f64) -> f64 {
+    path.windows(2)
+        .map(|p| {
+            let diagonal = p[0].row != p[1].row && p[0].col != p[1].col;
+            if diagonal {
+                std::f64::consts::SQRT_2
+            } else {
+                1.0
+            }
+        })
+        .sum::<f64>()
+        * resolution_m
+}
+
+/// Whether two cells are 8-neighbours (or equal) – used by checks on paths.
+pub fn adjacent(a: CellPos, b: CellPos) -> bool {
+    NEIGHBOURS_8.iter().any(|&(dr, dc)| a.row as i64 + dr == b.row as i64 && a.col as i64 + dc == b.col as i64)
+        || a == b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ROOM: &str = "
+        #########
+        #...#...#
+        #...#...#
+        #.......#
+        #########";
+
+    #[test]
+    fn astar_goes_round_the_wall() {
+        let g = Grid::from_ascii(ROOM, 0.2).unwrap();
+        let (path, cost) = astar(&g, CellPos::new(1, 1), CellPos::new(1, 7)).unwrap();
+        // Down-right diagonally to (3,3), along row 3 to (3,5), diagonally up to (1,7):
+        // 4 diagonal + 2 straight steps.
+        assert_eq!(cost, 4 * COST_DIAGONAL + 2 * COST_STRAIGHT);
+        assert_eq!(path.first(), Some(&CellPos::new(1, 1)));
+        assert_eq!(path.last(), Some(&CellPos::new(1, 7)));
+        assert!(path.windows(2).all(|p| adjacent(p[0], p[1])));
+        assert!((path_length_m(&path, 0.2) - (4.0 * 2f64.sqrt() + 2.0) * 0.2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn no_corner_cutting_and_unknown_blocks() {
+        let g = Grid::from_ascii(
+            "
+            .#
+            #.",
+            0.2,
+        )
+        .unwrap();
+        assert!(astar(&g, CellPos::new(0, 0), CellPos::new(1, 1)).is_none());
+        let g = Grid::from_ascii("..?..\n", 0.2).unwrap();
+        assert!(astar(&g, CellPos::new(0, 0), CellPos::new(0, 4)).is_none());
+        assert!(astar(&g, CellPos::new(0, 0), CellPos::new(0, 2)).is_none(), "unknown goal");
+    }
+
+    #[test]
+    fn field_matches_astar_and_paths_are_optimal() {
+        let g = Grid::from_ascii(ROOM, 0.2).unwrap();
+        let f = distance_field(&g, CellPos::new(1, 1), &[]);
+        for (i, &c) in g.cells().iter().enumerate() {
+            let p = g.pos(i);
+            let a = astar(&g, CellPos::new(1, 1), p).map(|(_, d)| d);
+            assert_eq!(f.cost_at(p), if c == Cell::Free { a } else { None });
+            if let Some(path) = f.path_to(&g, p) {
+                let steps: u32 = path
+                    .windows(2)
+                    .map(|w| if w[0].row != w[1].row && w[0].col != w[1].col { COST_DIAGONAL } else { COST_STRAIGHT })
+                    .sum();
+                assert_eq!(Some(steps), a);
+            }
+        }
+    }
+
+    #[test]
+    fn early_stop_settles_targets() {
+        let g = Grid::from_ascii(ROOM, 0.2).unwrap();
+        let full = distance_field(&g, CellPos::new(1, 1), &[]);
+        let t = g.index(CellPos::new(2, 2));
+        let part = distance_field(&g, CellPos::new(1, 1), &[t]);
+        assert_eq!(part.cost[t], full.cost[t]);
+    }
+
+    #[test]
+    fn reachable_mask_respects_walls() {
+        let g = Grid::from_ascii("..#..\n..#..\n", 0.2).unwrap();
+        let m = reachable_mask(&g, CellPos::new(0, 0));
+        assert_eq!(m.iter().filter(|&&b| b).count(), 4);
+    }
+}

@@ -1,0 +1,332 @@
+//! Exploration strategies behind one trait. A strategy sees only the robot's
+//! own map, its pose and a seed (through [`Candidates`]), never ground truth.
+
+use crate::frontier::{cluster_frontiers, frontier_cells, FrontierCluster};
+use crate::grid::{Cell, CellPos, Grid};
+use crate::nav::{cost_to_m, distance_field, DistanceField, UNREACHABLE};
+use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
+
+/// How frontier cells are grouped into goals.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontierParams {
+    /// Frontier cells closer than this (Chebyshev, cells) join one cluster.
+    pub link_cells: u32,
+    /// Clusters wider than this many cells are split (0 = never).
+    pub max_extent_cells: u32,
+}
+
+impl Default for FrontierParams {
+    fn default() -> Self {
+        // At 0.2 m: cells within 0.4 m link, and no goal region wider than 4 m.
+        Self { link_cells: 2, max_extent_cells: 20 }
+    }
+}
+
+/// A region around a goal that proved unreachable or unresolvable; frontier
+/// cells inside it are ignored from then on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlacklistDisc {
+    /// Centre cell.
+    pub centre: CellPos,
+    /// Radius in cells.
+    pub radius_cells: f64,
+}
+
+/// Everything a strategy may look at for one decision.
+#[derive(Debug)]
+pub struct Candidates<'a> {
+    /// The robot's own map.
+    pub map: &'a Grid,
+    /// The robot's cell.
+    pub robot: CellPos,
+    /// Reachable frontier clusters (blacklisted cells removed).
+    pub clusters: Vec<FrontierCluster>,
+    /// Path cost (cost units) from the robot to each cluster's representative.
+    pub robot_cost: Vec<u32>,
+    /// Distance field from the robot over the known-free map.
+    pub field: DistanceField,
+    /// Frontier clusters (or parts of them) that cannot be reached from the robot.
+    pub unreachable_clusters: usize,
+    /// Seed for any randomness in this decision.
+    pub seed: u64,
+}
+
+impl<'a> Candidates<'a> {
+    /// Frontiers, clusters and path costs of one decision.
+    pub fn prepare(map: &'a Grid, robot: CellPos, blacklist: &[BlacklistDisc], params: &FrontierParams, seed: u64) -> Self {
+        let mut frontier = frontier_cells(map);
+        if !blacklist.is_empty() {
+            frontier.retain(|&i| {
+                let p = map.pos(i);
+                !blacklist.iter().any(|b| {
+                    let dr = p.row as f64 - b.centre.row as f64;
+                    let dc = p.col as f64 - b.centre.col as f64;
+                    dr * dr + dc * dc <= b.radius_cells * b.radius_cells
+                })
+            });
+        }
+        let all = cluster_frontiers(map, &frontier, params.link_cells, params.max_extent_cells);
+        let field = distance_field(map, robot, &[]);
+        let mut clusters = Vec::with_capacity(all.len());
+        let mut robot_cost = Vec::with_capacity(all.len());
+        let mut unreachable_clusters = 0;
+        for c in all {
+            // A cluster may straddle a wall: keep the reachable members only.
+            let (near, far): (Vec<usize>, Vec<usize>) = c.cells.iter().partition(|&&i| field.cost[i] != UNREACHABLE);
+            if !far.is_empty() {
+                unreachable_clusters += 1;
+            }
+            if near.is_empty() {
+                continue;
+            }
+            let c = if far.is_empty() { c } else { FrontierCluster::from_cells(map, near) };
+            let rep = map.index(c.representative);
+            robot_cost.push(field.cost[rep]);
+            clusters.push(c);
+        }
+        Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed }
+    }
+
+    /// Path cost in metres from the robot to cluster `k`.
+    pub fn robot_cost_m(&self, k: usize) -> f64 {
+        cost_to_m(self.robot_cost[k], self.map.resolution_m())
+    }
+}
+
+/// An exploration strategy: picks the next goal cluster, or `None` to stop.
+pub trait Strategy: Send {
+    /// Short name used on the command line and in reports.
+    fn name(&self) -> &'static str;
+    /// Index into `c.clusters` of the next goal, `None` when there is none.
+    fn choose(&mut self, c: &Candidates<'_>) -> Option<usize>;
+}
+
+/// The frontier cluster with the smallest path cost.
+#[derive(Debug, Default, Clone)]
+pub struct Nearest;
+
+impl Strategy for Nearest {
+    fn name(&self) -> &'static str {
+        "nearest"
+    }
+    fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
+        (0..c.clusters.len()).min_by_key(|&k| (c.robot_cost[k], k))
+    }
+}
+
+/// Next best view after Umari & Mukhopadhyay (2017), as P² Explore uses it.
+///
+/// `utility(f) = gain_weight_per_m2 · IG(f) − C_N(f)`, where `IG(f)` is the
+/// unknown area (m²) within `sensor_range_m` of the frontier representative
+/// (counted whether or not it is visible from there) and `C_N` the path
+/// length (m) on the known map. The frontier with the highest utility wins.
+#[derive(Debug, Clone)]
+pub struct Nbv {
+    /// Radius (m) of the disc in which unknown cells count as gain.
+    pub sensor_range_m: f64,
+    /// Metres of path one square metre of unknown area is worth.
+    pub gain_weight_per_m2: f64,
+}
+
+impl Default for Nbv {
+    fn default() -> Self {
+        Self { sensor_range_m: 12.0, gain_weight_per_m2: 0.1 }
+    }
+}
+
+/// Counts of unknown cells per row prefix, for fast disc sums.
+pub struct UnknownCounter {
+    width: usize,
+    height: usize,
+    prefix: Vec<u32>,
+}
+
+impl UnknownCounter {
+    /// Build the per-row prefix sums of cells equal to `target` (one pass).
+    pub fn new(grid: &Grid, target: Cell) -> Self {
+        let (w, h) = (grid.width() as usize, grid.height() as usize);
+        let mut prefix = vec![0u32; (w + 1) * h];
+        for r in 0..h {
+            let row = &grid.cells()[r * w..(r + 1) * w];
+            let out = &mut prefix[r * (w + 1)..(r + 1) * (w + 1)];
+            for c in 0..w {
+                out[c + 1] = out[c] + u32::from(row[c] == target);
+            }
+        }
+        Self { width: w, height: h, prefix }
+    }
+
+    /// Target cells within `radius` cells of `centre` (cells outside the grid
+    /// not counted).
+    pub fn disc(&self, centre: CellPos, radius: f64) -> u64 {
+        let r = radius.floor() as i64;
+        let (cr, cc) = (centre.row as i64, centre.col as i64);
+        let mut total = 0u64;
+        for dr in -r..=r {
+            let row = cr + dr;
+            if row < 0 || row >= self.height as i64 {
+                continue;
+            }
+            let half = (radius * radius - (dr * dr) as f64).max(0.0).sqrt().floor() as i64;
+            let lo = (cc - half).max(0) as usize;
+            let hi = ((cc + half + 1).min(self.width as i64)).max(0) as usize;
+            if lo < hi {
+                let base = row as usize * (self.width + 1);
+                total += (self.prefix[base + hi] - self.prefix[base + lo]) as u64;
+            }
+        }
+        total
+    }
+}
+
+impl Nbv {
+    /// Utility of every candidate cluster, in metres.
+    pub fn utilities(&self, c: &Candidates<'_>, unknown: &UnknownCounter) -> Vec<f64> {
+        let res = c.map.resolution_m();
+        let radius_cells = self.sensor_range_m / res;
+        (0..c.clusters.len())
+            .map(|k| {
+                let gain_m2 = unknown.disc(c.clusters[k].representative, radius_cells) as f64 * res * res;
+                self.gain_weight_per_m2 * gain_m2 - c.robot_cost_m(k)
+            })
+            .collect()
+    }
+}
+
+impl Strategy for Nbv {
+    fn name(&self) -> &'static str {
+        "nbv"
+    }
+    fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
+        let unknown = UnknownCounter::new(c.map, Cell::Unknown);
+        let u = self.utilities(c, &unknown);
+        (0..u.len()).max_by(|&a, &b| u[a].total_cmp(&u[b]).then(b.cmp(&a)))
+    }
+}
+
+/// Frontier TSP: the shortest open tour from the robot over all frontier
+/// clusters (costs = path lengths on the known map); the first cluster of the
+/// tour is the goal.
+#[derive(Debug, Clone, Default)]
+pub struct FrontierTsp {
+    /// Solver settings (the seed is mixed with each decision's seed).
+    pub solver: SolverOptions,
+}
+
+/// Pairwise path costs between cluster representatives (symmetric), plus the
+/// robot as node 0. Unreachable pairs get a large finite cost.
+pub fn cluster_cost_matrix(c: &Candidates<'_>) -> CostMatrix {
+    let n = c.clusters.len();
+    let idx: Vec<usize> = c.clusters.iter().map(|k| c.map.index(k.representative)).collect();
+    let mut pair = vec![0u32; n * n];
+    for i in 0..n {
+        if i + 1 == n {
+            break;
+        }
+        let field = distance_field(c.map, c.clusters[i].representative, &idx[i + 1..]);
+        for j in i + 1..n {
+            let d = field.cost[idx[j]];
+            pair[i * n + j] = d;
+            pair[j * n + i] = d;
+        }
+    }
+    let big = 1e12;
+    CostMatrix::from_fn(n + 1, |a, b| {
+        let d = match (a, b) {
+            (0, b) => c.robot_cost[b - 1],
+            (_, 0) => 0,
+            (a, b) => pair[(a - 1) * n + (b - 1)],
+        };
+        if d == UNREACHABLE {
+            big
+        } else {
+            d as f64
+        }
+    })
+}
+
+impl Strategy for FrontierTsp {
+    fn name(&self) -> &'static str {
+        "tsp"
+    }
+    fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
+        match c.clusters.len() {
+            0 => None,
+            1 => Some(0),
+            _ => {
+                let m = cluster_cost_matrix(c);
+                let opts = SolverOptions { seed: self.solver.seed ^ c.seed, ..self.solver };
+                let s = solve_open_path(&m, 0, &opts);
+                s.order.get(1).map(|&k| k - 1)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // Robot at (3,1). Two frontiers: a near dead-end pocket on the left
+    // column top, and a wide-open unknown area on the far right.
+    const MAP: &str = "
+        #?##########
+        #.........??
+        #.........??
+        #.........??
+        ############";
+
+    #[test]
+    fn nearest_picks_the_cheapest() {
+        let g = Grid::from_ascii(MAP, 0.2).unwrap();
+        let c = Candidates::prepare(&g, CellPos::new(3, 1), &[], &FrontierParams::default(), 0);
+        assert_eq!(c.clusters.len(), 2);
+        let k = Nearest.choose(&c).unwrap();
+        assert_eq!(c.clusters[k].representative, CellPos::new(1, 1));
+    }
+
+    #[test]
+    fn nbv_prefers_gain() {
+        let g = Grid::from_ascii(MAP, 0.2).unwrap();
+        let c = Candidates::prepare(&g, CellPos::new(3, 1), &[], &FrontierParams::default(), 0);
+        let mut nbv = Nbv { sensor_range_m: 1.0, gain_weight_per_m2: 100.0 };
+        let k = nbv.choose(&c).unwrap();
+        assert!(c.clusters[k].representative.col >= 8, "{:?}", c.clusters[k]);
+    }
+
+    #[test]
+    fn tsp_visits_the_near_one_first_on_a_line() {
+        let g = Grid::from_ascii(
+            "
+            ###############
+            ?.............?
+            ###############",
+            0.2,
+        )
+        .unwrap();
+        let c = Candidates::prepare(&g, CellPos::new(1, 4), &[], &FrontierParams::default(), 0);
+        assert_eq!(c.clusters.len(), 2);
+        let k = FrontierTsp::default().choose(&c).unwrap();
+        assert_eq!(c.clusters[k].representative.col, 1, "left end is closer: do it first, then sweep right");
+    }
+
+    #[test]
+    fn blacklist_and_unreachable_are_excluded() {
+        let g = Grid::from_ascii("?..#..?\n", 0.2).unwrap();
+        let c = Candidates::prepare(&g, CellPos::new(0, 1), &[], &FrontierParams::default(), 0);
+        assert_eq!((c.clusters.len(), c.unreachable_clusters), (1, 1));
+        let bl = [BlacklistDisc { centre: CellPos::new(0, 1), radius_cells: 1.5 }];
+        let c = Candidates::prepare(&g, CellPos::new(0, 1), &bl, &FrontierParams::default(), 0);
+        assert_eq!(c.clusters.len(), 0);
+        assert!(Nearest.choose(&c).is_none());
+    }
+
+    #[test]
+    fn unknown_disc_counts() {
+        let g = Grid::from_ascii("???\n???\n???\n", 1.0).unwrap();
+        let u = UnknownCounter::new(&g, Cell::Unknown);
+        assert_eq!(u.disc(CellPos::new(1, 1), 1.0), 5);
+        assert_eq!(u.disc(CellPos::new(1, 1), 1.5), 9);
+        assert_eq!(u.disc(CellPos::new(0, 0), 0.0), 1);
+    }
+}

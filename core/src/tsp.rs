@@ -1,0 +1,403 @@
+//! Travelling-salesman solver for asymmetric costs: closed tours and open
+//! paths from a fixed start.
+//!
+//! - `n <= exact_max_n` (default 12): Held–Karp dynamic programming, exact.
+//! - larger: nearest-neighbour construction, then iterated local search —
+//!   2-opt (with the exact cost of the reversed segment, so asymmetric costs
+//!   are handled) and Or-opt (moving segments of 1–3 nodes without reversal),
+//!   kicked by random double-bridge moves; the best tour is kept.
+//!
+//! An open path from `start` is a closed tour on the same costs with every
+//! edge back into `start` set to zero.
+
+use crate::rng::SplitMix64;
+
+/// A dense, possibly asymmetric cost matrix.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostMatrix {
+    n: usize,
+    data: Vec<f64>,
+}
+
+impl CostMatrix {
+    /// An `n × n` matrix from a function of (from, to).
+    pub fn from_fn(n: usize, mut cost: impl FnMut(usize, usize) -> f64) -> Self {
+        let mut data = Vec::with_capacity(n * n);
+        for i in 0..n {
+            for j in 0..n {
+                data.push(if i == j { 0.0 } else { cost(i, j) });
+            }
+        }
+        Self { n, data }
+    }
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+    /// Whether the matrix has no nodes.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+    /// Cost of the edge `from → to`.
+    #[inline]
+    pub fn get(&self, from: usize, to: usize) -> f64 {
+        self.data[from * self.n + to]
+    }
+    /// Cost of a closed tour (returning to its first node).
+    pub fn tour_cost(&self, tour: &[usize]) -> f64 {
+        if tour.len() < 2 {
+            return 0.0;
+        }
+        self.path_cost(tour) + self.get(tour[tour.len() - 1], tour[0])
+    }
+    /// Cost of an open path (no return).
+    pub fn path_cost(&self, path: &[usize]) -> f64 {
+        path.windows(2).map(|w| self.get(w[0], w[1])).sum()
+    }
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverOptions {
+    /// Largest instance solved exactly by Held–Karp.
+    pub exact_max_n: usize,
+    /// Iterated-local-search kicks after the first local optimum.
+    pub kicks: usize,
+    /// Seed for the kicks.
+    pub seed: u64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        Self { exact_max_n: 12, kicks: 200, seed: 1 }
+    }
+}
+
+/// A solution: node order and its cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// Visiting order; a closed tour starts at node 0, an open path at its start.
+    pub order: Vec<usize>,
+    /// Total cost (closed tours include the edge back).
+    pub cost: f64,
+}
+
+/// The shortest closed tour through all nodes, starting at node 0.
+pub fn solve_tour(costs: &CostMatrix, opts: &SolverOptions) -> Solution {
+    let n = costs.len();
+    if n <= 3 {
+        let order: Vec<usize> = (0..n).collect();
+        let rev: Vec<usize> = std::iter::once(0).chain((1..n).rev()).collect();
+        let (a, b) = (costs.tour_cost(&order), costs.tour_cost(&rev));
+        return if b < a { Solution { order: rev, cost: b } } else { Solution { order, cost: a } };
+    }
+    let mut order = if n <= opts.exact_max_n { held_karp(costs) } else { iterated_local_search(costs, opts) };
+    if let Some(k) = order.iter().position(|&v| v == 0) {
+        order.rotate_left(k);
+    }
+    let cost = costs.tour_cost(&order);
+    Solution { order, cost }
+}
+
+/// The shortest open path through all nodes starting at `start` (no return).
+pub fn solve_open_path(costs: &CostMatrix, start: usize, opts: &SolverOptions) -> Solution {
+    let n = costs.len();
+    if n == 0 {
+        return Solution { order: vec![], cost: 0.0 };
+    }
+    let open = CostMatrix::from_fn(n, |i, j| if j == start { 0.0 } else { costs.get(i, j) });
+    let mut order = solve_tour(&open, opts).order;
+    if let Some(k) = order.iter().position(|&v| v == start) {
+        order.rotate_left(k);
+    }
+    let cost = costs.path_cost(&order);
+    Solution { order, cost }
+}
+
+/// Exact Held–Karp over subsets, tour from node 0. O(2ⁿ·n²).
+fn held_karp(costs: &CostMatrix) -> Vec<usize> {
+    let n = costs.len();
+    let m = n - 1; // nodes 1..n are bits 0..m
+    let full = 1usize << m;
+    let mut dp = vec![f64::INFINITY; full * m];
+    let mut parent = vec![u8::MAX; full * m];
+    for j in 0..m {
+        dp[(1 << j) * m + j] = costs.get(0, j + 1);
+    }
+    for mask in 1..full {
+        for j in 0..m {
+            if mask & (1 << j) == 0 {
+                continue;
+            }
+            let here = dp[mask * m + j];
+            if !here.is_finite() {
+                continue;
+            }
+            let mut rest = !mask & (full - 1);
+            while rest != 0 {
+                let k = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                let next = mask | (1 << k);
+                let cand = here + costs.get(j + 1, k + 1);
+                if cand < dp[next * m + k] {
+                    dp[next * m + k] = cand;
+                    parent[next * m + k] = j as u8;
+                }
+            }
+        }
+    }
+    let last_mask = full - 1;
+    let mut best = (f64::INFINITY, 0);
+    for j in 0..m {
+        let c = dp[last_mask * m + j] + costs.get(j + 1, 0);
+        if c < best.0 {
+            best = (c, j);
+        }
+    }
+    let mut order = Vec::with_capacity(n);
+    let (mut mask, mut j) = (last_mask, best.1);
+    loop {
+        order.push(j + 1);
+        let p = parent[mask * m + j];
+        mask &= !(1 << j);
+        if p == u8::MAX {
+            break;
+        }
+        j = p as usize;
+    }
+    order.push(0);
+    order.reverse();
+    order
+}
+
+fn nearest_neighbour(costs: &CostMatrix) -> Vec<usize> {
+    let n = costs.len();
+    let mut used = vec![false; n];
+    let mut order = vec![0];
+    used[0] = true;
+    for _ in 1..n {
+        let cur = order[order.len() - 1];
+        let mut best = (f64::INFINITY, usize::MAX);
+        for (j, &u) in used.iter().enumerate() {
+            if !u && costs.get(cur, j) < best.0 {
+                best = (costs.get(cur, j), j);
+            }
+        }
+        if best.1 == usize::MAX {
+            best.1 = used.iter().position(|&u| !u).unwrap_or(0);
+        }
+        used[best.1] = true;
+        order.push(best.1);
+    }
+    order
+}
+
+const EPS: f64 = 1e-9;
+
+/// 2-opt with exact reversed-segment costs plus Or-opt, until no move improves.
+fn local_search(costs: &CostMatrix, tour: &mut Vec<usize>) {
+    let n = tour.len();
+    let mut fwd = vec![0.0; n + 1];
+    let mut bwd = vec![0.0; n + 1];
+    loop {
+        let mut improved = false;
+        // prefix sums of the path tour[0..n] and of its reverse direction
+        for k in 0..n {
+            let (a, b) = (tour[k], tour[(k + 1) % n]);
+            fwd[k + 1] = fwd[k] + costs.get(a, b);
+            bwd[k + 1] = bwd[k] + costs.get(b, a);
+        }
+        // 2-opt: reverse tour[i+1..=j]
+        'two: for i in 0..n - 2 {
+            for j in i + 2..n {
+                if i == 0 && j == n - 1 {
+                    continue;
+                }
+                let (a, b, c, d) = (tour[i], tour[i + 1], tour[j], tour[(j + 1) % n]);
+                let inner_fwd = fwd[j] - fwd[i + 1];
+                let inner_bwd = bwd[j] - bwd[i + 1];
+                let delta = costs.get(a, c) + costs.get(b, d) - costs.get(a, b) - costs.get(c, d) + inner_bwd - inner_fwd;
+                if delta < -EPS {
+                    tour[i + 1..=j].reverse();
+                    improved = true;
+                    break 'two;
+                }
+            }
+        }
+        if !improved {
+            improved = or_opt(costs, tour);
+        }
+        if !improved {
+            return;
+        }
+    }
+}
+
+/// One improving Or-opt move (a segment of 1–3 nodes moved elsewhere, kept in
+/// its direction or reversed), if any.
+fn or_opt(costs: &CostMatrix, tour: &mut Vec<usize>) -> bool {
+    let n = tour.len();
+    for len in 1..=3.min(n - 2) {
+        for s in 0..n {
+            // segment tour[s..s+len] (cyclic), with prev p and next q
+            let seg: Vec<usize> = (0..len).map(|k| tour[(s + k) % n]).collect();
+            let p = tour[(s + n - 1) % n];
+            let q = tour[(s + len) % n];
+            let (first, last) = (seg[0], seg[len - 1]);
+            let inner_fwd: f64 = seg.windows(2).map(|w| costs.get(w[0], w[1])).sum();
+            let inner_bwd: f64 = seg.windows(2).map(|w| costs.get(w[1], w[0])).sum();
+            let removed = costs.get(p, first) + costs.get(last, q) - costs.get(p, q) + inner_fwd;
+            for k in 0..n - len - 1 {
+                // insert between x = tour[(s+len+k)%n] and y = next of x
+                let x = tour[(s + len + k) % n];
+                let y = tour[(s + len + k + 1) % n];
+                let keep = costs.get(x, first) + costs.get(last, y) - costs.get(x, y) + inner_fwd;
+                let flip = costs.get(x, last) + costs.get(first, y) - costs.get(x, y) + inner_bwd;
+                let reversed = flip < keep;
+                if keep.min(flip) - removed < -EPS {
+                    let mut rest: Vec<usize> = (0..n - len).map(|m| tour[(s + len + m) % n]).collect();
+                    let tail = rest.split_off(k + 1);
+                    if reversed {
+                        rest.extend(seg.iter().rev());
+                    } else {
+                        rest.extend_from_slice(&seg);
+                    }
+                    rest.extend(tail);
+                    *tour = rest;
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
+fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize> {
+    let n = costs.len();
+    let mut best = nearest_neighbour(costs);
+    local_search(costs, &mut best);
+    let mut best_cost = costs.tour_cost(&best);
+    let mut rng = SplitMix64::new(opts.seed);
+    let mut current = best.clone();
+    let mut current_cost = best_cost;
+    for _ in 0..opts.kicks {
+        let mut cand = if n < 16 {
+            // too small for a double bridge to explore: restart from a shuffle
+            let mut t = current.clone();
+            for i in (2..n).rev() {
+                t.swap(i, 1 + rng.below(i as u64) as usize);
+            }
+            t
+        } else {
+            // double bridge A C B D with three distinct cuts in 1..n
+            let a = 1 + rng.below(n as u64 - 3) as usize;
+            let b = a + 1 + rng.below((n - a - 2) as u64) as usize;
+            let c = b + 1 + rng.below((n - b - 1) as u64) as usize;
+            let mut t = Vec::with_capacity(n);
+            t.extend_from_slice(&current[..a]);
+            t.extend_from_slice(&current[b..c]);
+            t.extend_from_slice(&current[a..b]);
+            t.extend_from_slice(&current[c..]);
+            t
+        };
+        local_search(costs, &mut cand);
+        let cost = costs.tour_cost(&cand);
+        if cost < current_cost - EPS {
+            current = cand;
+            current_cost = cost;
+            if cost < best_cost - EPS {
+                best = current.clone();
+                best_cost = cost;
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn permutations(items: &mut Vec<usize>, k: usize, out: &mut Vec<Vec<usize>>) {
+        if k == items.len() {
+            out.push(items.clone());
+            return;
+        }
+        for i in k..items.len() {
+            items.swap(k, i);
+            permutations(items, k + 1, out);
+            items.swap(k, i);
+        }
+    }
+
+    fn brute_open(costs: &CostMatrix, start: usize) -> f64 {
+        let mut rest: Vec<usize> = (0..costs.len()).filter(|&v| v != start).collect();
+        let mut all = Vec::new();
+        permutations(&mut rest, 0, &mut all);
+        all.iter()
+            .map(|p| {
+                let path: Vec<usize> = std::iter::once(start).chain(p.iter().copied()).collect();
+                costs.path_cost(&path)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn random_matrix(n: usize, seed: u64, symmetric: bool) -> CostMatrix {
+        let mut rng = SplitMix64::new(seed);
+        let pts: Vec<(f64, f64)> = (0..n).map(|_| (rng.unit_f64() * 100.0, rng.unit_f64() * 100.0)).collect();
+        let noise: Vec<f64> = (0..n * n).map(|_| rng.unit_f64() * 30.0).collect();
+        CostMatrix::from_fn(n, |i, j| {
+            let d = ((pts[i].0 - pts[j].0).powi(2) + (pts[i].1 - pts[j].1).powi(2)).sqrt();
+            if symmetric {
+                d
+            } else {
+                d + noise[i * n + j]
+            }
+        })
+    }
+
+    #[test]
+    fn exact_and_heuristic_match_brute_force_up_to_9() {
+        for n in 1..=9 {
+            for seed in 0..6 {
+                for symmetric in [true, false] {
+                    let m = random_matrix(n, seed * 31 + n as u64, symmetric);
+                    let start = (seed as usize) % n;
+                    let want = brute_open(&m, start);
+                    let exact = solve_open_path(&m, start, &SolverOptions::default());
+                    assert!((exact.cost - want).abs() < 1e-6, "n={n} exact {} vs {want}", exact.cost);
+                    assert_eq!(exact.order[0], start);
+                    let heur = solve_open_path(&m, start, &SolverOptions { exact_max_n: 0, ..Default::default() });
+                    assert!(heur.cost <= want * 1.0001 + 1e-9, "n={n} heuristic {} vs {want}", heur.cost);
+                    let mut sorted = heur.order.clone();
+                    sorted.sort_unstable();
+                    assert_eq!(sorted, (0..n).collect::<Vec<_>>());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn heuristic_is_close_to_exact_at_12() {
+        for seed in 0..4 {
+            let m = random_matrix(12, 1000 + seed, seed % 2 == 0);
+            let exact = solve_open_path(&m, 0, &SolverOptions::default());
+            let heur = solve_open_path(&m, 0, &SolverOptions { exact_max_n: 0, ..Default::default() });
+            assert!(heur.cost <= exact.cost * 1.02, "{} vs {}", heur.cost, exact.cost);
+            assert!(heur.cost >= exact.cost - 1e-6);
+        }
+    }
+
+    #[test]
+    fn closed_tour_is_a_permutation_from_zero() {
+        let m = random_matrix(40, 5, true);
+        let s = solve_tour(&m, &SolverOptions::default());
+        assert_eq!(s.order[0], 0);
+        let mut sorted = s.order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..40).collect::<Vec<_>>());
+        assert!((m.tour_cost(&s.order) - s.cost).abs() < 1e-9);
+        let nn = nearest_neighbour(&m);
+        assert!(s.cost <= m.tour_cost(&nn) + 1e-9);
+    }
+}
