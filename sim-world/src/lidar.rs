@@ -1,0 +1,189 @@
+//! Simulated 2-D LiDAR: rays from the centre of the robot's cell, traversed
+//! cell by cell (Amanatides–Woo); every cell a ray passes within range is
+//! seen, and a ray stops after the first non-free ground-truth cell. Non-free
+//! ground truth (walls, furniture, outside) is observed as occupied.
+
+use p2x_core::{Cell, CellPos, Grid};
+
+/// LiDAR settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LidarConfig {
+    /// Maximum range (m).
+    pub range_m: f64,
+    /// Rays per revolution, evenly spaced.
+    pub rays: u32,
+}
+
+impl Default for LidarConfig {
+    fn default() -> Self {
+        Self { range_m: 12.0, rays: 360 }
+    }
+}
+
+/// Precomputed cell offsets of every ray for one grid resolution.
+#[derive(Debug, Clone)]
+pub struct Lidar {
+    rays: Vec<Vec<(i32, i32)>>,
+}
+
+impl Lidar {
+    /// Ray tables for `config` on cells of `resolution_m`.
+    pub fn new(config: LidarConfig, resolution_m: f64) -> Self {
+        let range = config.range_m / resolution_m;
+        let rays = (0..config.rays.max(1))
+            .map(|k| {
+                let angle = std::f64::consts::TAU * k as f64 / config.rays.max(1) as f64;
+                ray_cells(angle, range)
+            })
+            .collect();
+        Self { rays }
+    }
+
+    /// The offsets (row, col) of one ray, nearest first.
+    pub fn ray(&self, k: usize) -> &[(i32, i32)] {
+        &self.rays[k]
+    }
+
+    /// Scan from `pos`: write what the rays see into `observed` (same size as
+    /// `truth`). Returns how many cells changed from unknown.
+    pub fn scan(&self, truth: &Grid, observed: &mut Grid, pos: CellPos) -> usize {
+        let (w, h) = (truth.width() as i64, truth.height() as i64);
+        let t = truth.cells();
+        let o = observed.cells_mut();
+        let mut new = 0;
+        let mut see = |i: usize, o: &mut [Cell]| {
+            let v = if t[i] == Cell::Free { Cell::Free } else { Cell::Occupied };
+            if o[i] == Cell::Unknown {
+                new += 1;
+            }
+            o[i] = v;
+            t[i] == Cell::Free
+        };
+        let (r0, c0) = (pos.row as i64, pos.col as i64);
+        if r0 >= h || c0 >= w {
+            return 0;
+        }
+        see((r0 * w + c0) as usize, o);
+        for ray in &self.rays {
+            for &(dr, dc) in ray {
+                let (r, c) = (r0 + dr as i64, c0 + dc as i64);
+                if r < 0 || c < 0 || r >= h || c >= w {
+                    break;
+                }
+                if !see((r * w + c) as usize, o) {
+                    break;
+                }
+            }
+        }
+        new
+    }
+
+    /// The linear indices of the cells one scan from `pos` sees (each once).
+    pub fn visible(&self, truth: &Grid, pos: CellPos, out: &mut Vec<u32>, stamp: &mut [u32], mark: u32) {
+        let (w, h) = (truth.width() as i64, truth.height() as i64);
+        let t = truth.cells();
+        let (r0, c0) = (pos.row as i64, pos.col as i64);
+        let mut push = |i: usize| {
+            if stamp[i] != mark {
+                stamp[i] = mark;
+                out.push(i as u32);
+            }
+        };
+        push((r0 * w + c0) as usize);
+        for ray in &self.rays {
+            for &(dr, dc) in ray {
+                let (r, c) = (r0 + dr as i64, c0 + dc as i64);
+                if r < 0 || c < 0 || r >= h || c >= w {
+                    break;
+                }
+                let i = (r * w + c) as usize;
+                push(i);
+                if t[i] != Cell::Free {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Cells crossed by a ray from (0.5, 0.5) in direction `angle` (x = column,
+/// y = row) up to `range` cells, excluding the start cell.
+fn ray_cells(angle: f64, range: f64) -> Vec<(i32, i32)> {
+    let (dx, dy) = (angle.cos(), angle.sin());
+    let (mut col, mut row) = (0i32, 0i32);
+    let step_c = if dx > 0.0 { 1 } else { -1 };
+    let step_r = if dy > 0.0 { 1 } else { -1 };
+    let t_delta_x = if dx.abs() < 1e-12 { f64::INFINITY } else { 1.0 / dx.abs() };
+    let t_delta_y = if dy.abs() < 1e-12 { f64::INFINITY } else { 1.0 / dy.abs() };
+    let mut t_max_x = if dx.abs() < 1e-12 { f64::INFINITY } else { 0.5 * t_delta_x };
+    let mut t_max_y = if dy.abs() < 1e-12 { f64::INFINITY } else { 0.5 * t_delta_y };
+    let mut out = Vec::new();
+    loop {
+        let t = if t_max_x < t_max_y {
+            let t = t_max_x;
+            t_max_x += t_delta_x;
+            col += step_c;
+            t
+        } else {
+            let t = t_max_y;
+            t_max_y += t_delta_y;
+            row += step_r;
+            t
+        };
+        if t > range {
+            break;
+        }
+        out.push((row, col));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_rays_are_straight_and_bounded() {
+        let l = Lidar::new(LidarConfig { range_m: 1.0, rays: 4 }, 0.2);
+        // range 5 cells: entry distances 0.5, 1.5, 2.5, 3.5, 4.5
+        assert_eq!(l.ray(0), &[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5)]);
+        assert_eq!(l.ray(1), &[(1, 0), (2, 0), (3, 0), (4, 0), (5, 0)]);
+    }
+
+    #[test]
+    fn diagonal_ray_by_hand() {
+        // 40° from (0.5,0.5): crosses x=1 at t=0.653, y=1 at 0.778, x=2 at
+        // 1.958, y=2 at 2.333, x=3 at 3.264 (beyond a 3-cell range).
+        let cells = ray_cells(40f64.to_radians(), 3.0);
+        assert_eq!(cells, vec![(0, 1), (1, 1), (1, 2), (2, 2)]);
+        // a shallow ray: tan = 0.25 from (0.5,0.5) crosses row 1 at x = 2.5
+        let cells = ray_cells(0.25f64.atan(), 4.0);
+        assert_eq!(cells, vec![(0, 1), (0, 2), (1, 2), (1, 3), (1, 4)]);
+    }
+
+    #[test]
+    fn scan_stops_at_walls_and_marks_them() {
+        let truth = Grid::from_ascii(
+            "
+            .........
+            ....#....
+            .........",
+            0.2,
+        )
+        .unwrap();
+        let mut obs = Grid::filled(9, 3, 0.2, Cell::Unknown).unwrap();
+        let l = Lidar::new(LidarConfig { range_m: 1.0, rays: 360 }, 0.2);
+        let new = l.scan(&truth, &mut obs, CellPos::new(1, 1));
+        assert!(new > 0);
+        assert_eq!(obs.get(CellPos::new(1, 4)), Some(Cell::Occupied));
+        assert_eq!(obs.get(CellPos::new(1, 5)), Some(Cell::Unknown), "behind the wall stays unknown");
+        assert_eq!(obs.get(CellPos::new(1, 3)), Some(Cell::Free));
+        // out of range (6 cells away) stays unknown
+        assert_eq!(obs.get(CellPos::new(1, 8)), Some(Cell::Unknown));
+        // outside-the-building ground truth is seen as occupied
+        let truth = Grid::from_ascii("..?\n", 0.2).unwrap();
+        let mut obs = Grid::filled(3, 1, 0.2, Cell::Unknown).unwrap();
+        l.scan(&truth, &mut obs, CellPos::new(0, 0));
+        assert_eq!(obs.to_ascii(), "..#\n");
+    }
+}
