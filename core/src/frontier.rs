@@ -8,15 +8,47 @@ pub const NEIGHBOURS_8: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), 
 /// Whether the cell at `pos` is a frontier: free with an unknown cell among its
 /// 8 neighbours (cells outside the grid count as unknown).
 pub fn is_frontier(grid: &Grid, pos: CellPos) -> bool {
+    is_frontier_with(grid, pos, false)
+}
+
+/// An unknown cell flanked by observed obstacles on both sides (left and
+/// right, or above and below): a hole a LiDAR ray skipped in a wall face at a
+/// grazing angle, not an opening into unexplored space.
+pub fn is_wall_hole(grid: &Grid, row: i64, col: i64) -> bool {
+    let occ = |r: i64, c: i64| grid.get_signed(r, c) == Cell::Occupied;
+    grid.get_signed(row, col) == Cell::Unknown
+        && ((occ(row, col - 1) && occ(row, col + 1)) || (occ(row - 1, col) && occ(row + 1, col)))
+}
+
+/// [`is_frontier`], optionally (`ignore_unobservable`) not counting unknown
+/// neighbours that no sensor ray or move can reach from this cell: wall holes
+/// (see [`is_wall_hole`]) and diagonal neighbours sealed off by occupied cells
+/// on both shared sides (an inner wall corner).
+pub fn is_frontier_with(grid: &Grid, pos: CellPos, ignore_unobservable: bool) -> bool {
     if grid.get(pos) != Some(Cell::Free) {
         return false;
     }
     let (r, c) = (pos.row as i64, pos.col as i64);
-    NEIGHBOURS_8.iter().any(|&(dr, dc)| grid.get_signed(r + dr, c + dc) == Cell::Unknown)
+    NEIGHBOURS_8.iter().any(|&(dr, dc)| {
+        let (rr, cc) = (r + dr, c + dc);
+        if grid.get_signed(rr, cc) != Cell::Unknown {
+            return false;
+        }
+        if !ignore_unobservable {
+            return true;
+        }
+        let sealed = dr != 0 && dc != 0 && grid.get_signed(r + dr, c) == Cell::Occupied && grid.get_signed(r, c + dc) == Cell::Occupied;
+        !sealed && !is_wall_hole(grid, rr, cc)
+    })
 }
 
 /// Every frontier cell, as linear indices in ascending order.
 pub fn frontier_cells(grid: &Grid) -> Vec<usize> {
+    frontier_cells_with(grid, false)
+}
+
+/// Every frontier cell by [`is_frontier_with`], as linear indices in ascending order.
+pub fn frontier_cells_with(grid: &Grid, ignore_unobservable: bool) -> Vec<usize> {
     let w = grid.width() as usize;
     let h = grid.height() as usize;
     let cells = grid.cells();
@@ -28,12 +60,12 @@ pub fn frontier_cells(grid: &Grid) -> Vec<usize> {
                 continue;
             }
             let interior = r > 0 && c > 0 && r + 1 < h && c + 1 < w;
-            let frontier = if interior {
+            let frontier = if interior && !ignore_unobservable {
                 [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
                     .iter()
                     .any(|&j| cells[j] == Cell::Unknown)
             } else {
-                is_frontier(grid, CellPos::new(r as u32, c as u32))
+                is_frontier_with(grid, CellPos::new(r as u32, c as u32), ignore_unobservable)
             };
             if frontier {
                 out.push(i);
@@ -180,6 +212,31 @@ mod tests {
         assert_eq!(f, vec![CellPos::new(1, 1), CellPos::new(1, 2), CellPos::new(1, 3), CellPos::new(2, 1)]);
         assert!(!is_frontier(&g, CellPos::new(2, 2)));
         assert!(!is_frontier(&g, CellPos::new(0, 0)), "unknown cells are never frontiers");
+    }
+
+    #[test]
+    fn unobservable_unknowns_are_ignored_when_asked() {
+        // a room seen with one skipped wall-face cell at (1,3) and an unseen
+        // inner corner at (1,1)
+        let g = Grid::from_ascii(
+            "
+            #?#####
+            ??#?###
+            ##...##
+            ##...##
+            #######",
+            0.2,
+        )
+        .unwrap();
+        assert!(is_wall_hole(&g, 1, 3));
+        assert!(!is_wall_hole(&g, 1, 1));
+        assert!(is_frontier(&g, CellPos::new(2, 2)), "plain rule: the sealed corner counts");
+        assert!(is_frontier(&g, CellPos::new(2, 3)), "plain rule: the hole counts");
+        assert!(!is_frontier_with(&g, CellPos::new(2, 2), true));
+        assert!(frontier_cells_with(&g, true).is_empty());
+        // an unknown opening two cells wide is a real frontier
+        let g = Grid::from_ascii("#??##\n#...#\n#####\n", 0.2).unwrap();
+        assert!(is_frontier_with(&g, CellPos::new(1, 2), true));
     }
 
     #[test]

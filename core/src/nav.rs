@@ -59,6 +59,41 @@ fn for_each_step(cells: &[Cell], width: usize, height: usize, i: usize, mut f: i
     }
 }
 
+/// A monotone bucket queue (Dial's algorithm): step costs are at most
+/// [`COST_DIAGONAL`], so a ring of `COST_DIAGONAL + 1` buckets holds every
+/// pending distance. Push and pop are O(1).
+struct BucketQueue {
+    buckets: Vec<Vec<u32>>,
+    current: u32,
+    len: usize,
+}
+
+impl BucketQueue {
+    const RING: u32 = COST_DIAGONAL + 1;
+
+    fn new() -> Self {
+        Self { buckets: (0..Self::RING).map(|_| Vec::new()).collect(), current: 0, len: 0 }
+    }
+    fn push(&mut self, dist: u32, item: u32) {
+        self.buckets[(dist % Self::RING) as usize].push(item);
+        self.len += 1;
+    }
+    /// Pop an item of the smallest pending distance, with that distance.
+    fn pop(&mut self) -> Option<(u32, u32)> {
+        if self.len == 0 {
+            return None;
+        }
+        loop {
+            let b = (self.current % Self::RING) as usize;
+            if let Some(item) = self.buckets[b].pop() {
+                self.len -= 1;
+                return Some((self.current, item));
+            }
+            self.current += 1;
+        }
+    }
+}
+
 /// Shortest-path costs from one source to every free cell.
 #[derive(Debug, Clone)]
 pub struct DistanceField {
@@ -122,10 +157,10 @@ pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> Dis
             }
         }
     }
-    let mut heap = BinaryHeap::new();
+    let mut queue = BucketQueue::new();
     cost[s] = 0;
-    heap.push(Reverse((0u32, s as u32)));
-    while let Some(Reverse((d, i))) = heap.pop() {
+    queue.push(0, s as u32);
+    while let Some((d, i)) = queue.pop() {
         let i = i as usize;
         if d > cost[i] {
             continue;
@@ -141,7 +176,7 @@ pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> Dis
             let nd = d + step;
             if nd < cost[j] {
                 cost[j] = nd;
-                heap.push(Reverse((nd, j as u32)));
+                queue.push(nd, j as u32);
             }
         });
     }
@@ -217,6 +252,36 @@ pub fn reachable_mask(grid: &Grid, source: CellPos) -> Vec<bool> {
         });
     }
     seen
+}
+
+/// Label the connected components of free cells (robot moves). Returns a
+/// label per cell (`u32::MAX` for non-free cells) and the size of each label.
+pub fn free_components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let mut label = vec![u32::MAX; cells.len()];
+    let mut sizes = Vec::new();
+    let mut stack = Vec::new();
+    for s in 0..cells.len() {
+        if cells[s] != Cell::Free || label[s] != u32::MAX {
+            continue;
+        }
+        let id = sizes.len() as u32;
+        label[s] = id;
+        stack.push(s);
+        let mut size = 0;
+        while let Some(i) = stack.pop() {
+            size += 1;
+            for_each_step(cells, w, h, i, |j, _| {
+                if label[j] == u32::MAX {
+                    label[j] = id;
+                    stack.push(j);
+                }
+            });
+        }
+        sizes.push(size);
+    }
+    (label, sizes)
 }
 
 /// Length in metres of a cell path (sum of straight and diagonal steps).
@@ -311,5 +376,8 @@ mod tests {
         let g = Grid::from_ascii("..#..\n..#..\n", 0.2).unwrap();
         let m = reachable_mask(&g, CellPos::new(0, 0));
         assert_eq!(m.iter().filter(|&&b| b).count(), 4);
+        let (labels, sizes) = free_components(&g);
+        assert_eq!(sizes, vec![4, 4]);
+        assert_eq!(labels[2], u32::MAX);
     }
 }

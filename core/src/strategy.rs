@@ -1,7 +1,7 @@
 //! Exploration strategies behind one trait. A strategy sees only the robot's
 //! own map, its pose and a seed (through [`Candidates`]), never ground truth.
 
-use crate::frontier::{cluster_frontiers, frontier_cells, FrontierCluster};
+use crate::frontier::{cluster_frontiers, frontier_cells_with, FrontierCluster};
 use crate::grid::{Cell, CellPos, Grid};
 use crate::nav::{cost_to_m, distance_field, DistanceField, UNREACHABLE};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
@@ -13,12 +13,15 @@ pub struct FrontierParams {
     pub link_cells: u32,
     /// Clusters wider than this many cells are split (0 = never).
     pub max_extent_cells: u32,
+    /// Ignore unknown cells flanked by observed obstacles (holes a ray skipped
+    /// in a wall face), see [`crate::frontier::is_wall_hole`].
+    pub ignore_wall_holes: bool,
 }
 
 impl Default for FrontierParams {
     fn default() -> Self {
         // At 0.2 m: cells within 0.4 m link, and no goal region wider than 4 m.
-        Self { link_cells: 2, max_extent_cells: 20 }
+        Self { link_cells: 2, max_extent_cells: 20, ignore_wall_holes: true }
     }
 }
 
@@ -54,7 +57,7 @@ pub struct Candidates<'a> {
 impl<'a> Candidates<'a> {
     /// Frontiers, clusters and path costs of one decision.
     pub fn prepare(map: &'a Grid, robot: CellPos, blacklist: &[BlacklistDisc], params: &FrontierParams, seed: u64) -> Self {
-        let mut frontier = frontier_cells(map);
+        let mut frontier = frontier_cells_with(map, params.ignore_wall_holes);
         if !blacklist.is_empty() {
             frontier.retain(|&i| {
                 let p = map.pos(i);
@@ -270,7 +273,7 @@ mod tests {
     // Robot at (3,1). Two frontiers: a near dead-end pocket on the left
     // column top, and a wide-open unknown area on the far right.
     const MAP: &str = "
-        #?##########
+        #??#########
         #.........??
         #.........??
         #.........??
@@ -282,7 +285,8 @@ mod tests {
         let c = Candidates::prepare(&g, CellPos::new(3, 1), &[], &FrontierParams::default(), 0);
         assert_eq!(c.clusters.len(), 2);
         let k = Nearest.choose(&c).unwrap();
-        assert_eq!(c.clusters[k].representative, CellPos::new(1, 1));
+        let rep = c.clusters[k].representative;
+        assert!(rep.row == 1 && rep.col <= 3, "the pocket at the top left, got {rep:?}");
     }
 
     #[test]
@@ -299,6 +303,7 @@ mod tests {
         let g = Grid::from_ascii(
             "
             ###############
+            ?.............?
             ?.............?
             ###############",
             0.2,

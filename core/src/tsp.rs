@@ -194,77 +194,118 @@ fn nearest_neighbour(costs: &CostMatrix) -> Vec<usize> {
 
 const EPS: f64 = 1e-9;
 
-/// 2-opt with exact reversed-segment costs plus Or-opt, until no move improves.
-fn local_search(costs: &CostMatrix, tour: &mut Vec<usize>) {
+/// For every node, its nearest nodes by round-trip cost (all others when `n` is small).
+fn neighbour_lists(costs: &CostMatrix) -> Vec<Vec<usize>> {
+    let n = costs.len();
+    let k = if n <= 40 { n - 1 } else { 12 };
+    (0..n)
+        .map(|i| {
+            let mut others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+            others.sort_by(|&a, &b| (costs.get(i, a) + costs.get(a, i)).total_cmp(&(costs.get(i, b) + costs.get(b, i))));
+            others.truncate(k);
+            others
+        })
+        .collect()
+}
+
+/// 2-opt (with the exact cost of the reversed segment) and Or-opt (segments of
+/// 1–3 nodes moved next to a neighbour, either direction) over neighbour
+/// lists, first improvement, until no move improves.
+fn local_search(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>) {
     let n = tour.len();
     let mut fwd = vec![0.0; n + 1];
     let mut bwd = vec![0.0; n + 1];
+    let mut pos = vec![0usize; n];
     loop {
-        let mut improved = false;
-        // prefix sums of the path tour[0..n] and of its reverse direction
         for k in 0..n {
             let (a, b) = (tour[k], tour[(k + 1) % n]);
             fwd[k + 1] = fwd[k] + costs.get(a, b);
             bwd[k + 1] = bwd[k] + costs.get(b, a);
+            pos[tour[k]] = k;
         }
-        // 2-opt: reverse tour[i+1..=j]
-        'two: for i in 0..n - 2 {
-            for j in i + 2..n {
-                if i == 0 && j == n - 1 {
-                    continue;
-                }
-                let (a, b, c, d) = (tour[i], tour[i + 1], tour[j], tour[(j + 1) % n]);
-                let inner_fwd = fwd[j] - fwd[i + 1];
-                let inner_bwd = bwd[j] - bwd[i + 1];
-                let delta = costs.get(a, c) + costs.get(b, d) - costs.get(a, b) - costs.get(c, d) + inner_bwd - inner_fwd;
-                if delta < -EPS {
-                    tour[i + 1..=j].reverse();
-                    improved = true;
-                    break 'two;
-                }
-            }
+        if two_opt_move(costs, near, tour, &pos, &fwd, &bwd) || or_opt_move(costs, near, tour, &pos) {
+            continue;
         }
-        if !improved {
-            improved = or_opt(costs, tour);
-        }
-        if !improved {
-            return;
-        }
+        return;
     }
 }
 
-/// One improving Or-opt move (a segment of 1–3 nodes moved elsewhere, kept in
-/// its direction or reversed), if any.
-fn or_opt(costs: &CostMatrix, tour: &mut Vec<usize>) -> bool {
+/// Reverse `tour[lo+1..=hi]` if that shortens the tour; true when applied.
+fn try_reverse(costs: &CostMatrix, tour: &mut [usize], fwd: &[f64], bwd: &[f64], lo: usize, hi: usize) -> bool {
     let n = tour.len();
-    for len in 1..=3.min(n - 2) {
-        for s in 0..n {
-            // segment tour[s..s+len] (cyclic), with prev p and next q
-            let seg: Vec<usize> = (0..len).map(|k| tour[(s + k) % n]).collect();
+    if hi < lo + 2 || (lo == 0 && hi == n - 1) {
+        return false;
+    }
+    let (a, b, c, d) = (tour[lo], tour[lo + 1], tour[hi], tour[(hi + 1) % n]);
+    let inner = (bwd[hi] - bwd[lo + 1]) - (fwd[hi] - fwd[lo + 1]);
+    let delta = costs.get(a, c) + costs.get(b, d) - costs.get(a, b) - costs.get(c, d) + inner;
+    if delta < -EPS {
+        tour[lo + 1..=hi].reverse();
+        return true;
+    }
+    false
+}
+
+fn two_opt_move(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut [usize], pos: &[usize], fwd: &[f64], bwd: &[f64]) -> bool {
+    let n = tour.len();
+    for i in 0..n {
+        let a = tour[i];
+        for &c in &near[a] {
+            let j = pos[c];
+            // new edge a→c: reverse the part between them (either side of i)
+            let (lo, hi) = if j > i { (i, j) } else { (j, i) };
+            if try_reverse(costs, tour, fwd, bwd, lo, hi) {
+                return true;
+            }
+            // new edge c→a (c before a): reverse tour[j+1..=i-1] … handled as lo/hi shifted by one
+            if j + 1 < i && try_reverse(costs, tour, fwd, bwd, j, i - 1) {
+                return true;
+            }
+            if i + 1 < j && try_reverse(costs, tour, fwd, bwd, i, j - 1) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+fn or_opt_move(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, pos: &[usize]) -> bool {
+    let n = tour.len();
+    for len in 1..=3.min(n.saturating_sub(3)) {
+        for s in 0..=n - len {
+            let seg = &tour[s..s + len];
+            let (first, last) = (seg[0], seg[len - 1]);
             let p = tour[(s + n - 1) % n];
             let q = tour[(s + len) % n];
-            let (first, last) = (seg[0], seg[len - 1]);
             let inner_fwd: f64 = seg.windows(2).map(|w| costs.get(w[0], w[1])).sum();
             let inner_bwd: f64 = seg.windows(2).map(|w| costs.get(w[1], w[0])).sum();
             let removed = costs.get(p, first) + costs.get(last, q) - costs.get(p, q) + inner_fwd;
-            for k in 0..n - len - 1 {
-                // insert between x = tour[(s+len+k)%n] and y = next of x
-                let x = tour[(s + len + k) % n];
-                let y = tour[(s + len + k + 1) % n];
-                let keep = costs.get(x, first) + costs.get(last, y) - costs.get(x, y) + inner_fwd;
-                let flip = costs.get(x, last) + costs.get(first, y) - costs.get(x, y) + inner_bwd;
-                let reversed = flip < keep;
-                if keep.min(flip) - removed < -EPS {
-                    let mut rest: Vec<usize> = (0..n - len).map(|m| tour[(s + len + m) % n]).collect();
-                    let tail = rest.split_off(k + 1);
-                    if reversed {
-                        rest.extend(seg.iter().rev());
-                    } else {
-                        rest.extend_from_slice(&seg);
+            // candidate edges (x at m, y at m+1) next to a neighbour of either end
+            for &c in near[first].iter().chain(&near[last]) {
+                for m in [pos[c], (pos[c] + n - 1) % n] {
+                    // the edge must lie outside the segment and not be (p, first) or (last, q)
+                    let outside = if m + 1 >= s && m < s + len { false } else { (m + 1) % n != s };
+                    if !outside {
+                        continue;
                     }
-                    rest.extend(tail);
-                    *tour = rest;
-                    return true;
+                    let (x, y) = (tour[m], tour[(m + 1) % n]);
+                    let keep = costs.get(x, first) + costs.get(last, y) - costs.get(x, y) + inner_fwd;
+                    let flip = costs.get(x, last) + costs.get(first, y) - costs.get(x, y) + inner_bwd;
+                    if keep.min(flip) - removed < -EPS {
+                        let moved: Vec<usize> = if flip < keep { seg.iter().rev().copied().collect() } else { seg.to_vec() };
+                        let mut out = Vec::with_capacity(n);
+                        for (k, &v) in tour.iter().enumerate() {
+                            if k >= s && k < s + len {
+                                continue;
+                            }
+                            out.push(v);
+                            if k == m {
+                                out.extend_from_slice(&moved);
+                            }
+                        }
+                        *tour = out;
+                        return true;
+                    }
                 }
             }
         }
@@ -274,8 +315,9 @@ fn or_opt(costs: &CostMatrix, tour: &mut Vec<usize>) -> bool {
 
 fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize> {
     let n = costs.len();
+    let near = neighbour_lists(costs);
     let mut best = nearest_neighbour(costs);
-    local_search(costs, &mut best);
+    local_search(costs, &near, &mut best);
     let mut best_cost = costs.tour_cost(&best);
     let mut rng = SplitMix64::new(opts.seed);
     let mut current = best.clone();
@@ -289,10 +331,13 @@ fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize>
             }
             t
         } else {
-            // double bridge A C B D with three distinct cuts in 1..n
-            let a = 1 + rng.below(n as u64 - 3) as usize;
-            let b = a + 1 + rng.below((n - a - 2) as u64) as usize;
-            let c = b + 1 + rng.below((n - b - 1) as u64) as usize;
+            // double bridge A C B D with three distinct cuts in 1..n, close
+            // together (a window of at most 30 nodes) so the kick stays local
+            let window = (n - 1).min(30);
+            let w0 = 1 + rng.below((n - window) as u64) as usize;
+            let a = w0 + rng.below(window as u64 - 2) as usize;
+            let b = a + 1 + rng.below((w0 + window - a - 2) as u64) as usize;
+            let c = b + 1 + rng.below((w0 + window - b - 1) as u64) as usize;
             let mut t = Vec::with_capacity(n);
             t.extend_from_slice(&current[..a]);
             t.extend_from_slice(&current[b..c]);
@@ -300,7 +345,7 @@ fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize>
             t.extend_from_slice(&current[c..]);
             t
         };
-        local_search(costs, &mut cand);
+        local_search(costs, &near, &mut cand);
         let cost = costs.tour_cost(&cand);
         if cost < current_cost - EPS {
             current = cand;

@@ -10,3 +10,7 @@ pub use world::{World, WorldFormat};
 pub mod clutter;
 pub mod generate;
 pub mod lidar;
+pub mod mission;
+pub mod oracle;
+pub mod render;
+pub mod bench;

@@ -1,0 +1,98 @@
+//! `p2x bench`: every strategy on every scene of a manifest.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use p2x_sim::bench::{parse_manifest, prepare_scene, run_all, summary_table, StrategyKind};
+use p2x_sim::mission::MissionConfig;
+use p2x_sim::render::render_run;
+
+use crate::progress::{fmt_duration, ProgressBar};
+
+/// Arguments of `p2x bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// TSV manifest with header `file<TAB>row<TAB>col` (`-1 -1` = seeded random start).
+    #[arg(long)]
+    pub manifest: PathBuf,
+    /// Comma-separated strategies: nearest, nbv, tsp, oracle (evaluation only).
+    #[arg(long, default_value = "nearest,nbv,tsp,oracle")]
+    pub strategy: String,
+    /// Grid resolution (m/cell) every world is resampled to.
+    #[arg(long, default_value_t = 0.2)]
+    pub resolution: f64,
+    /// Write every run with all metrics to this JSON file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write a PNG per run (ground truth, explored map, path) into this folder.
+    #[arg(long)]
+    pub render: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Seed for random starts and strategies.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Run the benchmark.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    if !(args.resolution.is_finite() && args.resolution > 0.0) {
+        bail!("--resolution must be a positive number of metres per cell, got {}", args.resolution);
+    }
+    let kinds = StrategyKind::parse_list(&args.strategy)?;
+    if kinds.is_empty() {
+        bail!("--strategy names no strategy");
+    }
+    let rows = parse_manifest(&args.manifest)?;
+    if rows.is_empty() {
+        bail!("{}: the manifest lists no scenes", args.manifest.display());
+    }
+    let loading = ProgressBar::new("loading", rows.len());
+    let mut scenes = Vec::with_capacity(rows.len());
+    for row in &rows {
+        let scene = prepare_scene(row, args.resolution, args.seed)
+            .with_context(|| format!("{}:{}", args.manifest.display(), row.line))?;
+        loading.inc(&scene.world.name);
+        scenes.push(scene);
+    }
+    if let Some(dir) = &args.render {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let config = MissionConfig { seed: args.seed, ..Default::default() };
+    let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
+    let render_errors = std::sync::Mutex::new(Vec::new());
+    let started = std::time::Instant::now();
+    let records = run_all(&scenes, &kinds, &config, threads, &|scene, kind, result| {
+        if let Some(dir) = &args.render {
+            let name = format!("{}__{}.png", scene.world.name, kind.label().split(' ').next().unwrap_or("run"));
+            if let Err(e) = render_run(&scene.world.grid, &result.observed, &result.path, &dir.join(name)) {
+                if let Ok(mut v) = render_errors.lock() {
+                    v.push(e.to_string());
+                }
+            }
+        }
+        bar.inc(&format!("{} {} {:.1} m", scene.world.name, kind.label(), result.path_length_m));
+    });
+    let wall = started.elapsed().as_secs_f64();
+    println!("{}", summary_table(&records, &kinds));
+    println!("\n{} runs on {} scenes, {} threads, wall time {}", records.len(), scenes.len(), threads, fmt_duration(wall));
+    if let Some(path) = &args.json {
+        let doc = serde_json::json!({
+            "manifest": args.manifest.display().to_string(),
+            "resolution_m": args.resolution,
+            "seed": args.seed,
+            "threads": threads,
+            "wall_s": wall,
+            "runs": records,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    let errors = render_errors.into_inner().unwrap_or_default();
+    if !errors.is_empty() {
+        bail!("{} renders failed, first: {}", errors.len(), errors[0]);
+    }
+    Ok(())
+}

@@ -1,0 +1,123 @@
+//! PNG rendering of a run: ground truth, what was explored, and the path.
+
+use std::path::Path;
+
+use p2x_core::{Cell, CellPos, Grid};
+
+/// Errors writing an image.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// The file could not be created or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// Output file.
+        path: std::path::PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// PNG encoding failed.
+    #[error("{}: {reason}", path.display())]
+    Encode {
+        /// Output file.
+        path: std::path::PathBuf,
+        /// Cause.
+        reason: String,
+    },
+}
+
+/// An RGB picture.
+#[derive(Debug, Clone)]
+pub struct Picture {
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// Row-major RGB bytes.
+    pub rgb: Vec<u8>,
+}
+
+impl Picture {
+    /// Paint one pixel (ignored outside).
+    pub fn put(&mut self, row: i64, col: i64, colour: [u8; 3]) {
+        if row >= 0 && col >= 0 && (row as u32) < self.height && (col as u32) < self.width {
+            let i = (row as usize * self.width as usize + col as usize) * 3;
+            self.rgb[i..i + 3].copy_from_slice(&colour);
+        }
+    }
+
+    /// Write as PNG.
+    pub fn save(&self, path: &Path) -> Result<(), RenderError> {
+        let file = std::fs::File::create(path).map_err(|source| RenderError::Io { path: path.to_path_buf(), source })?;
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let bad = |e: png::EncodingError| RenderError::Encode { path: path.to_path_buf(), reason: e.to_string() };
+        let mut writer = enc.write_header().map_err(bad)?;
+        writer.write_image_data(&self.rgb).map_err(bad)
+    }
+}
+
+/// Pixels per cell so that the picture is about `target_px` on its long side (1..=8).
+pub fn auto_scale(grid: &Grid, target_px: u32) -> u32 {
+    (target_px / grid.width().max(grid.height()).max(1)).clamp(1, 8)
+}
+
+/// Draw ground truth and the explored map: explored free white, unexplored
+/// free light grey, seen obstacles black, unseen obstacles mid grey, outside
+/// blue-grey. `observed = None` draws the ground truth alone.
+pub fn render_map(truth: &Grid, observed: Option<&Grid>, scale: u32) -> Picture {
+    let (w, h) = (truth.width() * scale, truth.height() * scale);
+    let mut pic = Picture { width: w, height: h, rgb: vec![0; w as usize * h as usize * 3] };
+    for (i, &t) in truth.cells().iter().enumerate() {
+        let seen = observed.is_none_or(|o| o.cells()[i] != Cell::Unknown);
+        let colour = match (t, seen) {
+            (Cell::Free, true) => [255, 255, 255],
+            (Cell::Free, false) => [205, 205, 205],
+            (Cell::Occupied, true) => [0, 0, 0],
+            (Cell::Occupied, false) => [110, 110, 110],
+            (Cell::Unknown, true) => [60, 60, 90],
+            (Cell::Unknown, false) => [170, 175, 195],
+        };
+        let p = truth.pos(i);
+        fill_cell(&mut pic, p, scale, colour);
+    }
+    pic
+}
+
+fn fill_cell(pic: &mut Picture, p: CellPos, scale: u32, colour: [u8; 3]) {
+    for dr in 0..scale {
+        for dc in 0..scale {
+            pic.put((p.row * scale + dr) as i64, (p.col * scale + dc) as i64, colour);
+        }
+    }
+}
+
+/// Draw a path (red, start green, end blue) over a picture.
+pub fn draw_path(pic: &mut Picture, path: &[CellPos], scale: u32, colour: [u8; 3]) {
+    for &p in path {
+        fill_cell(pic, p, scale, colour);
+    }
+    let dot = |pic: &mut Picture, p: CellPos, c: [u8; 3]| {
+        let (r, cc) = ((p.row * scale + scale / 2) as i64, (p.col * scale + scale / 2) as i64);
+        let rad = (scale as i64 * 2).max(2);
+        for dr in -rad..=rad {
+            for dc in -rad..=rad {
+                if dr * dr + dc * dc <= rad * rad {
+                    pic.put(r + dr, cc + dc, c);
+                }
+            }
+        }
+    };
+    if let (Some(&a), Some(&b)) = (path.first(), path.last()) {
+        dot(pic, a, [0, 170, 0]);
+        dot(pic, b, [0, 60, 220]);
+    }
+}
+
+/// Ground truth, explored map and path in one picture, written to `path`.
+pub fn render_run(truth: &Grid, observed: &Grid, robot_path: &[CellPos], out: &Path) -> Result<(), RenderError> {
+    let scale = auto_scale(truth, 900);
+    let mut pic = render_map(truth, Some(observed), scale);
+    draw_path(&mut pic, robot_path, scale, [220, 30, 30]);
+    pic.save(out)
+}
