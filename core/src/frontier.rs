@@ -11,13 +11,16 @@ pub fn is_frontier(grid: &Grid, pos: CellPos) -> bool {
     is_frontier_with(grid, pos, false)
 }
 
-/// An unknown cell flanked by observed obstacles on both sides (left and
-/// right, or above and below): a hole a LiDAR ray skipped in a wall face at a
-/// grazing angle, not an opening into unexplored space.
+/// An unknown cell inside a straight run of observed obstacles (two in line on
+/// each side, `##?##` across or down): a hole a LiDAR ray skipped in a wall
+/// face at a grazing angle, not an opening into unexplored space. A one-cell
+/// gap with a single obstacle on a side (`.#?##`) is not a hole: it may be a
+/// passage.
 pub fn is_wall_hole(grid: &Grid, row: i64, col: i64) -> bool {
     let occ = |r: i64, c: i64| grid.get_signed(r, c) == Cell::Occupied;
     grid.get_signed(row, col) == Cell::Unknown
-        && ((occ(row, col - 1) && occ(row, col + 1)) || (occ(row - 1, col) && occ(row + 1, col)))
+        && ((occ(row, col - 1) && occ(row, col - 2) && occ(row, col + 1) && occ(row, col + 2))
+            || (occ(row - 1, col) && occ(row - 2, col) && occ(row + 1, col) && occ(row + 2, col)))
 }
 
 /// [`is_frontier`], optionally (`ignore_unobservable`) not counting unknown
@@ -37,7 +40,10 @@ pub fn is_frontier_with(grid: &Grid, pos: CellPos, ignore_unobservable: bool) ->
         if !ignore_unobservable {
             return true;
         }
-        let sealed = dr != 0 && dc != 0 && grid.get_signed(r + dr, c) == Cell::Occupied && grid.get_signed(r, c + dc) == Cell::Occupied;
+        let sealed = dr != 0
+            && dc != 0
+            && grid.get_signed(r + dr, c) == Cell::Occupied
+            && grid.get_signed(r, c + dc) == Cell::Occupied;
         !sealed && !is_wall_hole(grid, rr, cc)
     })
 }
@@ -99,7 +105,12 @@ impl FrontierCluster {
 /// into pieces no wider than that (0 = never split), so one long frontier
 /// along a corridor becomes several goals. Output order is deterministic
 /// (by smallest member index).
-pub fn cluster_frontiers(grid: &Grid, frontier: &[usize], link_cells: u32, max_extent_cells: u32) -> Vec<FrontierCluster> {
+pub fn cluster_frontiers(
+    grid: &Grid,
+    frontier: &[usize],
+    link_cells: u32,
+    max_extent_cells: u32,
+) -> Vec<FrontierCluster> {
     let w = grid.width() as usize;
     let mut is_f = vec![false; grid.len()];
     for &i in frontier {
@@ -220,23 +231,27 @@ mod tests {
         // inner corner at (1,1)
         let g = Grid::from_ascii(
             "
-            #?#####
-            ??#?###
-            ##...##
-            ##...##
-            #######",
+            #?######
+            ??##?###
+            ##....##
+            ##....##
+            ########",
             0.2,
         )
         .unwrap();
-        assert!(is_wall_hole(&g, 1, 3));
+        assert!(is_wall_hole(&g, 1, 4));
         assert!(!is_wall_hole(&g, 1, 1));
         assert!(is_frontier(&g, CellPos::new(2, 2)), "plain rule: the sealed corner counts");
-        assert!(is_frontier(&g, CellPos::new(2, 3)), "plain rule: the hole counts");
+        assert!(is_frontier(&g, CellPos::new(2, 4)), "plain rule: the hole counts");
         assert!(!is_frontier_with(&g, CellPos::new(2, 2), true));
         assert!(frontier_cells_with(&g, true).is_empty());
         // an unknown opening two cells wide is a real frontier
         let g = Grid::from_ascii("#??##\n#...#\n#####\n", 0.2).unwrap();
         assert!(is_frontier_with(&g, CellPos::new(1, 2), true));
+        // so is a one-cell gap next to a short wall stub (a possible passage)
+        let g = Grid::from_ascii("??????\n.#?##?\n......\n", 0.2).unwrap();
+        assert!(!is_wall_hole(&g, 1, 2));
+        assert!(is_frontier_with(&g, CellPos::new(2, 2), true));
     }
 
     #[test]

@@ -56,7 +56,13 @@ pub struct Candidates<'a> {
 
 impl<'a> Candidates<'a> {
     /// Frontiers, clusters and path costs of one decision.
-    pub fn prepare(map: &'a Grid, robot: CellPos, blacklist: &[BlacklistDisc], params: &FrontierParams, seed: u64) -> Self {
+    pub fn prepare(
+        map: &'a Grid,
+        robot: CellPos,
+        blacklist: &[BlacklistDisc],
+        params: &FrontierParams,
+        seed: u64,
+    ) -> Self {
         let mut frontier = frontier_cells_with(map, params.ignore_wall_holes);
         if !blacklist.is_empty() {
             frontier.retain(|&i| {

@@ -201,7 +201,8 @@ fn neighbour_lists(costs: &CostMatrix) -> Vec<Vec<usize>> {
     (0..n)
         .map(|i| {
             let mut others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
-            others.sort_by(|&a, &b| (costs.get(i, a) + costs.get(a, i)).total_cmp(&(costs.get(i, b) + costs.get(b, i))));
+            others
+                .sort_by(|&a, &b| (costs.get(i, a) + costs.get(a, i)).total_cmp(&(costs.get(i, b) + costs.get(b, i))));
             others.truncate(k);
             others
         })
@@ -246,7 +247,14 @@ fn try_reverse(costs: &CostMatrix, tour: &mut [usize], fwd: &[f64], bwd: &[f64],
     false
 }
 
-fn two_opt_move(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut [usize], pos: &[usize], fwd: &[f64], bwd: &[f64]) -> bool {
+fn two_opt_move(
+    costs: &CostMatrix,
+    near: &[Vec<usize>],
+    tour: &mut [usize],
+    pos: &[usize],
+    fwd: &[f64],
+    bwd: &[f64],
+) -> bool {
     let n = tour.len();
     for i in 0..n {
         let a = tour[i];
@@ -292,7 +300,8 @@ fn or_opt_move(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, p
                     let keep = costs.get(x, first) + costs.get(last, y) - costs.get(x, y) + inner_fwd;
                     let flip = costs.get(x, last) + costs.get(first, y) - costs.get(x, y) + inner_bwd;
                     if keep.min(flip) - removed < -EPS {
-                        let moved: Vec<usize> = if flip < keep { seg.iter().rev().copied().collect() } else { seg.to_vec() };
+                        let moved: Vec<usize> =
+                            if flip < keep { seg.iter().rev().copied().collect() } else { seg.to_vec() };
                         let mut out = Vec::with_capacity(n);
                         for (k, &v) in tour.iter().enumerate() {
                             if k >= s && k < s + len {

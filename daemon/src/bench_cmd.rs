@@ -77,7 +77,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     });
     let wall = started.elapsed().as_secs_f64();
     println!("{}", summary_table(&records, &kinds));
-    println!("\n{} runs on {} scenes, {} threads, wall time {}", records.len(), scenes.len(), threads, fmt_duration(wall));
+    println!(
+        "\n{} runs on {} scenes, {} threads, wall time {}",
+        records.len(),
+        scenes.len(),
+        threads,
+        fmt_duration(wall)
+    );
     if let Some(path) = &args.json {
         let doc = serde_json::json!({
             "manifest": args.manifest.display().to_string(),
@@ -87,7 +93,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "wall_s": wall,
             "runs": records,
         });
-        std::fs::write(path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?)
+            .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
     }
     let errors = render_errors.into_inner().unwrap_or_default();

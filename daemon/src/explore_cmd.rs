@@ -43,8 +43,9 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let world = match &args.world {
         Some(path) => p2x_sim::load_world(path, args.resolution, None)?,
         None => {
-            let mut params = BuildingParams::preset(&args.building)
-                .with_context(|| format!("unknown building preset `{}` (small-office, office, campus)", args.building))?;
+            let mut params = BuildingParams::preset(&args.building).with_context(|| {
+                format!("unknown building preset `{}` (small-office, office, campus)", args.building)
+            })?;
             params.resolution_m = args.resolution;
             let grid = generate_building(&params, args.seed);
             World::from_grid(format!("{}-seed{}", args.building, args.seed), grid)
@@ -73,15 +74,14 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         kind.label()
     );
     let config = MissionConfig { seed: args.seed, ..Default::default() };
-    let free_cells = world.grid.count(p2x_core::Cell::Free).max(1);
     let result = match kind.make() {
         Some(mut strategy) => run_mission(&world.grid, start, strategy.as_mut(), &config, &mut |p| {
             if p.decisions % 20 == 0 {
                 eprintln!(
-                    "  decision {:>4}: path {:>8.1} m, known {:>5.1} % of the map's free cells",
+                    "  decision {:>4}: path {:>8.1} m, explored {:>5.1} % of the reachable free area",
                     p.decisions,
                     p.path_length_m,
-                    100.0 * p.known_cells as f64 / free_cells as f64
+                    (100.0 * p.known_free_cells as f64 / p.reachable_cells.max(1) as f64).min(100.0)
                 );
             }
         }),
@@ -92,7 +92,11 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     println!("strategy         {}", kind.label());
     println!("outcome          {:?}", result.outcome);
     println!("path length      {:.1} m", result.path_length_m);
-    println!("coverage         {:.2} % of {:.0} m² reachable free area", 100.0 * result.coverage, result.reachable_free_m2);
+    println!(
+        "coverage         {:.2} % of {:.0} m² reachable free area",
+        100.0 * result.coverage,
+        result.reachable_free_m2
+    );
     println!("decisions        {}", result.decisions);
     println!("planning         median {:.2} ms, max {:.2} ms", result.plan_median_s() * 1e3, result.plan_max_s() * 1e3);
     println!("wall time        {:.2} s", result.wall_s);

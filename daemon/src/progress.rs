@@ -17,7 +17,13 @@ impl ProgressBar {
     /// A bar for `total` items.
     pub fn new(label: &str, total: usize) -> Self {
         let now = Instant::now();
-        Self { total, label: label.to_string(), state: Mutex::new((0, now)), started: now, tty: std::io::stderr().is_terminal() }
+        Self {
+            total,
+            label: label.to_string(),
+            state: Mutex::new((0, now)),
+            started: now,
+            tty: std::io::stderr().is_terminal(),
+        }
     }
 
     /// Mark one item done, with a short note (e.g. what finished).

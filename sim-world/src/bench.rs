@@ -81,7 +81,9 @@ pub fn parse_manifest(path: &Path) -> Result<Vec<ManifestRow>, BenchError> {
         if f.len() < 3 {
             return Err(err(n + 1, format!("expected 3 tab-separated fields, got {}", f.len())));
         }
-        let num = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| err(n + 1, format!("bad number `{s}`")));
+        let num = |s: &str| {
+            s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| err(n + 1, format!("bad number `{s}`")))
+        };
         let (row, col) = (num(f[1])?, num(f[2])?);
         let start = if row == -1.0 && col == -1.0 {
             None
@@ -157,15 +159,22 @@ pub fn random_start(world: &World, seed: u64) -> Option<CellPos> {
 /// Load a manifest row's world and resolve its start.
 pub fn prepare_scene(row: &ManifestRow, resolution_m: f64, seed: u64) -> Result<Scene, BenchError> {
     let world = load_world(&row.file, resolution_m, row.format)?;
-    let start_err = |r: f64, c: f64, reason: &str| BenchError::Start { file: row.file.clone(), row: r, col: c, reason: reason.into() };
+    let start_err = |r: f64, c: f64, reason: &str| BenchError::Start {
+        file: row.file.clone(),
+        row: r,
+        col: c,
+        reason: reason.into(),
+    };
     let start = match row.start {
         None => {
             let name = row.file.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-            random_start(&world, mix_seed(&[seed, hash_str(&name)])).ok_or_else(|| start_err(-1.0, -1.0, "the map has no free cell"))?
+            random_start(&world, mix_seed(&[seed, hash_str(&name)]))
+                .ok_or_else(|| start_err(-1.0, -1.0, "the map has no free cell"))?
         }
         Some((r, c)) => {
             let cell = world.native_to_cell(r, c).ok_or_else(|| start_err(r, c, "outside the map"))?;
-            snap_to_free(&world, cell, 0.5).ok_or_else(|| start_err(r, c, "not a free cell (nor within 0.5 m of one)"))?
+            snap_to_free(&world, cell, 0.5)
+                .ok_or_else(|| start_err(r, c, "not a free cell (nor within 0.5 m of one)"))?
         }
     };
     let reach = p2x_core::nav::reachable_mask(&world.grid, start).iter().filter(|&&b| b).count();
@@ -361,7 +370,11 @@ pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
         }
         let label = class.map_or("all scenes", SizeClass::label);
         let _ = writeln!(out, "\n{label}: {scenes} scenes");
-        let _ = writeln!(out, "  {:<20} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>10}", "strategy", "path m", "sd", "cov mean", "cov min", "fail", "x oracle", "plan ms");
+        let _ = writeln!(
+            out,
+            "  {:<20} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>10}",
+            "strategy", "path m", "sd", "cov mean", "cov min", "fail", "x oracle", "plan ms"
+        );
         let oracle_mean = mean_sd(&in_class.iter().filter(|r| r.oracle).map(|r| r.path_length_m).collect::<Vec<_>>()).0;
         for &k in kinds {
             let runs: Vec<&&RunRecord> = in_class.iter().filter(|r| r.strategy == k).collect();
@@ -370,7 +383,11 @@ pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
             let plan: Vec<f64> = runs.iter().map(|r| r.plan_median_ms).collect();
             let (m, sd) = mean_sd(&paths);
             let fails = runs.iter().filter(|r| r.outcome != Outcome::Complete).count();
-            let ratio = if oracle_mean.is_finite() && oracle_mean > 0.0 { format!("{:.3}", m / oracle_mean) } else { "-".into() };
+            let ratio = if oracle_mean.is_finite() && oracle_mean > 0.0 {
+                format!("{:.3}", m / oracle_mean)
+            } else {
+                "-".into()
+            };
             let _ = writeln!(
                 out,
                 "  {:<20} {:>10.1} {:>9.1} {:>9.4} {:>9.4} {:>6} {:>9} {:>10.2}",

@@ -41,10 +41,13 @@ pub fn add_clutter(grid: &mut Grid, params: &ClutterParams, seed: u64) -> usize 
             break;
         }
         let centre = grid.pos(free[rng.below(free.len() as u64) as usize]);
-        let side = |rng: &mut SplitMix64| ((rng.range_f64(params.size_m.0, params.size_m.1.max(params.size_m.0)) / res).round() as i64).max(1);
+        let side = |rng: &mut SplitMix64| {
+            ((rng.range_f64(params.size_m.0, params.size_m.1.max(params.size_m.0)) / res).round() as i64).max(1)
+        };
         let (h, w) = (side(&mut rng), side(&mut rng));
         let (r0, c0) = (centre.row as i64 - h / 2, centre.col as i64 - w / 2);
-        let clear = (r0 - margin..r0 + h + margin).all(|r| (c0 - margin..c0 + w + margin).all(|c| grid.get_signed(r, c) == Cell::Free));
+        let clear = (r0 - margin..r0 + h + margin)
+            .all(|r| (c0 - margin..c0 + w + margin).all(|c| grid.get_signed(r, c) == Cell::Free));
         if !clear {
             continue;
         }

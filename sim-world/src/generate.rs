@@ -145,7 +145,7 @@ pub fn generate_building(params: &BuildingParams, seed: u64) -> Grid {
         cv.hline(y + da, left, right, Cell::Occupied);
         corridors.push((c0, c1));
         rows.push(a);
-        if bottom - c1 >= db + 1 {
+        if bottom - c1 > db {
             cv.hline(c1, left, right, Cell::Occupied);
             let b_end = if bottom - (c1 + 1 + db) < cells(params.room_depth_m.0) { bottom } else { c1 + 1 + db };
             rows.push(Row { r0: c1 + 1, r1: b_end, door_side: c1 });

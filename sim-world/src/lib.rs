@@ -7,10 +7,10 @@ pub mod world;
 
 pub use load::{load_world, LoadError};
 pub use world::{World, WorldFormat};
+pub mod bench;
 pub mod clutter;
 pub mod generate;
 pub mod lidar;
 pub mod mission;
 pub mod oracle;
 pub mod render;
-pub mod bench;

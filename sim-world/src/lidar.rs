@@ -45,7 +45,7 @@ impl Lidar {
     }
 
     /// Scan from `pos`: write what the rays see into `observed` (same size as
-    /// `truth`). Returns how many cells changed from unknown.
+    /// `truth`). Returns how many free cells changed from unknown.
     pub fn scan(&self, truth: &Grid, observed: &mut Grid, pos: CellPos) -> usize {
         let (w, h) = (truth.width() as i64, truth.height() as i64);
         let t = truth.cells();
@@ -53,7 +53,7 @@ impl Lidar {
         let mut new = 0;
         let mut see = |i: usize, o: &mut [Cell]| {
             let v = if t[i] == Cell::Free { Cell::Free } else { Cell::Occupied };
-            if o[i] == Cell::Unknown {
+            if o[i] == Cell::Unknown && v == Cell::Free {
                 new += 1;
             }
             o[i] = v;

@@ -123,8 +123,10 @@ pub struct Progress {
     pub decisions: usize,
     /// Path so far (m).
     pub path_length_m: f64,
-    /// Known cells so far.
-    pub known_cells: usize,
+    /// Free cells observed so far.
+    pub known_free_cells: usize,
+    /// Free ground-truth cells reachable from the start.
+    pub reachable_cells: usize,
 }
 
 /// Run one mission from `start` (a free ground-truth cell).
@@ -168,7 +170,10 @@ pub fn run_mission(
             if choice.is_some() {
                 // chosen but no path: should not happen, never loop on it
                 if let Some(k) = choice {
-                    blacklist.push(BlacklistDisc { centre: cand.clusters[k].representative, radius_cells: config.blacklist_radius_m / res });
+                    blacklist.push(BlacklistDisc {
+                        centre: cand.clusters[k].representative,
+                        radius_cells: config.blacklist_radius_m / res,
+                    });
                 }
                 continue;
             }
@@ -186,7 +191,12 @@ pub fn run_mission(
         if is_frontier_with(&observed, goal, config.frontier.ignore_wall_holes) && robot == goal {
             blacklist.push(BlacklistDisc { centre: goal, radius_cells: config.blacklist_radius_m / res });
         }
-        progress(Progress { decisions, path_length_m: path_length_m(&path, res), known_cells: known });
+        progress(Progress {
+            decisions,
+            path_length_m: path_length_m(&path, res),
+            known_free_cells: known,
+            reachable_cells,
+        });
     };
     let cov = coverage(truth, &observed, &reachable);
     MissionResult {
@@ -233,7 +243,8 @@ mod tests {
     fn every_strategy_explores_the_whole_office() {
         let truth = office();
         let cfg = MissionConfig { lidar: LidarConfig { range_m: 2.0, rays: 360 }, ..Default::default() };
-        let strategies: Vec<Box<dyn Strategy>> = vec![Box::new(Nearest), Box::new(Nbv::default()), Box::new(FrontierTsp::default())];
+        let strategies: Vec<Box<dyn Strategy>> =
+            vec![Box::new(Nearest), Box::new(Nbv::default()), Box::new(FrontierTsp::default())];
         for mut s in strategies {
             let r = run_mission(&truth, CellPos::new(2, 2), s.as_mut(), &cfg, &mut |_| {});
             assert_eq!(r.outcome, Outcome::Complete, "{}", s.name());

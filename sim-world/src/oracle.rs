@@ -28,13 +28,23 @@ pub struct OracleConfig {
 
 impl Default for OracleConfig {
     fn default() -> Self {
-        Self { lidar: LidarConfig::default(), viewpoint_spacing_m: 1.0, solver: SolverOptions { kicks: 300, ..Default::default() } }
+        Self {
+            lidar: LidarConfig::default(),
+            viewpoint_spacing_m: 1.0,
+            solver: SolverOptions { kicks: 300, ..Default::default() },
+        }
     }
 }
 
 /// Choose viewpoints that together see every reachable free cell; the start
 /// is always the first.
-pub fn choose_viewpoints(truth: &Grid, start: CellPos, lidar: &Lidar, spacing_m: f64, reachable: &[bool]) -> Vec<CellPos> {
+pub fn choose_viewpoints(
+    truth: &Grid,
+    start: CellPos,
+    lidar: &Lidar,
+    spacing_m: f64,
+    reachable: &[bool],
+) -> Vec<CellPos> {
     let k = ((spacing_m / truth.resolution_m()).round() as usize).max(1);
     let mut stamp = vec![0u32; truth.len()];
     let mut mark = 0u32;
@@ -55,19 +65,25 @@ pub fn choose_viewpoints(truth: &Grid, start: CellPos, lidar: &Lidar, spacing_m:
         }
     }
     let lattice: Vec<usize> = (0..truth.len())
-        .filter(|&i| reachable[i] && {
-            let p = truth.pos(i);
-            p.row as usize % k == 0 && p.col as usize % k == 0
+        .filter(|&i| {
+            reachable[i] && {
+                let p = truth.pos(i);
+                (p.row as usize).is_multiple_of(k) && (p.col as usize).is_multiple_of(k)
+            }
         })
         .collect();
-    let mut sets: Vec<(CellPos, Vec<u32>)> = lattice.iter().map(|&i| (truth.pos(i), footprint(truth.pos(i), &mut stamp))).collect();
+    let mut sets: Vec<(CellPos, Vec<u32>)> =
+        lattice.iter().map(|&i| (truth.pos(i), footprint(truth.pos(i), &mut stamp))).collect();
     // Two rounds: the lattice, then any still-uncovered cell as its own candidate.
     for round in 0..2 {
         if uncovered == 0 {
             break;
         }
         if round == 1 {
-            sets = (0..truth.len()).filter(|&i| reachable[i] && !covered[i]).map(|i| (truth.pos(i), footprint(truth.pos(i), &mut stamp))).collect();
+            sets = (0..truth.len())
+                .filter(|&i| reachable[i] && !covered[i])
+                .map(|i| (truth.pos(i), footprint(truth.pos(i), &mut stamp)))
+                .collect();
         }
         let gain = |s: &[u32], covered: &[bool]| s.iter().filter(|&&i| !covered[i as usize]).count();
         let mut heap: BinaryHeap<(usize, std::cmp::Reverse<usize>)> =
@@ -110,7 +126,8 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
             pair[j * n + i] = field.cost[idx[j]];
         }
     }
-    let costs = CostMatrix::from_fn(n, |a, b| if pair[a * n + b] == UNREACHABLE { 1e12 } else { pair[a * n + b] as f64 });
+    let costs =
+        CostMatrix::from_fn(n, |a, b| if pair[a * n + b] == UNREACHABLE { 1e12 } else { pair[a * n + b] as f64 });
     let order = solve_open_path(&costs, 0, &config.solver).order;
     let plan_s = t0.elapsed().as_secs_f64();
 
@@ -180,7 +197,11 @@ mod tests {
         )
         .unwrap();
         let lidar = LidarConfig { range_m: 1.6, rays: 360 };
-        let oracle = run_oracle(&truth, CellPos::new(2, 2), &OracleConfig { lidar, viewpoint_spacing_m: 0.4, ..Default::default() });
+        let oracle = run_oracle(
+            &truth,
+            CellPos::new(2, 2),
+            &OracleConfig { lidar, viewpoint_spacing_m: 0.4, ..Default::default() },
+        );
         assert!(oracle.coverage > 0.999, "{}", oracle.coverage);
         let cfg = MissionConfig { lidar, ..Default::default() };
         let nearest = run_mission(&truth, CellPos::new(2, 2), &mut Nearest, &cfg, &mut |_| {});

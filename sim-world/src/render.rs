@@ -47,7 +47,8 @@ impl Picture {
 
     /// Write as PNG.
     pub fn save(&self, path: &Path) -> Result<(), RenderError> {
-        let file = std::fs::File::create(path).map_err(|source| RenderError::Io { path: path.to_path_buf(), source })?;
+        let file =
+            std::fs::File::create(path).map_err(|source| RenderError::Io { path: path.to_path_buf(), source })?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);

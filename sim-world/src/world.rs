@@ -73,7 +73,10 @@ impl World {
     /// The source pixel (row, col) at the centre of a grid cell.
     pub fn cell_to_native(&self, pos: CellPos) -> (f64, f64) {
         let (x, y) = self.grid.cell_to_world(pos);
-        ((y - self.native_origin_m.1) / self.native_m_per_px - 0.5, (x - self.native_origin_m.0) / self.native_m_per_px - 0.5)
+        (
+            (y - self.native_origin_m.1) / self.native_m_per_px - 0.5,
+            (x - self.native_origin_m.0) / self.native_m_per_px - 0.5,
+        )
     }
 }
 

@@ -58,7 +58,8 @@ fn read(path: &Path) -> Result<Vec<u8>, LoadError> {
 }
 
 fn text(path: &Path, bytes: Vec<u8>) -> Result<String, LoadError> {
-    String::from_utf8(bytes).map_err(|_| LoadError::Decode { path: path.to_path_buf(), reason: "not UTF-8 text".into() })
+    String::from_utf8(bytes)
+        .map_err(|_| LoadError::Decode { path: path.to_path_buf(), reason: "not UTF-8 text".into() })
 }
 
 /// The format a file name suggests (PNG needs its content; see module docs).
@@ -74,14 +75,18 @@ fn format_from_name(path: &Path) -> Option<WorldFormat> {
 }
 
 fn path_says_ipa(path: &Path) -> bool {
-    path.parent().is_some_and(|p| p.components().any(|c| c.as_os_str().to_string_lossy().to_ascii_lowercase().contains("ipa")))
+    path.parent()
+        .is_some_and(|p| p.components().any(|c| c.as_os_str().to_string_lossy().to_ascii_lowercase().contains("ipa")))
 }
 
 /// Load a world file and resample it to `target_res_m`; `format` overrides
 /// detection. The result has a one-cell unknown border.
 pub fn load_world(path: &Path, target_res_m: f64, format: Option<WorldFormat>) -> Result<World, LoadError> {
     if !(target_res_m.is_finite() && target_res_m > 0.0) {
-        return Err(LoadError::Decode { path: path.to_path_buf(), reason: format!("bad target resolution {target_res_m}") });
+        return Err(LoadError::Decode {
+            path: path.to_path_buf(),
+            reason: format!("bad target resolution {target_res_m}"),
+        });
     }
     let is_png = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"));
     let format = match format.or_else(|| format_from_name(path)) {
@@ -89,7 +94,11 @@ pub fn load_world(path: &Path, target_res_m: f64, format: Option<WorldFormat>) -
         None if is_png => {
             let bytes = read(path)?;
             let img = decode_png(path, &bytes)?;
-            let f = if path_says_ipa(path) || !raster::looks_like_p2explore(&img) { WorldFormat::Ipa } else { WorldFormat::P2Explore };
+            let f = if path_says_ipa(path) || !raster::looks_like_p2explore(&img) {
+                WorldFormat::Ipa
+            } else {
+                WorldFormat::P2Explore
+            };
             return raster_world(path, f, &img, target_res_m);
         }
         None => return Err(LoadError::UnknownFormat { path: path.to_path_buf() }),
@@ -105,8 +114,13 @@ pub fn load_world(path: &Path, target_res_m: f64, format: Option<WorldFormat>) -
         WorldFormat::RosYaml => {
             let meta = parse_ros_yaml(path, &text(path, read(path)?)?)?;
             let image = path.parent().unwrap_or(Path::new(".")).join(&meta.image);
-            let bytes = std::fs::read(&image).map_err(|source| LoadError::MissingImage { yaml: path.to_path_buf(), image: image.clone(), source })?;
-            let img = if bytes.starts_with(b"\x89PNG") { decode_png(&image, &bytes)? } else { decode_pgm(&image, &bytes)? };
+            let bytes = std::fs::read(&image).map_err(|source| LoadError::MissingImage {
+                yaml: path.to_path_buf(),
+                image: image.clone(),
+                source,
+            })?;
+            let img =
+                if bytes.starts_with(b"\x89PNG") { decode_png(&image, &bytes)? } else { decode_pgm(&image, &bytes)? };
             let grid = raster::image_to_grid(&image, &img, meta.resolution_m, raster::classify_ros(&meta))?;
             Ok(finish_raster(path, format, grid, meta.resolution_m, target_res_m))
         }

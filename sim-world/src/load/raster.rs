@@ -55,7 +55,10 @@ pub fn decode_png(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
         }
     }
     if pixels.len() != w as usize * h as usize {
-        return Err(LoadError::Decode { path: path.to_path_buf(), reason: "image data shorter than its header says".into() });
+        return Err(LoadError::Decode {
+            path: path.to_path_buf(),
+            reason: "image data shorter than its header says".into(),
+        });
     }
     Ok(GrayImage { width: w, height: h, pixels, was_colour: channels > 1 })
 }
@@ -102,7 +105,11 @@ pub fn decode_pgm(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
             }
             (0..n)
                 .map(|i| {
-                    let v = if bpp == 2 { u16::from_be_bytes([data[2 * i], data[2 * i + 1]]) as u32 } else { data[i] as u32 };
+                    let v = if bpp == 2 {
+                        u16::from_be_bytes([data[2 * i], data[2 * i + 1]]) as u32
+                    } else {
+                        data[i] as u32
+                    };
                     scale(v)
                 })
                 .collect()
@@ -140,7 +147,12 @@ pub fn classify_ipa(v: u8) -> Cell {
 }
 
 /// A grid from a gray image and a per-pixel classifier.
-pub fn image_to_grid(path: &Path, img: &GrayImage, res_m: f64, classify: impl Fn(u8) -> Cell) -> Result<Grid, LoadError> {
+pub fn image_to_grid(
+    path: &Path,
+    img: &GrayImage,
+    res_m: f64,
+    classify: impl Fn(u8) -> Cell,
+) -> Result<Grid, LoadError> {
     let cells = img.pixels.iter().map(|&v| classify(v)).collect();
     Grid::from_cells(img.width, img.height, res_m, cells)
         .map_err(|e| LoadError::Decode { path: path.to_path_buf(), reason: e.to_string() })
@@ -231,7 +243,7 @@ pub fn parse_ros_yaml(path: &Path, text: &str) -> Result<RosMapMeta, LoadError> 
     if !have_image || meta.image.is_empty() {
         return Err(bad("no `image:` key".into()));
     }
-    if !have_res || !(meta.resolution_m > 0.0 && meta.resolution_m.is_finite()) {
+    if !(have_res && meta.resolution_m > 0.0 && meta.resolution_m.is_finite()) {
         return Err(bad("missing or non-positive `resolution:`".into()));
     }
     Ok(meta)

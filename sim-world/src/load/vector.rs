@@ -115,7 +115,8 @@ impl Canvas {
     }
 
     fn into_grid(self, target_res_m: f64) -> Result<Grid, String> {
-        let mut g = Grid::from_cells(self.width as u32, self.height as u32, self.res_m, self.cells).map_err(|e| e.to_string())?;
+        let mut g = Grid::from_cells(self.width as u32, self.height as u32, self.res_m, self.cells)
+            .map_err(|e| e.to_string())?;
         g.set_origin_m(self.origin_m);
         Ok(resample(&g, target_res_m))
     }
@@ -181,7 +182,10 @@ fn parse_r2v(path: &Path, text: &str) -> Result<Vec<R2vItem>, LoadError> {
             continue;
         }
         if fields.len() < 5 {
-            return Err(LoadError::Decode { path: path.to_path_buf(), reason: format!("line {}: expected x_min y_min x_max y_max category", n + 1) });
+            return Err(LoadError::Decode {
+                path: path.to_path_buf(),
+                reason: format!("line {}: expected x_min y_min x_max y_max category", n + 1),
+            });
         }
         let mut v = [0.0; 4];
         for (k, f) in fields[..4].iter().enumerate() {
@@ -195,7 +199,24 @@ fn parse_r2v(path: &Path, text: &str) -> Result<Vec<R2vItem>, LoadError> {
     Ok(items)
 }
 
-/// Load an R2V plan. Scale: `0.8 m / median door length` (no doors: 0.02 m/px).
+/// Metres per pixel of an R2V plan: `0.8 m / median door length`, unless that
+/// makes the plan's largest extent implausible for an apartment (outside
+/// 4–30 m) or there are no doors; then 0.02 m/px (the data set's median
+/// extent of 445 px ≈ 8.8 m).
+pub fn r2v_scale(door_lengths_px: &[f64], extent_px: f64) -> f64 {
+    const FALLBACK: f64 = 0.02;
+    if door_lengths_px.is_empty() {
+        return FALLBACK;
+    }
+    let by_doors = 0.8 / door_lengths_px[door_lengths_px.len() / 2];
+    if (4.0..=30.0).contains(&(extent_px * by_doors)) {
+        by_doors
+    } else {
+        FALLBACK
+    }
+}
+
+/// Load an R2V plan (scale: see [`r2v_scale`]).
 /// Walls and doors are barriers when finding the outside; doors with the
 /// outside on one side are closed, interior doors stay open; the outside
 /// becomes unknown.
@@ -207,25 +228,36 @@ pub fn load_r2v(path: &Path, text: &str, target_res_m: f64) -> Result<World, Loa
     if walls.is_empty() {
         return Err(bad("no wall lines".into()));
     }
-    let mut door_len: Vec<f64> = doors.iter().map(|d| ((d.b.0 - d.a.0).powi(2) + (d.b.1 - d.a.1).powi(2)).sqrt()).filter(|&l| l > 0.0).collect();
+    let mut door_len: Vec<f64> =
+        doors.iter().map(|d| ((d.b.0 - d.a.0).powi(2) + (d.b.1 - d.a.1).powi(2)).sqrt()).filter(|&l| l > 0.0).collect();
     door_len.sort_by(f64::total_cmp);
-    let m_per_px = if door_len.is_empty() { 0.02 } else { 0.8 / door_len[door_len.len() / 2] };
+    let extent_px = walls
+        .iter()
+        .flat_map(|w| [w.a, w.b])
+        .fold((f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY), |e, p| {
+            (e.0.min(p.0), e.1.max(p.0), e.2.min(p.1), e.3.max(p.1))
+        });
+    let extent_px = (extent_px.1 - extent_px.0).max(extent_px.3 - extent_px.2);
+    let m_per_px = r2v_scale(&door_len, extent_px);
     let to_m = |p: (f64, f64)| (p.0 * m_per_px, p.1 * m_per_px);
     let pts = walls.iter().flat_map(|w| [to_m(w.a), to_m(w.b)]);
-    let (min, max) = pts.fold(((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY)), |(lo, hi), p| {
-        ((lo.0.min(p.0), lo.1.min(p.1)), (hi.0.max(p.0), hi.1.max(p.1)))
-    });
+    let (min, max) = pts
+        .fold(((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY)), |(lo, hi), p| {
+            ((lo.0.min(p.0), lo.1.min(p.1)), (hi.0.max(p.0), hi.1.max(p.1)))
+        });
     let mut canvas = Canvas::new(min, max, 3.0 * target_res_m, target_res_m / FINE, Cell::Free).map_err(bad)?;
     for w in &walls {
         canvas.draw_segment(to_m(w.a), to_m(w.b), Cell::Occupied);
     }
-    // Which doors open to the outside? Find the outside with every door closed.
-    let open_cells = canvas.cells.clone();
+    // Which doors open to the outside? Find the outside with every door
+    // closed; a door with the outside on either side stays closed. Interior
+    // doors are cut open (some plans draw them over continuous walls), one at
+    // a time, and a cut that lets the outside in is undone.
     for d in &doors {
         canvas.draw_segment(to_m(d.a), to_m(d.b), Cell::Occupied);
     }
-    let outside = canvas.outside();
-    canvas.cells = open_cells;
+    let mut outside = canvas.outside();
+    let mut outside_cells = outside.iter().filter(|&&o| o).count();
     let probe_m = 0.3;
     for d in &doors {
         let (a, b) = (to_m(d.a), to_m(d.b));
@@ -234,7 +266,17 @@ pub fn load_r2v(path: &Path, text: &str, target_res_m: f64) -> Result<World, Loa
         let mid = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
         let side = |s: f64| canvas.cell_of(mid.0 + nx * probe_m * s, mid.1 + ny * probe_m * s).is_none_or(|i| outside[i]);
         if side(1.0) || side(-1.0) {
-            canvas.draw_segment(a, b, Cell::Occupied);
+            continue;
+        }
+        let before = canvas.cells.clone();
+        canvas.draw_segment(a, b, Cell::Free);
+        let after = canvas.outside();
+        let after_cells = after.iter().filter(|&&o| o).count();
+        if after_cells > outside_cells + 2 * (len / canvas.res_m) as usize {
+            canvas.cells = before;
+        } else {
+            outside = after;
+            outside_cells = after_cells;
         }
     }
     let outside = canvas.outside();

@@ -1,0 +1,75 @@
+//! The `p2x` binary end to end: the CI manifest through `p2x bench`, the main
+//! job, and clear errors for bad input.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn p2x() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_p2x"))
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("p2x-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn bench_runs_the_ci_manifest() {
+    let dir = temp("bench");
+    let json = dir.join("runs.json");
+    let out = p2x()
+        .args(["bench", "--manifest"])
+        .arg(repo().join("bench/ci-3.tsv"))
+        .args(["--strategy", "nearest,nbv,tsp,oracle", "--threads", "2", "--json"])
+        .arg(&json)
+        .arg("--render")
+        .arg(dir.join("png"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("all scenes: 3 scenes") && stdout.contains("oracle (eval only)"), "{stdout}");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 12);
+    for r in runs {
+        assert_eq!(r["outcome"], "complete", "{r}");
+        assert!(r["coverage"].as_f64().unwrap() >= 0.99, "{r}");
+    }
+    assert_eq!(std::fs::read_dir(dir.join("png")).unwrap().count(), 12);
+}
+
+#[test]
+fn explore_runs_the_built_in_building() {
+    let dir = temp("explore");
+    let png = dir.join("run.png");
+    let out = p2x().args(["explore", "--building", "small-office", "--out"]).arg(&png).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("outcome          Complete"), "{stdout}");
+    assert!(stdout.contains("path length"), "{stdout}");
+    assert!(std::fs::metadata(&png).unwrap().len() > 100);
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let dir = temp("bad");
+    let manifest = dir.join("m.tsv");
+    std::fs::write(&manifest, "file\trow\tcol\nmissing.png\t1\t1\n").unwrap();
+    let out = p2x().args(["bench", "--manifest"]).arg(&manifest).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("missing.png") && err.contains("m.tsv:2"), "{err}");
+    let out = p2x().args(["bench", "--manifest"]).arg(&manifest).args(["--strategy", "bogus"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown strategy `bogus`"));
+    let out = p2x().args(["explore", "--building", "castle"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown building preset"));
+}

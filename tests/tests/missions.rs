@@ -1,0 +1,48 @@
+//! Seeded full missions on real scenes.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
+use p2x_sim::bench::{parse_manifest, prepare_scene};
+use p2x_sim::mission::{run_mission, MissionConfig, Outcome};
+use p2x_sim::oracle::{run_oracle, OracleConfig};
+use p2x_tests::{shared_data, temp_dir};
+
+#[test]
+fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
+    let dir = temp_dir("mission");
+    let scene = shared_data().join("p2explore_kth/cluttered/0510040942_A-40.png").canonicalize().unwrap();
+    let manifest = dir.join("m.tsv");
+    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    let scene = prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1).unwrap();
+    let config = MissionConfig { seed: 1, ..Default::default() };
+    let oracle = run_oracle(&scene.world.grid, scene.start, &OracleConfig::default());
+    assert!(oracle.coverage >= 0.999, "oracle coverage {}", oracle.coverage);
+    let strategies: Vec<Box<dyn Strategy>> =
+        vec![Box::new(Nearest), Box::new(Nbv::default()), Box::new(FrontierTsp::default())];
+    let mut lengths = Vec::new();
+    for mut s in strategies {
+        let a = run_mission(&scene.world.grid, scene.start, s.as_mut(), &config, &mut |_| {});
+        assert_eq!(a.outcome, Outcome::Complete, "{}", s.name());
+        assert!(a.coverage >= 0.99, "{}: coverage {}", s.name(), a.coverage);
+        // no strategy beats the oracle by much, none is more than twice as long
+        assert!(
+            a.path_length_m > 0.9 * oracle.path_length_m,
+            "{}: {} vs oracle {}",
+            s.name(),
+            a.path_length_m,
+            oracle.path_length_m
+        );
+        assert!(
+            a.path_length_m < 2.0 * oracle.path_length_m,
+            "{}: {} vs oracle {}",
+            s.name(),
+            a.path_length_m,
+            oracle.path_length_m
+        );
+        lengths.push(a.path_length_m);
+    }
+    // the same seed gives the same mission
+    let again = run_mission(&scene.world.grid, scene.start, &mut FrontierTsp::default(), &config, &mut |_| {});
+    assert_eq!(again.path_length_m, lengths[2]);
+}
