@@ -137,8 +137,15 @@ impl DistanceField {
 
 /// Dijkstra from `source` over free cells. When `stop_after` is non-empty the
 /// search ends once all those cells are settled (others may stay
-/// [`UNREACHABLE`] or hold upper bounds).
+/// [`UNREACHABLE`] or hold upper bounds: costs of real, longer paths).
 pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> DistanceField {
+    distance_field_until(grid, source, stop_after, stop_after.len())
+}
+
+/// Dijkstra from `source` that stops once `settle` of the `targets` are
+/// settled (the nearest ones by path); with `settle == 0` it runs to the end.
+pub fn distance_field_until(grid: &Grid, source: CellPos, targets: &[usize], settle: usize) -> DistanceField {
+    let stop_after = if settle == 0 { &[][..] } else { targets };
     let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
     let mut cost = vec![UNREACHABLE; cells.len()];
@@ -156,6 +163,7 @@ pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> Dis
                 pending += 1;
             }
         }
+        pending = pending.min(settle);
     }
     let mut queue = BucketQueue::new();
     cost[s] = 0;
@@ -286,17 +294,11 @@ pub fn free_components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
 
 /// Length in metres of a cell path (sum of straight and diagonal steps).
 pub fn path_length_m(path: &[CellPos], resolution_m: f64) -> f64 {
-    path.windows(2)
-        .map(|p| {
-            let diagonal = p[0].row != p[1].row && p[0].col != p[1].col;
-            if diagonal {
-                std::f64::consts::SQRT_2
-            } else {
-                1.0
-            }
-        })
-        .sum::<f64>()
-        * resolution_m
+    let steps = path.windows(2).fold(0.0, |sum, p| {
+        let diagonal = p[0].row != p[1].row && p[0].col != p[1].col;
+        sum + if diagonal { std::f64::consts::SQRT_2 } else { 1.0 }
+    });
+    steps * resolution_m
 }
 
 /// Whether two cells are 8-neighbours (or equal) – used by checks on paths.
@@ -369,6 +371,36 @@ mod tests {
         let t = g.index(CellPos::new(2, 2));
         let part = distance_field(&g, CellPos::new(1, 1), &[t]);
         assert_eq!(part.cost[t], full.cost[t]);
+        // settle only the nearer of two targets
+        let far = g.index(CellPos::new(1, 7));
+        let one = distance_field_until(&g, CellPos::new(1, 1), &[far, t], 1);
+        assert_eq!(one.cost[t], full.cost[t]);
+        assert!(one.cost[far] >= full.cost[far]);
+    }
+
+    proptest::proptest! {
+        /// On random grids: the field and A* agree, extracted paths are
+        /// connected, free and as long as their cost says.
+        #[test]
+        fn field_astar_and_paths_agree(seed in 0u64..10_000, w in 3u32..14, h in 3u32..14) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let cells: Vec<Cell> = (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let src = CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32);
+            let f = distance_field(&g, src, &[]);
+            for i in 0..g.len() {
+                let p = g.pos(i);
+                let a = astar(&g, src, p);
+                proptest::prop_assert_eq!(f.cost_at(p), a.as_ref().map(|(_, d)| *d));
+                if let Some(path) = f.path_to(&g, p) {
+                    proptest::prop_assert!(path.windows(2).all(|s| adjacent(s[0], s[1])));
+                    proptest::prop_assert!(path.iter().all(|&q| g.get(q) == Some(Cell::Free)));
+                    let len = path_length_m(&path, 0.2);
+                    let want = cost_to_m(f.cost[i], 0.2);
+                    proptest::prop_assert!((len - want).abs() < 1e-3 * (1.0 + want), "{} vs {}", len, want);
+                }
+            }
+        }
     }
 
     #[test]

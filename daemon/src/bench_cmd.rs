@@ -33,6 +33,13 @@ pub struct BenchArgs {
     /// Seed for random starts and strategies.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Add seeded clutter (1–3 boxes of 0.4–1.6 m per 100 m²) to every world,
+    /// for floor plans that have none.
+    #[arg(long)]
+    pub clutter: Option<u64>,
+    /// Robot radius (m) by which obstacles are grown for planning (0 as in the paper).
+    #[arg(long, default_value_t = 0.0)]
+    pub robot_radius: f64,
 }
 
 /// Run the benchmark.
@@ -51,7 +58,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let loading = ProgressBar::new("loading", rows.len());
     let mut scenes = Vec::with_capacity(rows.len());
     for row in &rows {
-        let scene = prepare_scene(row, args.resolution, args.seed)
+        let scene = prepare_scene(row, args.resolution, args.seed, args.clutter)
             .with_context(|| format!("{}:{}", args.manifest.display(), row.line))?;
         loading.inc(&scene.world.name);
         scenes.push(scene);
@@ -60,7 +67,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let config = MissionConfig { seed: args.seed, ..Default::default() };
+    if !(args.robot_radius.is_finite() && args.robot_radius >= 0.0) {
+        bail!("--robot-radius must be a non-negative number of metres, got {}", args.robot_radius);
+    }
+    let config = MissionConfig { seed: args.seed, robot_radius_m: args.robot_radius, ..Default::default() };
     let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
     let render_errors = std::sync::Mutex::new(Vec::new());
     let started = std::time::Instant::now();

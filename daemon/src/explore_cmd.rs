@@ -32,6 +32,9 @@ pub struct ExploreArgs {
     /// Start as ROW,COL in the world's own pixels (default: seeded random).
     #[arg(long)]
     pub start: Option<String>,
+    /// Robot radius (m) by which obstacles are grown for planning (0 as in the paper).
+    #[arg(long, default_value_t = 0.0)]
+    pub robot_radius: f64,
     /// Output picture.
     #[arg(long, default_value = "explore.png")]
     pub out: PathBuf,
@@ -73,7 +76,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         start.col,
         kind.label()
     );
-    let config = MissionConfig { seed: args.seed, ..Default::default() };
+    if !(args.robot_radius.is_finite() && args.robot_radius >= 0.0) {
+        bail!("--robot-radius must be a non-negative number of metres, got {}", args.robot_radius);
+    }
+    let config = MissionConfig { seed: args.seed, robot_radius_m: args.robot_radius, ..Default::default() };
     let result = match kind.make() {
         Some(mut strategy) => run_mission(&world.grid, start, strategy.as_mut(), &config, &mut |p| {
             if p.decisions % 20 == 0 {

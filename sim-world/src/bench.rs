@@ -12,6 +12,7 @@ use p2x_core::{Cell, CellPos};
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::clutter::{add_clutter, ClutterParams};
 use crate::load::{load_world, LoadError};
 use crate::mission::{run_mission, MissionConfig, MissionResult, Outcome};
 use crate::oracle::{run_oracle, OracleConfig};
@@ -156,9 +157,18 @@ pub fn random_start(world: &World, seed: u64) -> Option<CellPos> {
     Some(world.grid.pos(cells[rng.below(cells.len() as u64) as usize]))
 }
 
-/// Load a manifest row's world and resolve its start.
-pub fn prepare_scene(row: &ManifestRow, resolution_m: f64, seed: u64) -> Result<Scene, BenchError> {
-    let world = load_world(&row.file, resolution_m, row.format)?;
+/// Load a manifest row's world (adding seeded clutter when `clutter_seed` is
+/// given, for floor plans that have none) and resolve its start.
+pub fn prepare_scene(
+    row: &ManifestRow,
+    resolution_m: f64,
+    seed: u64,
+    clutter_seed: Option<u64>,
+) -> Result<Scene, BenchError> {
+    let mut world = load_world(&row.file, resolution_m, row.format)?;
+    if let Some(cs) = clutter_seed {
+        add_clutter(&mut world.grid, &ClutterParams::default(), mix_seed(&[cs, hash_str(&world.name)]));
+    }
     let start_err = |r: f64, c: f64, reason: &str| BenchError::Start {
         file: row.file.clone(),
         row: r,

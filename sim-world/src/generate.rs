@@ -251,4 +251,14 @@ mod tests {
         let p = BuildingParams::preset("office").unwrap();
         assert_ne!(generate_building(&p, 1), generate_building(&p, 2));
     }
+
+    #[test]
+    fn campus_floor_is_a_square_kilometre_and_connected() {
+        let p = BuildingParams::preset("campus").unwrap();
+        let g = generate_building(&p, 11);
+        assert_eq!((g.width(), g.height()), (5002, 5002));
+        let free_km2 = g.count(Cell::Free) as f64 * 0.04 / 1e6;
+        assert!(free_km2 > 0.6, "{free_km2} km² free");
+        assert!(largest_share(&g) > 0.97);
+    }
 }

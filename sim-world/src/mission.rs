@@ -30,6 +30,9 @@ pub struct MissionConfig {
     pub step_cap_per_free_cell: f64,
     /// Seed handed to the strategy (mixed with the decision number).
     pub seed: u64,
+    /// Robot radius (m): planning uses the observed map with obstacles grown
+    /// by it. 0 (the paper's setting) plans on the observed map itself.
+    pub robot_radius_m: f64,
 }
 
 impl Default for MissionConfig {
@@ -40,6 +43,7 @@ impl Default for MissionConfig {
             blacklist_radius_m: 0.6,
             step_cap_per_free_cell: 20.0,
             seed: 0,
+            robot_radius_m: 0.0,
         }
     }
 }
@@ -158,11 +162,17 @@ pub fn run_mission(
         }
         let tp = Instant::now();
         let seed = p2x_core::rng::mix_seed(&[config.seed, decisions as u64]);
-        let cand = Candidates::prepare(&observed, robot, &blacklist, &config.frontier, seed);
+        let inflated = (config.robot_radius_m > 0.0).then(|| {
+            let mut m = observed.inflated(config.robot_radius_m);
+            m.set(robot, Cell::Free);
+            m
+        });
+        let plan_map = inflated.as_ref().unwrap_or(&observed);
+        let cand = Candidates::prepare(plan_map, robot, &blacklist, &config.frontier, seed);
         let choice = strategy.choose(&cand);
         let route = choice.and_then(|k| {
             let goal = cand.clusters[k].representative;
-            cand.field.path_to(&observed, goal).map(|p| (goal, p))
+            cand.field.path_to(plan_map, goal).map(|p| (goal, p))
         });
         plan_times_s.push(tp.elapsed().as_secs_f64());
         decisions += 1;
@@ -254,6 +264,18 @@ mod tests {
             // the robot never stood on a non-free cell
             assert!(r.path.iter().all(|&p| truth.get(p) == Some(Cell::Free)));
         }
+    }
+
+    #[test]
+    fn a_robot_radius_keeps_the_path_off_the_walls() {
+        let truth = office();
+        let cfg =
+            MissionConfig { lidar: LidarConfig { range_m: 2.0, rays: 360 }, robot_radius_m: 0.2, ..Default::default() };
+        let r = run_mission(&truth, CellPos::new(3, 3), &mut Nearest, &cfg, &mut |_| {});
+        assert_eq!(r.outcome, Outcome::Complete);
+        let inflated = truth.inflated(0.2);
+        let off_wall = r.path.iter().skip(1).filter(|&&p| inflated.get(p) == Some(Cell::Free)).count();
+        assert_eq!(off_wall, r.path.len() - 1, "every move keeps 0.2 m from obstacles");
     }
 
     #[test]

@@ -126,8 +126,8 @@ fn manifest_start_outside_the_map_names_the_file() {
     std::fs::write(&manifest, format!("file\trow\tcol\n{}\t500\t3\n{}\t0\t0\n", scene.display(), scene.display()))
         .unwrap();
     let rows = parse_manifest(&manifest).unwrap();
-    let err = prepare_scene(&rows[0], 0.2, 1).unwrap_err().to_string();
+    let err = prepare_scene(&rows[0], 0.2, 1, None).unwrap_err().to_string();
     assert!(err.contains("50036893.png") && err.contains("outside the map"), "{err}");
-    let err = prepare_scene(&rows[1], 0.2, 1).unwrap_err().to_string();
+    let err = prepare_scene(&rows[1], 0.2, 1, None).unwrap_err().to_string();
     assert!(err.contains("not a free cell"), "{err}");
 }

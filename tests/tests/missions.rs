@@ -14,7 +14,7 @@ fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
     let scene = shared_data().join("p2explore_kth/cluttered/0510040942_A-40.png").canonicalize().unwrap();
     let manifest = dir.join("m.tsv");
     std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
-    let scene = prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1).unwrap();
+    let scene = prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1, None).unwrap();
     let config = MissionConfig { seed: 1, ..Default::default() };
     let oracle = run_oracle(&scene.world.grid, scene.start, &OracleConfig::default());
     assert!(oracle.coverage >= 0.999, "oracle coverage {}", oracle.coverage);

@@ -264,7 +264,8 @@ pub fn load_r2v(path: &Path, text: &str, target_res_m: f64) -> Result<World, Loa
         let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt().max(1e-9);
         let (nx, ny) = (-(b.1 - a.1) / len, (b.0 - a.0) / len);
         let mid = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
-        let side = |s: f64| canvas.cell_of(mid.0 + nx * probe_m * s, mid.1 + ny * probe_m * s).is_none_or(|i| outside[i]);
+        let side =
+            |s: f64| canvas.cell_of(mid.0 + nx * probe_m * s, mid.1 + ny * probe_m * s).is_none_or(|i| outside[i]);
         if side(1.0) || side(-1.0) {
             continue;
         }
