@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use p2x_sim::bench::{parse_manifest, prepare_scene, run_all, summary_table, StrategyKind};
-use p2x_sim::mission::MissionConfig;
 use p2x_sim::render::render_run;
 
 use crate::progress::{fmt_duration, ProgressBar};
@@ -67,10 +66,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if !(args.robot_radius.is_finite() && args.robot_radius >= 0.0) {
-        bail!("--robot-radius must be a non-negative number of metres, got {}", args.robot_radius);
-    }
-    let config = MissionConfig { seed: args.seed, robot_radius_m: args.robot_radius, ..Default::default() };
+    let config = crate::mission_config(args.seed, args.robot_radius)?;
     let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
     let render_errors = std::sync::Mutex::new(Vec::new());
     let started = std::time::Instant::now();

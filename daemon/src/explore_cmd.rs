@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use p2x_sim::bench::{random_start, StrategyKind};
 use p2x_sim::generate::{generate_building, BuildingParams};
-use p2x_sim::mission::{run_mission, MissionConfig};
+use p2x_sim::mission::run_mission;
 use p2x_sim::oracle::{run_oracle, OracleConfig};
 use p2x_sim::render::render_run;
 use p2x_sim::world::World;
@@ -76,10 +76,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         start.col,
         kind.label()
     );
-    if !(args.robot_radius.is_finite() && args.robot_radius >= 0.0) {
-        bail!("--robot-radius must be a non-negative number of metres, got {}", args.robot_radius);
-    }
-    let config = MissionConfig { seed: args.seed, robot_radius_m: args.robot_radius, ..Default::default() };
+    let config = crate::mission_config(args.seed, args.robot_radius)?;
     let result = match kind.make() {
         Some(mut strategy) => run_mission(&world.grid, start, strategy.as_mut(), &config, &mut |p| {
             if p.decisions % 20 == 0 {

@@ -23,6 +23,14 @@ enum Command {
     Bench(bench_cmd::BenchArgs),
 }
 
+/// The mission settings both commands share, with their arguments checked.
+fn mission_config(seed: u64, robot_radius_m: f64) -> Result<p2x_sim::mission::MissionConfig> {
+    if !(robot_radius_m.is_finite() && robot_radius_m >= 0.0) {
+        anyhow::bail!("--robot-radius must be a non-negative number of metres, got {robot_radius_m}");
+    }
+    Ok(p2x_sim::mission::MissionConfig { seed, robot_radius_m, ..Default::default() })
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match &cli.command {

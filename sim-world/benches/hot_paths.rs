@@ -82,8 +82,7 @@ fn main() {
     // a half-explored map: replay the first half of a nearest-frontier mission
     let lidar = Lidar::new(LidarConfig::default(), truth.resolution_m());
     let full = run_mission(&truth, start, &mut Nearest, &MissionConfig::default(), &mut |_| {});
-    let mut half = Grid::filled(truth.width(), truth.height(), truth.resolution_m(), Cell::Unknown)
-        .unwrap_or_else(|_| truth.clone());
+    let mut half = p2x_sim::mission::blank_like(&truth);
     let midway = &full.path[..full.path.len() / 2];
     for &p in midway {
         lidar.scan(&truth, &mut half, p);

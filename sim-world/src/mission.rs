@@ -109,6 +109,13 @@ pub fn median(values: &[f64]) -> f64 {
     }
 }
 
+/// An all-unknown map with the size and frame of `truth`: a robot's map before its first scan.
+pub fn blank_like(truth: &Grid) -> Grid {
+    let mut g = truth.clone();
+    g.cells_mut().fill(Cell::Unknown);
+    g
+}
+
 /// Observed share of the reachable free ground truth.
 pub fn coverage(truth: &Grid, observed: &Grid, reachable: &[bool]) -> f64 {
     let total = reachable.iter().filter(|&&r| r).count();
@@ -144,9 +151,7 @@ pub fn run_mission(
     let t0 = Instant::now();
     let res = truth.resolution_m();
     let lidar = Lidar::new(config.lidar, res);
-    #[allow(clippy::expect_used)]
-    let mut observed = Grid::filled(truth.width(), truth.height(), res, Cell::Unknown).expect("same size as truth");
-    observed.set_origin_m(truth.origin_m());
+    let mut observed = blank_like(truth);
     let reachable = reachable_mask(truth, start);
     let reachable_cells = reachable.iter().filter(|&&r| r).count();
     let step_cap = ((truth.count(Cell::Free) as f64 * config.step_cap_per_free_cell) as usize).max(10_000);
@@ -177,14 +182,12 @@ pub fn run_mission(
         plan_times_s.push(tp.elapsed().as_secs_f64());
         decisions += 1;
         let Some((goal, route)) = route else {
-            if choice.is_some() {
+            if let Some(k) = choice {
                 // chosen but no path: should not happen, never loop on it
-                if let Some(k) = choice {
-                    blacklist.push(BlacklistDisc {
-                        centre: cand.clusters[k].representative,
-                        radius_cells: config.blacklist_radius_m / res,
-                    });
-                }
+                blacklist.push(BlacklistDisc {
+                    centre: cand.clusters[k].representative,
+                    radius_cells: config.blacklist_radius_m / res,
+                });
                 continue;
             }
             break Outcome::Complete;

@@ -13,7 +13,7 @@ use p2x_core::tsp::{solve_open_path, CostMatrix, SolverOptions};
 use p2x_core::{Cell, CellPos, Grid};
 
 use crate::lidar::{Lidar, LidarConfig};
-use crate::mission::{coverage, MissionResult, Outcome};
+use crate::mission::{blank_like, coverage, MissionResult, Outcome};
 
 /// Oracle settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,9 +131,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
     let order = solve_open_path(&costs, 0, &config.solver).order;
     let plan_s = t0.elapsed().as_secs_f64();
 
-    #[allow(clippy::expect_used)]
-    let mut observed = Grid::filled(truth.width(), truth.height(), res, Cell::Unknown).expect("same size as truth");
-    observed.set_origin_m(truth.origin_m());
+    let mut observed = blank_like(truth);
     let mut path = vec![start];
     lidar.scan(truth, &mut observed, start);
     let mut stamp = vec![0u32; truth.len()];
