@@ -7,6 +7,7 @@ pub mod frontier;
 pub mod grid;
 pub mod nav;
 pub mod rng;
+pub mod segment;
 pub mod strategy;
 pub mod tsp;
 

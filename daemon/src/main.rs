@@ -3,6 +3,7 @@
 mod bench_cmd;
 mod explore_cmd;
 mod progress;
+mod segment_cmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -21,6 +22,8 @@ enum Command {
     Explore(explore_cmd::ExploreArgs),
     /// Run strategies on every scene of a manifest and print per-size-class statistics.
     Bench(bench_cmd::BenchArgs),
+    /// Score room segmentation on the IPA maps against their ground truth.
+    SegmentEval(segment_cmd::SegEvalArgs),
 }
 
 /// The mission settings both commands share, with their arguments checked.
@@ -36,5 +39,6 @@ fn main() -> Result<()> {
     match &cli.command {
         Command::Explore(args) => explore_cmd::run(args),
         Command::Bench(args) => bench_cmd::run(args),
+        Command::SegmentEval(args) => segment_cmd::run(args),
     }
 }

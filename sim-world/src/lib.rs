@@ -14,3 +14,4 @@ pub mod lidar;
 pub mod mission;
 pub mod oracle;
 pub mod render;
+pub mod segeval;

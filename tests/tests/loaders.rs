@@ -131,3 +131,18 @@ fn manifest_start_outside_the_map_names_the_file() {
     let err = prepare_scene(&rows[1], 0.2, 1, None).unwrap_err().to_string();
     assert!(err.contains("not a free cell"), "{err}");
 }
+
+#[test]
+fn room_segmentation_matches_ipa_ground_truth_on_office_a() {
+    let dir = shared_data().join("ipa_maps/test_maps");
+    let params = p2x_core::segment::SegmentParams::default();
+    for map in ["office_a.png", "office_a_furnitures.png"] {
+        let s =
+            p2x_sim::segeval::evaluate_map(&dir.join(map), &dir.join("office_a_gt_segmentation.png"), &params).unwrap();
+        assert!(s.recall >= 0.9 && s.precision >= 0.9, "{map}: {s:?}");
+    }
+    let err =
+        p2x_sim::segeval::evaluate_map(&dir.join("office_a.png"), &dir.join("Freiburg52_scan_gt_segmentation.png"), &params)
+            .unwrap_err();
+    assert!(err.to_string().contains("differs"), "{err}");
+}

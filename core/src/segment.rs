@@ -1,0 +1,380 @@
+//! Room segmentation from the Euclidean distance transform of the
+//! non-occupied space (paper Section II-B, after Best et al. 2024):
+//!
+//! 1. Obstacle components smaller than `max_clutter_m2` are ignored (furniture
+//!    must not split a room).
+//! 2. The distance of every cell to the nearest remaining obstacle is computed
+//!    exactly (Felzenszwalb–Huttenlocher).
+//! 3. Room seeds are the connected regions of free cells farther than
+//!    `door_half_width_m` from any obstacle: the distance field's high ground,
+//!    cut apart wherever free space narrows below a door's width (its saddles).
+//! 4. Seeds grow back over all free cells, highest distance first (a
+//!    watershed), so every free cell gets the room of the seed it drains to.
+//! 5. Rooms under `min_room_m2` merge into the neighbour they share most
+//!    boundary with; free cells where two rooms meet are door cells. An
+//!    isolated free speck under `min_room_m2` (no neighbouring room) is no room.
+//!
+//! Unknown cells belong to no room, so partially observed maps work.
+
+use std::collections::BTreeMap;
+
+use crate::grid::{Cell, Grid};
+
+/// Segmentation parameters, in metres so they hold at any resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SegmentParams {
+    /// Free space narrower than twice this is a door, not a room.
+    pub door_half_width_m: f64,
+    /// Obstacle blobs smaller than this (m²) are clutter, ignored.
+    pub max_clutter_m2: f64,
+    /// Rooms smaller than this (m²) merge into a neighbour.
+    pub min_room_m2: f64,
+}
+
+impl Default for SegmentParams {
+    fn default() -> Self {
+        Self { door_half_width_m: 0.7, max_clutter_m2: 4.0, min_room_m2: 3.0 }
+    }
+}
+
+/// Label of a cell in no room.
+pub const NO_ROOM: u32 = u32::MAX;
+
+/// The result: a room id per cell and door cells between rooms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segmentation {
+    /// Room id per cell (`0..rooms`), [`NO_ROOM`] for non-free cells and
+    /// isolated specks smaller than a room.
+    pub room: Vec<u32>,
+    /// Number of rooms.
+    pub rooms: usize,
+    /// Cells where two different rooms touch (the room side of each
+    /// boundary), with the pair `(a, b)`, `a < b`.
+    pub door_cells: Vec<(usize, u32, u32)>,
+    /// Distance of every cell to the nearest non-clutter obstacle (m).
+    pub clearance_m: Vec<f64>,
+}
+
+/// Squared Euclidean distance transform (in cells²) of `is_obstacle`.
+pub fn squared_distance_transform(width: usize, height: usize, is_obstacle: &[bool]) -> Vec<f64> {
+    const INF: f64 = 1e20;
+    let mut d: Vec<f64> = is_obstacle.iter().map(|&o| if o { 0.0 } else { INF }).collect();
+    let n = width.max(height);
+    let mut f = vec![0.0; n];
+    let mut out = vec![0.0; n];
+    let mut v = vec![0usize; n];
+    let mut z = vec![0.0; n + 1];
+    let mut pass = |f: &[f64], len: usize, out: &mut [f64]| {
+        let mut k = 0usize;
+        v[0] = 0;
+        z[0] = -INF;
+        z[1] = INF;
+        for q in 1..len {
+            loop {
+                let p = v[k];
+                let s = ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * q as f64 - 2.0 * p as f64);
+                if s <= z[k] && k > 0 {
+                    k -= 1;
+                    continue;
+                }
+                if s <= z[k] {
+                    // k == 0 and the new parabola dominates from -inf
+                    v[0] = q;
+                    z[0] = -INF;
+                    z[1] = INF;
+                    break;
+                }
+                k += 1;
+                v[k] = q;
+                z[k] = s;
+                z[k + 1] = INF;
+                break;
+            }
+        }
+        k = 0;
+        for (q, o) in out.iter_mut().enumerate().take(len) {
+            while z[k + 1] < q as f64 {
+                k += 1;
+            }
+            let p = v[k];
+            *o = ((q as f64 - p as f64).powi(2) + f[p]).min(INF);
+        }
+    };
+    for c in 0..width {
+        for r in 0..height {
+            f[r] = d[r * width + c];
+        }
+        pass(&f, height, &mut out);
+        for r in 0..height {
+            d[r * width + c] = out[r];
+        }
+    }
+    for r in 0..height {
+        f[..width].copy_from_slice(&d[r * width..(r + 1) * width]);
+        pass(&f, width, &mut out);
+        d[r * width..(r + 1) * width].copy_from_slice(&out[..width]);
+    }
+    d
+}
+
+/// 4-connected components of cells where `member` holds; returns labels
+/// (`NO_ROOM` elsewhere) and sizes.
+fn components4(width: usize, height: usize, member: &dyn Fn(usize) -> bool) -> (Vec<u32>, Vec<usize>) {
+    let mut label = vec![NO_ROOM; width * height];
+    let mut sizes = Vec::new();
+    let mut stack = Vec::new();
+    for s in 0..width * height {
+        if label[s] != NO_ROOM || !member(s) {
+            continue;
+        }
+        let id = sizes.len() as u32;
+        label[s] = id;
+        stack.push(s);
+        let mut size = 0;
+        while let Some(i) = stack.pop() {
+            size += 1;
+            let (r, c) = (i / width, i % width);
+            let mut visit = |j: usize| {
+                if label[j] == NO_ROOM && member(j) {
+                    label[j] = id;
+                    stack.push(j);
+                }
+            };
+            if r > 0 {
+                visit(i - width);
+            }
+            if r + 1 < height {
+                visit(i + width);
+            }
+            if c > 0 {
+                visit(i - 1);
+            }
+            if c + 1 < width {
+                visit(i + 1);
+            }
+        }
+        sizes.push(size);
+    }
+    (label, sizes)
+}
+
+/// Segment the free space of `grid` into rooms.
+pub fn segment_rooms(grid: &Grid, params: &SegmentParams) -> Segmentation {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let res = grid.resolution_m();
+    let cell_m2 = res * res;
+    // 1. obstacles without small clutter blobs
+    let (obs_label, obs_size) = components4(w, h, &|i| cells[i] == Cell::Occupied);
+    let max_clutter_cells = (params.max_clutter_m2 / cell_m2).ceil() as usize;
+    let obstacle: Vec<bool> =
+        obs_label.iter().map(|&l| l != NO_ROOM && obs_size[l as usize] > max_clutter_cells).collect();
+    // 2. clearance
+    let clearance_m: Vec<f64> = squared_distance_transform(w, h, &obstacle).iter().map(|d2| d2.sqrt() * res).collect();
+    // 3. seeds
+    let (seed, _) = components4(w, h, &|i| cells[i] == Cell::Free && clearance_m[i] > params.door_half_width_m);
+    // 4. watershed growth over free cells, highest clearance first
+    let mut room = seed;
+    let neighbours = |i: usize| {
+        let (r, c) = (i / w, i % w);
+        [(r > 0).then(|| i - w), (r + 1 < h).then(|| i + w), (c > 0).then(|| i - 1), (c + 1 < w).then(|| i + 1)]
+            .into_iter()
+            .flatten()
+    };
+    // clearance in integer micro-metres orders the heap deterministically
+    let key = |i: usize| (clearance_m[i] * 1e6) as u64;
+    let mut heap = std::collections::BinaryHeap::new();
+    for i in 0..w * h {
+        if room[i] != NO_ROOM {
+            for j in neighbours(i) {
+                if cells[j] == Cell::Free && room[j] == NO_ROOM {
+                    heap.push((key(j), std::cmp::Reverse(j), room[i]));
+                }
+            }
+        }
+    }
+    while let Some((_, std::cmp::Reverse(i), label)) = heap.pop() {
+        if room[i] != NO_ROOM {
+            continue;
+        }
+        room[i] = label;
+        for j in neighbours(i) {
+            if cells[j] == Cell::Free && room[j] == NO_ROOM {
+                heap.push((key(j), std::cmp::Reverse(j), label));
+            }
+        }
+    }
+    // free pockets that reach no seed become rooms of their own
+    let orphan: Vec<bool> = (0..w * h).map(|i| cells[i] == Cell::Free && room[i] == NO_ROOM).collect();
+    if orphan.iter().any(|&o| o) {
+        let (lab, _) = components4(w, h, &|i| orphan[i]);
+        let base = room.iter().filter(|&&l| l != NO_ROOM).max().map_or(0, |&m| m + 1);
+        for i in 0..w * h {
+            if lab[i] != NO_ROOM {
+                room[i] = base + lab[i];
+            }
+        }
+    }
+    // 5. merge small rooms into the neighbour they share most boundary with,
+    // smallest first (union–find over labels; isolated pockets are kept)
+    let labels = room.iter().filter(|&&l| l != NO_ROOM).max().map_or(0, |&m| m as usize + 1);
+    let mut size = vec![0usize; labels];
+    let mut border: Vec<BTreeMap<u32, usize>> = vec![BTreeMap::new(); labels];
+    for i in 0..w * h {
+        let a = room[i];
+        if a == NO_ROOM {
+            continue;
+        }
+        size[a as usize] += 1;
+        for j in neighbours(i) {
+            let b = room[j];
+            if b != NO_ROOM && b != a {
+                *border[a as usize].entry(b).or_default() += 1;
+            }
+        }
+    }
+    let mut parent: Vec<u32> = (0..labels as u32).collect();
+    fn find(parent: &mut [u32], mut x: u32) -> u32 {
+        while parent[x as usize] != x {
+            parent[x as usize] = parent[parent[x as usize] as usize];
+            x = parent[x as usize];
+        }
+        x
+    }
+    let min_cells = (params.min_room_m2 / cell_m2).ceil() as usize;
+    let mut small: Vec<u32> =
+        (0..labels as u32).filter(|&l| size[l as usize] > 0 && size[l as usize] < min_cells).collect();
+    small.sort_by_key(|&l| (size[l as usize], l));
+    for l in small {
+        let l = find(&mut parent, l);
+        if size[l as usize] >= min_cells {
+            continue;
+        }
+        let mut best: Option<(usize, u32)> = None;
+        let mut merged: BTreeMap<u32, usize> = BTreeMap::new();
+        for (&b, &n) in &border[l as usize] {
+            let b = find(&mut parent, b);
+            if b != l {
+                *merged.entry(b).or_default() += n;
+            }
+        }
+        for (&b, &n) in &merged {
+            if best.is_none_or(|(bn, bl)| n > bn || (n == bn && b < bl)) {
+                best = Some((n, b));
+            }
+        }
+        let Some((_, into)) = best else {
+            // an isolated free speck smaller than a room: no room at all
+            size[l as usize] = 0;
+            continue;
+        };
+        parent[l as usize] = into;
+        size[into as usize] += size[l as usize];
+        let moved = std::mem::take(&mut border[l as usize]);
+        for (b, n) in moved {
+            *border[into as usize].entry(b).or_default() += n;
+        }
+    }
+    for l in room.iter_mut() {
+        if *l != NO_ROOM {
+            let root = find(&mut parent, *l);
+            *l = if size[root as usize] == 0 { NO_ROOM } else { root };
+        }
+    }
+    let mut remap: BTreeMap<u32, u32> = BTreeMap::new();
+    for l in room.iter_mut() {
+        if *l != NO_ROOM {
+            let n = remap.len() as u32;
+            *l = *remap.entry(*l).or_insert(n);
+        }
+    }
+    let rooms = remap.len();
+    let mut door_cells = Vec::new();
+    for i in 0..w * h {
+        let a = room[i];
+        if a == NO_ROOM {
+            continue;
+        }
+        let (r, c) = (i / w, i % w);
+        for j in [(r + 1 < h).then(|| i + w), (c + 1 < w).then(|| i + 1)].into_iter().flatten() {
+            let b = room[j];
+            if b != NO_ROOM && b != a {
+                door_cells.push((i, a.min(b), a.max(b)));
+            }
+        }
+    }
+    Segmentation { room, rooms, door_cells, clearance_m }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // Three rooms joined by two 1 m doors (5 cells at 0.2 m), walls 1 cell.
+    fn three_rooms(clutter: bool) -> Grid {
+        let mut rows = Vec::new();
+        rows.push("#".repeat(61));
+        for r in 0..20 {
+            let mut row: Vec<char> = ".".repeat(61).chars().collect();
+            row[0] = '#';
+            row[60] = '#';
+            for wall in [20, 40] {
+                // doors at rows 8..13
+                if !(8..13).contains(&r) {
+                    row[wall] = '#';
+                }
+            }
+            if clutter && (5..8).contains(&r) {
+                row[8..12].fill('#'); // a table in room 0
+            }
+            rows.push(row.into_iter().collect());
+        }
+        rows.push("#".repeat(61));
+        Grid::from_ascii(&rows.join("\n"), 0.2).unwrap()
+    }
+
+    #[test]
+    fn distance_transform_by_hand() {
+        let obs = [true, false, false, false, false];
+        let d = squared_distance_transform(5, 1, &obs);
+        assert_eq!(d, vec![0.0, 1.0, 4.0, 9.0, 16.0]);
+        let obs = [false, false, false, false, true, false, false, false, false];
+        let d = squared_distance_transform(3, 3, &obs);
+        assert_eq!(d, vec![2.0, 1.0, 2.0, 1.0, 0.0, 1.0, 2.0, 1.0, 2.0]);
+    }
+
+    #[test]
+    fn three_rooms_two_doors() {
+        for clutter in [false, true] {
+            let g = three_rooms(clutter);
+            let s = segment_rooms(&g, &SegmentParams::default());
+            assert_eq!(s.rooms, 3, "clutter {clutter}");
+            let pairs: std::collections::BTreeSet<(u32, u32)> = s.door_cells.iter().map(|&(_, a, b)| (a, b)).collect();
+            assert_eq!(pairs.len(), 2, "{pairs:?}");
+            // every free cell has a room (no specks here)
+            for (i, &c) in g.cells().iter().enumerate() {
+                assert_eq!(c == Cell::Free, s.room[i] != NO_ROOM);
+            }
+            // the room ids split left / middle / right
+            let at = |r: u32, c: u32| s.room[g.index(crate::CellPos::new(r, c))];
+            assert_ne!(at(3, 5), at(3, 30));
+            assert_ne!(at(3, 30), at(3, 50));
+            assert_eq!(at(3, 5), at(18, 15), "clutter must not split a room");
+        }
+    }
+
+    #[test]
+    fn deterministic_and_unknown_is_no_room() {
+        let mut g = three_rooms(true);
+        for c in 45..60 {
+            for r in 1..21 {
+                g.set(crate::CellPos::new(r, c), Cell::Unknown);
+            }
+        }
+        let a = segment_rooms(&g, &SegmentParams::default());
+        let b = segment_rooms(&g, &SegmentParams::default());
+        assert_eq!(a, b);
+        assert_eq!(a.room[g.index(crate::CellPos::new(5, 50))], NO_ROOM);
+        assert_eq!(a.rooms, 3);
+    }
+}
