@@ -141,8 +141,11 @@ fn room_segmentation_matches_ipa_ground_truth_on_office_a() {
             p2x_sim::segeval::evaluate_map(&dir.join(map), &dir.join("office_a_gt_segmentation.png"), &params).unwrap();
         assert!(s.recall >= 0.9 && s.precision >= 0.9, "{map}: {s:?}");
     }
-    let err =
-        p2x_sim::segeval::evaluate_map(&dir.join("office_a.png"), &dir.join("Freiburg52_scan_gt_segmentation.png"), &params)
-            .unwrap_err();
+    let err = p2x_sim::segeval::evaluate_map(
+        &dir.join("office_a.png"),
+        &dir.join("Freiburg52_scan_gt_segmentation.png"),
+        &params,
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("differs"), "{err}");
 }
