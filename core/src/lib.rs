@@ -6,9 +6,12 @@
 pub mod frontier;
 pub mod grid;
 pub mod nav;
+pub mod p2;
 pub mod rng;
+pub mod rooms;
 pub mod segment;
 pub mod strategy;
 pub mod tsp;
+pub mod tsplib;
 
 pub use grid::{Cell, CellPos, Grid, GridError};

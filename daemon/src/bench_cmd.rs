@@ -14,9 +14,12 @@ pub struct BenchArgs {
     /// TSV manifest with header `file<TAB>row<TAB>col` (`-1 -1` = seeded random start).
     #[arg(long)]
     pub manifest: PathBuf,
-    /// Comma-separated strategies: nearest, nbv, tsp, oracle (evaluation only).
+    /// Comma-separated strategies: nearest, nbv, tsp, p2-observed, oracle (evaluation only).
     #[arg(long, default_value = "nearest,nbv,tsp,oracle")]
     pub strategy: String,
+    /// Room-order weight λ of p2-observed (paper: 0.08).
+    #[arg(long, default_value_t = 0.08)]
+    pub lambda: f64,
     /// Grid resolution (m/cell) every world is resampled to.
     #[arg(long, default_value_t = 0.2)]
     pub resolution: f64,
@@ -70,7 +73,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
     let render_errors = std::sync::Mutex::new(Vec::new());
     let started = std::time::Instant::now();
-    let records = run_all(&scenes, &kinds, &config, threads, &|scene, kind, result| {
+    let records = run_all(&scenes, &kinds, &config, args.lambda, threads, &|scene, kind, result| {
         if let Some(dir) = &args.render {
             let name = format!("{}__{}.png", scene.world.name, kind.label().split(' ').next().unwrap_or("run"));
             if let Err(e) = render_run(&scene.world.grid, &result.observed, &result.path, &dir.join(name)) {
@@ -95,6 +98,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "manifest": args.manifest.display().to_string(),
             "resolution_m": args.resolution,
             "seed": args.seed,
+            "lambda": args.lambda,
             "threads": threads,
             "wall_s": wall,
             "runs": records,

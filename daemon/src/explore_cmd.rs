@@ -23,9 +23,12 @@ pub struct ExploreArgs {
     /// Seed for the building, its clutter and the start.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Strategy: nearest, nbv, tsp (or oracle, evaluation only).
-    #[arg(long, default_value = "tsp")]
+    /// Strategy: nearest, nbv, tsp, p2-observed (or oracle, evaluation only).
+    #[arg(long, default_value = "p2-observed")]
     pub strategy: String,
+    /// Room-order weight λ of p2-observed (paper: 0.08).
+    #[arg(long, default_value_t = 0.08)]
+    pub lambda: f64,
     /// Grid resolution (m/cell).
     #[arg(long, default_value_t = 0.2)]
     pub resolution: f64,
@@ -77,7 +80,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         kind.label()
     );
     let config = crate::mission_config(args.seed, args.robot_radius)?;
-    let result = match kind.make() {
+    let result = match kind.make(args.lambda) {
         Some(mut strategy) => run_mission(&world.grid, start, strategy.as_mut(), &config, &mut |p| {
             if p.decisions % 20 == 0 {
                 eprintln!(

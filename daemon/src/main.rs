@@ -4,6 +4,7 @@ mod bench_cmd;
 mod explore_cmd;
 mod progress;
 mod segment_cmd;
+mod tsp_cmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -22,6 +23,10 @@ enum Command {
     Explore(explore_cmd::ExploreArgs),
     /// Run strategies on every scene of a manifest and print per-size-class statistics.
     Bench(bench_cmd::BenchArgs),
+    /// Segment a map into rooms and doors; draw them with the room graph.
+    Segment(segment_cmd::SegmentArgs),
+    /// Solve a TSPLIB instance (tour, or open path with --open-from) and print length and time.
+    Tsp(tsp_cmd::TspArgs),
     /// Score room segmentation on the IPA maps against their ground truth.
     SegmentEval(segment_cmd::SegEvalArgs),
 }
@@ -39,6 +44,8 @@ fn main() -> Result<()> {
     match &cli.command {
         Command::Explore(args) => explore_cmd::run(args),
         Command::Bench(args) => bench_cmd::run(args),
+        Command::Segment(args) => segment_cmd::run_segment(args),
         Command::SegmentEval(args) => segment_cmd::run(args),
+        Command::Tsp(args) => tsp_cmd::run(args),
     }
 }

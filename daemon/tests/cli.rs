@@ -73,3 +73,35 @@ fn bad_input_gives_clear_errors() {
     let out = p2x().args(["explore", "--building", "castle"]).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown building preset"));
 }
+
+#[test]
+fn tsp_solves_a_tsplib_file() {
+    let dir = temp("tsp");
+    let file = dir.join("sq.tsp");
+    std::fs::write(&file, "NAME: sq\nTYPE: TSP\nDIMENSION: 4\nEDGE_WEIGHT_TYPE: EUC_2D\nNODE_COORD_SECTION\n1 0 0\n2 0 10\n3 10 10\n4 10 0\nEOF\n").unwrap();
+    let out = p2x().arg("tsp").arg(&file).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && stdout.contains("tour length 40 "), "{stdout}");
+    let out = p2x().arg("tsp").arg(&file).args(["--open-from", "2"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("open path length 30 "));
+    let out = p2x().arg("tsp").arg(&file).args(["--open-from", "9"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("not a node"));
+}
+
+#[test]
+fn segment_draws_rooms_and_writes_json() {
+    let dir = temp("segment");
+    let map = repo().join("../shared/data/ipa_maps/test_maps/office_a_furnitures.png");
+    let json = dir.join("rooms.json");
+    let out =
+        p2x().arg("segment").arg(&map).arg("--out").arg(dir.join("seg.png")).arg("--json").arg(&json).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rooms = doc["rooms"].as_array().unwrap();
+    // the ground truth has 27 rooms
+    assert!((20..=35).contains(&rooms.len()), "{} rooms", rooms.len());
+    assert!(rooms.iter().all(|r| r["area_m2"].as_f64().unwrap() >= 3.0));
+    assert!(doc["edges"].as_array().unwrap().len() >= rooms.len() - 1, "the graph is connected");
+    assert!(std::fs::metadata(dir.join("seg.png")).unwrap().len() > 1000);
+}

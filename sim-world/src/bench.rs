@@ -6,6 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use p2x_core::nav::free_components;
+use p2x_core::p2::{P2Observed, RoomGuidance};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
 use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
 use p2x_core::{Cell, CellPos};
@@ -47,7 +48,7 @@ pub enum BenchError {
         reason: String,
     },
     /// A strategy name that does not exist.
-    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, oracle)")]
+    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, oracle)")]
     UnknownStrategy(String),
 }
 
@@ -220,6 +221,8 @@ pub enum StrategyKind {
     Nbv,
     /// Frontier TSP.
     Tsp,
+    /// Room guidance on the observed map (P² Explore without prediction).
+    P2Observed,
     /// Ground-truth oracle (evaluation only).
     Oracle,
 }
@@ -235,6 +238,7 @@ impl StrategyKind {
             "nearest" => Ok(Self::Nearest),
             "nbv" => Ok(Self::Nbv),
             "tsp" => Ok(Self::Tsp),
+            "p2-observed" => Ok(Self::P2Observed),
             "oracle" => Ok(Self::Oracle),
             other => Err(BenchError::UnknownStrategy(other.into())),
         }
@@ -245,23 +249,26 @@ impl StrategyKind {
             Self::Nearest => "nearest",
             Self::Nbv => "nbv",
             Self::Tsp => "tsp",
+            Self::P2Observed => "p2-observed",
             Self::Oracle => "oracle (eval only)",
         }
     }
-    /// A fresh strategy object (`None` for the oracle, which is not one).
-    pub fn make(self) -> Option<Box<dyn Strategy>> {
+    /// A fresh strategy object (`None` for the oracle, which is not one);
+    /// `lambda` is the room-order weight of `p2-observed`.
+    pub fn make(self, lambda: f64) -> Option<Box<dyn Strategy>> {
         match self {
             Self::Nearest => Some(Box::new(Nearest)),
             Self::Nbv => Some(Box::new(Nbv::default())),
             Self::Tsp => Some(Box::new(FrontierTsp::default())),
+            Self::P2Observed => Some(Box::new(P2Observed { guidance: RoomGuidance { lambda, ..Default::default() } })),
             Self::Oracle => None,
         }
     }
 }
 
 /// Run one strategy on one scene.
-pub fn run_scene(scene: &Scene, kind: StrategyKind, config: &MissionConfig) -> MissionResult {
-    match kind.make() {
+pub fn run_scene(scene: &Scene, kind: StrategyKind, config: &MissionConfig, lambda: f64) -> MissionResult {
+    match kind.make(lambda) {
         Some(mut s) => run_mission(&scene.world.grid, scene.start, s.as_mut(), config, &mut |_| {}),
         None => run_oracle(&scene.world.grid, scene.start, &OracleConfig { lidar: config.lidar, ..Default::default() }),
     }
@@ -332,6 +339,7 @@ pub fn run_all(
     scenes: &[Scene],
     kinds: &[StrategyKind],
     config: &MissionConfig,
+    lambda: f64,
     threads: usize,
     on_done: &(dyn Fn(&Scene, StrategyKind, &MissionResult) + Sync),
 ) -> Vec<RunRecord> {
@@ -344,7 +352,7 @@ pub fn run_all(
             s.spawn(|| loop {
                 let j = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&(si, ki)) = jobs.get(j) else { break };
-                let r = run_scene(&scenes[si], kinds[ki], config);
+                let r = run_scene(&scenes[si], kinds[ki], config, lambda);
                 on_done(&scenes[si], kinds[ki], &r);
                 let rec = RunRecord::new(&scenes[si], kinds[ki], &r);
                 if let Ok(mut o) = out.lock() {
@@ -444,7 +452,7 @@ mod tests {
         assert_eq!(SizeClass::of(200.0), SizeClass::Medium);
         assert_eq!(SizeClass::of(600.0), SizeClass::Medium);
         assert_eq!(SizeClass::of(600.1), SizeClass::Large);
-        assert!(StrategyKind::parse_list("nearest, tsp,oracle").is_ok());
+        assert!(StrategyKind::parse_list("nearest, tsp,oracle,p2-observed").is_ok());
         assert!(StrategyKind::parse_list("nearest,bogus").is_err());
     }
 }
