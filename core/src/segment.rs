@@ -1,10 +1,10 @@
 //! Room segmentation from the Euclidean distance transform of the
 //! non-occupied space (paper Section II-B, after Best et al. 2024):
 //!
-//! 1. Obstacle components smaller than `max_clutter_m2` are ignored (furniture
-//!    must not split a room).
-//! 2. The distance of every cell to the nearest remaining obstacle is computed
-//!    exactly (Felzenszwalb–Huttenlocher).
+//! 1. Obstacle components smaller than `max_clutter_m2` and not thin lines
+//!    are ignored (furniture must not split a room; a drawn wall stays).
+//! 2. The distance of every cell to the nearest remaining obstacle or unknown
+//!    cell is computed exactly (Felzenszwalb–Huttenlocher).
 //! 3. Room seeds are the connected regions of free cells farther than
 //!    `door_half_width_m` from any obstacle: the distance field's high ground,
 //!    cut apart wherever free space narrows below a door's width (its saddles).
@@ -25,15 +25,19 @@ use crate::grid::{Cell, Grid};
 pub struct SegmentParams {
     /// Free space narrower than twice this is a door, not a room.
     pub door_half_width_m: f64,
-    /// Obstacle blobs smaller than this (m²) are clutter, ignored.
+    /// Obstacle blobs smaller than this (m²) are clutter, ignored…
     pub max_clutter_m2: f64,
+    /// …unless they are thin lines (mean width = area / longest side below
+    /// this, m, and never below 1.5 cells): drawn walls between doors are
+    /// thin, furniture is not.
+    pub min_clutter_width_m: f64,
     /// Rooms smaller than this (m²) merge into a neighbour.
     pub min_room_m2: f64,
 }
 
 impl Default for SegmentParams {
     fn default() -> Self {
-        Self { door_half_width_m: 0.7, max_clutter_m2: 4.0, min_room_m2: 3.0 }
+        Self { door_half_width_m: 0.7, max_clutter_m2: 4.0, min_clutter_width_m: 0.15, min_room_m2: 3.0 }
     }
 }
 
@@ -159,7 +163,55 @@ fn components4(width: usize, height: usize, member: &dyn Fn(usize) -> bool) -> (
 }
 
 /// Segment the free space of `grid` into rooms.
+///
+/// Works on the bounding box of the free cells plus a margin of
+/// `max(2·door_half_width, 1 m)` (maps often have wide margins of outside);
+/// `clearance_m` is filled in for that box and 0 beyond it.
 pub fn segment_rooms(grid: &Grid, params: &SegmentParams) -> Segmentation {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let res = grid.resolution_m();
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    for (i, &c) in grid.cells().iter().enumerate() {
+        if c == Cell::Free {
+            let (r, cc) = (i / w, i % w);
+            r0 = r0.min(r);
+            r1 = r1.max(r);
+            c0 = c0.min(cc);
+            c1 = c1.max(cc);
+        }
+    }
+    if r0 == usize::MAX {
+        return Segmentation {
+            room: vec![NO_ROOM; w * h],
+            rooms: 0,
+            door_cells: vec![],
+            clearance_m: vec![0.0; w * h],
+        };
+    }
+    let margin = ((2.0 * params.door_half_width_m).max(1.0) / res).ceil() as usize + 2;
+    let (r0, c0) = (r0.saturating_sub(margin), c0.saturating_sub(margin));
+    let (r1, c1) = ((r1 + margin + 1).min(h), (c1 + margin + 1).min(w));
+    let (sw, sh) = (c1 - c0, r1 - r0);
+    if sw * sh * 10 > w * h * 9 {
+        return segment_whole(grid, params);
+    }
+    let sub_cells: Vec<Cell> = (r0..r1).flat_map(|r| grid.cells()[r * w + c0..r * w + c1].iter().copied()).collect();
+    let Ok(sub) = Grid::from_cells(sw as u32, sh as u32, res, sub_cells) else {
+        return segment_whole(grid, params);
+    };
+    let part = segment_whole(&sub, params);
+    let full_index = |i: usize| (r0 + i / sw) * w + c0 + i % sw;
+    let mut room = vec![NO_ROOM; w * h];
+    let mut clearance_m = vec![0.0; w * h];
+    for i in 0..sw * sh {
+        room[full_index(i)] = part.room[i];
+        clearance_m[full_index(i)] = part.clearance_m[i];
+    }
+    let door_cells = part.door_cells.iter().map(|&(i, a, b)| (full_index(i), a, b)).collect();
+    Segmentation { room, rooms: part.rooms, door_cells, clearance_m }
+}
+
+fn segment_whole(grid: &Grid, params: &SegmentParams) -> Segmentation {
     let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
     let res = grid.resolution_m();
@@ -167,8 +219,32 @@ pub fn segment_rooms(grid: &Grid, params: &SegmentParams) -> Segmentation {
     // 1. obstacles without small clutter blobs
     let (obs_label, obs_size) = components4(w, h, &|i| cells[i] == Cell::Occupied);
     let max_clutter_cells = (params.max_clutter_m2 / cell_m2).ceil() as usize;
-    let obstacle: Vec<bool> =
-        obs_label.iter().map(|&l| l != NO_ROOM && obs_size[l as usize] > max_clutter_cells).collect();
+    // extent (cells) of each blob's bounding box: thin lines are walls, not clutter
+    let mut bbox = vec![(usize::MAX, 0usize, usize::MAX, 0usize); obs_size.len()];
+    for (i, &l) in obs_label.iter().enumerate() {
+        if l != NO_ROOM {
+            let b = &mut bbox[l as usize];
+            let (r, c) = (i / w, i % w);
+            *b = (b.0.min(r), b.1.max(r), b.2.min(c), b.3.max(c));
+        }
+    }
+    // a line one cell thick is always thin, whatever the resolution
+    let min_width_cells = (params.min_clutter_width_m / res).max(1.5);
+    let is_clutter: Vec<bool> = obs_size
+        .iter()
+        .zip(&bbox)
+        .map(|(&n, b)| {
+            let extent = (b.1 - b.0 + 1).max(b.3 - b.2 + 1) as f64;
+            n <= max_clutter_cells && n as f64 / extent >= min_width_cells
+        })
+        .collect();
+    // unknown space bounds rooms like a wall: on a partial map a door whose
+    // far wall is unseen is still a narrowing
+    let obstacle: Vec<bool> = obs_label
+        .iter()
+        .zip(cells)
+        .map(|(&l, &c)| c == Cell::Unknown || (l != NO_ROOM && !is_clutter[l as usize]))
+        .collect();
     // 2. clearance
     let clearance_m: Vec<f64> = squared_distance_transform(w, h, &obstacle).iter().map(|d2| d2.sqrt() * res).collect();
     // 3. seeds
@@ -366,7 +442,7 @@ mod tests {
     #[test]
     fn deterministic_and_unknown_is_no_room() {
         let mut g = three_rooms(true);
-        for c in 45..60 {
+        for c in 52..60 {
             for r in 1..21 {
                 g.set(crate::CellPos::new(r, c), Cell::Unknown);
             }
@@ -374,7 +450,7 @@ mod tests {
         let a = segment_rooms(&g, &SegmentParams::default());
         let b = segment_rooms(&g, &SegmentParams::default());
         assert_eq!(a, b);
-        assert_eq!(a.room[g.index(crate::CellPos::new(5, 50))], NO_ROOM);
+        assert_eq!(a.room[g.index(crate::CellPos::new(5, 55))], NO_ROOM);
         assert_eq!(a.rooms, 3);
     }
 }

@@ -4,8 +4,9 @@
 //! - `n <= exact_max_n` (default 12): Held–Karp dynamic programming, exact.
 //! - larger: nearest-neighbour construction, then iterated local search —
 //!   2-opt (with the exact cost of the reversed segment, so asymmetric costs
-//!   are handled) and Or-opt (moving segments of 1–3 nodes without reversal),
-//!   kicked by random double-bridge moves; the best tour is kept.
+//!   are handled) and Or-opt (moving segments of 1–7 nodes, kept or
+//!   reversed) over 10-nearest neighbour lists with don't-look bits, kicked
+//!   by local double-bridge moves; the best tour is kept.
 //!
 //! An open path from `start` is a closed tour on the same costs with every
 //! edge back into `start` set to zero.
@@ -61,15 +62,17 @@ impl CostMatrix {
 pub struct SolverOptions {
     /// Largest instance solved exactly by Held–Karp.
     pub exact_max_n: usize,
-    /// Iterated-local-search kicks after the first local optimum.
+    /// Iterated-local-search kicks after the first local optimum…
     pub kicks: usize,
+    /// …plus this many × n²/100 (n nodes), so large instances get more.
+    pub kicks_per_node: usize,
     /// Seed for the kicks.
     pub seed: u64,
 }
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { exact_max_n: 12, kicks: 200, seed: 1 }
+        Self { exact_max_n: 12, kicks: 20, kicks_per_node: 5, seed: 1 }
     }
 }
 
@@ -194,10 +197,13 @@ fn nearest_neighbour(costs: &CostMatrix) -> Vec<usize> {
 
 const EPS: f64 = 1e-9;
 
+/// Longest segment an Or-opt move relocates.
+const OR_OPT_MAX_LEN: usize = 7;
+
 /// For every node, its nearest nodes by round-trip cost (all others when `n` is small).
 fn neighbour_lists(costs: &CostMatrix) -> Vec<Vec<usize>> {
     let n = costs.len();
-    let k = if n <= 40 { n - 1 } else { 12 };
+    let k = (n - 1).min(10);
     (0..n)
         .map(|i| {
             let mut others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
@@ -210,77 +216,113 @@ fn neighbour_lists(costs: &CostMatrix) -> Vec<Vec<usize>> {
 }
 
 /// 2-opt (with the exact cost of the reversed segment) and Or-opt (segments of
-/// 1–3 nodes moved next to a neighbour, either direction) over neighbour
-/// lists, first improvement, until no move improves.
-fn local_search(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>) {
+/// 1–[`OR_OPT_MAX_LEN`] nodes moved next to a neighbour, either direction) over
+/// neighbour lists, first improvement, until no move improves. Don't-look
+/// bits: only nodes in `active`, and the ends of every edge a move changes,
+/// are examined.
+fn local_search(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, active: &[usize]) {
     let n = tour.len();
     let mut fwd = vec![0.0; n + 1];
     let mut bwd = vec![0.0; n + 1];
     let mut pos = vec![0usize; n];
-    loop {
-        for k in 0..n {
-            let (a, b) = (tour[k], tour[(k + 1) % n]);
-            fwd[k + 1] = fwd[k] + costs.get(a, b);
-            bwd[k + 1] = bwd[k] + costs.get(b, a);
-            pos[tour[k]] = k;
+    let mut queued = vec![false; n];
+    let mut queue = std::collections::VecDeque::with_capacity(n);
+    for &v in active {
+        if !queued[v] {
+            queued[v] = true;
+            queue.push_back(v);
         }
-        if two_opt_move(costs, near, tour, &pos, &fwd, &bwd) || or_opt_move(costs, near, tour, &pos) {
-            continue;
+    }
+    let mut dirty = true;
+    while let Some(a) = queue.pop_front() {
+        queued[a] = false;
+        if dirty {
+            for k in 0..n {
+                let (x, y) = (tour[k], tour[(k + 1) % n]);
+                fwd[k + 1] = fwd[k] + costs.get(x, y);
+                bwd[k + 1] = bwd[k] + costs.get(y, x);
+                pos[tour[k]] = k;
+            }
+            dirty = false;
         }
-        return;
+        let touched =
+            two_opt_at(costs, near, tour, &pos, &fwd, &bwd, pos[a]).or_else(|| or_opt_at(costs, near, tour, &pos, a));
+        if let Some(nodes) = touched {
+            dirty = true;
+            for v in nodes.into_iter().chain([a]) {
+                if !queued[v] {
+                    queued[v] = true;
+                    queue.push_back(v);
+                }
+            }
+        }
     }
 }
 
-/// Reverse `tour[lo+1..=hi]` if that shortens the tour; true when applied.
-fn try_reverse(costs: &CostMatrix, tour: &mut [usize], fwd: &[f64], bwd: &[f64], lo: usize, hi: usize) -> bool {
+/// Reverse `tour[lo+1..=hi]` if that shortens the tour; the ends of the
+/// changed edges when applied.
+fn try_reverse(
+    costs: &CostMatrix,
+    tour: &mut [usize],
+    fwd: &[f64],
+    bwd: &[f64],
+    lo: usize,
+    hi: usize,
+) -> Option<Vec<usize>> {
     let n = tour.len();
     if hi < lo + 2 || (lo == 0 && hi == n - 1) {
-        return false;
+        return None;
     }
     let (a, b, c, d) = (tour[lo], tour[lo + 1], tour[hi], tour[(hi + 1) % n]);
     let inner = (bwd[hi] - bwd[lo + 1]) - (fwd[hi] - fwd[lo + 1]);
     let delta = costs.get(a, c) + costs.get(b, d) - costs.get(a, b) - costs.get(c, d) + inner;
     if delta < -EPS {
         tour[lo + 1..=hi].reverse();
-        return true;
+        return Some(vec![a, b, c, d]);
     }
-    false
+    None
 }
 
-fn two_opt_move(
+/// An improving 2-opt move that gives the node at position `i` a new edge to one of its neighbours.
+fn two_opt_at(
     costs: &CostMatrix,
     near: &[Vec<usize>],
     tour: &mut [usize],
     pos: &[usize],
     fwd: &[f64],
     bwd: &[f64],
-) -> bool {
-    let n = tour.len();
-    for i in 0..n {
-        let a = tour[i];
-        for &c in &near[a] {
-            let j = pos[c];
-            // new edge a→c: reverse the part between them (either side of i)
-            let (lo, hi) = if j > i { (i, j) } else { (j, i) };
-            if try_reverse(costs, tour, fwd, bwd, lo, hi) {
-                return true;
-            }
-            // new edge c→a (c before a): reverse tour[j+1..=i-1] … handled as lo/hi shifted by one
-            if j + 1 < i && try_reverse(costs, tour, fwd, bwd, j, i - 1) {
-                return true;
-            }
-            if i + 1 < j && try_reverse(costs, tour, fwd, bwd, i, j - 1) {
-                return true;
-            }
+    i: usize,
+) -> Option<Vec<usize>> {
+    let a = tour[i];
+    for &c in &near[a] {
+        let j = pos[c];
+        // new edge a→c: reverse the part between them (either side of i)
+        let (lo, hi) = if j > i { (i, j) } else { (j, i) };
+        let applied = try_reverse(costs, tour, fwd, bwd, lo, hi)
+            .or_else(|| if j + 1 < i { try_reverse(costs, tour, fwd, bwd, j, i - 1) } else { None })
+            .or_else(|| if i + 1 < j { try_reverse(costs, tour, fwd, bwd, i, j - 1) } else { None });
+        if applied.is_some() {
+            return applied;
         }
     }
-    false
+    None
 }
 
-fn or_opt_move(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, pos: &[usize]) -> bool {
+/// An improving Or-opt move of a segment that starts or ends at node `a`.
+fn or_opt_at(
+    costs: &CostMatrix,
+    near: &[Vec<usize>],
+    tour: &mut Vec<usize>,
+    pos: &[usize],
+    a: usize,
+) -> Option<Vec<usize>> {
     let n = tour.len();
-    for len in 1..=3.min(n.saturating_sub(3)) {
-        for s in 0..=n - len {
+    let at = pos[a];
+    for len in 1..=OR_OPT_MAX_LEN.min(n.saturating_sub(3)) {
+        for s in [Some(at), (at + 1).checked_sub(len)].into_iter().flatten() {
+            if s + len > n || (len == 1 && s != at) {
+                continue;
+            }
             let seg = &tour[s..s + len];
             let (first, last) = (seg[0], seg[len - 1]);
             let p = tour[(s + n - 1) % n];
@@ -313,32 +355,33 @@ fn or_opt_move(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, p
                             }
                         }
                         *tour = out;
-                        return true;
+                        return Some(vec![p, first, last, q, x, y]);
                     }
                 }
             }
         }
     }
-    false
+    None
 }
 
 fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize> {
     let n = costs.len();
     let near = neighbour_lists(costs);
     let mut best = nearest_neighbour(costs);
-    local_search(costs, &near, &mut best);
+    let everyone: Vec<usize> = (0..n).collect();
+    local_search(costs, &near, &mut best, &everyone);
     let mut best_cost = costs.tour_cost(&best);
     let mut rng = SplitMix64::new(opts.seed);
     let mut current = best.clone();
     let mut current_cost = best_cost;
-    for _ in 0..opts.kicks {
-        let mut cand = if n < 16 {
+    for _ in 0..opts.kicks + opts.kicks_per_node * n * n / 100 {
+        let (mut cand, active) = if n < 16 {
             // too small for a double bridge to explore: restart from a shuffle
             let mut t = current.clone();
             for i in (2..n).rev() {
                 t.swap(i, 1 + rng.below(i as u64) as usize);
             }
-            t
+            (t, everyone.clone())
         } else {
             // double bridge A C B D with three distinct cuts in 1..n, close
             // together (a window of at most 30 nodes) so the kick stays local
@@ -352,11 +395,15 @@ fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize>
             t.extend_from_slice(&current[b..c]);
             t.extend_from_slice(&current[a..b]);
             t.extend_from_slice(&current[c..]);
-            t
+            let ends = vec![current[a - 1], current[a], current[b - 1], current[b], current[c - 1], current[c % n]];
+            (t, ends)
         };
-        local_search(costs, &near, &mut cand);
+        local_search(costs, &near, &mut cand, &active);
         let cost = costs.tour_cost(&cand);
-        if cost < current_cost - EPS {
+        // accept improvements and, rarely, a slightly worse tour (0.5 %) to
+        // leave a basin; the best tour is kept apart
+        let worse_ok = rng.below(20) == 0 && cost < current_cost * 1.005;
+        if cost < current_cost - EPS || worse_ok {
             current = cand;
             current_cost = cost;
             if cost < best_cost - EPS {

@@ -14,8 +14,8 @@ pub struct TspArgs {
     /// Solve the open path starting at node K (1-based, as in TSPLIB) instead of a closed tour.
     #[arg(long)]
     pub open_from: Option<usize>,
-    /// Iterated-local-search kicks.
-    #[arg(long, default_value_t = 200)]
+    /// Iterated-local-search kicks (plus 5 × n²/100).
+    #[arg(long, default_value_t = 20)]
     pub kicks: usize,
     /// Seed of the kicks.
     #[arg(long, default_value_t = 1)]
