@@ -257,26 +257,41 @@ fn segment_whole(grid: &Grid, params: &SegmentParams) -> Segmentation {
             .into_iter()
             .flatten()
     };
-    // clearance in integer micro-metres orders the heap deterministically
-    let key = |i: usize| (clearance_m[i] * 1e6) as u64;
-    let mut heap = std::collections::BinaryHeap::new();
+    // a bucket queue on clearance in 1/16 cells, highest first, first in
+    // first out within a bucket (growth stays breadth-first)
+    let key = |i: usize| (clearance_m[i] / res * 16.0) as usize;
+    let top = (0..w * h).filter(|&i| cells[i] == Cell::Free).map(key).max().unwrap_or(0);
+    let mut buckets: Vec<std::collections::VecDeque<(u32, u32)>> = vec![std::collections::VecDeque::new(); top + 1];
+    let mut current = 0usize;
     for i in 0..w * h {
         if room[i] != NO_ROOM {
             for j in neighbours(i) {
                 if cells[j] == Cell::Free && room[j] == NO_ROOM {
-                    heap.push((key(j), std::cmp::Reverse(j), room[i]));
+                    let k = key(j);
+                    buckets[k].push_back((j as u32, room[i]));
+                    current = current.max(k);
                 }
             }
         }
     }
-    while let Some((_, std::cmp::Reverse(i), label)) = heap.pop() {
+    loop {
+        let Some((i, label)) = buckets[current].pop_front() else {
+            if current == 0 {
+                break;
+            }
+            current -= 1;
+            continue;
+        };
+        let i = i as usize;
         if room[i] != NO_ROOM {
             continue;
         }
         room[i] = label;
         for j in neighbours(i) {
             if cells[j] == Cell::Free && room[j] == NO_ROOM {
-                heap.push((key(j), std::cmp::Reverse(j), label));
+                let k = key(j);
+                buckets[k].push_back((j as u32, label));
+                current = current.max(k);
             }
         }
     }

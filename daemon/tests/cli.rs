@@ -28,7 +28,7 @@ fn bench_runs_the_ci_manifest() {
     let out = p2x()
         .args(["bench", "--manifest"])
         .arg(repo().join("bench/ci-3.tsv"))
-        .args(["--strategy", "nearest,nbv,tsp,oracle", "--threads", "2", "--json"])
+        .args(["--strategy", "nearest,nbv,tsp,p2-observed,oracle", "--threads", "2", "--json"])
         .arg(&json)
         .arg("--render")
         .arg(dir.join("png"))
@@ -39,12 +39,12 @@ fn bench_runs_the_ci_manifest() {
     assert!(stdout.contains("all scenes: 3 scenes") && stdout.contains("oracle (eval only)"), "{stdout}");
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let runs = doc["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 12);
+    assert_eq!(runs.len(), 15);
     for r in runs {
         assert_eq!(r["outcome"], "complete", "{r}");
         assert!(r["coverage"].as_f64().unwrap() >= 0.99, "{r}");
     }
-    assert_eq!(std::fs::read_dir(dir.join("png")).unwrap().count(), 12);
+    assert_eq!(std::fs::read_dir(dir.join("png")).unwrap().count(), 15);
 }
 
 #[test]
