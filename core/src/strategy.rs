@@ -216,10 +216,18 @@ impl Strategy for Nbv {
 /// Frontier TSP: the shortest open tour from the robot over all frontier
 /// clusters (costs = path lengths on the known map); the first cluster of the
 /// tour is the goal.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct FrontierTsp {
     /// Solver settings (the seed is mixed with each decision's seed).
     pub solver: SolverOptions,
+}
+
+impl Default for FrontierTsp {
+    /// A light search per decision (50 kicks + 1 per n²/100): the tour is
+    /// replanned at every decision, so its tail need not be polished.
+    fn default() -> Self {
+        Self { solver: SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() } }
+    }
 }
 
 /// Pairwise path costs between cluster representatives (symmetric), plus the

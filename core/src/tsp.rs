@@ -458,9 +458,9 @@ mod tests {
     }
 
     #[test]
-    fn exact_and_heuristic_match_brute_force_up_to_9() {
-        for n in 1..=9 {
-            for seed in 0..6 {
+    fn exact_and_heuristic_match_brute_force_up_to_10() {
+        for n in 1..=10 {
+            for seed in 0..if n == 10 { 2 } else { 6 } {
                 for symmetric in [true, false] {
                     let m = random_matrix(n, seed * 31 + n as u64, symmetric);
                     let start = (seed as usize) % n;

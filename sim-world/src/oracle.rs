@@ -31,7 +31,7 @@ impl Default for OracleConfig {
         Self {
             lidar: LidarConfig::default(),
             viewpoint_spacing_m: 1.0,
-            solver: SolverOptions { kicks: 300, ..Default::default() },
+            solver: SolverOptions { kicks: 300, kicks_per_node: 0, ..Default::default() },
         }
     }
 }
