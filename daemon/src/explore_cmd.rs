@@ -24,7 +24,7 @@ pub struct ExploreArgs {
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
     /// Strategy: nearest, nbv, tsp, p2-observed (or oracle, evaluation only).
-    #[arg(long, default_value = "p2-observed")]
+    #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed (paper: 0.08).
     #[arg(long, default_value_t = 0.08)]
