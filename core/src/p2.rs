@@ -105,26 +105,14 @@ mod tests {
     /// middle room's far corner and a big unknown room on the right.
     #[test]
     fn frontiers_in_earlier_rooms_cost_less() {
-        let mut rows = vec!["#".repeat(61)];
-        for r in 0..20 {
-            let mut row: Vec<char> = ".".repeat(61).chars().collect();
-            row[0] = '#';
-            row[60] = '#';
-            for wall in [20, 40] {
-                if !(8..13).contains(&r) {
-                    row[wall] = '#';
-                }
-            }
+        let g = crate::segment::tests::three_room_floor(|r, row| {
             if r < 2 {
                 row[2..5].fill('?'); // a pocket in the robot's own room
             }
             if r >= 10 {
                 row[50..60].fill('?'); // the right room is half unknown
             }
-            rows.push(row.into_iter().collect());
-        }
-        rows.push("#".repeat(61));
-        let g = Grid::from_ascii(&rows.join("\n"), 0.2).unwrap();
+        });
         let robot = CellPos::new(15, 18);
         let c = Candidates::prepare(&g, robot, &[], &FrontierParams::default(), 0);
         let guided = RoomGuidance::default().costs(&c, &g);

@@ -197,25 +197,14 @@ mod tests {
     use crate::frontier::frontier_cells;
     use crate::segment::{segment_rooms, SegmentParams};
 
-    /// Three rooms in a row, doors between 0–1 and 1–2; the right third unknown.
+    /// Three rooms in a row, doors between 0–1 and 1–2; optionally the right
+    /// half of the right room unknown.
     fn map(unknown_right: bool) -> Grid {
-        let mut rows = vec!["#".repeat(61)];
-        for r in 0..20 {
-            let mut row: Vec<char> = ".".repeat(61).chars().collect();
-            row[0] = '#';
-            row[60] = '#';
-            for wall in [20, 40] {
-                if !(8..13).contains(&r) {
-                    row[wall] = '#';
-                }
-            }
+        crate::segment::tests::three_room_floor(|_, row| {
             if unknown_right {
                 row[50..60].fill('?');
             }
-            rows.push(row.into_iter().collect());
-        }
-        rows.push("#".repeat(61));
-        Grid::from_ascii(&rows.join("\n"), 0.2).unwrap()
+        })
     }
 
     #[test]

@@ -366,20 +366,25 @@ fn segment_whole(grid: &Grid, params: &SegmentParams) -> Segmentation {
             *border[into as usize].entry(b).or_default() += n;
         }
     }
+    // final dense ids, numbered in order of first appearance (row-major)
+    let root: Vec<u32> = (0..labels as u32).map(|l| find(&mut parent, l)).collect();
+    let mut dense = vec![NO_ROOM; labels];
+    let mut rooms = 0usize;
     for l in room.iter_mut() {
-        if *l != NO_ROOM {
-            let root = find(&mut parent, *l);
-            *l = if size[root as usize] == 0 { NO_ROOM } else { root };
+        if *l == NO_ROOM {
+            continue;
         }
-    }
-    let mut remap: BTreeMap<u32, u32> = BTreeMap::new();
-    for l in room.iter_mut() {
-        if *l != NO_ROOM {
-            let n = remap.len() as u32;
-            *l = *remap.entry(*l).or_insert(n);
+        let r = root[*l as usize] as usize;
+        if size[r] == 0 {
+            *l = NO_ROOM;
+            continue;
         }
+        if dense[r] == NO_ROOM {
+            dense[r] = rooms as u32;
+            rooms += 1;
+        }
+        *l = dense[r];
     }
-    let rooms = remap.len();
     let mut door_cells = Vec::new();
     for i in 0..w * h {
         let a = room[i];
@@ -398,30 +403,36 @@ fn segment_whole(grid: &Grid, params: &SegmentParams) -> Segmentation {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    // Three rooms joined by two 1 m doors (5 cells at 0.2 m), walls 1 cell.
-    fn three_rooms(clutter: bool) -> Grid {
-        let mut rows = Vec::new();
-        rows.push("#".repeat(61));
+    /// Three 4 m rooms in a row at 0.2 m, joined by two 1 m doors (rows 8..13
+    /// of the interior), walls one cell thick; `edit(row, cells)` may change
+    /// each interior row (0..20) before it is parsed. Shared by the room tests.
+    pub(crate) fn three_room_floor(edit: impl Fn(usize, &mut [char])) -> Grid {
+        let mut rows = vec!["#".repeat(61)];
         for r in 0..20 {
             let mut row: Vec<char> = ".".repeat(61).chars().collect();
             row[0] = '#';
             row[60] = '#';
             for wall in [20, 40] {
-                // doors at rows 8..13
                 if !(8..13).contains(&r) {
                     row[wall] = '#';
                 }
             }
-            if clutter && (5..8).contains(&r) {
-                row[8..12].fill('#'); // a table in room 0
-            }
+            edit(r, &mut row);
             rows.push(row.into_iter().collect());
         }
         rows.push("#".repeat(61));
         Grid::from_ascii(&rows.join("\n"), 0.2).unwrap()
+    }
+
+    fn three_rooms(clutter: bool) -> Grid {
+        three_room_floor(|r, row| {
+            if clutter && (5..8).contains(&r) {
+                row[8..12].fill('#'); // a table in room 0
+            }
+        })
     }
 
     #[test]

@@ -112,19 +112,23 @@ pub fn run_segment(args: &SegmentArgs) -> Result<()> {
     use p2x_core::Cell;
     use p2x_sim::render::{auto_scale, Picture};
 
-    let res = match args.resolution {
-        Some(r) => r,
+    let world = match args.resolution {
+        Some(r) => p2x_sim::load_world(&args.map, r, None)?,
         None => {
-            // the file's own resolution: load once at 0.2 m to learn its format
+            // the file's own resolution: raster formats are reloaded at theirs
             let probe = p2x_sim::load_world(&args.map, 0.2, None)?;
             match probe.format {
-                Some(p2x_sim::WorldFormat::Ipa | p2x_sim::WorldFormat::Pgm) => 0.05,
-                Some(p2x_sim::WorldFormat::RosYaml) => probe.native_m_per_px,
-                _ => 0.2,
+                Some(p2x_sim::WorldFormat::Ipa | p2x_sim::WorldFormat::Pgm) => {
+                    p2x_sim::load_world(&args.map, 0.05, None)?
+                }
+                Some(p2x_sim::WorldFormat::RosYaml) if probe.native_m_per_px != 0.2 => {
+                    p2x_sim::load_world(&args.map, probe.native_m_per_px, None)?
+                }
+                _ => probe,
             }
         }
     };
-    let world = p2x_sim::load_world(&args.map, res, None)?;
+    let res = world.grid.resolution_m();
     let g = &world.grid;
     let t0 = std::time::Instant::now();
     let seg = segment_rooms(g, &SegmentParams::default());
