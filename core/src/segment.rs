@@ -104,13 +104,26 @@ pub fn squared_distance_transform(width: usize, height: usize, is_obstacle: &[bo
             *o = ((q as f64 - p as f64).powi(2) + f[p]).min(INF);
         }
     };
-    for c in 0..width {
+    // columns in blocks of 16, gathered into a contiguous buffer so the
+    // strided reads and writes stay in cache
+    const BLOCK: usize = 16;
+    let mut block = vec![0.0; height * BLOCK];
+    for c0 in (0..width).step_by(BLOCK) {
+        let bw = BLOCK.min(width - c0);
         for r in 0..height {
-            f[r] = d[r * width + c];
+            block[r * BLOCK..r * BLOCK + bw].copy_from_slice(&d[r * width + c0..r * width + c0 + bw]);
         }
-        pass(&f, height, &mut out);
+        for b in 0..bw {
+            for r in 0..height {
+                f[r] = block[r * BLOCK + b];
+            }
+            pass(&f, height, &mut out);
+            for r in 0..height {
+                block[r * BLOCK + b] = out[r];
+            }
+        }
         for r in 0..height {
-            d[r * width + c] = out[r];
+            d[r * width + c0..r * width + c0 + bw].copy_from_slice(&block[r * BLOCK..r * BLOCK + bw]);
         }
     }
     for r in 0..height {
