@@ -139,13 +139,6 @@ impl DistanceField {
 /// search ends once all those cells are settled (others may stay
 /// [`UNREACHABLE`] or hold upper bounds: costs of real, longer paths).
 pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> DistanceField {
-    distance_field_until(grid, source, stop_after, stop_after.len())
-}
-
-/// Dijkstra from `source` that stops once `settle` of the `targets` are
-/// settled (the nearest ones by path); with `settle == 0` it runs to the end.
-pub fn distance_field_until(grid: &Grid, source: CellPos, targets: &[usize], settle: usize) -> DistanceField {
-    let stop_after = if settle == 0 { &[][..] } else { targets };
     let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
     let mut cost = vec![UNREACHABLE; cells.len()];
@@ -163,7 +156,6 @@ pub fn distance_field_until(grid: &Grid, source: CellPos, targets: &[usize], set
                 pending += 1;
             }
         }
-        pending = pending.min(settle);
     }
     let mut queue = BucketQueue::new();
     cost[s] = 0;
@@ -189,6 +181,23 @@ pub fn distance_field_until(grid: &Grid, source: CellPos, targets: &[usize], set
         });
     }
     DistanceField { cost, source, width: w }
+}
+
+/// Symmetric path costs between all pairs of `cells` (row-major `n × n`,
+/// [`UNREACHABLE`] where no path exists): one early-stopping Dijkstra per
+/// cell, each settling only the cells after it.
+pub fn pairwise_costs(grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
+    let n = cells.len();
+    let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
+    let mut pair = vec![0u32; n * n];
+    for i in 0..n.saturating_sub(1) {
+        let field = distance_field(grid, cells[i], &idx[i + 1..]);
+        for j in i + 1..n {
+            pair[i * n + j] = field.cost[idx[j]];
+            pair[j * n + i] = field.cost[idx[j]];
+        }
+    }
+    pair
 }
 
 /// Octile-distance lower bound between two cells, in cost units.
@@ -371,11 +380,6 @@ mod tests {
         let t = g.index(CellPos::new(2, 2));
         let part = distance_field(&g, CellPos::new(1, 1), &[t]);
         assert_eq!(part.cost[t], full.cost[t]);
-        // settle only the nearer of two targets
-        let far = g.index(CellPos::new(1, 7));
-        let one = distance_field_until(&g, CellPos::new(1, 1), &[far, t], 1);
-        assert_eq!(one.cost[t], full.cost[t]);
-        assert!(one.cost[far] >= full.cost[far]);
     }
 
     proptest::proptest! {
@@ -399,6 +403,20 @@ mod tests {
                     let want = cost_to_m(f.cost[i], 0.2);
                     proptest::prop_assert!((len - want).abs() < 1e-3 * (1.0 + want), "{} vs {}", len, want);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn pairwise_costs_match_full_fields() {
+        let g = Grid::from_ascii(ROOM, 0.2).unwrap();
+        let cells = [CellPos::new(1, 1), CellPos::new(1, 7), CellPos::new(3, 4), CellPos::new(0, 0)];
+        let pair = pairwise_costs(&g, &cells);
+        for (i, &a) in cells.iter().enumerate() {
+            let full = distance_field(&g, a, &[]);
+            for (j, &b) in cells.iter().enumerate() {
+                let want = if i == j { 0 } else { full.cost[g.index(b)] };
+                assert_eq!(pair[i * cells.len() + j], want, "{a:?} -> {b:?}");
             }
         }
     }

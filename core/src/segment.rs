@@ -136,7 +136,7 @@ pub fn squared_distance_transform(width: usize, height: usize, is_obstacle: &[bo
 
 /// 4-connected components of cells where `member` holds; returns labels
 /// (`NO_ROOM` elsewhere) and sizes.
-fn components4(width: usize, height: usize, member: &dyn Fn(usize) -> bool) -> (Vec<u32>, Vec<usize>) {
+pub fn components4(width: usize, height: usize, member: &dyn Fn(usize) -> bool) -> (Vec<u32>, Vec<usize>) {
     let mut label = vec![NO_ROOM; width * height];
     let mut sizes = Vec::new();
     let mut stack = Vec::new();

@@ -3,7 +3,7 @@
 
 use crate::frontier::{cluster_frontiers, frontier_cells_with, FrontierCluster};
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::{cost_to_m, distance_field, DistanceField, UNREACHABLE};
+use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, UNREACHABLE};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// How frontier cells are grouped into goals.
@@ -234,19 +234,8 @@ impl Default for FrontierTsp {
 /// robot as node 0. Unreachable pairs get a large finite cost.
 pub fn cluster_cost_matrix(c: &Candidates<'_>) -> CostMatrix {
     let n = c.clusters.len();
-    let idx: Vec<usize> = c.clusters.iter().map(|k| c.map.index(k.representative)).collect();
-    let mut pair = vec![0u32; n * n];
-    for i in 0..n {
-        if i + 1 == n {
-            break;
-        }
-        let field = distance_field(c.map, c.clusters[i].representative, &idx[i + 1..]);
-        for j in i + 1..n {
-            let d = field.cost[idx[j]];
-            pair[i * n + j] = d;
-            pair[j * n + i] = d;
-        }
-    }
+    let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
+    let pair = pairwise_costs(c.map, &reps);
     let big = 1e12;
     CostMatrix::from_fn(n + 1, |a, b| {
         let d = match (a, b) {

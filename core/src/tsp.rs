@@ -200,7 +200,7 @@ const EPS: f64 = 1e-9;
 /// Longest segment an Or-opt move relocates.
 const OR_OPT_MAX_LEN: usize = 7;
 
-/// For every node, its nearest nodes by round-trip cost (all others when `n` is small).
+/// For every node, its 10 nearest nodes by round-trip cost (all others when `n` ≤ 11).
 fn neighbour_lists(costs: &CostMatrix) -> Vec<Vec<usize>> {
     let n = costs.len();
     let k = (n - 1).min(10);

@@ -8,7 +8,7 @@
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
-use p2x_core::nav::{astar, distance_field, path_length_m, reachable_mask, UNREACHABLE};
+use p2x_core::nav::{astar, pairwise_costs, path_length_m, reachable_mask, UNREACHABLE};
 use p2x_core::tsp::{solve_open_path, CostMatrix, SolverOptions};
 use p2x_core::{Cell, CellPos, Grid};
 
@@ -117,15 +117,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
     let reachable = reachable_mask(truth, start);
     let viewpoints = choose_viewpoints(truth, start, &lidar, config.viewpoint_spacing_m, &reachable);
     let n = viewpoints.len();
-    let idx: Vec<usize> = viewpoints.iter().map(|&p| truth.index(p)).collect();
-    let mut pair = vec![0u32; n * n];
-    for i in 0..n.saturating_sub(1) {
-        let field = distance_field(truth, viewpoints[i], &idx[i + 1..]);
-        for j in i + 1..n {
-            pair[i * n + j] = field.cost[idx[j]];
-            pair[j * n + i] = field.cost[idx[j]];
-        }
-    }
+    let pair = pairwise_costs(truth, &viewpoints);
     let costs =
         CostMatrix::from_fn(n, |a, b| if pair[a * n + b] == UNREACHABLE { 1e12 } else { pair[a * n + b] as f64 });
     let order = solve_open_path(&costs, 0, &config.solver).order;

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
-use p2x_core::segment::{segment_rooms, SegmentParams, NO_ROOM};
+use p2x_core::segment::{components4, segment_rooms, SegmentParams, NO_ROOM};
 use p2x_core::{Cell, Grid};
 
 use crate::load::{decode_png, LoadError};
@@ -36,42 +36,20 @@ pub fn ipa_ground_truth(path: &Path, resolution_m: f64) -> Result<(Vec<u32>, u32
     let bytes = std::fs::read(path).map_err(|source| LoadError::Io { path: path.to_path_buf(), source })?;
     let img = decode_png(path, &bytes)?;
     let (w, h) = (img.width as usize, img.height as usize);
-    let mut label = vec![NO_ROOM; w * h];
+    let (mut label, sizes) = components4(w, h, &|i| img.pixels[i] > 250);
+    // speckles under 1 m² are no room; the rest are renumbered densely
     let min_cells = (1.0 / (resolution_m * resolution_m)).ceil() as usize;
+    let mut dense = vec![NO_ROOM; sizes.len()];
     let mut next = 0u32;
-    let mut stack = Vec::new();
-    for s in 0..w * h {
-        if img.pixels[s] <= 250 || label[s] != NO_ROOM {
-            continue;
-        }
-        let mut members = vec![];
-        label[s] = next;
-        stack.push(s);
-        while let Some(i) = stack.pop() {
-            members.push(i);
-            let (r, c) = (i / w, i % w);
-            for j in
-                [(r > 0).then(|| i - w), (r + 1 < h).then(|| i + w), (c > 0).then(|| i - 1), (c + 1 < w).then(|| i + 1)]
-                    .into_iter()
-                    .flatten()
-            {
-                if img.pixels[j] > 250 && label[j] == NO_ROOM {
-                    label[j] = next;
-                    stack.push(j);
-                }
-            }
-        }
-        if members.len() < min_cells {
-            for i in members {
-                label[i] = NO_ROOM - 1; // speckle: visited, not a room
-            }
-        } else {
+    for (l, &n) in sizes.iter().enumerate() {
+        if n >= min_cells {
+            dense[l] = next;
             next += 1;
         }
     }
     for l in label.iter_mut() {
-        if *l == NO_ROOM - 1 {
-            *l = NO_ROOM;
+        if *l != NO_ROOM {
+            *l = dense[*l as usize];
         }
     }
     Ok((label, img.width, img.height))
