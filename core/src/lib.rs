@@ -7,6 +7,7 @@ pub mod frontier;
 pub mod grid;
 pub mod nav;
 pub mod p2;
+pub mod raster;
 pub mod rng;
 pub mod rooms;
 pub mod segment;

@@ -88,6 +88,23 @@ fn tsp_solves_a_tsplib_file() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("not a node"));
 }
 
+/// Published TSPLIB optima (Reinelt 1991): the solver must reach them within
+/// 1 % and can never beat them.
+#[test]
+fn tsp_reaches_published_tsplib_optima() {
+    for (file, optimum) in [("br17.atsp", 39.0), ("kroA100.tsp", 21282.0)] {
+        let out = p2x().arg("tsp").arg(repo().join("bench/tsplib").join(file)).output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let length: f64 = stdout
+            .split("tour length ")
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{file}: {stdout}"));
+        assert!(length >= optimum && length <= optimum * 1.01, "{file}: {length} vs optimum {optimum}");
+    }
+}
+
 #[test]
 fn segment_draws_rooms_and_writes_json() {
     let dir = temp("segment");

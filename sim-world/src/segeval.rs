@@ -36,7 +36,7 @@ pub fn ipa_ground_truth(path: &Path, resolution_m: f64) -> Result<(Vec<u32>, u32
     let bytes = std::fs::read(path).map_err(|source| LoadError::Io { path: path.to_path_buf(), source })?;
     let img = decode_png(path, &bytes)?;
     let (w, h) = (img.width as usize, img.height as usize);
-    let (mut label, sizes) = components4(w, h, &|i| img.pixels[i] > 250);
+    let (mut label, sizes) = components4(w, h, |i| img.pixels[i] > 250);
     // speckles under 1 m² are no room; the rest are renumbered densely
     let min_cells = (1.0 / (resolution_m * resolution_m)).ceil() as usize;
     let mut dense = vec![NO_ROOM; sizes.len()];
