@@ -1,0 +1,189 @@
+//! iceoryx2 backend: zero-copy publish–subscribe between processes on one
+//! host. Messages are encoded straight into the loaned shared-memory sample;
+//! receivers decode from shared memory. Publishers retry until delivered
+//! (no overflow), so map data is never lost. No presence: the coordinator
+//! relies on silence timeouts.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use iceoryx2::node::NodeState;
+use iceoryx2::prelude::*;
+use iceoryx2::service::ipc_threadsafe;
+
+use super::{Bus, BusError, Inbox, Listen, Presence, PresenceToken, Route, SharedCounters};
+use crate::codec::{self, CounterSnapshot};
+use crate::msg::{Envelope, RobotId};
+
+const BACKEND: &str = "iceoryx2";
+/// Ports per service: the fleet's robots plus tools (status viewers, load tests).
+const MAX_PORTS: usize = 256;
+/// Samples a subscriber buffers before publishers wait.
+const BUFFER: usize = 1024;
+
+type Service = ipc_threadsafe::Service;
+type Pub = iceoryx2::port::publisher::Publisher<Service, [u8], ()>;
+type PubSubFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, [u8], ()>;
+
+/// A bus over iceoryx2 services `p2x/<fleet>/uplink`, `…/robot/<id>/downlink`, `…/status`.
+pub struct IceoryxBus {
+    fleet: String,
+    node: Arc<Node<Service>>,
+    services: Mutex<HashMap<String, Arc<PubSubFactory>>>,
+    publishers: Mutex<HashMap<String, Pub>>,
+    counters: SharedCounters,
+    stop: Arc<AtomicBool>,
+}
+
+fn fail(e: impl std::fmt::Debug) -> BusError {
+    BusError::transport(BACKEND, format!("{e:?}"))
+}
+
+impl IceoryxBus {
+    /// Create a node for `fleet`, after removing what dead processes left behind.
+    pub fn open(fleet: &str) -> Result<Self, BusError> {
+        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+        let _ = Node::<Service>::list(Config::global_config(), |state| {
+            if let NodeState::Dead(view) = state {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+        let node =
+            NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Service>().map_err(fail)?;
+        Ok(Self {
+            fleet: fleet.to_string(),
+            node: Arc::new(node),
+            services: Mutex::new(HashMap::new()),
+            publishers: Mutex::new(HashMap::new()),
+            counters: SharedCounters::default(),
+            stop: Arc::new(AtomicBool::new(false)),
+        })
+    }
+
+    fn service_name(&self, route: Route) -> String {
+        match route {
+            Route::Uplink(_) => format!("p2x/{}/uplink", self.fleet),
+            Route::Downlink(id) => format!("p2x/{}/robot/{id}/downlink", self.fleet),
+            Route::Status => format!("p2x/{}/status", self.fleet),
+        }
+    }
+
+    fn service(&self, name: &str) -> Result<Arc<PubSubFactory>, BusError> {
+        let mut services = self.services.lock().map_err(fail)?;
+        if let Some(s) = services.get(name) {
+            return Ok(s.clone());
+        }
+        let service_name: ServiceName = name.try_into().map_err(fail)?;
+        let s = self
+            .node
+            .service_builder(&service_name)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(MAX_PORTS)
+            .max_subscribers(MAX_PORTS)
+            .max_nodes(MAX_PORTS * 2)
+            .subscriber_max_buffer_size(BUFFER)
+            .history_size(0)
+            .enable_safe_overflow(false)
+            .open_or_create()
+            .map_err(fail)?;
+        let s = Arc::new(s);
+        services.insert(name.to_string(), s.clone());
+        Ok(s)
+    }
+}
+
+impl Bus for IceoryxBus {
+    fn name(&self) -> &'static str {
+        BACKEND
+    }
+    fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
+        let name = self.service_name(route);
+        let len = codec::encoded_len(message)?;
+        let mut pubs = self.publishers.lock().map_err(fail)?;
+        if !pubs.contains_key(&name) {
+            let p = self
+                .service(&name)?
+                .publisher_builder()
+                .initial_max_slice_len(4096)
+                .allocation_strategy(AllocationStrategy::PowerOfTwo)
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .create()
+                .map_err(fail)?;
+            pubs.insert(name.clone(), p);
+        }
+        let publisher = pubs.get(&name).ok_or_else(|| fail("publisher vanished"))?;
+        let mut sample = publisher.loan_slice(len).map_err(fail)?;
+        codec::encode_into(message, sample.payload_mut())?;
+        sample.send().map_err(fail)?;
+        Ok(())
+    }
+    fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
+        let route = match what {
+            Listen::Uplinks => Route::Uplink(0),
+            Listen::Downlink(id) => Route::Downlink(id),
+            Listen::Status => Route::Status,
+        };
+        let service = self.service(&self.service_name(route))?;
+        let subscriber = service.subscriber_builder().buffer_size(BUFFER).create().map_err(fail)?;
+        let (tx, rx) = channel();
+        let counters = self.counters.clone();
+        let stop = self.stop.clone();
+        std::thread::Builder::new()
+            .name("iceoryx2-listen".into())
+            .spawn(move || poll(subscriber, tx, counters, stop, what))
+            .map_err(fail)?;
+        Ok(rx)
+    }
+    fn announce(&self, _id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError> {
+        Ok(None)
+    }
+    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError> {
+        Ok(None)
+    }
+    fn counters(&self) -> CounterSnapshot {
+        self.counters.snapshot()
+    }
+}
+
+/// Drain the subscriber into the inbox; back off from 20 µs to 1 ms when idle.
+fn poll(
+    subscriber: iceoryx2::port::subscriber::Subscriber<Service, [u8], ()>,
+    tx: Sender<Envelope>,
+    counters: SharedCounters,
+    stop: Arc<AtomicBool>,
+    what: Listen,
+) {
+    let mut idle_us = 20u64;
+    while !stop.load(Ordering::Relaxed) {
+        match subscriber.receive() {
+            Ok(Some(sample)) => {
+                idle_us = 20;
+                if let Ok(e) = counters.decode(sample.payload()) {
+                    // the downlink service of robot k only carries robot k's messages
+                    let keep = !matches!(what, Listen::Downlink(id) if id != e.robot);
+                    if keep && tx.send(e).is_err() {
+                        return;
+                    }
+                }
+            }
+            Ok(None) => {
+                std::thread::sleep(Duration::from_micros(idle_us));
+                idle_us = (idle_us * 2).min(1000);
+            }
+            Err(e) => {
+                tracing::warn!("iceoryx2 receive failed: {e:?}");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+    }
+}
+
+impl Drop for IceoryxBus {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}

@@ -1,0 +1,85 @@
+//! In-memory bus for unit tests: messages go through the codec like on the
+//! wire, then to every listener of a matching route in the same process.
+
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::{Arc, Mutex};
+
+use super::{Bus, BusError, Inbox, Listen, Presence, PresenceToken, Route, SharedCounters};
+use crate::codec::{self, CounterSnapshot};
+use crate::msg::{Envelope, RobotId};
+
+#[derive(Default)]
+struct Hub {
+    listeners: Vec<(Listen, Sender<Envelope>)>,
+    presence: Vec<Sender<Presence>>,
+}
+
+/// An in-process bus; clones share the same hub (like peers on one network).
+#[derive(Clone, Default)]
+pub struct MemoryBus {
+    hub: Arc<Mutex<Hub>>,
+    counters: SharedCounters,
+}
+
+impl MemoryBus {
+    /// A new, empty hub.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Deliver raw bytes on `route`, as a faulty or hostile peer might send
+    /// them (for tests of the drop-and-count path).
+    pub fn inject_raw(&self, route: Route, bytes: &[u8]) {
+        if let Ok(e) = self.counters.decode(bytes) {
+            self.deliver(route, e);
+        }
+    }
+    fn deliver(&self, route: Route, e: Envelope) {
+        let Ok(mut hub) = self.hub.lock() else { return };
+        hub.listeners.retain(|(l, tx)| !l.hears(route) || tx.send(e.clone()).is_ok());
+    }
+    fn broadcast(hub: &Arc<Mutex<Hub>>, p: Presence) {
+        if let Ok(mut hub) = hub.lock() {
+            hub.presence.retain(|tx| tx.send(p).is_ok());
+        }
+    }
+}
+
+/// Announces on creation, withdraws on drop.
+struct MemoryToken {
+    hub: Arc<Mutex<Hub>>,
+    id: RobotId,
+}
+
+impl Drop for MemoryToken {
+    fn drop(&mut self) {
+        MemoryBus::broadcast(&self.hub, Presence::Left(self.id));
+    }
+}
+
+impl Bus for MemoryBus {
+    fn name(&self) -> &'static str {
+        "memory"
+    }
+    fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
+        let bytes = codec::encode(message)?;
+        self.inject_raw(route, &bytes);
+        Ok(())
+    }
+    fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
+        let (tx, rx) = channel();
+        self.hub.lock().map_err(|e| BusError::transport("memory", e))?.listeners.push((what, tx));
+        Ok(rx)
+    }
+    fn announce(&self, id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError> {
+        Self::broadcast(&self.hub, Presence::Joined(id));
+        Ok(Some(Box::new(MemoryToken { hub: self.hub.clone(), id })))
+    }
+    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError> {
+        let (tx, rx) = channel();
+        self.hub.lock().map_err(|e| BusError::transport("memory", e))?.presence.push(tx);
+        Ok(Some(rx))
+    }
+    fn counters(&self) -> CounterSnapshot {
+        self.counters.snapshot()
+    }
+}

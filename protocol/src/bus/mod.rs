@@ -1,0 +1,113 @@
+//! The `Bus`: how robots and the coordinator reach each other, with three
+//! backends behind one trait (Zenoh across hosts, iceoryx2 shared memory on
+//! one host, in-memory for unit tests) and one conformance suite
+//! (`tests/conformance.rs`) run against each.
+//!
+//! Routes, not key expressions, are the interface: each backend maps them to
+//! its own names (Zenoh keys in [`crate::keys`], iceoryx2 service names).
+//! Every backend encodes through [`crate::codec`] and decodes with the
+//! receiving side's [`Counters`], so bad bytes are dropped and counted.
+
+use std::sync::mpsc::Receiver;
+use std::sync::Arc;
+
+use crate::codec::{CounterSnapshot, Counters};
+use crate::msg::{Envelope, RobotId};
+
+pub mod iceoryx;
+pub mod memory;
+pub mod zenoh;
+
+/// Where a message goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Route {
+    /// From robot `id` to the coordinator.
+    Uplink(RobotId),
+    /// From the coordinator to robot `id`.
+    Downlink(RobotId),
+    /// From the coordinator to everyone.
+    Status,
+}
+
+/// What to listen to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Listen {
+    /// Every robot's uplink (the coordinator).
+    Uplinks,
+    /// One robot's downlink.
+    Downlink(RobotId),
+    /// The coordinator's status.
+    Status,
+}
+
+impl Listen {
+    /// Whether a message sent on `route` reaches this listener.
+    pub fn hears(&self, route: Route) -> bool {
+        match (self, route) {
+            (Listen::Uplinks, Route::Uplink(_)) | (Listen::Status, Route::Status) => true,
+            (Listen::Downlink(a), Route::Downlink(b)) => *a == b,
+            _ => false,
+        }
+    }
+}
+
+/// A robot appearing or disappearing (Zenoh liveliness).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Presence {
+    /// The robot's token appeared.
+    Joined(RobotId),
+    /// The robot's token is gone (process ended, link lost).
+    Left(RobotId),
+}
+
+/// Why a bus operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The message could not be encoded.
+    #[error(transparent)]
+    Encode(#[from] crate::codec::EncodeError),
+    /// The transport refused or failed.
+    #[error("{backend}: {reason}")]
+    Transport {
+        /// Which backend.
+        backend: &'static str,
+        /// What it said.
+        reason: String,
+    },
+}
+
+impl BusError {
+    pub(crate) fn transport(backend: &'static str, reason: impl std::fmt::Display) -> Self {
+        BusError::Transport { backend, reason: reason.to_string() }
+    }
+}
+
+/// Something that keeps a robot's presence announced while it lives.
+pub trait PresenceToken: Send {}
+impl<T: Send> PresenceToken for T {}
+
+/// Messages heard on one [`Listen`], decoded and in order of arrival.
+pub type Inbox = Receiver<Envelope>;
+
+/// A message bus between robots and the coordinator.
+pub trait Bus: Send + Sync {
+    /// Backend name for logs ("zenoh", "iceoryx2", "memory").
+    fn name(&self) -> &'static str;
+    /// Send `message` on `route`. Map data must not be dropped: backends
+    /// block (Zenoh `CongestionControl::Block`, iceoryx2 retry) rather than lose it.
+    fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError>;
+    /// Start listening; the inbox gets every message sent on a matching
+    /// route from now on (undecodable ones are dropped and counted).
+    fn listen(&self, what: Listen) -> Result<Inbox, BusError>;
+    /// Announce robot `id` as present until the token is dropped; `None`
+    /// where the backend has no presence (the coordinator then relies on
+    /// silence timeouts alone).
+    fn announce(&self, id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError>;
+    /// Presence events, or `None` where the backend has none.
+    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError>;
+    /// What this side has received so far.
+    fn counters(&self) -> CounterSnapshot;
+}
+
+/// Shared receive counters of a backend.
+pub(crate) type SharedCounters = Arc<Counters>;

@@ -1,0 +1,172 @@
+//! Zenoh backend: peer mode on loopback by default, or any mode (router,
+//! client, TLS) from a Zenoh config file. Map data is sent with
+//! `CongestionControl::Block`; robot presence uses liveliness tokens.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::mpsc::{channel, Receiver};
+use std::sync::Mutex;
+
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::{Session, Wait};
+
+use super::{Bus, BusError, Inbox, Listen, Presence, PresenceToken, Route, SharedCounters};
+use crate::codec::{self, CounterSnapshot};
+use crate::keys;
+use crate::msg::{Envelope, RobotId};
+
+/// How to open the Zenoh session.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ZenohMode {
+    /// Peer mode, multicast scouting off: listen on `listen`, connect to `connect`
+    /// (endpoints such as `tcp/127.0.0.1:7447`).
+    Peer {
+        /// Endpoints to listen on.
+        listen: Vec<String>,
+        /// Endpoints to connect to.
+        connect: Vec<String>,
+    },
+    /// A Zenoh JSON5 config file (router, client, TLS, access control).
+    ConfigFile(PathBuf),
+}
+
+const BACKEND: &str = "zenoh";
+
+/// A bus over one Zenoh session.
+pub struct ZenohBus {
+    fleet: String,
+    session: Session,
+    publishers: Mutex<HashMap<String, Publisher<'static>>>,
+    subscribers: Mutex<Vec<Subscriber<()>>>,
+    counters: SharedCounters,
+}
+
+impl ZenohBus {
+    /// Open a session for `fleet`.
+    pub fn open(fleet: &str, mode: &ZenohMode) -> Result<Self, BusError> {
+        let fail = |e: zenoh::Error| BusError::transport(BACKEND, e);
+        let config = match mode {
+            ZenohMode::ConfigFile(path) => zenoh::Config::from_file(path)
+                .map_err(|e| BusError::transport(BACKEND, format!("config {}: {e}", path.display())))?,
+            ZenohMode::Peer { listen, connect } => {
+                let mut c = zenoh::Config::default();
+                let list = |v: &[String]| serde_json_list(v);
+                c.insert_json5("mode", "\"peer\"").map_err(fail)?;
+                c.insert_json5("scouting/multicast/enabled", "false").map_err(fail)?;
+                c.insert_json5("listen/endpoints", &list(listen)).map_err(fail)?;
+                c.insert_json5("connect/endpoints", &list(connect)).map_err(fail)?;
+                c
+            }
+        };
+        let session = zenoh::open(config).wait().map_err(fail)?;
+        Ok(Self {
+            fleet: fleet.to_string(),
+            session,
+            publishers: Mutex::new(HashMap::new()),
+            subscribers: Mutex::new(Vec::new()),
+            counters: SharedCounters::default(),
+        })
+    }
+
+    fn subscribe(&self, key: &str, tx: std::sync::mpsc::Sender<Envelope>) -> Result<(), BusError> {
+        let counters = self.counters.clone();
+        let sub = self
+            .session
+            .declare_subscriber(key.to_string())
+            .callback(move |sample| {
+                if let Ok(e) = counters.decode(&sample.payload().to_bytes()) {
+                    let _ = tx.send(e);
+                }
+            })
+            .wait()
+            .map_err(|e| BusError::transport(BACKEND, e))?;
+        self.subscribers.lock().map_err(|e| BusError::transport(BACKEND, e))?.push(sub);
+        Ok(())
+    }
+}
+
+/// A JSON list of strings.
+fn serde_json_list(items: &[String]) -> String {
+    let quoted: Vec<String> = items.iter().map(|s| format!("\"{}\"", s.replace('"', ""))).collect();
+    format!("[{}]", quoted.join(","))
+}
+
+impl Bus for ZenohBus {
+    fn name(&self) -> &'static str {
+        BACKEND
+    }
+    fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
+        let key = keys::route_key(&self.fleet, route, message.message.kind());
+        let bytes = codec::encode(message)?;
+        let mut pubs = self.publishers.lock().map_err(|e| BusError::transport(BACKEND, e))?;
+        if !pubs.contains_key(&key) {
+            let p = self
+                .session
+                .declare_publisher(key.clone())
+                .congestion_control(CongestionControl::Block)
+                .wait()
+                .map_err(|e| BusError::transport(BACKEND, e))?;
+            pubs.insert(key.clone(), p);
+        }
+        let publisher = pubs.get(&key).ok_or_else(|| BusError::transport(BACKEND, "publisher vanished"))?;
+        publisher.put(bytes).wait().map_err(|e| BusError::transport(BACKEND, e))
+    }
+    fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
+        let (tx, rx) = channel();
+        for key in keys::listen_keys(&self.fleet, what) {
+            self.subscribe(&key, tx.clone())?;
+        }
+        Ok(rx)
+    }
+    fn announce(&self, id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError> {
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(keys::alive(&self.fleet, id))
+            .wait()
+            .map_err(|e| BusError::transport(BACKEND, e))?;
+        Ok(Some(Box::new(token)))
+    }
+    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError> {
+        let (tx, rx) = channel();
+        let prefix = keys::alive_prefix(&self.fleet);
+        let sub = self
+            .session
+            .liveliness()
+            .declare_subscriber(format!("{prefix}*"))
+            .history(true)
+            .callback(move |sample| {
+                let id = sample.key_expr().as_str().strip_prefix(&prefix).and_then(|s| s.parse::<RobotId>().ok());
+                if let Some(id) = id {
+                    let event = match sample.kind() {
+                        SampleKind::Put => Presence::Joined(id),
+                        SampleKind::Delete => Presence::Left(id),
+                    };
+                    let _ = tx.send(event);
+                }
+            })
+            .wait()
+            .map_err(|e| BusError::transport(BACKEND, e))?;
+        self.subscribers.lock().map_err(|e| BusError::transport(BACKEND, e))?.push(sub);
+        Ok(Some(rx))
+    }
+    fn counters(&self) -> CounterSnapshot {
+        self.counters.snapshot()
+    }
+}
+
+/// A free TCP port on loopback (bound, then released) for a peer to listen on.
+pub fn free_loopback_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+impl Drop for ZenohBus {
+    fn drop(&mut self) {
+        if let Ok(mut subs) = self.subscribers.lock() {
+            subs.clear();
+        }
+        let _ = self.session.close().wait();
+    }
+}

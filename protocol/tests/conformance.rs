@@ -1,0 +1,179 @@
+//! One conformance suite, run against every `Bus` backend: in-memory,
+//! Zenoh peers over loopback TCP, iceoryx2 shared memory. Every wait has a
+//! timeout.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::{Duration, Instant};
+
+use p2x_protocol::bus::iceoryx::IceoryxBus;
+use p2x_protocol::bus::memory::MemoryBus;
+use p2x_protocol::bus::zenoh::{free_loopback_port, ZenohBus, ZenohMode};
+use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
+use p2x_protocol::msg::*;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+fn fleet(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    format!("conf{tag}{}x{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
+}
+
+/// (coordinator side, robot side) of one fleet.
+fn pair(backend: &str) -> (Box<dyn Bus>, Box<dyn Bus>) {
+    match backend {
+        "memory" => {
+            let a = MemoryBus::new();
+            (Box::new(a.clone()), Box::new(a))
+        }
+        "zenoh" => {
+            let f = fleet("z");
+            let port = free_loopback_port().unwrap();
+            let endpoint = format!("tcp/127.0.0.1:{port}");
+            let coord =
+                ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
+            let robot = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+            (Box::new(coord), Box::new(robot))
+        }
+        "iceoryx2" => {
+            let f = fleet("i");
+            (Box::new(IceoryxBus::open(&f).unwrap()), Box::new(IceoryxBus::open(&f).unwrap()))
+        }
+        other => panic!("no backend {other}"),
+    }
+}
+
+fn tile(seq: u64, bytes: usize) -> Message {
+    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: vec![(seq % 251) as u8; bytes] })
+}
+
+/// The robot repeats `Hello` until the coordinator hears one (links can
+/// drop what is sent in their first moments): the readiness handshake.
+fn handshake(coord_in: &Inbox, robot: &dyn Bus, id: RobotId) {
+    let frame = MapFrame { width: 10, height: 10, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
+    let hello = Envelope::new(id, Message::Hello(Hello { name: "r".into(), frame, at: WireCell { row: 1, col: 1 } }));
+    let t0 = Instant::now();
+    loop {
+        robot.send(Route::Uplink(id), &hello).unwrap();
+        if let Ok(e) = coord_in.recv_timeout(Duration::from_millis(100)) {
+            if matches!(e.message, Message::Hello(_)) && e.robot == id {
+                break;
+            }
+        }
+        assert!(t0.elapsed() < WAIT, "no handshake");
+    }
+    // drain repeated hellos
+    while coord_in.recv_timeout(Duration::from_millis(200)).is_ok() {}
+}
+
+fn suite(backend: &str) {
+    let (coord, robot) = pair(backend);
+    let coord_in = coord.listen(Listen::Uplinks).unwrap();
+    let robot_in = robot.listen(Listen::Downlink(1)).unwrap();
+    let other_in = robot.listen(Listen::Downlink(2)).unwrap();
+    let status_a = robot.listen(Listen::Status).unwrap();
+    let status_b = coord.listen(Listen::Status).unwrap();
+    handshake(&coord_in, robot.as_ref(), 1);
+
+    // uplink: 2000 tiles, none lost, in order
+    for seq in 1..=2000u64 {
+        robot.send(Route::Uplink(1), &Envelope::new(1, tile(seq, 1024))).unwrap();
+    }
+    for want in 1..=2000u64 {
+        let e = coord_in.recv_timeout(WAIT).unwrap_or_else(|_| panic!("{backend}: tile {want} lost"));
+        assert_eq!(e.robot, 1);
+        match e.message {
+            Message::MapTile(t) => assert_eq!(t.seq, want, "{backend}: out of order"),
+            m => panic!("{backend}: unexpected {m:?}"),
+        }
+    }
+
+    // a 1 MiB message goes through whole
+    robot.send(Route::Uplink(1), &Envelope::new(1, tile(7, 1 << 20))).unwrap();
+    match coord_in.recv_timeout(WAIT).unwrap().message {
+        Message::MapTile(t) => assert_eq!(t.packed.len(), 1 << 20),
+        m => panic!("{m:?}"),
+    }
+
+    // downlink reaches its robot only
+    let goal =
+        Goal { plan_id: 5, target: Some(WireCell { row: 2, col: 3 }), room: None, alternatives: vec![], expiry_ms: 1 };
+    coord.send(Route::Downlink(1), &Envelope::new(1, Message::Goal(goal.clone()))).unwrap();
+    assert_eq!(robot_in.recv_timeout(WAIT).unwrap().message, Message::Goal(goal));
+    assert!(other_in.recv_timeout(Duration::from_millis(300)).is_err(), "{backend}: robot 2 heard robot 1's goal");
+
+    // status reaches every listener
+    let status = CoordinatorStatus {
+        coordinator: 1,
+        cycles: 3,
+        cycle_ms: 1.0,
+        stages: vec![],
+        robots: vec![],
+        known_cells: 0,
+        free_cells: 0,
+        frontiers: 0,
+        finished: false,
+    };
+    coord.send(Route::Status, &Envelope::new(0, Message::Status(status.clone()))).unwrap();
+    for inbox in [&status_a, &status_b] {
+        assert_eq!(inbox.recv_timeout(WAIT).unwrap().message, Message::Status(status.clone()));
+    }
+    assert!(coord.counters().received >= 2001);
+    assert_eq!(coord.counters().malformed, 0);
+
+    // presence where the backend has it
+    if let Some(events) = coord.presence().unwrap() {
+        let token = robot.announce(9).unwrap().expect("a backend with presence gives tokens");
+        let deadline = Instant::now() + WAIT;
+        loop {
+            match events.recv_timeout(WAIT) {
+                Ok(Presence::Joined(9)) => break,
+                Ok(_) => {}
+                Err(_) => panic!("{backend}: no join"),
+            }
+            assert!(Instant::now() < deadline);
+        }
+        drop(token);
+        loop {
+            match events.recv_timeout(WAIT) {
+                Ok(Presence::Left(9)) => break,
+                Ok(_) => {}
+                Err(_) => panic!("{backend}: no leave"),
+            }
+        }
+    } else {
+        assert!(robot.announce(9).unwrap().is_none());
+    }
+}
+
+#[test]
+fn memory_backend_conforms() {
+    suite("memory");
+}
+
+#[test]
+fn zenoh_backend_conforms() {
+    suite("zenoh");
+}
+
+#[test]
+fn iceoryx2_backend_conforms() {
+    suite("iceoryx2");
+}
+
+#[test]
+fn bad_bytes_are_dropped_and_counted() {
+    let bus = MemoryBus::new();
+    let inbox = bus.listen(Listen::Uplinks).unwrap();
+    bus.inject_raw(Route::Uplink(1), &[1, 2, 3, 255, 255, 255]);
+    bus.inject_raw(Route::Uplink(1), &[]);
+    let mut other_version = Envelope::new(1, Message::Bye);
+    other_version.version += 1;
+    bus.inject_raw(Route::Uplink(1), &p2x_protocol::codec::encode(&other_version).unwrap());
+    bus.send(Route::Uplink(1), &Envelope::new(1, Message::Bye)).unwrap();
+    assert_eq!(inbox.recv_timeout(WAIT).unwrap().message, Message::Bye);
+    assert!(inbox.recv_timeout(Duration::from_millis(50)).is_err());
+    let c = bus.counters();
+    assert_eq!((c.received, c.malformed, c.wrong_version), (1, 2, 1));
+}
