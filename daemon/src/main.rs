@@ -2,6 +2,7 @@
 
 mod bench_cmd;
 mod explore_cmd;
+mod fleet_cmd;
 mod progress;
 mod segment_cmd;
 mod tsp_cmd;
@@ -29,6 +30,8 @@ enum Command {
     Tsp(tsp_cmd::TspArgs),
     /// Score room segmentation on the IPA maps against their ground truth.
     SegmentEval(segment_cmd::SegEvalArgs),
+    /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
+    FleetBench(fleet_cmd::FleetBenchArgs),
 }
 
 /// The mission settings both commands share, with their arguments checked.
@@ -47,5 +50,6 @@ fn main() -> Result<()> {
         Command::Segment(args) => segment_cmd::run_segment(args),
         Command::SegmentEval(args) => segment_cmd::run(args),
         Command::Tsp(args) => tsp_cmd::run(args),
+        Command::FleetBench(args) => fleet_cmd::run(args),
     }
 }

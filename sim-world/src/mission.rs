@@ -11,7 +11,8 @@ use std::time::Instant;
 
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::strategy::{BlacklistDisc, Candidates, FrontierParams, Strategy};
+use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
+use p2x_core::strategy::{BlacklistDisc, FrontierParams, Strategy};
 use p2x_core::{Cell, CellPos, Grid};
 use serde::Serialize;
 
@@ -33,6 +34,13 @@ pub struct MissionConfig {
     /// Robot radius (m): planning uses the observed map with obstacles grown
     /// by it. 0 (the paper's setting) plans on the observed map itself.
     pub robot_radius_m: f64,
+}
+
+impl MissionConfig {
+    /// The planning settings of one decision (claims apply to fleets only).
+    pub fn plan_params(&self) -> PlanParams {
+        PlanParams { frontier: self.frontier, robot_radius_m: self.robot_radius_m, ..PlanParams::default() }
+    }
 }
 
 impl Default for MissionConfig {
@@ -167,32 +175,18 @@ pub fn run_mission(
         }
         let tp = Instant::now();
         let seed = p2x_core::rng::mix_seed(&[config.seed, decisions as u64]);
-        let inflated = (config.robot_radius_m > 0.0).then(|| {
-            let mut m = observed.inflated(config.robot_radius_m);
-            m.set(robot, Cell::Free);
-            m
-        });
-        let plan_map = inflated.as_ref().unwrap_or(&observed);
-        let cand = Candidates::prepare(plan_map, robot, &blacklist, &config.frontier, seed);
-        let choice = strategy.choose(&cand);
-        let route = choice.and_then(|k| {
-            let goal = cand.clusters[k].representative;
-            cand.field.path_to(plan_map, goal).map(|p| (goal, p))
-        });
+        let outcome = plan_robot(&observed, robot, &[], &blacklist, strategy, &config.plan_params(), seed);
         plan_times_s.push(tp.elapsed().as_secs_f64());
         decisions += 1;
-        let Some((goal, route)) = route else {
-            if let Some(k) = choice {
+        let (goal, route) = match outcome {
+            PlanOutcome::Goal(choice) => (choice.target, choice.route),
+            PlanOutcome::NoPath(target) => {
                 // chosen but no path: should not happen, never loop on it
-                blacklist.push(BlacklistDisc {
-                    centre: cand.clusters[k].representative,
-                    radius_cells: config.blacklist_radius_m / res,
-                });
+                blacklist.push(BlacklistDisc { centre: target, radius_cells: config.blacklist_radius_m / res });
                 continue;
             }
-            break Outcome::Complete;
+            PlanOutcome::Done => break Outcome::Complete,
         };
-        drop(cand);
         for &next in &route[1..] {
             robot = next;
             path.push(next);

@@ -1,0 +1,156 @@
+//! One planning decision for one robot of a fleet, shared by the in-process
+//! missions (one robot or many) and the coordinator daemon.
+//!
+//! Fleet assignment: robots are planned one at a time, each on the merged
+//! map from its own pose with its own strategy. The goals the other robots
+//! hold are *claimed*: frontier cells within `claim_radius_m` of another
+//! robot's goal are left out of this robot's candidates, so robots spread
+//! over different parts of the building instead of chasing one frontier.
+//! When every frontier is claimed the robot plans without claims (it helps
+//! rather than idles). Unresolvable goals are blacklisted with a radius.
+
+use crate::grid::{Cell, CellPos, Grid};
+use crate::strategy::{BlacklistDisc, Candidates, FrontierParams, Strategy};
+
+/// Settings of a planning decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanParams {
+    /// Frontier clustering.
+    pub frontier: FrontierParams,
+    /// Frontier cells this close (m) to another robot's goal are claimed by it.
+    pub claim_radius_m: f64,
+    /// Obstacles grown by this radius (m) for planning; 0 plans on the map itself.
+    pub robot_radius_m: f64,
+}
+
+impl Default for PlanParams {
+    fn default() -> Self {
+        Self { frontier: FrontierParams::default(), claim_radius_m: 6.0, robot_radius_m: 0.0 }
+    }
+}
+
+/// A chosen goal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalChoice {
+    /// The target frontier cell (a cluster representative).
+    pub target: CellPos,
+    /// Path cost (m) from the robot.
+    pub cost_m: f64,
+    /// The shortest path on the planning map, robot and target included.
+    pub route: Vec<CellPos>,
+    /// The next-best clusters by path cost (m), best first, at most 3.
+    pub alternatives: Vec<(CellPos, f64)>,
+    /// Whether it was chosen ignoring other robots' claims (all were claimed).
+    pub shares_claim: bool,
+}
+
+/// What one decision gives.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlanOutcome {
+    /// Go there.
+    Goal(GoalChoice),
+    /// The strategy chose this target but no path leads there: blacklist it
+    /// and decide again.
+    NoPath(CellPos),
+    /// No reachable frontier is left for this robot.
+    Done,
+}
+
+/// Decide the next goal of a robot at `robot` on `map`, keeping off `claimed`
+/// (the other robots' goals) and the blacklist.
+pub fn plan_robot(
+    map: &Grid,
+    robot: CellPos,
+    claimed: &[CellPos],
+    blacklist: &[BlacklistDisc],
+    strategy: &mut dyn Strategy,
+    params: &PlanParams,
+    seed: u64,
+) -> PlanOutcome {
+    let res = map.resolution_m();
+    let inflated = (params.robot_radius_m > 0.0).then(|| {
+        let mut m = map.inflated(params.robot_radius_m);
+        m.set(robot, Cell::Free);
+        m
+    });
+    let plan_map = inflated.as_ref().unwrap_or(map);
+    let claims: Vec<BlacklistDisc> = blacklist
+        .iter()
+        .copied()
+        .chain(claimed.iter().map(|&c| BlacklistDisc { centre: c, radius_cells: params.claim_radius_m / res }))
+        .collect();
+    let mut shares_claim = false;
+    let mut cand = Candidates::prepare(plan_map, robot, &claims, &params.frontier, seed);
+    if cand.clusters.is_empty() && !claimed.is_empty() {
+        cand = Candidates::prepare(plan_map, robot, blacklist, &params.frontier, seed);
+        shares_claim = true;
+    }
+    let Some(k) = strategy.choose(&cand) else {
+        return PlanOutcome::Done;
+    };
+    let target = cand.clusters[k].representative;
+    let Some(route) = cand.field.path_to(plan_map, target) else {
+        return PlanOutcome::NoPath(target);
+    };
+    let mut order: Vec<usize> = (0..cand.clusters.len()).filter(|&j| j != k).collect();
+    order.sort_by_key(|&j| (cand.robot_cost[j], j));
+    let alternatives =
+        order.iter().take(3).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
+    PlanOutcome::Goal(GoalChoice { target, cost_m: cand.robot_cost_m(k), route, alternatives, shares_claim })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::strategy::Nearest;
+
+    /// A corridor with unexplored ends left and right.
+    fn corridor() -> Grid {
+        Grid::from_ascii(
+            "
+            ##############################
+            ?............................?
+            ?............................?
+            ##############################",
+            0.2,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_claimed_side_sends_the_next_robot_the_other_way() {
+        let map = corridor();
+        let params = PlanParams { claim_radius_m: 2.0, ..Default::default() };
+        let at = CellPos::new(1, 10);
+        let PlanOutcome::Goal(first) = plan_robot(&map, at, &[], &[], &mut Nearest, &params, 1) else {
+            panic!("no goal")
+        };
+        assert_eq!(first.target.col, 1, "nearest end first");
+        let PlanOutcome::Goal(second) = plan_robot(&map, at, &[first.target], &[], &mut Nearest, &params, 1) else {
+            panic!("no goal")
+        };
+        assert_eq!(second.target.col, 28, "the claimed end is left to the first robot");
+        assert!(!second.shares_claim);
+        assert_eq!(second.route.first(), Some(&at));
+        assert_eq!(second.route.last(), Some(&second.target));
+        assert_eq!(second.alternatives.len(), 0, "the claimed cluster is no alternative");
+    }
+
+    #[test]
+    fn when_everything_is_claimed_the_robot_helps() {
+        let map = corridor();
+        let params = PlanParams { claim_radius_m: 100.0, ..Default::default() };
+        let at = CellPos::new(1, 10);
+        let out = plan_robot(&map, at, &[CellPos::new(1, 1)], &[], &mut Nearest, &params, 1);
+        assert!(matches!(out, PlanOutcome::Goal(g) if g.shares_claim));
+    }
+
+    #[test]
+    fn nothing_left_is_done() {
+        let map = Grid::from_ascii("#####\n#...#\n#####", 0.2).unwrap();
+        assert_eq!(
+            plan_robot(&map, CellPos::new(1, 2), &[], &[], &mut Nearest, &PlanParams::default(), 0),
+            PlanOutcome::Done
+        );
+    }
+}

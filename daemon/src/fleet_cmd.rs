@@ -1,0 +1,175 @@
+//! `p2x fleet-bench`: the fleet gain. The largest scenes of a manifest are
+//! explored by 1, 2, 4… robots released together at the scene's start (on
+//! neighbouring cells), each planned as the coordinator plans it; the
+//! makespan (longest robot path) of N robots is compared with one robot's.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use anyhow::{bail, Context, Result};
+use p2x_sim::bench::{parse_manifest, prepare_scene, StrategyKind};
+use p2x_sim::fleet::{run_fleet, spread_starts};
+use serde::Serialize;
+
+use crate::progress::{fmt_duration, ProgressBar};
+
+/// Arguments of `p2x fleet-bench`.
+#[derive(Debug, clap::Args)]
+pub struct FleetBenchArgs {
+    /// TSV manifest (as for `p2x bench`).
+    #[arg(long)]
+    pub manifest: PathBuf,
+    /// Use only this many scenes, the largest by reachable free area.
+    #[arg(long, default_value_t = 10)]
+    pub largest: usize,
+    /// Comma-separated fleet sizes; the first is the baseline.
+    #[arg(long, default_value = "1,2,4")]
+    pub robots: String,
+    /// Strategy of every robot (nearest, nbv, tsp, p2-observed).
+    #[arg(long, default_value = "tsp")]
+    pub strategy: String,
+    /// Frontiers within this distance (m) of another robot's goal are left to it.
+    #[arg(long, default_value_t = 6.0)]
+    pub claim_radius: f64,
+    /// Grid resolution (m/cell).
+    #[arg(long, default_value_t = 0.2)]
+    pub resolution: f64,
+    /// Seed for random starts and strategies.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write every run to this JSON file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct FleetRun {
+    scene: String,
+    robots: usize,
+    makespan_m: f64,
+    total_m: f64,
+    coverage: f64,
+    complete: bool,
+}
+
+/// Run the fleet benchmark.
+pub fn run(args: &FleetBenchArgs) -> Result<()> {
+    let sizes: Vec<usize> = args
+        .robots
+        .split(',')
+        .map(|s| s.trim().parse::<usize>().ok().filter(|&n| n > 0))
+        .collect::<Option<_>>()
+        .with_context(|| format!("--robots {:?}: expected positive counts like 1,2,4", args.robots))?;
+    if sizes.is_empty() {
+        bail!("--robots names no fleet size");
+    }
+    let kind = StrategyKind::parse(&args.strategy)?;
+    if kind == StrategyKind::Oracle {
+        bail!("the oracle is evaluation-only and has no fleet mode");
+    }
+    let rows = parse_manifest(&args.manifest)?;
+    let loading = ProgressBar::new("loading", rows.len());
+    let mut scenes = Vec::new();
+    for row in &rows {
+        let scene = prepare_scene(row, args.resolution, args.seed, None)
+            .with_context(|| format!("{}:{}", args.manifest.display(), row.line))?;
+        loading.inc(&scene.world.name);
+        scenes.push(scene);
+    }
+    scenes.sort_by(|a, b| b.reachable_m2.total_cmp(&a.reachable_m2));
+    scenes.truncate(args.largest);
+    let config = crate::mission_config(args.seed, 0.0)?;
+    let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| sizes.iter().map(move |&n| (s, n))).collect();
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let bar = ProgressBar::new("fleet", jobs.len());
+    let next = AtomicUsize::new(0);
+    let out = Mutex::new(Vec::new());
+    let started = std::time::Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| loop {
+                let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
+                let scene = &scenes[si];
+                let starts = spread_starts(&scene.world.grid, scene.start, n);
+                let mut strategies: Vec<_> = (0..starts.len()).filter_map(|_| kind.make(0.08)).collect();
+                let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, args.claim_radius);
+                bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
+                let run = FleetRun {
+                    scene: scene.world.name.clone(),
+                    robots: n,
+                    makespan_m: r.makespan_m,
+                    total_m: r.path_m.iter().sum(),
+                    coverage: r.coverage,
+                    complete: r.outcome == p2x_sim::mission::Outcome::Complete,
+                };
+                if let Ok(mut o) = out.lock() {
+                    o.push((si, run));
+                }
+            });
+        }
+    });
+    let mut runs = out.into_inner().unwrap_or_else(|e| e.into_inner());
+    runs.sort_by(|a, b| (a.0, a.1.robots).cmp(&(b.0, b.1.robots)));
+    let runs: Vec<FleetRun> = runs.into_iter().map(|(_, r)| r).collect();
+    print!("{}", table(&runs, &sizes));
+    println!(
+        "\n{} runs on {} scenes ({} strategy, claim radius {} m), {} threads, wall time {}",
+        runs.len(),
+        scenes.len(),
+        kind.label(),
+        args.claim_radius,
+        threads,
+        fmt_duration(started.elapsed().as_secs_f64())
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&runs)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if runs.iter().any(|r| !r.complete) {
+        bail!("some fleet runs hit the step cap");
+    }
+    Ok(())
+}
+
+/// Per-scene makespans and the gain of each fleet size over the first.
+fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
+    let mut out = format!("{:<32}", "scene");
+    for n in sizes {
+        out += &format!("{:>12}", format!("x{n} m"));
+    }
+    for n in &sizes[1..] {
+        out += &format!("{:>10}", format!("gain x{n}"));
+    }
+    out += "\n";
+    let mut scenes: Vec<&str> = runs.iter().map(|r| r.scene.as_str()).collect();
+    scenes.dedup();
+    let makespan = |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n).map(|r| r.makespan_m);
+    let mut gains: Vec<Vec<f64>> = vec![Vec::new(); sizes.len()];
+    for scene in &scenes {
+        out += &format!("{:<32}", scene.chars().take(31).collect::<String>());
+        for n in sizes {
+            out += &format!("{:>12.1}", makespan(scene, *n).unwrap_or(f64::NAN));
+        }
+        let base = makespan(scene, sizes[0]).unwrap_or(f64::NAN);
+        for (i, n) in sizes.iter().enumerate().skip(1) {
+            let g = base / makespan(scene, *n).unwrap_or(f64::NAN);
+            gains[i].push(g);
+            out += &format!("{:>9.2}x", g);
+        }
+        out += "\n";
+    }
+    out += &format!("{:<32}", "mean");
+    for n in sizes {
+        let v: Vec<f64> = scenes.iter().filter_map(|s| makespan(s, *n)).collect();
+        out += &format!("{:>12.1}", v.iter().sum::<f64>() / v.len().max(1) as f64);
+    }
+    for g in gains.iter().skip(1) {
+        out += &format!("{:>9.2}x", g.iter().sum::<f64>() / g.len().max(1) as f64);
+    }
+    out + "\n"
+}

@@ -1,0 +1,221 @@
+//! The in-process fleet mission: several robots on one shared map, moving in
+//! lockstep (one cell per robot per tick), each planned with
+//! [`p2x_core::fleet::plan_robot`] while the others' goals are claimed — the
+//! same decision the coordinator daemon takes, without the transport. Used
+//! to measure the fleet gain (makespan with N robots against one).
+
+use std::collections::VecDeque;
+
+use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
+use p2x_core::frontier::is_frontier_with;
+use p2x_core::nav::{path_length_m, reachable_mask};
+use p2x_core::strategy::{BlacklistDisc, Strategy};
+use p2x_core::{Cell, CellPos, Grid};
+
+use crate::lidar::Lidar;
+use crate::mission::{blank_like, coverage, MissionConfig, Outcome};
+
+/// The outcome of a fleet mission.
+#[derive(Debug, Clone)]
+pub struct FleetResult {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Path length (m) of each robot.
+    pub path_m: Vec<f64>,
+    /// The longest robot path (m): the fleet's makespan in distance.
+    pub makespan_m: f64,
+    /// Observed share of the reachable free ground truth.
+    pub coverage: f64,
+    /// Decisions of all robots.
+    pub decisions: usize,
+    /// Cells each robot occupied, in order.
+    pub paths: Vec<Vec<CellPos>>,
+    /// The shared map at the end.
+    pub observed: Grid,
+}
+
+/// `n` distinct free cells nearest to `start` (breadth-first), `start` first:
+/// where a fleet released at one spot stands.
+pub fn spread_starts(truth: &Grid, start: CellPos, n: usize) -> Vec<CellPos> {
+    let mut seen = vec![false; truth.len()];
+    let mut queue = VecDeque::from([start]);
+    seen[truth.index(start)] = true;
+    let mut out = Vec::new();
+    while let Some(p) = queue.pop_front() {
+        out.push(p);
+        if out.len() == n {
+            break;
+        }
+        for (dr, dc) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+            let (r, c) = (p.row as i64 + dr, p.col as i64 + dc);
+            if r < 0 || c < 0 {
+                continue;
+            }
+            let q = CellPos::new(r as u32, c as u32);
+            if truth.get(q) == Some(Cell::Free) && !seen[truth.index(q)] {
+                seen[truth.index(q)] = true;
+                queue.push_back(q);
+            }
+        }
+    }
+    out
+}
+
+struct Robot {
+    at: CellPos,
+    path: Vec<CellPos>,
+    goal: Option<CellPos>,
+    route: VecDeque<CellPos>,
+    done: bool,
+    decisions: u64,
+}
+
+/// Run a fleet mission: robot k starts at `starts[k]` with `strategies[k]`.
+pub fn run_fleet(
+    truth: &Grid,
+    starts: &[CellPos],
+    strategies: &mut [Box<dyn Strategy>],
+    config: &MissionConfig,
+    claim_radius_m: f64,
+) -> FleetResult {
+    let res = truth.resolution_m();
+    let lidar = Lidar::new(config.lidar, res);
+    let params = PlanParams { claim_radius_m, ..config.plan_params() };
+    let mut observed = blank_like(truth);
+    let reachable = reachable_mask(truth, starts[0]);
+    let step_cap = ((truth.count(Cell::Free) as f64 * config.step_cap_per_free_cell) as usize).max(10_000);
+    let mut robots: Vec<Robot> = starts
+        .iter()
+        .map(|&at| Robot { at, path: vec![at], goal: None, route: VecDeque::new(), done: false, decisions: 0 })
+        .collect();
+    for r in &robots {
+        lidar.scan(truth, &mut observed, r.at);
+    }
+    let mut blacklist: Vec<BlacklistDisc> = Vec::new();
+    let mut ticks = 0usize;
+    let mut changed = true; // a goal ended since the done robots last looked
+    let outcome = loop {
+        ticks += 1;
+        if ticks > step_cap {
+            break Outcome::StepCap;
+        }
+        for k in 0..robots.len() {
+            if robots[k].goal.is_some() || (robots[k].done && !changed) {
+                continue;
+            }
+            let claimed: Vec<CellPos> =
+                robots.iter().enumerate().filter(|&(j, _)| j != k).filter_map(|(_, r)| r.goal).collect();
+            loop {
+                let r = &mut robots[k];
+                let seed = p2x_core::rng::mix_seed(&[config.seed ^ ((k as u64) << 32), r.decisions]);
+                r.decisions += 1;
+                match plan_robot(&observed, r.at, &claimed, &blacklist, strategies[k].as_mut(), &params, seed) {
+                    PlanOutcome::Goal(choice) => {
+                        r.goal = Some(choice.target);
+                        r.route = choice.route.into_iter().skip(1).collect();
+                        r.done = false;
+                    }
+                    PlanOutcome::NoPath(target) => {
+                        blacklist.push(BlacklistDisc { centre: target, radius_cells: config.blacklist_radius_m / res });
+                        continue;
+                    }
+                    PlanOutcome::Done => r.done = true,
+                }
+                break;
+            }
+        }
+        changed = false;
+        if robots.iter().all(|r| r.goal.is_none()) {
+            break Outcome::Complete;
+        }
+        for r in robots.iter_mut() {
+            let Some(goal) = r.goal else { continue };
+            if let Some(next) = r.route.pop_front() {
+                r.at = next;
+                r.path.push(next);
+                lidar.scan(truth, &mut observed, next);
+            }
+            if !is_frontier_with(&observed, goal, config.frontier.ignore_wall_holes) {
+                r.goal = None;
+                changed = true;
+            } else if r.route.is_empty() {
+                // standing on a goal that stays a frontier: never again
+                blacklist.push(BlacklistDisc { centre: goal, radius_cells: config.blacklist_radius_m / res });
+                r.goal = None;
+                changed = true;
+            }
+        }
+        // another robot may have cleared a goal on its way
+        for r in robots.iter_mut() {
+            if r.goal.is_some_and(|g| !is_frontier_with(&observed, g, config.frontier.ignore_wall_holes)) {
+                r.goal = None;
+                changed = true;
+            }
+        }
+    };
+    let path_m: Vec<f64> = robots.iter().map(|r| path_length_m(&r.path, res)).collect();
+    FleetResult {
+        outcome,
+        makespan_m: path_m.iter().copied().fold(0.0, f64::max),
+        path_m,
+        coverage: coverage(truth, &observed, &reachable),
+        decisions: robots.iter().map(|r| r.decisions as usize).sum(),
+        paths: robots.into_iter().map(|r| r.path).collect(),
+        observed,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lidar::LidarConfig;
+    use p2x_core::strategy::{FrontierTsp, Nearest};
+
+    /// Two wings off a central hall.
+    fn wings() -> Grid {
+        let mut rows = vec!["#".repeat(81)];
+        for r in 0..15 {
+            let mut row: Vec<char> = ".".repeat(81).chars().collect();
+            row[0] = '#';
+            row[80] = '#';
+            for wall in [30, 50] {
+                if !(6..9).contains(&r) {
+                    row[wall] = '#';
+                }
+            }
+            rows.push(row.into_iter().collect());
+        }
+        rows.push("#".repeat(81));
+        Grid::from_ascii(&rows.join("\n"), 0.2).unwrap()
+    }
+
+    #[test]
+    fn two_robots_split_the_wings_and_finish_sooner() {
+        let truth = wings();
+        let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
+        let start = CellPos::new(8, 40);
+        let one = run_fleet(&truth, &[start], &mut [Box::new(Nearest) as Box<dyn Strategy>], &cfg, 2.0);
+        let starts = spread_starts(&truth, start, 2);
+        assert_eq!(starts.len(), 2);
+        let mut two_strategies: Vec<Box<dyn Strategy>> = vec![Box::new(Nearest), Box::new(Nearest)];
+        let two = run_fleet(&truth, &starts, &mut two_strategies, &cfg, 2.0);
+        for r in [&one, &two] {
+            assert_eq!(r.outcome, Outcome::Complete);
+            assert!(r.coverage > 0.999, "coverage {}", r.coverage);
+        }
+        assert!(two.makespan_m < 0.75 * one.makespan_m, "{} vs {}", two.makespan_m, one.makespan_m);
+        // the robots went to different wings
+        let side = |p: &Vec<CellPos>| p.iter().map(|c| c.col as i64 - 40).sum::<i64>().signum();
+        assert_ne!(side(&two.paths[0]), side(&two.paths[1]));
+    }
+
+    #[test]
+    fn one_robot_fleet_matches_the_mission_runner() {
+        let truth = wings();
+        let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
+        let start = CellPos::new(8, 40);
+        let solo = crate::mission::run_mission(&truth, start, &mut FrontierTsp::default(), &cfg, &mut |_| {});
+        let fleet = run_fleet(&truth, &[start], &mut [Box::new(FrontierTsp::default()) as Box<dyn Strategy>], &cfg, 2.0);
+        assert!((fleet.makespan_m - solo.path_length_m).abs() < 1e-9, "{} vs {}", fleet.makespan_m, solo.path_length_m);
+    }
+}
