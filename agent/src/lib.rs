@@ -1,3 +1,12 @@
-//! p2x-agent: one robot of the fleet (scans into a local grid, publishes
-//! deltas, follows goals). Its runtime arrives with the fleet issue; today a
-//! single simulated robot runs in-process through `p2x_sim::mission`.
+//! p2x-agent: one robot of the fleet.
+//!
+//! - [`tiles`]: the robot's grid as 64×64 wire tiles and back;
+//! - [`runner`]: the agent loop — scan into the local grid, publish changed
+//!   tiles and the pose, follow the coordinator's goals with A* on its own
+//!   map, report feedback, and explore alone (nearest frontier) while the
+//!   coordinator is silent, re-registering and resyncing when it returns.
+
+pub mod runner;
+pub mod tiles;
+
+pub use runner::{run_agent, AgentConfig, AgentError, AgentReport};

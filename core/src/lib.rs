@@ -6,6 +6,7 @@
 pub mod fleet;
 pub mod frontier;
 pub mod grid;
+pub mod merge;
 pub mod nav;
 pub mod p2;
 pub mod raster;

@@ -1,111 +1,220 @@
-//! `p2x explore`: the main job — one robot explores a built-in generated
-//! building (or a world file) and the run is summarised and rendered.
+//! `p2x explore`: the main job. One host, a generated building (or a world
+//! file), N simulated robots: the coordinator daemon and N agents run as
+//! separate processes talking over iceoryx2 (or Zenoh on loopback); the
+//! daemon prints progress, and the run ends with a summary and a PNG of the
+//! final map, its rooms and every robot's path.
 
 use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use p2x_sim::bench::{random_start, StrategyKind};
-use p2x_sim::generate::{generate_building, BuildingParams};
-use p2x_sim::mission::run_mission;
-use p2x_sim::oracle::{run_oracle, OracleConfig};
-use p2x_sim::render::render_run;
-use p2x_sim::world::World;
+use p2x_sim::fleet::spread_starts;
+
+use crate::shell_args::{parse_start, TransportArgs, WorldArgs};
 
 /// Arguments of `p2x explore`.
 #[derive(Debug, clap::Args)]
 pub struct ExploreArgs {
-    /// Explore this world file instead of a generated building.
-    #[arg(long)]
-    pub world: Option<PathBuf>,
-    /// Generated building preset: small-office, office, campus.
-    #[arg(long, default_value = "office")]
-    pub building: String,
-    /// Seed for the building, its clutter and the start.
-    #[arg(long, default_value_t = 7)]
-    pub seed: u64,
-    /// Strategy: nearest, nbv, tsp, p2-observed (or oracle, evaluation only).
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Number of robots (agent processes).
+    #[arg(long, default_value_t = 1)]
+    pub robots: usize,
+    /// iceoryx2 (shared memory, default on one host) or zenoh (loopback TCP).
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: String,
+    /// Strategy: nearest, nbv, tsp, p2-observed.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed (paper: 0.08).
     #[arg(long, default_value_t = 0.08)]
     pub lambda: f64,
-    /// Grid resolution (m/cell).
-    #[arg(long, default_value_t = 0.2)]
-    pub resolution: f64,
-    /// Start as ROW,COL in the world's own pixels (default: seeded random).
+    /// Frontiers within this distance (m) of another robot's goal are left to it.
+    #[arg(long, default_value_t = 6.0)]
+    pub claim_radius: f64,
+    /// Start of the first robot as ROW,COL in the world's own pixels (default:
+    /// seeded random); the others start on the nearest free cells.
     #[arg(long)]
     pub start: Option<String>,
-    /// Robot radius (m) by which obstacles are grown for planning (0 as in the paper).
+    /// Robot speed in moves per second (0 = as fast as planning allows).
     #[arg(long, default_value_t = 0.0)]
-    pub robot_radius: f64,
+    pub step_hz: f64,
     /// Output picture.
     #[arg(long, default_value = "explore.png")]
     pub out: PathBuf,
+    /// Also write the run's report as JSON.
+    #[arg(long)]
+    pub summary_json: Option<PathBuf>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 1800.0)]
+    pub timeout: f64,
+}
+
+/// Child processes, killed if the parent leaves early.
+struct Children(Vec<(String, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
 }
 
 /// Run the exploration.
 pub fn run(args: &ExploreArgs) -> Result<()> {
     let kind = StrategyKind::parse(&args.strategy)?;
-    let world = match &args.world {
-        Some(path) => p2x_sim::load_world(path, args.resolution, None)?,
-        None => {
-            let mut params = BuildingParams::preset(&args.building).with_context(|| {
-                format!("unknown building preset `{}` (small-office, office, campus)", args.building)
-            })?;
-            params.resolution_m = args.resolution;
-            let grid = generate_building(&params, args.seed);
-            World::from_grid(format!("{}-seed{}", args.building, args.seed), grid)
-        }
-    };
+    if kind == StrategyKind::Oracle {
+        bail!("the oracle is evaluation-only: use `p2x bench --strategy oracle`");
+    }
+    if args.robots == 0 || args.robots > 64 {
+        bail!("--robots must be between 1 and 64, got {}", args.robots);
+    }
+    let world = args.world.load()?;
     let start = match &args.start {
-        Some(text) => {
-            let (r, c) = text.split_once(',').context("--start must be ROW,COL")?;
-            let (r, c): (f64, f64) = (r.trim().parse()?, c.trim().parse()?);
-            let cell = world.native_to_cell(r, c).with_context(|| format!("start {r},{c} is outside the map"))?;
-            if world.grid.get(cell) != Some(p2x_core::Cell::Free) {
-                bail!("start {r},{c} is not a free cell");
-            }
-            cell
-        }
-        None => random_start(&world, args.seed).context("the world has no free cell")?,
+        Some(text) => parse_start(&world, text)?,
+        None => random_start(&world, args.world.seed).context("the world has no free cell")?,
     };
+    let starts = spread_starts(&world.grid, start, args.robots);
+    if starts.len() < args.robots {
+        bail!("only {} free cells around the start for {} robots", starts.len(), args.robots);
+    }
     let res = world.grid.resolution_m();
     eprintln!(
-        "exploring {} ({}x{} cells at {res} m) from cell ({}, {}) with {}",
+        "exploring {} ({}x{} cells at {res} m) with {} robot(s) from cell ({}, {}), {}, over {}",
         world.name,
         world.grid.width(),
         world.grid.height(),
+        args.robots,
         start.row,
         start.col,
-        kind.label()
+        kind.label(),
+        args.transport
     );
-    let config = crate::mission_config(args.seed, args.robot_radius)?;
-    let result = match kind.make(args.lambda) {
-        Some(mut strategy) => run_mission(&world.grid, start, strategy.as_mut(), &config, &mut |p| {
-            if p.decisions % 20 == 0 {
-                eprintln!(
-                    "  decision {:>4}: path {:>8.1} m, explored {:>5.1} % of the reachable free area",
-                    p.decisions,
-                    p.path_length_m,
-                    (100.0 * p.known_free_cells as f64 / p.reachable_cells.max(1) as f64).min(100.0)
-                );
-            }
-        }),
-        None => run_oracle(&world.grid, start, &OracleConfig::default()),
+    let transport = TransportArgs {
+        transport: args.transport.clone(),
+        fleet: format!("explore{}", std::process::id()),
+        zenoh_listen: String::new(),
+        zenoh_connect: String::new(),
+        zenoh_config: None,
     };
-    render_run(&world.grid, &result.observed, &result.path, &args.out)?;
+    let endpoint = match args.transport.as_str() {
+        "zenoh" => format!("tcp/127.0.0.1:{}", p2x_protocol::bus::zenoh::free_loopback_port()?),
+        "iceoryx2" => String::new(),
+        other => bail!("unknown transport `{other}` (iceoryx2, zenoh)"),
+    };
+    let exe = std::env::current_exe().context("locating the p2x binary")?;
+    let summary_path = args.summary_json.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("{}.json", transport.fleet)));
+    let mut daemon_args: Vec<String> = vec!["daemon".into()];
+    daemon_args.extend(transport.child_args(""));
+    if !endpoint.is_empty() {
+        daemon_args.extend(["--zenoh-listen".into(), endpoint.clone()]);
+    }
+    daemon_args.extend([
+        "--strategy".into(),
+        args.strategy.clone(),
+        "--lambda".into(),
+        args.lambda.to_string(),
+        "--claim-radius".into(),
+        args.claim_radius.to_string(),
+        "--evaluate".into(),
+        "--out".into(),
+        args.out.display().to_string(),
+        "--summary-json".into(),
+        summary_path.display().to_string(),
+        "--max-runtime".into(),
+        args.timeout.to_string(),
+    ]);
+    daemon_args.extend(args.world.to_args());
+    let t0 = Instant::now();
+    let mut children = Children(Vec::new());
+    let daemon = Command::new(&exe).args(&daemon_args).stdin(Stdio::null()).spawn().context("starting the daemon")?;
+    children.0.push(("daemon".into(), daemon));
+    for (k, s) in starts.iter().enumerate() {
+        let mut a: Vec<String> = vec!["agent".into()];
+        a.extend(transport.child_args(&endpoint));
+        a.extend(args.world.to_args());
+        a.extend([
+            "--id".into(),
+            (k + 1).to_string(),
+            "--start-cell".into(),
+            format!("{},{}", s.row, s.col),
+            "--step-hz".into(),
+            args.step_hz.to_string(),
+        ]);
+        let child = Command::new(&exe)
+            .args(&a)
+            .env("RUST_LOG", std::env::var("RUST_LOG").unwrap_or_else(|_| "warn".into()))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .with_context(|| format!("starting agent {}", k + 1))?;
+        children.0.push((format!("agent {}", k + 1), child));
+    }
+    let status = children.0[0].1.wait().context("waiting for the daemon")?;
+    if !status.success() {
+        bail!("the daemon failed ({status})");
+    }
+    // agents stop once told exploration is finished
+    let deadline = Instant::now() + Duration::from_secs(10);
+    for (name, child) in children.0.iter_mut().skip(1) {
+        loop {
+            match child.try_wait()? {
+                Some(s) if s.success() => break,
+                Some(s) => bail!("{name} failed ({s})"),
+                None if Instant::now() > deadline => {
+                    let _ = child.kill();
+                    bail!("{name} did not stop after the end of exploration");
+                }
+                None => std::thread::sleep(Duration::from_millis(20)),
+            }
+        }
+    }
+    let text = std::fs::read_to_string(&summary_path).with_context(|| format!("reading {}", summary_path.display()))?;
+    let s: serde_json::Value = serde_json::from_str(&text)?;
+    if args.summary_json.is_none() {
+        let _ = std::fs::remove_file(&summary_path);
+    }
+    let num = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    let pct = percentile;
+    let cycles: Vec<f64> = s["cycle_ms"].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect());
+    let decisions: Vec<f64> = s["decision_ms"].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect());
     println!("world            {}", world.name);
+    println!("robots           {} over {} (separate processes)", args.robots, s["transport"].as_str().unwrap_or("?"));
     println!("strategy         {}", kind.label());
-    println!("outcome          {:?}", result.outcome);
-    println!("path length      {:.1} m", result.path_length_m);
+    println!("outcome          {}", if s["finished"].as_bool() == Some(true) { "Complete" } else { "Incomplete" });
+    for r in s["robots"].as_array().into_iter().flatten() {
+        println!("robot {:<10} {:.1} m, {} goals", r["robot"], r["path_m"].as_f64().unwrap_or(0.0), r["goals"]);
+    }
+    println!("makespan         {:.1} m (longest robot path)", num("makespan_m"));
+    if let Some(c) = s["coverage"].as_f64() {
+        println!("coverage         {:.2} % of the reachable free area", 100.0 * c);
+    }
+    println!("explored         {:.0} m² free", num("explored_free_m2"));
     println!(
-        "coverage         {:.2} % of {:.0} m² reachable free area",
-        100.0 * result.coverage,
-        result.reachable_free_m2
+        "planning         {} decisions, median {:.2} ms, p99 {:.2} ms; {} cycles, p50 {:.1} ms, p99 {:.1} ms",
+        decisions.len(),
+        pct(&decisions, 0.5),
+        pct(&decisions, 0.99),
+        cycles.len(),
+        pct(&cycles, 0.5),
+        pct(&cycles, 0.99)
     );
-    println!("decisions        {}", result.decisions);
-    println!("planning         median {:.2} ms, max {:.2} ms", result.plan_median_s() * 1e3, result.plan_max_s() * 1e3);
-    println!("wall time        {:.2} s", result.wall_s);
+    println!("map tiles        {} merged, {} lost, {} out of order", s["tiles"], s["lost_tiles"], s["out_of_order_tiles"]);
+    println!("wall time        {:.2} s", t0.elapsed().as_secs_f64());
     println!("picture          {}", args.out.display());
     Ok(())
+}
+
+/// The `q` quantile (0..1) of `v`, 0 for none.
+pub fn percentile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[((s.len() - 1) as f64 * q).round() as usize]
 }

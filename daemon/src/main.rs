@@ -1,10 +1,14 @@
 //! `p2x`: the p2x command line (benchmark, exploration, and later the coordinator daemon).
 
+mod agent_cmd;
 mod bench_cmd;
+mod coord;
+mod daemon_cmd;
 mod explore_cmd;
 mod fleet_cmd;
 mod progress;
 mod segment_cmd;
+mod shell_args;
 mod tsp_cmd;
 
 use anyhow::Result;
@@ -20,8 +24,12 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Single-robot exploration of a generated building (or a world file), with a summary and a PNG.
+    /// The main job: daemon + N simulated agents as processes explore a generated building (or a world file).
     Explore(explore_cmd::ExploreArgs),
+    /// The coordinator daemon: registry, merged map, planning cycle, goals.
+    Daemon(daemon_cmd::DaemonArgs),
+    /// One robot: simulated LiDAR into a local grid, tiles out, goals in.
+    Agent(agent_cmd::AgentArgs),
     /// Run strategies on every scene of a manifest and print per-size-class statistics.
     Bench(bench_cmd::BenchArgs),
     /// Segment a map into rooms and doors; draw them with the room graph.
@@ -46,6 +54,8 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match &cli.command {
         Command::Explore(args) => explore_cmd::run(args),
+        Command::Daemon(args) => daemon_cmd::run(args),
+        Command::Agent(args) => agent_cmd::run(args),
         Command::Bench(args) => bench_cmd::run(args),
         Command::Segment(args) => segment_cmd::run_segment(args),
         Command::SegmentEval(args) => segment_cmd::run(args),

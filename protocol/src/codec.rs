@@ -167,6 +167,7 @@ mod tests {
                 target: Some(at),
                 room: Some(1),
                 alternatives: vec![Alternative { target: at, cost: 1.5 }],
+                route: vec![at],
                 expiry_ms: 10_000,
             }),
             Message::Feedback(Feedback {

@@ -172,6 +172,9 @@ pub struct Goal {
     pub room: Option<u32>,
     /// Next-best targets, best first.
     pub alternatives: Vec<Alternative>,
+    /// The planned path on the merged map, robot cell first (the robot's own
+    /// map may not know cells another robot saw); empty = plan it yourself.
+    pub route: Vec<WireCell>,
     /// The goal expires this many ms after it was sent.
     pub expiry_ms: u32,
 }

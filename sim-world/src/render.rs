@@ -122,3 +122,64 @@ pub fn render_run(truth: &Grid, observed: &Grid, robot_path: &[CellPos], out: &P
     draw_path(&mut pic, robot_path, scale, [220, 30, 30]);
     pic.save(out)
 }
+
+/// Colour of robot `k` in fleet pictures.
+pub fn robot_colour(k: usize) -> [u8; 3] {
+    const COLOURS: [[u8; 3]; 8] =
+        [[220, 30, 30], [30, 110, 230], [20, 160, 60], [230, 140, 0], [150, 40, 200], [0, 170, 170], [200, 60, 140], [90, 90, 20]];
+    COLOURS[k % COLOURS.len()]
+}
+
+/// Draw straight segments between consecutive cells of `trail` (poses
+/// reported at a fixed rate are not adjacent cells).
+pub fn draw_polyline(pic: &mut Picture, trail: &[CellPos], scale: u32, colour: [u8; 3]) {
+    let mut cells = Vec::new();
+    for pair in trail.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        let steps = a.row.abs_diff(b.row).max(a.col.abs_diff(b.col)).max(1);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            let r = a.row as f64 + t * (b.row as f64 - a.row as f64);
+            let c = a.col as f64 + t * (b.col as f64 - a.col as f64);
+            cells.push(CellPos::new(r.round() as u32, c.round() as u32));
+        }
+    }
+    if trail.len() == 1 {
+        cells.push(trail[0]);
+    }
+    if let (Some(&first), Some(&last)) = (trail.first(), trail.last()) {
+        cells.insert(0, first);
+        cells.push(last);
+    }
+    draw_path(pic, &cells, scale, colour);
+}
+
+/// A fleet's final picture: the merged map over the ground truth when
+/// known, free cells tinted by room (`room` ids per cell, `u32::MAX` for
+/// none), and each robot's trail in its colour.
+pub fn render_fleet(
+    truth: Option<&Grid>,
+    merged: &Grid,
+    room: Option<&[u32]>,
+    trails: &[Vec<CellPos>],
+    out: &Path,
+) -> Result<(), RenderError> {
+    let scale = auto_scale(merged, 900);
+    let mut pic = match truth {
+        Some(t) => render_map(t, Some(merged), scale),
+        None => render_map(merged, None, scale),
+    };
+    if let Some(room) = room {
+        for (i, &l) in room.iter().enumerate() {
+            if l != u32::MAX && merged.cells()[i] == Cell::Free {
+                let h = (l as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
+                let tint = [200 + (h % 56) as u8, 200 + ((h >> 8) % 56) as u8, 200 + ((h >> 16) % 56) as u8];
+                fill_cell(&mut pic, merged.pos(i), scale, tint);
+            }
+        }
+    }
+    for (k, trail) in trails.iter().enumerate() {
+        draw_polyline(&mut pic, trail, scale, robot_colour(k));
+    }
+    pic.save(out)
+}

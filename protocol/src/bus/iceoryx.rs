@@ -19,10 +19,27 @@ use crate::codec::{self, CounterSnapshot};
 use crate::msg::{Envelope, RobotId};
 
 const BACKEND: &str = "iceoryx2";
-/// Ports per service: the fleet's robots plus tools (status viewers, load tests).
-const MAX_PORTS: usize = 256;
-/// Samples a subscriber buffers before publishers wait.
-const BUFFER: usize = 1024;
+/// Robots a fleet may have on one host (plus tools: status viewers, load tests).
+const MAX_ROBOTS: usize = 256;
+
+/// Port limits and subscriber buffer of one service. Shared memory per
+/// publisher grows with subscribers × buffer × sample size, so each route
+/// gets only what it needs: many publishers into the uplink, many
+/// subscribers to the status, few of either on a robot's downlink.
+#[derive(Clone, Copy)]
+struct Limits {
+    publishers: usize,
+    subscribers: usize,
+    buffer: usize,
+}
+
+fn limits(route: Route) -> Limits {
+    match route {
+        Route::Uplink(_) => Limits { publishers: MAX_ROBOTS, subscribers: 4, buffer: 256 },
+        Route::Downlink(_) => Limits { publishers: 4, subscribers: 4, buffer: 64 },
+        Route::Status => Limits { publishers: 4, subscribers: MAX_ROBOTS, buffer: 4 },
+    }
+}
 
 type Service = ipc_threadsafe::Service;
 type Pub = iceoryx2::port::publisher::Publisher<Service, [u8], ()>;
@@ -72,7 +89,10 @@ impl IceoryxBus {
         }
     }
 
-    fn service(&self, name: &str) -> Result<Arc<PubSubFactory>, BusError> {
+    fn service(&self, route: Route) -> Result<Arc<PubSubFactory>, BusError> {
+        let name = self.service_name(route);
+        let name = name.as_str();
+        let limits = limits(route);
         let mut services = self.services.lock().map_err(fail)?;
         if let Some(s) = services.get(name) {
             return Ok(s.clone());
@@ -82,10 +102,10 @@ impl IceoryxBus {
             .node
             .service_builder(&service_name)
             .publish_subscribe::<[u8]>()
-            .max_publishers(MAX_PORTS)
-            .max_subscribers(MAX_PORTS)
-            .max_nodes(MAX_PORTS * 2)
-            .subscriber_max_buffer_size(BUFFER)
+            .max_publishers(limits.publishers)
+            .max_subscribers(limits.subscribers)
+            .max_nodes(MAX_ROBOTS + 8)
+            .subscriber_max_buffer_size(limits.buffer)
             .history_size(0)
             .enable_safe_overflow(false)
             .open_or_create()
@@ -106,9 +126,9 @@ impl Bus for IceoryxBus {
         let mut pubs = self.publishers.lock().map_err(fail)?;
         if !pubs.contains_key(&name) {
             let p = self
-                .service(&name)?
+                .service(route)?
                 .publisher_builder()
-                .initial_max_slice_len(4096)
+                .initial_max_slice_len(2048)
                 .allocation_strategy(AllocationStrategy::PowerOfTwo)
                 .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
                 .create()
@@ -127,8 +147,8 @@ impl Bus for IceoryxBus {
             Listen::Downlink(id) => Route::Downlink(id),
             Listen::Status => Route::Status,
         };
-        let service = self.service(&self.service_name(route))?;
-        let subscriber = service.subscriber_builder().buffer_size(BUFFER).create().map_err(fail)?;
+        let service = self.service(route)?;
+        let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
         let (tx, rx) = channel();
         let counters = self.counters.clone();
         let stop = self.stop.clone();

@@ -1,0 +1,337 @@
+//! The agent loop. Single-threaded and event-driven: it drains its inboxes,
+//! moves one cell per step (paced by `step_hz`), scans after every move,
+//! flushes changed tiles (and its pose) at `publish_hz` and always before
+//! feedback, so the coordinator plans on what the robot has seen.
+
+use std::collections::{BTreeSet, HashMap, VecDeque};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
+use p2x_core::frontier::is_frontier_with;
+use p2x_core::nav::{astar, path_length_m};
+use p2x_core::strategy::{BlacklistDisc, Nearest};
+use p2x_core::{CellPos, Grid};
+use p2x_protocol::bus::{Bus, BusError, Listen, Route};
+use p2x_protocol::msg::*;
+use p2x_sim::lidar::{Lidar, LidarConfig};
+use p2x_sim::mission::blank_like;
+
+use crate::tiles::{frame_of, pack_tile, tiles_around};
+
+/// Agent settings.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    /// Robot id (unique in the fleet).
+    pub id: RobotId,
+    /// Name shown by the coordinator.
+    pub name: String,
+    /// The simulated sensor.
+    pub lidar: LidarConfig,
+    /// Moves per second (0 = as fast as possible).
+    pub step_hz: f64,
+    /// Tile and pose publications per second.
+    pub publish_hz: f64,
+    /// Explore alone after this long without a word from the coordinator (s).
+    pub solo_after_s: f64,
+    /// Repeat `Hello` this often until welcomed (s).
+    pub hello_every_s: f64,
+    /// Give up after this long without ever being welcomed (s); 0 = never.
+    pub give_up_after_s: f64,
+    /// Planning settings of solo exploration.
+    pub plan: PlanParams,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        Self {
+            id: 1,
+            name: "robot".into(),
+            lidar: LidarConfig::default(),
+            step_hz: 0.0,
+            publish_hz: 10.0,
+            solo_after_s: 3.0,
+            hello_every_s: 0.25,
+            give_up_after_s: 30.0,
+            plan: PlanParams::default(),
+        }
+    }
+}
+
+/// Why an agent stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// The coordinator refused the robot.
+    #[error("the coordinator refused robot {id}: {reason}")]
+    Refused {
+        /// Robot id.
+        id: RobotId,
+        /// Its reason.
+        reason: String,
+    },
+    /// Nobody answered.
+    #[error("no coordinator answered robot {0}'s hello")]
+    NoCoordinator(RobotId),
+    /// The start is not a free cell.
+    #[error("start ({0}, {1}) is not a free cell of the world")]
+    BadStart(u32, u32),
+    /// The bus failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+}
+
+/// What the agent did.
+#[derive(Debug, Clone)]
+pub struct AgentReport {
+    /// Cells it occupied, in order.
+    pub path: Vec<CellPos>,
+    /// Path length (m).
+    pub path_m: f64,
+    /// Coordinator goals followed.
+    pub goals: usize,
+    /// Goals it chose alone.
+    pub solo_goals: usize,
+    /// Map tile messages sent.
+    pub tiles_sent: u64,
+    /// Its final local map.
+    pub map: Grid,
+    /// Whether the coordinator declared exploration finished.
+    pub finished: bool,
+}
+
+struct Following {
+    plan_id: u64,
+    target: CellPos,
+    route: VecDeque<CellPos>,
+    solo: bool,
+}
+
+fn wire(p: CellPos) -> WireCell {
+    WireCell { row: p.row, col: p.col }
+}
+
+/// Run one simulated robot on `truth` from `start` until the coordinator
+/// declares exploration finished or `shutdown` is set.
+pub fn run_agent(
+    bus: &dyn Bus,
+    config: &AgentConfig,
+    truth: &Grid,
+    start: CellPos,
+    shutdown: &AtomicBool,
+) -> Result<AgentReport, AgentError> {
+    if truth.get(start) != Some(p2x_core::Cell::Free) {
+        return Err(AgentError::BadStart(start.row, start.col));
+    }
+    let id = config.id;
+    let lidar = Lidar::new(config.lidar, truth.resolution_m());
+    let range_cells = (config.lidar.range_m / truth.resolution_m()).ceil() as u32 + 1;
+    let mut map = blank_like(truth);
+    let frame = frame_of(&map);
+    let downlink = bus.listen(Listen::Downlink(id))?;
+    let status = bus.listen(Listen::Status)?;
+    let _presence = bus.announce(id)?;
+    let mut at = start;
+    let mut path = vec![start];
+    lidar.scan(truth, &mut map, at);
+    let mut dirty: BTreeSet<(u32, u32)> = tiles_around(&frame, at.row, at.col, range_cells).collect();
+    let mut seq = 0u64;
+    let mut sent: HashMap<(u32, u32), Vec<u8>> = HashMap::new();
+    let mut pose_seq = 0u64;
+    let t0 = Instant::now();
+    let mut welcomed: Option<u64> = None; // coordinator instance
+    let mut last_heard = t0;
+    let mut last_hello: Option<Instant> = None;
+    let mut last_flush = t0;
+    let mut next_step = t0;
+    let mut following: Option<Following> = None;
+    let mut blacklist: Vec<BlacklistDisc> = Vec::new();
+    let (mut goals, mut solo_goals, mut solo_decisions) = (0usize, 0usize, 0u64);
+    let mut finished = false;
+    let hello = |bus: &dyn Bus, at: CellPos| {
+        let msg = Hello { name: config.name.clone(), frame, at: wire(at) };
+        bus.send(Route::Uplink(id), &Envelope::new(id, Message::Hello(msg)))
+    };
+    while !shutdown.load(Ordering::Relaxed) && !finished {
+        let now = Instant::now();
+        // 1. messages
+        while let Ok(e) = status.try_recv() {
+            if let Message::Status(s) = e.message {
+                last_heard = now;
+                if welcomed != Some(s.coordinator) && s.robots.iter().all(|r| r.robot != id) {
+                    // a coordinator that does not know us (new, restarted or back)
+                    welcomed = None;
+                }
+            }
+        }
+        while let Ok(e) = downlink.try_recv() {
+            last_heard = now;
+            match e.message {
+                Message::Welcome(w) => {
+                    if welcomed != Some(w.coordinator) {
+                        tracing::info!("robot {id}: welcomed by coordinator {:x}", w.coordinator);
+                    }
+                    welcomed = Some(w.coordinator);
+                    if following.as_ref().is_some_and(|f| f.solo) {
+                        following = None; // hand control back
+                    }
+                }
+                Message::Refused(r) => return Err(AgentError::Refused { id, reason: r.reason }),
+                Message::ResyncRequest => {
+                    sent.clear();
+                    let (tx, ty) = frame.tiles();
+                    dirty.extend((0..ty).flat_map(|y| (0..tx).map(move |x| (x, y))));
+                }
+                Message::Goal(g) => match g.target {
+                    None => finished = true,
+                    Some(t) => {
+                        let target = CellPos::new(t.row, t.col);
+                        goals += 1;
+                        // the coordinator's path when it starts here, else A* on the own map
+                        let given: Vec<CellPos> = g.route.iter().map(|c| CellPos::new(c.row, c.col)).collect();
+                        let route = if given.first() == Some(&at) {
+                            Some(given)
+                        } else {
+                            astar(&map, at, target).map(|(r, _)| r)
+                        };
+                        match route {
+                            Some(route) => {
+                                following = Some(Following {
+                                    plan_id: g.plan_id,
+                                    target,
+                                    route: route.into_iter().skip(1).collect(),
+                                    solo: false,
+                                });
+                            }
+                            None => {
+                                following = None;
+                                flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+                                let fb = Feedback {
+                                    plan_id: g.plan_id,
+                                    status: GoalStatus::Unreachable,
+                                    at: wire(at),
+                                    still_frontier: is_frontier_with(&map, target, config.plan.frontier.ignore_wall_holes),
+                                    map_seq: seq,
+                                };
+                                bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
+                            }
+                        }
+                    }
+                },
+                _ => {}
+            }
+        }
+        // 2. registration, and solo exploration while the coordinator is silent
+        if welcomed.is_none() && last_hello.is_none_or(|t| now - t >= Duration::from_secs_f64(config.hello_every_s)) {
+            hello(bus, at)?;
+            last_hello = Some(now);
+        }
+        let silent = now - last_heard > Duration::from_secs_f64(config.solo_after_s);
+        if silent && config.give_up_after_s > 0.0 && welcomed.is_none() && goals == 0 && now - t0 > Duration::from_secs_f64(config.give_up_after_s) {
+            return Err(AgentError::NoCoordinator(id));
+        }
+        if silent && welcomed.is_some() {
+            tracing::warn!("robot {id}: coordinator silent, exploring alone");
+            welcomed = None;
+        }
+        if silent && following.is_none() && (goals > 0 || welcomed.is_some() || solo_goals > 0) {
+            let seed = p2x_core::rng::mix_seed(&[u64::from(id), solo_decisions]);
+            solo_decisions += 1;
+            match plan_robot(&map, at, &[], &blacklist, &mut Nearest, &config.plan, seed) {
+                PlanOutcome::Goal(c) => {
+                    solo_goals += 1;
+                    following =
+                        Some(Following { plan_id: 0, target: c.target, route: c.route.into_iter().skip(1).collect(), solo: true });
+                }
+                PlanOutcome::NoPath(t) => blacklist.push(BlacklistDisc { centre: t, radius_cells: 3.0 }),
+                PlanOutcome::Done => {}
+            }
+        }
+        // 3. one move along the route
+        let mut moved = false;
+        if let Some(f) = following.as_mut() {
+            if now >= next_step {
+                if config.step_hz > 0.0 {
+                    next_step = next_step.max(now - Duration::from_millis(50)) + Duration::from_secs_f64(1.0 / config.step_hz);
+                }
+                if let Some(next) = f.route.pop_front() {
+                    at = next;
+                    path.push(next);
+                    moved = true;
+                    // the scan may reveal obstacles only: always look at its tiles
+                    lidar.scan(truth, &mut map, at);
+                    dirty.extend(tiles_around(&frame, at.row, at.col, range_cells));
+                }
+                // a target this robot has not seen yet (another robot saw it) stays a goal
+                let seen = map.get(f.target).is_some_and(|c| c != p2x_core::Cell::Unknown);
+                let frontier = is_frontier_with(&map, f.target, config.plan.frontier.ignore_wall_holes);
+                let status = if seen && !frontier {
+                    Some(GoalStatus::Cleared)
+                } else if f.route.is_empty() {
+                    Some(GoalStatus::Reached)
+                } else {
+                    None
+                };
+                if let Some(st) = status {
+                    let done = following.take();
+                    if let Some(f) = done.filter(|f| !f.solo) {
+                        flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+                        let fb = Feedback { plan_id: f.plan_id, status: st, at: wire(at), still_frontier: frontier, map_seq: seq };
+                        bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
+                    } else if st == GoalStatus::Reached {
+                        blacklist.push(BlacklistDisc { centre: at, radius_cells: 3.0 });
+                    }
+                }
+            }
+        }
+        // 4. publication
+        if now - last_flush >= Duration::from_secs_f64(1.0 / config.publish_hz.max(0.1)) {
+            last_flush = now;
+            flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+            pose_seq += 1;
+            let mode = match &following {
+                Some(f) if f.solo => RobotMode::Solo,
+                Some(_) => RobotMode::Following,
+                None => RobotMode::Idle,
+            };
+            let pose = Pose {
+                seq: pose_seq,
+                at: wire(at),
+                yaw_rad: 0.0,
+                path_m: path_length_m(&path, map.resolution_m()),
+                mode,
+                map_seq: seq,
+            };
+            bus.send(Route::Uplink(id), &Envelope::new(id, Message::Pose(pose)))?;
+        }
+        if !moved {
+            std::thread::sleep(Duration::from_micros(if following.is_some() { 200 } else { 2000 }));
+        }
+    }
+    flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+    let _ = bus.send(Route::Uplink(id), &Envelope::new(id, Message::Bye));
+    let res = map.resolution_m();
+    Ok(AgentReport { path_m: path_length_m(&path, res), path, goals, solo_goals, tiles_sent: seq, map, finished })
+}
+
+/// Send every dirty tile that differs from what was last sent of it (one
+/// message each, increasing sequence numbers).
+fn flush(
+    bus: &dyn Bus,
+    id: RobotId,
+    map: &Grid,
+    dirty: &mut BTreeSet<(u32, u32)>,
+    sent: &mut HashMap<(u32, u32), Vec<u8>>,
+    seq: &mut u64,
+) -> Result<(), BusError> {
+    for key in std::mem::take(dirty) {
+        let packed = pack_tile(map, key.0, key.1);
+        if sent.get(&key) == Some(&packed) {
+            continue;
+        }
+        *seq += 1;
+        let tile = MapTile { seq: *seq, tx: key.0, ty: key.1, packed: packed.clone() };
+        bus.send(Route::Uplink(id), &Envelope::new(id, Message::MapTile(tile)))?;
+        sent.insert(key, packed);
+    }
+    Ok(())
+}

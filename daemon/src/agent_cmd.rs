@@ -1,0 +1,78 @@
+//! `p2x agent`: one simulated robot as a process.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+use p2x_agent::{run_agent, AgentConfig};
+use p2x_core::CellPos;
+
+use crate::shell_args::{parse_start, TransportArgs, WorldArgs};
+
+/// Arguments of `p2x agent`.
+#[derive(Debug, clap::Args)]
+pub struct AgentArgs {
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Robot id, unique in the fleet (1, 2, …).
+    #[arg(long, default_value_t = 1)]
+    pub id: u32,
+    /// Start as ROW,COL in the world's own pixels.
+    #[arg(long, conflicts_with = "start_cell")]
+    pub start: Option<String>,
+    /// Start as ROW,COL grid cell (default: the world's seeded random start).
+    #[arg(long)]
+    pub start_cell: Option<String>,
+    /// Moves per second (0 = as fast as the robot can plan).
+    #[arg(long, default_value_t = 0.0)]
+    pub step_hz: f64,
+    /// Map tile and pose publications per second.
+    #[arg(long, default_value_t = 10.0)]
+    pub publish_hz: f64,
+    /// Explore alone after this many seconds without the coordinator.
+    #[arg(long, default_value_t = 3.0)]
+    pub solo_after: f64,
+    /// Write the driven path (one ROW,COL cell per line) here at the end.
+    #[arg(long)]
+    pub path_out: Option<PathBuf>,
+}
+
+/// Run the agent.
+pub fn run(args: &AgentArgs) -> Result<()> {
+    crate::shell_args::init_logging();
+    let world = args.world.load()?;
+    let start = match (&args.start, &args.start_cell) {
+        (Some(s), _) => parse_start(&world, s)?,
+        (None, Some(s)) => {
+            let (r, c) = s.split_once(',').context("--start-cell must be ROW,COL")?;
+            CellPos::new(r.trim().parse()?, c.trim().parse()?)
+        }
+        (None, None) => p2x_sim::bench::random_start(&world, args.world.seed).context("the world has no free cell")?,
+    };
+    let bus = args.transport.open()?;
+    let config = AgentConfig {
+        id: args.id,
+        name: format!("sim-{}", args.id),
+        step_hz: args.step_hz,
+        publish_hz: args.publish_hz,
+        solo_after_s: args.solo_after,
+        ..AgentConfig::default()
+    };
+    let shutdown = AtomicBool::new(false);
+    let report = run_agent(bus.as_ref(), &config, &world.grid, start, &shutdown)?;
+    tracing::info!(
+        "robot {}: {:.1} m, {} goals ({} alone), {} tiles sent",
+        args.id,
+        report.path_m,
+        report.goals,
+        report.solo_goals,
+        report.tiles_sent
+    );
+    if let Some(path) = &args.path_out {
+        let text: String = report.path.iter().map(|p| format!("{},{}\n", p.row, p.col)).collect();
+        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,534 @@
+//! The coordinator daemon: robot registry, merged global grid, planning
+//! cycle and fleet assignment, over any [`Bus`].
+//!
+//! - Registry: a robot joins with `Hello` (a frame or version mismatch is
+//!   refused with the reason) and leaves with `Bye`, when its liveliness
+//!   token disappears (Zenoh), or after `silence_timeout_s` without a
+//!   message. Its goal claim is then released and the others replan.
+//! - Merge: tiles are joined cell by cell (`p2x_core::merge`: occupied >
+//!   free > unknown), so arrival order does not matter. Per-robot sequence
+//!   numbers count lost and out-of-order tiles; a gap that stays open asks
+//!   the robot for a resync.
+//! - Planning: a robot that reports its goal done (feedback) is planned as
+//!   soon as the merged map holds every tile it sent before the feedback;
+//!   a timer cycle (frontiers, segmentation, goal checks) also replans
+//!   robots whose goal another robot has cleared. Each robot is planned
+//!   from its own pose with [`p2x_core::fleet::plan_robot`], the other
+//!   robots' goals claimed.
+
+mod registry;
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
+use p2x_core::frontier::{cluster_frontiers, frontier_cells_with, is_frontier_with};
+use p2x_core::segment::{segment_rooms, SegmentParams};
+use p2x_core::strategy::BlacklistDisc;
+use p2x_core::{Cell, CellPos, Grid};
+use p2x_protocol::bus::{Bus, Listen, Presence, Route};
+use p2x_protocol::msg::*;
+use p2x_sim::bench::StrategyKind;
+use serde::Serialize;
+
+pub use registry::RobotEntry;
+
+/// Coordinator settings.
+#[derive(Debug, Clone)]
+pub struct CoordinatorConfig {
+    /// Strategy of every robot.
+    pub strategy: StrategyKind,
+    /// Room-order weight of p2-observed.
+    pub lambda: f64,
+    /// Planning settings (frontiers, claims, robot radius).
+    pub plan: PlanParams,
+    /// Radius (m) blacklisted around unresolvable goals.
+    pub blacklist_radius_m: f64,
+    /// Seed of the strategies.
+    pub seed: u64,
+    /// A robot silent this long (s) has left.
+    pub silence_timeout_s: f64,
+    /// Timer planning cycle period (s).
+    pub cycle_every_s: f64,
+    /// Status heartbeat period (s).
+    pub status_every_s: f64,
+    /// Stop once exploration is finished (after telling the robots).
+    pub exit_when_finished: bool,
+    /// Stop after this long (s) even if not finished; 0 = never.
+    pub max_runtime_s: f64,
+}
+
+impl Default for CoordinatorConfig {
+    fn default() -> Self {
+        Self {
+            strategy: StrategyKind::Tsp,
+            lambda: 0.08,
+            plan: PlanParams::default(),
+            blacklist_radius_m: 0.6,
+            seed: 1,
+            silence_timeout_s: 3.0,
+            cycle_every_s: 1.0,
+            status_every_s: 0.5,
+            exit_when_finished: true,
+            max_runtime_s: 0.0,
+        }
+    }
+}
+
+/// One robot in the final report.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotSummary {
+    /// Robot id.
+    pub robot: RobotId,
+    /// Its name.
+    pub name: String,
+    /// Path it reported (m).
+    pub path_m: f64,
+    /// Goals it was sent.
+    pub goals: u64,
+    /// Whether it left before the end.
+    pub left: bool,
+    /// Cells it reported standing on, in order.
+    #[serde(skip)]
+    pub trail: Vec<CellPos>,
+}
+
+/// What a coordinator run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct CoordinatorReport {
+    /// Exploration finished (no frontier left).
+    pub finished: bool,
+    /// Robots, with their paths.
+    pub robots: Vec<RobotSummary>,
+    /// Timer planning cycles run.
+    pub cycles: u64,
+    /// Cycle durations (ms).
+    pub cycle_ms: Vec<f64>,
+    /// Per-robot decisions: planning latency (ms).
+    pub decision_ms: Vec<f64>,
+    /// Goal latency: feedback received → new goal sent (ms).
+    pub goal_latency_ms: Vec<f64>,
+    /// Map tiles merged.
+    pub tiles: u64,
+    /// Tiles never received (sequence gaps).
+    pub lost_tiles: u64,
+    /// Tiles that arrived after a later one.
+    pub out_of_order_tiles: u64,
+    /// Messages dropped as undecodable, oversize or of another version.
+    pub dropped_messages: u64,
+    /// Messages received.
+    pub messages: u64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// The merged map (absent when no robot ever joined).
+    #[serde(skip)]
+    pub merged: Option<Grid>,
+}
+
+/// The coordinator's state between events.
+pub struct Coordinator {
+    config: CoordinatorConfig,
+    instance: u64,
+    merged: Option<Grid>,
+    frame: Option<MapFrame>,
+    robots: BTreeMap<RobotId, RobotEntry>,
+    departed: Vec<RobotSummary>,
+    blacklist: Vec<BlacklistDisc>,
+    next_plan_id: u64,
+    changed: bool,
+    finished: bool,
+    last_frontiers: u32,
+    last_stages: Vec<StageTime>,
+    report: CoordinatorReport,
+}
+
+fn cell(w: WireCell) -> CellPos {
+    CellPos::new(w.row, w.col)
+}
+
+fn wire(p: CellPos) -> WireCell {
+    WireCell { row: p.row, col: p.col }
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+impl Coordinator {
+    /// A coordinator with no robots yet; `instance` tells restarts apart.
+    pub fn new(config: CoordinatorConfig, instance: u64) -> Self {
+        Self {
+            config,
+            instance,
+            merged: None,
+            frame: None,
+            robots: BTreeMap::new(),
+            departed: Vec::new(),
+            blacklist: Vec::new(),
+            next_plan_id: 1,
+            changed: false,
+            finished: false,
+            last_frontiers: 0,
+            last_stages: Vec::new(),
+            report: CoordinatorReport {
+                finished: false,
+                robots: vec![],
+                cycles: 0,
+                cycle_ms: vec![],
+                decision_ms: vec![],
+                goal_latency_ms: vec![],
+                tiles: 0,
+                lost_tiles: 0,
+                out_of_order_tiles: 0,
+                dropped_messages: 0,
+                messages: 0,
+                wall_s: 0.0,
+                merged: None,
+            },
+        }
+    }
+
+    /// Registered robots.
+    pub fn robots(&self) -> impl Iterator<Item = &RobotEntry> {
+        self.robots.values()
+    }
+
+    /// The merged map, once a robot has joined.
+    pub fn merged(&self) -> Option<&Grid> {
+        self.merged.as_ref()
+    }
+
+    fn handle(&mut self, bus: &dyn Bus, e: Envelope, now: Instant) -> Result<()> {
+        let id = e.robot;
+        self.report.messages += 1;
+        if let Some(r) = self.robots.get_mut(&id) {
+            r.last_heard = now;
+        }
+        match e.message {
+            Message::Hello(h) => self.hello(bus, id, h, now)?,
+            Message::MapTile(t) => self.tile(bus, id, t, now)?,
+            Message::Pose(p) => {
+                if let Some(r) = self.robots.get_mut(&id) {
+                    r.pose(cell(p.at), p.path_m);
+                }
+            }
+            Message::Feedback(f) => {
+                if let Some(r) = self.robots.get_mut(&id) {
+                    r.pose(cell(f.at), r.path_m);
+                    if r.goal.as_ref().is_some_and(|g| g.plan_id == f.plan_id) {
+                        r.pending = Some((f, now));
+                    }
+                }
+            }
+            Message::Bye => self.leave(id, "said bye"),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn hello(&mut self, bus: &dyn Bus, id: RobotId, h: Hello, now: Instant) -> Result<()> {
+        let frame = *self.frame.get_or_insert(h.frame);
+        if frame != h.frame {
+            let reason = format!(
+                "map frame {}x{} at {} m differs from the fleet's {}x{} at {} m",
+                h.frame.width, h.frame.height, h.frame.resolution_m, frame.width, frame.height, frame.resolution_m
+            );
+            tracing::warn!("refused robot {id}: {reason}");
+            bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
+            return Ok(());
+        }
+        if self.merged.is_none() {
+            let mut g = Grid::filled(frame.width, frame.height, frame.resolution_m, Cell::Unknown)
+                .context("the first robot's map frame is empty")?;
+            g.set_origin_m((frame.origin_x_m, frame.origin_y_m));
+            self.merged = Some(g);
+        }
+        let fresh = !self.robots.contains_key(&id);
+        let strategy = self.config.strategy.make(self.config.lambda).context("strategy has no fleet mode")?;
+        let r = self.robots.entry(id).or_insert_with(|| RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now));
+        if fresh {
+            tracing::info!("robot {id} ({}) joined at ({}, {})", h.name, h.at.row, h.at.col);
+            self.changed = true;
+        }
+        bus.send(Route::Downlink(id), &Envelope::new(id, Message::Welcome(Welcome { coordinator: self.instance })))?;
+        if r.resync_sent.is_none_or(|t| now - t > Duration::from_secs(1)) {
+            r.resync_sent = Some(now);
+            r.reset_sequence();
+            bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
+        }
+        Ok(())
+    }
+
+    fn tile(&mut self, bus: &dyn Bus, id: RobotId, t: MapTile, now: Instant) -> Result<()> {
+        let (Some(frame), Some(merged)) = (self.frame, self.merged.as_mut()) else { return Ok(()) };
+        let Some(r) = self.robots.get_mut(&id) else { return Ok(()) };
+        let (tiles_x, tiles_y) = frame.tiles();
+        let (w, h) = frame.tile_size(t.tx, t.ty);
+        let states = (t.tx < tiles_x && t.ty < tiles_y).then(|| unpack_cells(&t.packed, (w * h) as usize)).flatten();
+        let Some(states) = states else {
+            self.report.dropped_messages += 1;
+            tracing::warn!("robot {id}: dropped tile ({}, {}) of a wrong size", t.tx, t.ty);
+            return Ok(());
+        };
+        let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
+        p2x_core::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
+        self.report.tiles += 1;
+        match r.sequence(t.seq, now) {
+            registry::SeqEvent::InOrder => {}
+            registry::SeqEvent::Late => self.report.out_of_order_tiles += 1,
+            registry::SeqEvent::Gap => {}
+        }
+        if let Some(lost) = r.stale_gap(now) {
+            self.report.lost_tiles += lost;
+            bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
+        }
+        Ok(())
+    }
+
+    fn leave(&mut self, id: RobotId, why: &str) {
+        if let Some(r) = self.robots.remove(&id) {
+            tracing::warn!("robot {id} left ({why}); its claim is released");
+            self.departed.push(r.summary(true));
+            self.changed = true;
+        }
+    }
+
+    /// Plan every robot that needs a goal and may have one.
+    fn assign(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
+        let Some(merged) = self.merged.as_ref() else { return Ok(()) };
+        let ids: Vec<RobotId> = self.robots.keys().copied().collect();
+        for id in ids {
+            // feedback waits until the tiles sent before it are merged
+            let ready = self.robots.get(&id).and_then(|r| r.pending.as_ref()).is_some_and(|(f, _)| {
+                self.robots.get(&id).is_some_and(|r| r.contiguous_seq() >= f.map_seq)
+            });
+            let mut latency_from = None;
+            if ready {
+                let Some(r) = self.robots.get_mut(&id) else { continue };
+                if let Some((f, at)) = r.pending.take() {
+                    if matches!(f.status, GoalStatus::Reached | GoalStatus::Unreachable) && f.still_frontier {
+                        if let Some(g) = &r.goal {
+                            let res = merged.resolution_m();
+                            self.blacklist
+                                .push(BlacklistDisc { centre: g.target, radius_cells: self.config.blacklist_radius_m / res });
+                        }
+                    }
+                    r.goal = None;
+                    latency_from = Some(at);
+                    self.changed = true;
+                }
+            }
+            let Some(r) = self.robots.get(&id) else { continue };
+            let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && (!r.done || self.changed);
+            if !needs {
+                continue;
+            }
+            let claimed: Vec<CellPos> =
+                self.robots.values().filter(|o| o.id != id).filter_map(|o| o.goal.as_ref().map(|g| g.target)).collect();
+            let Some(r) = self.robots.get_mut(&id) else { continue };
+            let t0 = Instant::now();
+            let outcome = loop {
+                let seed = p2x_core::rng::mix_seed(&[self.config.seed ^ (u64::from(id.saturating_sub(1)) << 32), r.decisions]);
+                r.decisions += 1;
+                match plan_robot(merged, r.at, &claimed, &self.blacklist, r.strategy.as_mut(), &self.config.plan, seed) {
+                    PlanOutcome::NoPath(t) => {
+                        let res = merged.resolution_m();
+                        self.blacklist.push(BlacklistDisc { centre: t, radius_cells: self.config.blacklist_radius_m / res });
+                    }
+                    other => break other,
+                }
+            };
+            self.report.decision_ms.push(ms(t0.elapsed()));
+            tracing::debug!("robot {id} at ({}, {}): {:?}", r.at.row, r.at.col, outcome_name(&outcome));
+            match outcome {
+                PlanOutcome::Goal(choice) => {
+                    let plan_id = self.next_plan_id;
+                    self.next_plan_id += 1;
+                    let goal = Goal {
+                        plan_id,
+                        target: Some(wire(choice.target)),
+                        room: None,
+                        alternatives: choice
+                            .alternatives
+                            .iter()
+                            .map(|&(p, cost)| Alternative { target: wire(p), cost })
+                            .collect(),
+                        route: choice.route.iter().map(|&p| wire(p)).collect(),
+                        expiry_ms: 120_000,
+                    };
+                    bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(goal)))?;
+                    r.assign(plan_id, choice.target, now);
+                    if let Some(at) = latency_from {
+                        self.report.goal_latency_ms.push(ms(now.elapsed() + (now - at)));
+                    }
+                }
+                PlanOutcome::Done | PlanOutcome::NoPath(_) => r.done = true,
+            }
+        }
+        self.changed = false;
+        let all_done = !self.robots.is_empty()
+            && self.robots.values().all(|r| r.goal.is_none() && r.pending.is_none() && r.done && r.has_map());
+        if all_done && !self.finished {
+            self.finished = true;
+            tracing::info!("exploration finished: no reachable frontier left");
+        }
+        Ok(())
+    }
+
+    /// The timer cycle: frontiers, rooms, goals another robot has cleared.
+    fn cycle(&mut self) -> Vec<StageTime> {
+        let Some(merged) = self.merged.as_ref() else { return vec![] };
+        let mut stages = Vec::new();
+        let t = Instant::now();
+        let frontier = frontier_cells_with(merged, self.config.plan.frontier.ignore_wall_holes);
+        let clusters = cluster_frontiers(
+            merged,
+            &frontier,
+            self.config.plan.frontier.link_cells,
+            self.config.plan.frontier.max_extent_cells,
+        );
+        self.last_frontiers = clusters.len() as u32;
+        stages.push(StageTime { stage: "frontiers".into(), ms: ms(t.elapsed()) });
+        let t = Instant::now();
+        let seg = segment_rooms(merged, &SegmentParams::default());
+        let graph = p2x_core::rooms::RoomGraph::build(merged, &seg, &frontier);
+        stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
+        let _ = graph;
+        let t = Instant::now();
+        let ignore = self.config.plan.frontier.ignore_wall_holes;
+        for r in self.robots.values_mut() {
+            if r.pending.is_none() && r.goal.as_ref().is_some_and(|g| !is_frontier_with(merged, g.target, ignore)) {
+                // another robot saw it: this goal is moot
+                r.goal = None;
+                self.changed = true;
+            }
+        }
+        stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
+        stages
+    }
+
+    fn status(&self, cycle_ms: f64) -> CoordinatorStatus {
+        let merged = self.merged.as_ref();
+        CoordinatorStatus {
+            coordinator: self.instance,
+            cycles: self.report.cycles,
+            cycle_ms,
+            stages: self.last_stages.clone(),
+            robots: self
+                .robots
+                .values()
+                .map(|r| RobotStatus { robot: r.id, at: wire(r.at), path_m: r.path_m, goal: r.goal.as_ref().map(|g| wire(g.target)) })
+                .collect(),
+            known_cells: merged.map_or(0, |g| (g.len() - g.count(Cell::Unknown)) as u64),
+            free_cells: merged.map_or(0, |g| g.count(Cell::Free) as u64),
+            frontiers: self.last_frontiers,
+            finished: self.finished,
+        }
+    }
+
+    fn finish_report(mut self, wall: Duration, bus: &dyn Bus) -> CoordinatorReport {
+        let mut robots: Vec<RobotSummary> = self.robots.values().map(|r| r.summary(false)).collect();
+        robots.append(&mut self.departed);
+        robots.sort_by_key(|r| r.robot);
+        let c = bus.counters();
+        self.report.dropped_messages += c.malformed + c.oversize + c.wrong_version;
+        CoordinatorReport { finished: self.finished, robots, wall_s: wall.as_secs_f64(), merged: self.merged, ..self.report }
+    }
+}
+
+/// Run the coordinator on `bus` until exploration is finished (when so
+/// configured), `shutdown` is set, or the runtime limit passes;
+/// `on_status` sees every status published.
+pub fn run_coordinator(
+    bus: &dyn Bus,
+    config: CoordinatorConfig,
+    shutdown: &AtomicBool,
+    on_status: &mut dyn FnMut(&CoordinatorStatus),
+) -> Result<CoordinatorReport> {
+    let instance = p2x_core::rng::mix_seed(&[std::process::id() as u64, now_ns()]);
+    let inbox = bus.listen(Listen::Uplinks)?;
+    let presence = bus.presence()?;
+    let t0 = Instant::now();
+    let cycle_every = Duration::from_secs_f64(config.cycle_every_s);
+    let status_every = Duration::from_secs_f64(config.status_every_s);
+    let silence = Duration::from_secs_f64(config.silence_timeout_s);
+    let max_runtime = config.max_runtime_s;
+    let exit_when_finished = config.exit_when_finished;
+    let mut c = Coordinator::new(config, instance);
+    let (mut last_cycle, mut last_status) = (t0, t0);
+    let mut cycle_ms = 0.0;
+    let mut finished_at: Option<Instant> = None;
+    while !shutdown.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if max_runtime > 0.0 && now - t0 > Duration::from_secs_f64(max_runtime) {
+            break;
+        }
+        match inbox.recv_timeout(Duration::from_millis(5)) {
+            Ok(e) => {
+                let now = Instant::now();
+                c.handle(bus, e, now)?;
+                while let Ok(e) = inbox.try_recv() {
+                    c.handle(bus, e, now)?;
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => anyhow::bail!("the {} bus closed", bus.name()),
+        }
+        let now = Instant::now();
+        if let Some(p) = &presence {
+            while let Ok(ev) = p.try_recv() {
+                if let Presence::Left(id) = ev {
+                    c.leave(id, "liveliness token gone");
+                }
+            }
+        }
+        let silent: Vec<RobotId> = c.robots.values().filter(|r| now - r.last_heard > silence).map(|r| r.id).collect();
+        for id in silent {
+            c.leave(id, "silent");
+        }
+        if now - last_cycle >= cycle_every {
+            last_cycle = now;
+            let t = Instant::now();
+            c.last_stages = c.cycle();
+            let ta = Instant::now();
+            c.assign(bus, now)?;
+            c.last_stages.push(StageTime { stage: "assignment".into(), ms: ms(ta.elapsed()) });
+            cycle_ms = ms(t.elapsed());
+            c.report.cycles += 1;
+            c.report.cycle_ms.push(cycle_ms);
+        } else {
+            c.assign(bus, now)?;
+        }
+        if c.finished && finished_at.is_none() {
+            finished_at = Some(now);
+            for id in c.robots.keys().copied().collect::<Vec<_>>() {
+                let done = Goal { plan_id: 0, target: None, room: None, alternatives: vec![], route: vec![], expiry_ms: 0 };
+                bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(done)))?;
+            }
+        }
+        if now - last_status >= status_every || finished_at == Some(now) {
+            last_status = now;
+            let s = c.status(cycle_ms);
+            on_status(&s);
+            bus.send(Route::Status, &Envelope::new(0, Message::Status(s)))?;
+        }
+        if exit_when_finished && finished_at.is_some_and(|t| now - t > Duration::from_millis(500)) {
+            break;
+        }
+    }
+    Ok(c.finish_report(t0.elapsed(), bus))
+}
+
+fn outcome_name(o: &PlanOutcome) -> String {
+    match o {
+        PlanOutcome::Goal(g) => format!("goal ({}, {}) {:.1} m", g.target.row, g.target.col, g.cost_m),
+        PlanOutcome::NoPath(t) => format!("no path to ({}, {})", t.row, t.col),
+        PlanOutcome::Done => "done".into(),
+    }
+}
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}

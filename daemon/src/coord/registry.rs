@@ -1,0 +1,169 @@
+//! One registered robot as the coordinator sees it.
+
+use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
+
+use p2x_core::strategy::Strategy;
+use p2x_core::CellPos;
+use p2x_protocol::msg::{Feedback, RobotId};
+
+use super::RobotSummary;
+
+/// A goal the coordinator sent.
+#[derive(Debug, Clone)]
+pub struct SentGoal {
+    /// Its plan id.
+    pub plan_id: u64,
+    /// Target cell.
+    pub target: CellPos,
+    /// When it was sent.
+    pub sent: Instant,
+}
+
+/// A registered robot.
+pub struct RobotEntry {
+    /// Id.
+    pub id: RobotId,
+    /// Name from its hello.
+    pub name: String,
+    /// Last reported cell.
+    pub at: CellPos,
+    /// Path it reported (m).
+    pub path_m: f64,
+    /// Cells it reported, in order.
+    pub trail: Vec<CellPos>,
+    /// When it was last heard.
+    pub last_heard: Instant,
+    /// When a resync was last asked for.
+    pub resync_sent: Option<Instant>,
+    /// Its current goal.
+    pub goal: Option<SentGoal>,
+    /// Feedback waiting for the tiles it refers to.
+    pub pending: Option<(Feedback, Instant)>,
+    /// The last plan for it found nothing.
+    pub done: bool,
+    /// Its own strategy (some keep state between decisions).
+    pub strategy: Box<dyn Strategy>,
+    /// Decisions taken for it.
+    pub decisions: u64,
+    /// Goals sent.
+    pub goals: u64,
+    /// Highest sequence number with every earlier one received.
+    contiguous: u64,
+    /// Received numbers above `contiguous`.
+    ahead: BTreeSet<u64>,
+    /// Since when the oldest gap is open.
+    gap_since: Option<Instant>,
+}
+
+/// How a tile's sequence number fits.
+pub enum SeqEvent {
+    /// The next one expected.
+    InOrder,
+    /// Fills an earlier gap.
+    Late,
+    /// Opens or widens a gap.
+    Gap,
+}
+
+impl RobotEntry {
+    /// A robot that just said hello.
+    pub fn new(id: RobotId, name: String, at: CellPos, strategy: Box<dyn Strategy>, now: Instant) -> Self {
+        Self {
+            id,
+            name,
+            at,
+            path_m: 0.0,
+            trail: vec![at],
+            last_heard: now,
+            resync_sent: None,
+            goal: None,
+            pending: None,
+            done: false,
+            strategy,
+            decisions: 0,
+            goals: 0,
+            contiguous: 0,
+            ahead: BTreeSet::new(),
+            gap_since: None,
+        }
+    }
+
+    /// Record a reported pose.
+    pub fn pose(&mut self, at: CellPos, path_m: f64) {
+        if self.trail.last() != Some(&at) {
+            self.trail.push(at);
+        }
+        self.at = at;
+        self.path_m = path_m;
+    }
+
+    /// Record a goal sent.
+    pub fn assign(&mut self, plan_id: u64, target: CellPos, now: Instant) {
+        self.goal = Some(SentGoal { plan_id, target, sent: now });
+        self.goals += 1;
+        self.done = false;
+    }
+
+    /// Whether any tile has arrived.
+    pub fn has_map(&self) -> bool {
+        self.contiguous > 0 || !self.ahead.is_empty()
+    }
+
+    /// Highest sequence number with every earlier one received.
+    pub fn contiguous_seq(&self) -> u64 {
+        self.contiguous
+    }
+
+    /// Forget sequence state (the robot restarts its numbering or resyncs).
+    pub fn reset_sequence(&mut self) {
+        self.gap_since = None;
+    }
+
+    /// Account for a tile's sequence number.
+    pub fn sequence(&mut self, seq: u64, now: Instant) -> SeqEvent {
+        if seq <= self.contiguous {
+            return SeqEvent::Late; // a duplicate or a restart; the merge is idempotent
+        }
+        if seq == self.contiguous + 1 {
+            self.contiguous = seq;
+            while self.ahead.remove(&(self.contiguous + 1)) {
+                self.contiguous += 1;
+            }
+            if self.ahead.is_empty() {
+                self.gap_since = None;
+            }
+            return if self.gap_since.is_none() { SeqEvent::InOrder } else { SeqEvent::Late };
+        }
+        self.ahead.insert(seq);
+        self.gap_since.get_or_insert(now);
+        SeqEvent::Gap
+    }
+
+    /// A gap open for over a second: count its missing tiles as lost and
+    /// skip past them (the caller asks for a resync).
+    pub fn stale_gap(&mut self, now: Instant) -> Option<u64> {
+        let since = self.gap_since?;
+        if now - since < Duration::from_secs(1) {
+            return None;
+        }
+        let top = *self.ahead.last()?;
+        let lost = top - self.contiguous - self.ahead.len() as u64;
+        self.contiguous = top;
+        self.ahead.clear();
+        self.gap_since = None;
+        Some(lost)
+    }
+
+    /// Its line in the final report.
+    pub fn summary(&self, left: bool) -> RobotSummary {
+        RobotSummary {
+            robot: self.id,
+            name: self.name.clone(),
+            path_m: self.path_m,
+            goals: self.goals,
+            left,
+            trail: self.trail.clone(),
+        }
+    }
+}

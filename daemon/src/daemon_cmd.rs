@@ -1,0 +1,146 @@
+//! `p2x daemon`: the coordinator as a process.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use p2x_core::fleet::PlanParams;
+use p2x_core::segment::{segment_rooms, SegmentParams};
+use p2x_core::Cell;
+use p2x_sim::bench::StrategyKind;
+use p2x_sim::render::render_fleet;
+use serde::Serialize;
+
+use crate::coord::{run_coordinator, CoordinatorConfig, CoordinatorReport};
+use crate::shell_args::{TransportArgs, WorldArgs};
+
+/// Arguments of `p2x daemon`.
+#[derive(Debug, clap::Args)]
+pub struct DaemonArgs {
+    #[command(flatten)]
+    pub transport: TransportArgs,
+    /// Strategy of every robot: nearest, nbv, tsp, p2-observed.
+    #[arg(long, default_value = "tsp")]
+    pub strategy: String,
+    /// Room-order weight λ of p2-observed.
+    #[arg(long, default_value_t = 0.08)]
+    pub lambda: f64,
+    /// Frontiers within this distance (m) of another robot's goal are left to it.
+    #[arg(long, default_value_t = 6.0)]
+    pub claim_radius: f64,
+    /// A robot silent this long (s) has left.
+    #[arg(long, default_value_t = 3.0)]
+    pub silence_timeout: f64,
+    /// Keep running after exploration is finished (a long-lived deployment).
+    #[arg(long)]
+    pub keep_running: bool,
+    /// Stop after this many seconds (0 = never).
+    #[arg(long, default_value_t = 0.0)]
+    pub max_runtime: f64,
+    /// Seed of the strategies.
+    #[arg(long = "plan-seed", default_value_t = 1)]
+    pub plan_seed: u64,
+    /// Score coverage against this ground-truth world (simulation only).
+    #[arg(long)]
+    pub evaluate: bool,
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Final picture: merged map, rooms, robot trails.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Final report as JSON.
+    #[arg(long)]
+    pub summary_json: Option<PathBuf>,
+    /// Print a progress line at most this often (s); 0 = never.
+    #[arg(long, default_value_t = 2.0)]
+    pub progress_every: f64,
+}
+
+/// The JSON summary.
+#[derive(Debug, Serialize)]
+pub struct Summary<'a> {
+    /// The coordinator's report.
+    #[serde(flatten)]
+    pub report: &'a CoordinatorReport,
+    /// Transport used.
+    pub transport: &'a str,
+    /// Free area of the merged map (m²).
+    pub explored_free_m2: f64,
+    /// Share of the ground truth's free area reachable from the first robot that was seen (with --evaluate).
+    pub coverage: Option<f64>,
+    /// Longest robot path (m).
+    pub makespan_m: f64,
+}
+
+/// Run the coordinator.
+pub fn run(args: &DaemonArgs) -> Result<()> {
+    crate::shell_args::init_logging();
+    let strategy = StrategyKind::parse(&args.strategy)?;
+    if strategy == StrategyKind::Oracle {
+        anyhow::bail!("the oracle sees ground truth and cannot coordinate a fleet");
+    }
+    let truth = if args.evaluate { Some(args.world.load()?) } else { None };
+    let bus = args.transport.open()?;
+    tracing::info!("coordinator on {} (fleet `{}`), strategy {}", bus.name(), args.transport.fleet, strategy.label());
+    let config = CoordinatorConfig {
+        strategy,
+        lambda: args.lambda,
+        plan: PlanParams { claim_radius_m: args.claim_radius, ..PlanParams::default() },
+        seed: args.plan_seed,
+        silence_timeout_s: args.silence_timeout,
+        exit_when_finished: !args.keep_running,
+        max_runtime_s: args.max_runtime,
+        ..CoordinatorConfig::default()
+    };
+    let shutdown = AtomicBool::new(false);
+    let t0 = Instant::now();
+    let mut last_line = t0;
+    let every = args.progress_every;
+    let res = truth.as_ref().map_or(0.2, |w| w.grid.resolution_m());
+    let truth_free = truth.as_ref().map(|w| w.grid.count(Cell::Free));
+    let report = run_coordinator(bus.as_ref(), config, &shutdown, &mut |s| {
+        if every > 0.0 && (last_line.elapsed().as_secs_f64() >= every || s.finished) {
+            last_line = Instant::now();
+            let share = truth_free.map_or(String::new(), |t| format!(" ({:.1} %)", 100.0 * s.free_cells as f64 / t.max(1) as f64));
+            let paths: Vec<String> = s.robots.iter().map(|r| format!("r{} {:.1} m", r.robot, r.path_m)).collect();
+            println!(
+                "[{:>6.1} s] explored {:.0} m²{share}, {} frontiers, cycle {:.1} ms | {}",
+                t0.elapsed().as_secs_f64(),
+                s.free_cells as f64 * res * res,
+                s.frontiers,
+                s.cycle_ms,
+                paths.join(", ")
+            );
+        }
+    })?;
+    let merged = report.merged.as_ref();
+    let coverage = match (&truth, merged, report.robots.first().and_then(|r| r.trail.first())) {
+        (Some(w), Some(m), Some(&start)) if w.grid.width() == m.width() && w.grid.height() == m.height() => {
+            let reach = p2x_core::nav::reachable_mask(&w.grid, start);
+            Some(p2x_sim::mission::coverage(&w.grid, m, &reach))
+        }
+        _ => None,
+    };
+    let summary = Summary {
+        report: &report,
+        transport: bus.name(),
+        explored_free_m2: merged.map_or(0.0, |m| m.count(Cell::Free) as f64 * m.resolution_m().powi(2)),
+        coverage,
+        makespan_m: report.robots.iter().map(|r| r.path_m).fold(0.0, f64::max),
+    };
+    if let (Some(path), Some(m)) = (&args.out, merged) {
+        let seg = segment_rooms(m, &SegmentParams::default());
+        let trails: Vec<_> = report.robots.iter().map(|r| r.trail.clone()).collect();
+        let truth_grid = truth.as_ref().map(|w| &w.grid).filter(|g| g.width() == m.width() && g.height() == m.height());
+        render_fleet(truth_grid, m, Some(&seg.room), &trails, path)?;
+    }
+    if let Some(path) = &args.summary_json {
+        std::fs::write(path, serde_json::to_string_pretty(&summary)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !report.finished && !args.keep_running && args.max_runtime == 0.0 {
+        anyhow::bail!("the coordinator stopped before exploration finished");
+    }
+    Ok(())
+}
