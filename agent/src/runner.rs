@@ -157,6 +157,9 @@ pub fn run_agent(
         while let Ok(e) = status.try_recv() {
             if let Message::Status(s) = e.message {
                 last_heard = now;
+                if s.finished {
+                    finished = true; // in case the final goal was missed
+                }
                 if welcomed != Some(s.coordinator) && s.robots.iter().all(|r| r.robot != id) {
                     // a coordinator that does not know us (new, restarted or back)
                     welcomed = None;
@@ -180,6 +183,18 @@ pub fn run_agent(
                     sent.clear();
                     let (tx, ty) = frame.tiles();
                     dirty.extend((0..ty).flat_map(|y| (0..tx).map(move |x| (x, y))));
+                }
+                Message::CancelGoal(plan_id) if following.as_ref().is_some_and(|f| !f.solo && f.plan_id == plan_id) => {
+                    following = None;
+                    flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+                    let fb = Feedback {
+                        plan_id,
+                        status: GoalStatus::Cleared,
+                        at: wire(at),
+                        still_frontier: false,
+                        map_seq: seq,
+                    };
+                    bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
                 }
                 Message::Goal(g) => match g.target {
                     None => finished = true,
@@ -209,7 +224,11 @@ pub fn run_agent(
                                     plan_id: g.plan_id,
                                     status: GoalStatus::Unreachable,
                                     at: wire(at),
-                                    still_frontier: is_frontier_with(&map, target, config.plan.frontier.ignore_wall_holes),
+                                    still_frontier: is_frontier_with(
+                                        &map,
+                                        target,
+                                        config.plan.frontier.ignore_wall_holes,
+                                    ),
                                     map_seq: seq,
                                 };
                                 bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
@@ -226,7 +245,12 @@ pub fn run_agent(
             last_hello = Some(now);
         }
         let silent = now - last_heard > Duration::from_secs_f64(config.solo_after_s);
-        if silent && config.give_up_after_s > 0.0 && welcomed.is_none() && goals == 0 && now - t0 > Duration::from_secs_f64(config.give_up_after_s) {
+        if silent
+            && config.give_up_after_s > 0.0
+            && welcomed.is_none()
+            && goals == 0
+            && now - t0 > Duration::from_secs_f64(config.give_up_after_s)
+        {
             return Err(AgentError::NoCoordinator(id));
         }
         if silent && welcomed.is_some() {
@@ -239,11 +263,18 @@ pub fn run_agent(
             match plan_robot(&map, at, &[], &blacklist, &mut Nearest, &config.plan, seed) {
                 PlanOutcome::Goal(c) => {
                     solo_goals += 1;
-                    following =
-                        Some(Following { plan_id: 0, target: c.target, route: c.route.into_iter().skip(1).collect(), solo: true });
+                    following = Some(Following {
+                        plan_id: 0,
+                        target: c.target,
+                        route: c.route.into_iter().skip(1).collect(),
+                        solo: true,
+                    });
                 }
                 PlanOutcome::NoPath(t) => blacklist.push(BlacklistDisc { centre: t, radius_cells: 3.0 }),
-                PlanOutcome::Done => {}
+                PlanOutcome::Done => {
+                    tracing::warn!("robot {id}: nothing left to explore alone and no coordinator; stopping");
+                    break;
+                }
             }
         }
         // 3. one move along the route
@@ -251,7 +282,8 @@ pub fn run_agent(
         if let Some(f) = following.as_mut() {
             if now >= next_step {
                 if config.step_hz > 0.0 {
-                    next_step = next_step.max(now - Duration::from_millis(50)) + Duration::from_secs_f64(1.0 / config.step_hz);
+                    next_step =
+                        next_step.max(now - Duration::from_millis(50)) + Duration::from_secs_f64(1.0 / config.step_hz);
                 }
                 if let Some(next) = f.route.pop_front() {
                     at = next;
@@ -275,7 +307,13 @@ pub fn run_agent(
                     let done = following.take();
                     if let Some(f) = done.filter(|f| !f.solo) {
                         flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
-                        let fb = Feedback { plan_id: f.plan_id, status: st, at: wire(at), still_frontier: frontier, map_seq: seq };
+                        let fb = Feedback {
+                            plan_id: f.plan_id,
+                            status: st,
+                            at: wire(at),
+                            still_frontier: frontier,
+                            map_seq: seq,
+                        };
                         bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
                     } else if st == GoalStatus::Reached {
                         blacklist.push(BlacklistDisc { centre: at, radius_cells: 3.0 });
@@ -308,6 +346,15 @@ pub fn run_agent(
         }
     }
     flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+    let last = Pose {
+        seq: pose_seq + 1,
+        at: wire(at),
+        yaw_rad: 0.0,
+        path_m: path_length_m(&path, map.resolution_m()),
+        mode: RobotMode::Finished,
+        map_seq: seq,
+    };
+    bus.send(Route::Uplink(id), &Envelope::new(id, Message::Pose(last)))?;
     let _ = bus.send(Route::Uplink(id), &Envelope::new(id, Message::Bye));
     let res = map.resolution_m();
     Ok(AgentReport { path_m: path_length_m(&path, res), path, goals, solo_goals, tiles_sent: seq, map, finished })

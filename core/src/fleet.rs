@@ -94,8 +94,7 @@ pub fn plan_robot(
     };
     let mut order: Vec<usize> = (0..cand.clusters.len()).filter(|&j| j != k).collect();
     order.sort_by_key(|&j| (cand.robot_cost[j], j));
-    let alternatives =
-        order.iter().take(3).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
+    let alternatives = order.iter().take(3).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
     PlanOutcome::Goal(GoalChoice { target, cost_m: cand.robot_cost_m(k), route, alternatives, shares_claim })
 }
 

@@ -75,7 +75,14 @@ mod tests {
     #[test]
     fn blocks_merge_in_place_and_clip_at_the_border() {
         let mut g = Grid::from_ascii("???\n???", 0.2).unwrap();
-        let n = merge_block(&mut g, 1, 1, 3, 2, &[Cell::Free, Cell::Occupied, Cell::Free, Cell::Free, Cell::Free, Cell::Free]);
+        let n = merge_block(
+            &mut g,
+            1,
+            1,
+            3,
+            2,
+            &[Cell::Free, Cell::Occupied, Cell::Free, Cell::Free, Cell::Free, Cell::Free],
+        );
         assert_eq!(n, 2);
         assert_eq!(g, Grid::from_ascii("???\n?.#", 0.2).unwrap());
     }

@@ -5,9 +5,8 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
 use p2x_agent::{run_agent, AgentConfig};
-use p2x_core::CellPos;
 
-use crate::shell_args::{parse_start, TransportArgs, WorldArgs};
+use crate::shell_args::{parse_cell, parse_start, TransportArgs, WorldArgs};
 
 /// Arguments of `p2x agent`.
 #[derive(Debug, clap::Args)]
@@ -37,6 +36,9 @@ pub struct AgentArgs {
     /// Write the driven path (one ROW,COL cell per line) here at the end.
     #[arg(long)]
     pub path_out: Option<PathBuf>,
+    /// Write the robot's own map as ASCII here at the end.
+    #[arg(long)]
+    pub map_out: Option<PathBuf>,
 }
 
 /// Run the agent.
@@ -45,10 +47,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     let world = args.world.load()?;
     let start = match (&args.start, &args.start_cell) {
         (Some(s), _) => parse_start(&world, s)?,
-        (None, Some(s)) => {
-            let (r, c) = s.split_once(',').context("--start-cell must be ROW,COL")?;
-            CellPos::new(r.trim().parse()?, c.trim().parse()?)
-        }
+        (None, Some(s)) => parse_cell(&world, s)?,
         (None, None) => p2x_sim::bench::random_start(&world, args.world.seed).context("the world has no free cell")?,
     };
     let bus = args.transport.open()?;
@@ -73,6 +72,9 @@ pub fn run(args: &AgentArgs) -> Result<()> {
     if let Some(path) = &args.path_out {
         let text: String = report.path.iter().map(|p| format!("{},{}\n", p.row, p.col)).collect();
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &args.map_out {
+        std::fs::write(path, report.map.to_ascii()).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

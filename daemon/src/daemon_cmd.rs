@@ -38,6 +38,9 @@ pub struct DaemonArgs {
     /// Stop after this many seconds (0 = never).
     #[arg(long, default_value_t = 0.0)]
     pub max_runtime: f64,
+    /// Hold planning until this many robots have joined (at most 10 s).
+    #[arg(long, default_value_t = 0)]
+    pub expect_robots: usize,
     /// Seed of the strategies.
     #[arg(long = "plan-seed", default_value_t = 1)]
     pub plan_seed: u64,
@@ -52,6 +55,9 @@ pub struct DaemonArgs {
     /// Final report as JSON.
     #[arg(long)]
     pub summary_json: Option<PathBuf>,
+    /// Write the merged map as ASCII (`.` free, `#` occupied, `?` unknown).
+    #[arg(long)]
+    pub map_out: Option<PathBuf>,
     /// Print a progress line at most this often (s); 0 = never.
     #[arg(long, default_value_t = 2.0)]
     pub progress_every: f64,
@@ -91,6 +97,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         silence_timeout_s: args.silence_timeout,
         exit_when_finished: !args.keep_running,
         max_runtime_s: args.max_runtime,
+        expect_robots: args.expect_robots,
         ..CoordinatorConfig::default()
     };
     let shutdown = AtomicBool::new(false);
@@ -102,7 +109,8 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     let report = run_coordinator(bus.as_ref(), config, &shutdown, &mut |s| {
         if every > 0.0 && (last_line.elapsed().as_secs_f64() >= every || s.finished) {
             last_line = Instant::now();
-            let share = truth_free.map_or(String::new(), |t| format!(" ({:.1} %)", 100.0 * s.free_cells as f64 / t.max(1) as f64));
+            let share = truth_free
+                .map_or(String::new(), |t| format!(" ({:.1} %)", 100.0 * s.free_cells as f64 / t.max(1) as f64));
             let paths: Vec<String> = s.robots.iter().map(|r| format!("r{} {:.1} m", r.robot, r.path_m)).collect();
             println!(
                 "[{:>6.1} s] explored {:.0} m²{share}, {} frontiers, cycle {:.1} ms | {}",
@@ -134,6 +142,9 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         let trails: Vec<_> = report.robots.iter().map(|r| r.trail.clone()).collect();
         let truth_grid = truth.as_ref().map(|w| &w.grid).filter(|g| g.width() == m.width() && g.height() == m.height());
         render_fleet(truth_grid, m, Some(&seg.room), &trails, path)?;
+    }
+    if let (Some(path), Some(m)) = (&args.map_out, merged) {
+        std::fs::write(path, m.to_ascii()).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.summary_json {
         std::fs::write(path, serde_json::to_string_pretty(&summary)?)

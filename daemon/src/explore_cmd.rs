@@ -12,7 +12,7 @@ use anyhow::{bail, Context, Result};
 use p2x_sim::bench::{random_start, StrategyKind};
 use p2x_sim::fleet::spread_starts;
 
-use crate::shell_args::{parse_start, TransportArgs, WorldArgs};
+use crate::shell_args::{parse_cell, parse_start, TransportArgs, WorldArgs};
 
 /// Arguments of `p2x explore`.
 #[derive(Debug, clap::Args)]
@@ -36,8 +36,11 @@ pub struct ExploreArgs {
     pub claim_radius: f64,
     /// Start of the first robot as ROW,COL in the world's own pixels (default:
     /// seeded random); the others start on the nearest free cells.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "start_cell")]
     pub start: Option<String>,
+    /// Start of the first robot as ROW,COL grid cell.
+    #[arg(long)]
+    pub start_cell: Option<String>,
     /// Robot speed in moves per second (0 = as fast as planning allows).
     #[arg(long, default_value_t = 0.0)]
     pub step_hz: f64,
@@ -74,9 +77,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         bail!("--robots must be between 1 and 64, got {}", args.robots);
     }
     let world = args.world.load()?;
-    let start = match &args.start {
-        Some(text) => parse_start(&world, text)?,
-        None => random_start(&world, args.world.seed).context("the world has no free cell")?,
+    let start = match (&args.start, &args.start_cell) {
+        (Some(text), _) => parse_start(&world, text)?,
+        (None, Some(text)) => parse_cell(&world, text)?,
+        (None, None) => random_start(&world, args.world.seed).context("the world has no free cell")?,
     };
     let starts = spread_starts(&world.grid, start, args.robots);
     if starts.len() < args.robots {
@@ -107,7 +111,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         other => bail!("unknown transport `{other}` (iceoryx2, zenoh)"),
     };
     let exe = std::env::current_exe().context("locating the p2x binary")?;
-    let summary_path = args.summary_json.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("{}.json", transport.fleet)));
+    let summary_path =
+        args.summary_json.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("{}.json", transport.fleet)));
     let mut daemon_args: Vec<String> = vec!["daemon".into()];
     daemon_args.extend(transport.child_args(""));
     if !endpoint.is_empty() {
@@ -127,6 +132,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         summary_path.display().to_string(),
         "--max-runtime".into(),
         args.timeout.to_string(),
+        "--plan-seed".into(),
+        args.world.seed.to_string(),
+        "--expect-robots".into(),
+        args.robots.to_string(),
     ]);
     daemon_args.extend(args.world.to_args());
     let t0 = Instant::now();
@@ -181,7 +190,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     let num = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
     let pct = percentile;
     let cycles: Vec<f64> = s["cycle_ms"].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect());
-    let decisions: Vec<f64> = s["decision_ms"].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect());
+    let decisions: Vec<f64> =
+        s["decision_ms"].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect());
     println!("world            {}", world.name);
     println!("robots           {} over {} (separate processes)", args.robots, s["transport"].as_str().unwrap_or("?"));
     println!("strategy         {}", kind.label());
@@ -203,7 +213,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         pct(&cycles, 0.5),
         pct(&cycles, 0.99)
     );
-    println!("map tiles        {} merged, {} lost, {} out of order", s["tiles"], s["lost_tiles"], s["out_of_order_tiles"]);
+    println!(
+        "map tiles        {} merged, {} lost, {} out of order",
+        s["tiles"], s["lost_tiles"], s["out_of_order_tiles"]
+    );
     println!("wall time        {:.2} s", t0.elapsed().as_secs_f64());
     println!("picture          {}", args.out.display());
     Ok(())

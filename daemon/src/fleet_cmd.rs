@@ -91,29 +91,30 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     let started = std::time::Instant::now();
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
-            s.spawn(|| loop {
-                let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) else { break };
-                let scene = &scenes[si];
-                let starts = spread_starts(&scene.world.grid, scene.start, n);
-                let mut strategies: Vec<_> = (0..starts.len()).filter_map(|_| kind.make(0.08)).collect();
-                let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, args.claim_radius);
-                bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
-                let run = FleetRun {
-                    scene: scene.world.name.clone(),
-                    robots: n,
-                    makespan_m: r.makespan_m,
-                    total_m: r.path_m.iter().sum(),
-                    coverage: r.coverage,
-                    complete: r.outcome == p2x_sim::mission::Outcome::Complete,
-                };
-                if let Ok(mut o) = out.lock() {
-                    o.push((si, run));
+            s.spawn(|| {
+                while let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let scene = &scenes[si];
+                    let starts = spread_starts(&scene.world.grid, scene.start, n);
+                    let mut strategies: Vec<_> = (0..starts.len()).filter_map(|_| kind.make(0.08)).collect();
+                    let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, args.claim_radius);
+                    bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
+                    let run = FleetRun {
+                        scene: scene.world.name.clone(),
+                        robots: n,
+                        makespan_m: r.makespan_m,
+                        total_m: r.path_m.iter().sum(),
+                        coverage: r.coverage,
+                        complete: r.outcome == p2x_sim::mission::Outcome::Complete,
+                    };
+                    if let Ok(mut o) = out.lock() {
+                        o.push((si, run));
+                    }
                 }
             });
         }
     });
     let mut runs = out.into_inner().unwrap_or_else(|e| e.into_inner());
-    runs.sort_by(|a, b| (a.0, a.1.robots).cmp(&(b.0, b.1.robots)));
+    runs.sort_by_key(|(si, r)| (*si, r.robots));
     let runs: Vec<FleetRun> = runs.into_iter().map(|(_, r)| r).collect();
     print!("{}", table(&runs, &sizes));
     println!(
@@ -148,7 +149,8 @@ fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
     out += "\n";
     let mut scenes: Vec<&str> = runs.iter().map(|r| r.scene.as_str()).collect();
     scenes.dedup();
-    let makespan = |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n).map(|r| r.makespan_m);
+    let makespan =
+        |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n).map(|r| r.makespan_m);
     let mut gains: Vec<Vec<f64>> = vec![Vec::new(); sizes.len()];
     for scene in &scenes {
         out += &format!("{:<32}", scene.chars().take(31).collect::<String>());

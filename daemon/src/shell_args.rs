@@ -87,7 +87,10 @@ impl TransportArgs {
             "zenoh" => {
                 let mode = match &self.zenoh_config {
                     Some(path) => ZenohMode::ConfigFile(path.clone()),
-                    None => ZenohMode::Peer { listen: endpoints(&self.zenoh_listen), connect: endpoints(&self.zenoh_connect) },
+                    None => ZenohMode::Peer {
+                        listen: endpoints(&self.zenoh_listen),
+                        connect: endpoints(&self.zenoh_connect),
+                    },
                 };
                 Box::new(ZenohBus::open(&self.fleet, &mode)?)
             }
@@ -115,6 +118,16 @@ pub fn parse_start(world: &World, text: &str) -> Result<p2x_core::CellPos> {
     let cell = world.native_to_cell(r, c).with_context(|| format!("start {r},{c} is outside the map"))?;
     if world.grid.get(cell) != Some(p2x_core::Cell::Free) {
         bail!("start {r},{c} is not a free cell");
+    }
+    Ok(cell)
+}
+
+/// Parse `ROW,COL` as a free grid cell.
+pub fn parse_cell(world: &World, text: &str) -> Result<p2x_core::CellPos> {
+    let (r, c) = text.split_once(',').context("a cell must be ROW,COL")?;
+    let cell = p2x_core::CellPos::new(r.trim().parse()?, c.trim().parse()?);
+    if world.grid.get(cell) != Some(p2x_core::Cell::Free) {
+        bail!("cell {text} is not a free cell of the {}x{} grid", world.grid.width(), world.grid.height());
     }
     Ok(cell)
 }

@@ -274,6 +274,9 @@ pub enum Message {
     Goal(Goal),
     /// Robot → coordinator: goal feedback.
     Feedback(Feedback),
+    /// Coordinator → robot: drop goal `plan_id` (another robot cleared it)
+    /// and report where you stand.
+    CancelGoal(u64),
     /// Coordinator → everyone: status.
     Status(CoordinatorStatus),
     /// Robot → coordinator: leaving.
@@ -288,7 +291,7 @@ impl Message {
             Message::Welcome(_) | Message::Refused(_) | Message::ResyncRequest => "control",
             Message::MapTile(_) => "map",
             Message::Pose(_) => "pose",
-            Message::Goal(_) => "goal",
+            Message::Goal(_) | Message::CancelGoal(_) => "goal",
             Message::Feedback(_) => "feedback",
             Message::Status(_) => "status",
             Message::Bye => "bye",

@@ -97,8 +97,14 @@ fn suite(backend: &str) {
     }
 
     // downlink reaches its robot only
-    let goal =
-        Goal { plan_id: 5, target: Some(WireCell { row: 2, col: 3 }), room: None, alternatives: vec![], route: vec![], expiry_ms: 1 };
+    let goal = Goal {
+        plan_id: 5,
+        target: Some(WireCell { row: 2, col: 3 }),
+        room: None,
+        alternatives: vec![],
+        route: vec![],
+        expiry_ms: 1,
+    };
     coord.send(Route::Downlink(1), &Envelope::new(1, Message::Goal(goal.clone()))).unwrap();
     assert_eq!(robot_in.recv_timeout(WAIT).unwrap().message, Message::Goal(goal));
     assert!(other_in.recv_timeout(Duration::from_millis(300)).is_err(), "{backend}: robot 2 heard robot 1's goal");

@@ -215,7 +215,8 @@ mod tests {
         let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
         let start = CellPos::new(8, 40);
         let solo = crate::mission::run_mission(&truth, start, &mut FrontierTsp::default(), &cfg, &mut |_| {});
-        let fleet = run_fleet(&truth, &[start], &mut [Box::new(FrontierTsp::default()) as Box<dyn Strategy>], &cfg, 2.0);
+        let fleet =
+            run_fleet(&truth, &[start], &mut [Box::new(FrontierTsp::default()) as Box<dyn Strategy>], &cfg, 2.0);
         assert!((fleet.makespan_m - solo.path_length_m).abs() < 1e-9, "{} vs {}", fleet.makespan_m, solo.path_length_m);
     }
 }

@@ -9,9 +9,9 @@
 
 use std::time::Instant;
 
+use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
 use p2x_core::strategy::{BlacklistDisc, FrontierParams, Strategy};
 use p2x_core::{Cell, CellPos, Grid};
 use serde::Serialize;

@@ -125,8 +125,16 @@ pub fn render_run(truth: &Grid, observed: &Grid, robot_path: &[CellPos], out: &P
 
 /// Colour of robot `k` in fleet pictures.
 pub fn robot_colour(k: usize) -> [u8; 3] {
-    const COLOURS: [[u8; 3]; 8] =
-        [[220, 30, 30], [30, 110, 230], [20, 160, 60], [230, 140, 0], [150, 40, 200], [0, 170, 170], [200, 60, 140], [90, 90, 20]];
+    const COLOURS: [[u8; 3]; 8] = [
+        [220, 30, 30],
+        [30, 110, 230],
+        [20, 160, 60],
+        [230, 140, 0],
+        [150, 40, 200],
+        [0, 170, 170],
+        [200, 60, 140],
+        [90, 90, 20],
+    ];
     COLOURS[k % COLOURS.len()]
 }
 

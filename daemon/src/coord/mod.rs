@@ -58,6 +58,9 @@ pub struct CoordinatorConfig {
     pub exit_when_finished: bool,
     /// Stop after this long (s) even if not finished; 0 = never.
     pub max_runtime_s: f64,
+    /// Hold planning until this many robots have joined (at most 10 s), so a
+    /// fleet starts together; exploration cannot finish before they have.
+    pub expect_robots: usize,
 }
 
 impl Default for CoordinatorConfig {
@@ -73,6 +76,7 @@ impl Default for CoordinatorConfig {
             status_every_s: 0.5,
             exit_when_finished: true,
             max_runtime_s: 0.0,
+            expect_robots: 0,
         }
     }
 }
@@ -90,6 +94,8 @@ pub struct RobotSummary {
     pub goals: u64,
     /// Whether it left before the end.
     pub left: bool,
+    /// When the coordinator noticed it had left (s since the coordinator started).
+    pub left_at_s: Option<f64>,
     /// Cells it reported standing on, in order.
     #[serde(skip)]
     pub trail: Vec<CellPos>,
@@ -142,6 +148,8 @@ pub struct Coordinator {
     last_frontiers: u32,
     last_stages: Vec<StageTime>,
     report: CoordinatorReport,
+    started: Instant,
+    joined: usize,
 }
 
 fn cell(w: WireCell) -> CellPos {
@@ -172,6 +180,8 @@ impl Coordinator {
             finished: false,
             last_frontiers: 0,
             last_stages: Vec::new(),
+            started: Instant::now(),
+            joined: 0,
             report: CoordinatorReport {
                 finished: false,
                 robots: vec![],
@@ -190,16 +200,6 @@ impl Coordinator {
         }
     }
 
-    /// Registered robots.
-    pub fn robots(&self) -> impl Iterator<Item = &RobotEntry> {
-        self.robots.values()
-    }
-
-    /// The merged map, once a robot has joined.
-    pub fn merged(&self) -> Option<&Grid> {
-        self.merged.as_ref()
-    }
-
     fn handle(&mut self, bus: &dyn Bus, e: Envelope, now: Instant) -> Result<()> {
         let id = e.robot;
         self.report.messages += 1;
@@ -212,11 +212,13 @@ impl Coordinator {
             Message::Pose(p) => {
                 if let Some(r) = self.robots.get_mut(&id) {
                     r.pose(cell(p.at), p.path_m);
+                    r.reported_seq = r.reported_seq.max(p.map_seq);
                 }
             }
             Message::Feedback(f) => {
                 if let Some(r) = self.robots.get_mut(&id) {
                     r.pose(cell(f.at), r.path_m);
+                    r.reported_seq = r.reported_seq.max(f.map_seq);
                     if r.goal.as_ref().is_some_and(|g| g.plan_id == f.plan_id) {
                         r.pending = Some((f, now));
                     }
@@ -249,6 +251,7 @@ impl Coordinator {
         let strategy = self.config.strategy.make(self.config.lambda).context("strategy has no fleet mode")?;
         let r = self.robots.entry(id).or_insert_with(|| RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now));
         if fresh {
+            self.joined += 1;
             tracing::info!("robot {id} ({}) joined at ({}, {})", h.name, h.at.row, h.at.col);
             self.changed = true;
         }
@@ -289,8 +292,14 @@ impl Coordinator {
 
     fn leave(&mut self, id: RobotId, why: &str) {
         if let Some(r) = self.robots.remove(&id) {
-            tracing::warn!("robot {id} left ({why}); its claim is released");
-            self.departed.push(r.summary(true));
+            if self.finished {
+                tracing::info!("robot {id} left ({why})");
+            } else {
+                tracing::warn!("robot {id} left ({why}); its claim is released");
+            }
+            let mut summary = r.summary(true);
+            summary.left_at_s = Some(self.started.elapsed().as_secs_f64());
+            self.departed.push(summary);
             self.changed = true;
         }
     }
@@ -298,12 +307,18 @@ impl Coordinator {
     /// Plan every robot that needs a goal and may have one.
     fn assign(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
         let Some(merged) = self.merged.as_ref() else { return Ok(()) };
+        let waiting = self.joined < self.config.expect_robots;
+        if waiting && now - self.started < Duration::from_secs(10) {
+            return Ok(());
+        }
         let ids: Vec<RobotId> = self.robots.keys().copied().collect();
         for id in ids {
             // feedback waits until the tiles sent before it are merged
-            let ready = self.robots.get(&id).and_then(|r| r.pending.as_ref()).is_some_and(|(f, _)| {
-                self.robots.get(&id).is_some_and(|r| r.contiguous_seq() >= f.map_seq)
-            });
+            let ready = self
+                .robots
+                .get(&id)
+                .and_then(|r| r.pending.as_ref())
+                .is_some_and(|(f, _)| self.robots.get(&id).is_some_and(|r| r.contiguous_seq() >= f.map_seq));
             let mut latency_from = None;
             if ready {
                 let Some(r) = self.robots.get_mut(&id) else { continue };
@@ -311,8 +326,10 @@ impl Coordinator {
                     if matches!(f.status, GoalStatus::Reached | GoalStatus::Unreachable) && f.still_frontier {
                         if let Some(g) = &r.goal {
                             let res = merged.resolution_m();
-                            self.blacklist
-                                .push(BlacklistDisc { centre: g.target, radius_cells: self.config.blacklist_radius_m / res });
+                            self.blacklist.push(BlacklistDisc {
+                                centre: g.target,
+                                radius_cells: self.config.blacklist_radius_m / res,
+                            });
                         }
                     }
                     r.goal = None;
@@ -321,7 +338,8 @@ impl Coordinator {
                 }
             }
             let Some(r) = self.robots.get(&id) else { continue };
-            let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && (!r.done || self.changed);
+            let on_map = merged.get(r.at) == Some(Cell::Free);
+            let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed);
             if !needs {
                 continue;
             }
@@ -330,12 +348,15 @@ impl Coordinator {
             let Some(r) = self.robots.get_mut(&id) else { continue };
             let t0 = Instant::now();
             let outcome = loop {
-                let seed = p2x_core::rng::mix_seed(&[self.config.seed ^ (u64::from(id.saturating_sub(1)) << 32), r.decisions]);
+                let seed =
+                    p2x_core::rng::mix_seed(&[self.config.seed ^ (u64::from(id.saturating_sub(1)) << 32), r.decisions]);
                 r.decisions += 1;
-                match plan_robot(merged, r.at, &claimed, &self.blacklist, r.strategy.as_mut(), &self.config.plan, seed) {
+                match plan_robot(merged, r.at, &claimed, &self.blacklist, r.strategy.as_mut(), &self.config.plan, seed)
+                {
                     PlanOutcome::NoPath(t) => {
                         let res = merged.resolution_m();
-                        self.blacklist.push(BlacklistDisc { centre: t, radius_cells: self.config.blacklist_radius_m / res });
+                        self.blacklist
+                            .push(BlacklistDisc { centre: t, radius_cells: self.config.blacklist_radius_m / res });
                     }
                     other => break other,
                 }
@@ -359,7 +380,7 @@ impl Coordinator {
                         expiry_ms: 120_000,
                     };
                     bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(goal)))?;
-                    r.assign(plan_id, choice.target, now);
+                    r.assign(plan_id, choice.target);
                     if let Some(at) = latency_from {
                         self.report.goal_latency_ms.push(ms(now.elapsed() + (now - at)));
                     }
@@ -370,7 +391,7 @@ impl Coordinator {
         self.changed = false;
         let all_done = !self.robots.is_empty()
             && self.robots.values().all(|r| r.goal.is_none() && r.pending.is_none() && r.done && r.has_map());
-        if all_done && !self.finished {
+        if all_done && !waiting && !self.finished {
             self.finished = true;
             tracing::info!("exploration finished: no reachable frontier left");
         }
@@ -378,7 +399,7 @@ impl Coordinator {
     }
 
     /// The timer cycle: frontiers, rooms, goals another robot has cleared.
-    fn cycle(&mut self) -> Vec<StageTime> {
+    fn cycle(&mut self, bus: &dyn Bus) -> Vec<StageTime> {
         let Some(merged) = self.merged.as_ref() else { return vec![] };
         let mut stages = Vec::new();
         let t = Instant::now();
@@ -399,10 +420,11 @@ impl Coordinator {
         let t = Instant::now();
         let ignore = self.config.plan.frontier.ignore_wall_holes;
         for r in self.robots.values_mut() {
-            if r.pending.is_none() && r.goal.as_ref().is_some_and(|g| !is_frontier_with(merged, g.target, ignore)) {
-                // another robot saw it: this goal is moot
-                r.goal = None;
-                self.changed = true;
+            let Some(g) = r.goal.as_mut() else { continue };
+            if r.pending.is_none() && !g.cancelled && !is_frontier_with(merged, g.target, ignore) {
+                // another robot saw it: stop the robot, plan again from where it reports standing
+                g.cancelled = true;
+                let _ = bus.send(Route::Downlink(r.id), &Envelope::new(r.id, Message::CancelGoal(g.plan_id)));
             }
         }
         stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
@@ -419,7 +441,12 @@ impl Coordinator {
             robots: self
                 .robots
                 .values()
-                .map(|r| RobotStatus { robot: r.id, at: wire(r.at), path_m: r.path_m, goal: r.goal.as_ref().map(|g| wire(g.target)) })
+                .map(|r| RobotStatus {
+                    robot: r.id,
+                    at: wire(r.at),
+                    path_m: r.path_m,
+                    goal: r.goal.as_ref().map(|g| wire(g.target)),
+                })
                 .collect(),
             known_cells: merged.map_or(0, |g| (g.len() - g.count(Cell::Unknown)) as u64),
             free_cells: merged.map_or(0, |g| g.count(Cell::Free) as u64),
@@ -434,7 +461,13 @@ impl Coordinator {
         robots.sort_by_key(|r| r.robot);
         let c = bus.counters();
         self.report.dropped_messages += c.malformed + c.oversize + c.wrong_version;
-        CoordinatorReport { finished: self.finished, robots, wall_s: wall.as_secs_f64(), merged: self.merged, ..self.report }
+        CoordinatorReport {
+            finished: self.finished,
+            robots,
+            wall_s: wall.as_secs_f64(),
+            merged: self.merged,
+            ..self.report
+        }
     }
 }
 
@@ -491,7 +524,7 @@ pub fn run_coordinator(
         if now - last_cycle >= cycle_every {
             last_cycle = now;
             let t = Instant::now();
-            c.last_stages = c.cycle();
+            c.last_stages = c.cycle(bus);
             let ta = Instant::now();
             c.assign(bus, now)?;
             c.last_stages.push(StageTime { stage: "assignment".into(), ms: ms(ta.elapsed()) });
@@ -503,18 +536,33 @@ pub fn run_coordinator(
         }
         if c.finished && finished_at.is_none() {
             finished_at = Some(now);
-            for id in c.robots.keys().copied().collect::<Vec<_>>() {
-                let done = Goal { plan_id: 0, target: None, room: None, alternatives: vec![], route: vec![], expiry_ms: 0 };
-                bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(done)))?;
-            }
         }
         if now - last_status >= status_every || finished_at == Some(now) {
             last_status = now;
             let s = c.status(cycle_ms);
             on_status(&s);
             bus.send(Route::Status, &Envelope::new(0, Message::Status(s)))?;
+            if c.finished {
+                // the end, repeated until every robot has said bye
+                for id in c.robots.keys().copied().collect::<Vec<_>>() {
+                    let done = Goal {
+                        plan_id: 0,
+                        target: None,
+                        room: None,
+                        alternatives: vec![],
+                        route: vec![],
+                        expiry_ms: 0,
+                    };
+                    bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(done)))?;
+                }
+            }
         }
-        if exit_when_finished && finished_at.is_some_and(|t| now - t > Duration::from_millis(500)) {
+        // linger until every robot said bye (at most 3 s)
+        let lingered = finished_at.map(|t| now - t);
+        if exit_when_finished
+            && lingered
+                .is_some_and(|d| (c.robots.is_empty() && d > Duration::from_millis(200)) || d > Duration::from_secs(3))
+        {
             break;
         }
     }

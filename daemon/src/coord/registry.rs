@@ -16,8 +16,8 @@ pub struct SentGoal {
     pub plan_id: u64,
     /// Target cell.
     pub target: CellPos,
-    /// When it was sent.
-    pub sent: Instant,
+    /// A cancel was sent: another robot cleared the target.
+    pub cancelled: bool,
 }
 
 /// A registered robot.
@@ -48,6 +48,8 @@ pub struct RobotEntry {
     pub decisions: u64,
     /// Goals sent.
     pub goals: u64,
+    /// The robot's latest map sequence number, from its pose or feedback.
+    pub reported_seq: u64,
     /// Highest sequence number with every earlier one received.
     contiguous: u64,
     /// Received numbers above `contiguous`.
@@ -83,6 +85,7 @@ impl RobotEntry {
             strategy,
             decisions: 0,
             goals: 0,
+            reported_seq: 0,
             contiguous: 0,
             ahead: BTreeSet::new(),
             gap_since: None,
@@ -99,15 +102,16 @@ impl RobotEntry {
     }
 
     /// Record a goal sent.
-    pub fn assign(&mut self, plan_id: u64, target: CellPos, now: Instant) {
-        self.goal = Some(SentGoal { plan_id, target, sent: now });
+    pub fn assign(&mut self, plan_id: u64, target: CellPos) {
+        self.goal = Some(SentGoal { plan_id, target, cancelled: false });
         self.goals += 1;
         self.done = false;
     }
 
-    /// Whether any tile has arrived.
+    /// Whether the merged map holds everything the robot said it has sent
+    /// (so it can be planned on what it has seen).
     pub fn has_map(&self) -> bool {
-        self.contiguous > 0 || !self.ahead.is_empty()
+        self.reported_seq > 0 && self.contiguous >= self.reported_seq
     }
 
     /// Highest sequence number with every earlier one received.
@@ -163,6 +167,7 @@ impl RobotEntry {
             path_m: self.path_m,
             goals: self.goals,
             left,
+            left_at_s: None,
             trail: self.trail.clone(),
         }
     }
