@@ -6,9 +6,11 @@ mod coord;
 mod daemon_cmd;
 mod explore_cmd;
 mod fleet_cmd;
+mod loadtest_cmd;
 mod progress;
 mod segment_cmd;
 mod shell_args;
+mod transport_bench_cmd;
 mod tsp_cmd;
 
 use anyhow::Result;
@@ -38,6 +40,10 @@ enum Command {
     Tsp(tsp_cmd::TspArgs),
     /// Score room segmentation on the IPA maps against their ground truth.
     SegmentEval(segment_cmd::SegEvalArgs),
+    /// Load test: N simulated agents against one daemon; rates, latencies, losses, CPU, memory.
+    Loadtest(loadtest_cmd::LoadtestArgs),
+    /// Transport benchmark: a 1 MiB map message between two processes over iceoryx2, Zenoh and raw Zenoh.
+    BenchTransport(transport_bench_cmd::TransportBenchArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
     FleetBench(fleet_cmd::FleetBenchArgs),
 }
@@ -61,5 +67,7 @@ fn main() -> Result<()> {
         Command::SegmentEval(args) => segment_cmd::run(args),
         Command::Tsp(args) => tsp_cmd::run(args),
         Command::FleetBench(args) => fleet_cmd::run(args),
+        Command::Loadtest(args) => loadtest_cmd::run(args),
+        Command::BenchTransport(args) => transport_bench_cmd::run(args),
     }
 }

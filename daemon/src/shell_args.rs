@@ -15,7 +15,7 @@ pub struct WorldArgs {
     /// Explore this world file instead of a generated building.
     #[arg(long)]
     pub world: Option<PathBuf>,
-    /// Generated building preset: small-office, office, campus.
+    /// Generated building preset: small-office, office, large-office, campus.
     #[arg(long, default_value = "office")]
     pub building: String,
     /// Seed for the building, its clutter and the start.
@@ -36,7 +36,7 @@ impl WorldArgs {
             Some(path) => p2x_sim::load_world(path, self.resolution, None)?,
             None => {
                 let mut params = BuildingParams::preset(&self.building).with_context(|| {
-                    format!("unknown building preset `{}` (small-office, office, campus)", self.building)
+                    format!("unknown building preset `{}` (small-office, office, large-office, campus)", self.building)
                 })?;
                 params.resolution_m = self.resolution;
                 World::from_grid(format!("{}-seed{}", self.building, self.seed), generate_building(&params, self.seed))

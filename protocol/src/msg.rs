@@ -93,7 +93,9 @@ pub struct MapTile {
     pub tx: u32,
     /// Tile row.
     pub ty: u32,
-    /// Cells row-major, 4 per byte (low bits first), see [`pack_cells`].
+    /// Cells row-major, 4 per byte (low bits first), see [`pack_cells`];
+    /// one byte string on the wire (copied whole, not element by element).
+    #[serde(with = "serde_bytes")]
     pub packed: Vec<u8>,
 }
 

@@ -58,6 +58,7 @@ impl BuildingParams {
         match name {
             "small-office" => Some(Self::sized(20.0, 15.0)),
             "office" => Some(Self::sized(60.0, 40.0)),
+            "large-office" => Some(Self::sized(200.0, 150.0)),
             "campus" => Some(Self::sized(1000.0, 1000.0)),
             _ => None,
         }

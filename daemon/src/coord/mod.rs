@@ -566,6 +566,11 @@ pub fn run_coordinator(
             break;
         }
     }
+    // what already arrived is merged and counted, not dropped with the process
+    let now = Instant::now();
+    while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
+        c.handle(bus, e, now)?;
+    }
     Ok(c.finish_report(t0.elapsed(), bus))
 }
 

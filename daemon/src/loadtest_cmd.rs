@@ -1,0 +1,210 @@
+//! `p2x loadtest`: N simulated agents (threads sharing one bus session in
+//! this process) against one coordinator daemon (a child process, so its
+//! CPU time and peak memory can be read from /proc). Reports update and goal
+//! rates, planning-cycle and decision latency, goal latency, lost and
+//! out-of-order updates from sequence numbers, daemon CPU and memory.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use p2x_agent::{run_agent, AgentConfig};
+use serde::Serialize;
+
+use crate::explore_cmd::percentile;
+use crate::shell_args::{TransportArgs, WorldArgs};
+
+/// Arguments of `p2x loadtest`.
+#[derive(Debug, clap::Args)]
+pub struct LoadtestArgs {
+    /// Simulated agents.
+    #[arg(long, default_value_t = 50)]
+    pub agents: usize,
+    /// Duration (s).
+    #[arg(long, default_value_t = 60.0)]
+    pub duration: f64,
+    /// Map and pose publications per agent per second.
+    #[arg(long, default_value_t = 2.0)]
+    pub rate_hz: f64,
+    /// Agent speed (moves per second; 5 = 1 m/s at 0.2 m).
+    #[arg(long, default_value_t = 5.0)]
+    pub step_hz: f64,
+    /// Coordinator strategy.
+    #[arg(long, default_value = "nearest")]
+    pub strategy: String,
+    /// iceoryx2 or zenoh.
+    #[arg(long, default_value = "zenoh")]
+    pub transport: String,
+    /// World (default: the generated large office, 200 m × 150 m).
+    #[command(flatten)]
+    pub world: WorldArgs,
+    /// Write the measurements as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Serialize)]
+struct LoadReport {
+    agents: usize,
+    duration_s: f64,
+    transport: String,
+    rate_hz: f64,
+    tiles_sent: u64,
+    tiles_merged: u64,
+    tile_updates_per_s: f64,
+    goals: u64,
+    goals_per_s: f64,
+    lost_updates: u64,
+    out_of_order_updates: u64,
+    dropped_messages: u64,
+    cycle_p50_ms: f64,
+    cycle_p99_ms: f64,
+    decision_p50_ms: f64,
+    decision_p99_ms: f64,
+    goal_latency_p50_ms: f64,
+    goal_latency_p99_ms: f64,
+    daemon_cpu_s: f64,
+    daemon_cpu_share: f64,
+    daemon_peak_rss_mib: f64,
+}
+
+/// (CPU seconds, peak RSS MiB) of a process, from /proc.
+fn proc_usage(pid: u32) -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let hwm_kib: f64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some((ticks / 100.0, hwm_kib / 1024.0))
+}
+
+/// Run the load test.
+pub fn run(args: &LoadtestArgs) -> Result<()> {
+    crate::shell_args::init_logging();
+    if args.agents == 0 {
+        bail!("--agents must be at least 1");
+    }
+    let mut world_args = args.world.clone();
+    if world_args.world.is_none() && world_args.building == "office" {
+        world_args.building = "large-office".into();
+    }
+    let world = world_args.load()?;
+    let fleet = format!("load{}", std::process::id());
+    let port = p2x_protocol::bus::zenoh::free_loopback_port()?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let transport = TransportArgs {
+        transport: args.transport.clone(),
+        fleet: fleet.clone(),
+        zenoh_listen: String::new(),
+        zenoh_connect: if args.transport == "zenoh" { endpoint.clone() } else { String::new() },
+        zenoh_config: None,
+    };
+    let summary = std::env::temp_dir().join(format!("{fleet}.json"));
+    let exe = std::env::current_exe()?;
+    let mut daemon_cmd = Command::new(exe);
+    daemon_cmd.arg("daemon").args(transport.child_args(""));
+    if args.transport == "zenoh" {
+        daemon_cmd.args(["--zenoh-listen", &endpoint]);
+    }
+    daemon_cmd
+        .args(["--strategy", &args.strategy, "--keep-running", "--progress-every", "0"])
+        .args(["--max-runtime", &(args.duration + 3.0).to_string()])
+        .args(["--silence-timeout", "10"])
+        .arg("--summary-json")
+        .arg(&summary)
+        .stdout(Stdio::null());
+    let mut daemon = daemon_cmd.spawn().context("starting the daemon")?;
+    let pid = daemon.id();
+    std::thread::sleep(Duration::from_millis(300));
+    let bus = transport.open()?;
+    let shutdown = AtomicBool::new(false);
+    let sent = AtomicU64::new(0);
+    let starts: Vec<_> = (0..args.agents)
+        .filter_map(|k| p2x_sim::bench::random_start(&world, p2x_core::rng::mix_seed(&[args.world.seed, k as u64])))
+        .collect();
+    eprintln!(
+        "load test: {} agents at {} Hz on {} ({}x{} cells) over {} for {} s",
+        args.agents,
+        args.rate_hz,
+        world.name,
+        world.grid.width(),
+        world.grid.height(),
+        args.transport,
+        args.duration
+    );
+    let t0 = Instant::now();
+    let mut usage = (0.0, 0.0);
+    std::thread::scope(|s| {
+        for (k, &start) in starts.iter().enumerate() {
+            let (bus, shutdown, sent, world) = (bus.as_ref(), &shutdown, &sent, &world);
+            s.spawn(move || {
+                let config = AgentConfig {
+                    id: k as u32 + 1,
+                    name: format!("load-{}", k + 1),
+                    step_hz: args.step_hz,
+                    publish_hz: args.rate_hz,
+                    solo_after_s: 1e9,
+                    give_up_after_s: 0.0,
+                    ..AgentConfig::default()
+                };
+                match run_agent(bus, &config, &world.grid, start, shutdown) {
+                    Ok(r) => {
+                        sent.fetch_add(r.tiles_sent, Ordering::Relaxed);
+                    }
+                    Err(e) => tracing::error!("agent {}: {e}", k + 1),
+                }
+            });
+        }
+        while t0.elapsed().as_secs_f64() < args.duration {
+            std::thread::sleep(Duration::from_millis(500));
+            if let Some(u) = proc_usage(pid) {
+                usage = u;
+            }
+            eprint!("\r  {:>5.1} s / {} s", t0.elapsed().as_secs_f64(), args.duration);
+        }
+        shutdown.store(true, Ordering::Relaxed);
+    });
+    eprintln!();
+    let status = daemon.wait()?;
+    if !status.success() {
+        bail!("the daemon failed ({status})");
+    }
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary)?)?;
+    let _ = std::fs::remove_file(&summary);
+    let list = |k: &str| -> Vec<f64> { s[k].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect()) };
+    let (cycles, decisions, latency) = (list("cycle_ms"), list("decision_ms"), list("goal_latency_ms"));
+    let goals: u64 = s["robots"].as_array().into_iter().flatten().filter_map(|r| r["goals"].as_u64()).sum();
+    let wall = s["wall_s"].as_f64().unwrap_or(args.duration);
+    let tiles = s["tiles"].as_u64().unwrap_or(0);
+    let report = LoadReport {
+        agents: args.agents,
+        duration_s: args.duration,
+        transport: args.transport.clone(),
+        rate_hz: args.rate_hz,
+        tiles_sent: sent.load(Ordering::Relaxed),
+        tiles_merged: tiles,
+        tile_updates_per_s: tiles as f64 / wall,
+        goals,
+        goals_per_s: goals as f64 / wall,
+        // gaps in sequence numbers, plus anything sent that never arrived
+        lost_updates: s["lost_tiles"].as_u64().unwrap_or(0) + sent.load(Ordering::Relaxed).saturating_sub(tiles),
+        out_of_order_updates: s["out_of_order_tiles"].as_u64().unwrap_or(0),
+        dropped_messages: s["dropped_messages"].as_u64().unwrap_or(0),
+        cycle_p50_ms: percentile(&cycles, 0.5),
+        cycle_p99_ms: percentile(&cycles, 0.99),
+        decision_p50_ms: percentile(&decisions, 0.5),
+        decision_p99_ms: percentile(&decisions, 0.99),
+        goal_latency_p50_ms: percentile(&latency, 0.5),
+        goal_latency_p99_ms: percentile(&latency, 0.99),
+        daemon_cpu_s: usage.0,
+        daemon_cpu_share: usage.0 / wall,
+        daemon_peak_rss_mib: usage.1,
+    };
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+    }
+    Ok(())
+}
