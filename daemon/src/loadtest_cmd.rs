@@ -173,7 +173,8 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     }
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary)?)?;
     let _ = std::fs::remove_file(&summary);
-    let list = |k: &str| -> Vec<f64> { s[k].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect()) };
+    let list =
+        |k: &str| -> Vec<f64> { s[k].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect()) };
     let (cycles, decisions, latency) = (list("cycle_ms"), list("decision_ms"), list("goal_latency_ms"));
     let goals: u64 = s["robots"].as_array().into_iter().flatten().filter_map(|r| r["goals"].as_u64()).sum();
     let wall = s["wall_s"].as_f64().unwrap_or(args.duration);

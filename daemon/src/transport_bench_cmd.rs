@@ -46,8 +46,17 @@ const WAIT: Duration = Duration::from_secs(20);
 
 /// A message endpoint of either kind: the bus (codec) or raw Zenoh bytes.
 enum Link {
-    Bus { bus: Box<dyn Bus>, inbox: std::sync::mpsc::Receiver<Envelope>, me: u32 },
-    Raw { session: zenoh::Session, inbox: std::sync::mpsc::Receiver<usize>, out: String, _sub: zenoh::pubsub::Subscriber<()> },
+    Bus {
+        bus: Box<dyn Bus>,
+        inbox: std::sync::mpsc::Receiver<Envelope>,
+        me: u32,
+    },
+    Raw {
+        session: zenoh::Session,
+        inbox: std::sync::mpsc::Receiver<usize>,
+        out: String,
+        _sub: zenoh::pubsub::Subscriber<()>,
+    },
 }
 
 impl Link {

@@ -122,3 +122,12 @@ fn segment_draws_rooms_and_writes_json() {
     assert!(doc["edges"].as_array().unwrap().len() >= rooms.len() - 1, "the graph is connected");
     assert!(std::fs::metadata(dir.join("seg.png")).unwrap().len() > 1000);
 }
+
+/// The annotated Zenoh configs in deploy/ are valid Zenoh configs.
+#[test]
+fn deploy_zenoh_configs_parse() {
+    for f in ["zenoh-router.json5", "zenoh-peer.json5", "zenoh-compose.json5"] {
+        let path = repo().join("deploy").join(f);
+        zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{f}: {e}"));
+    }
+}
