@@ -72,6 +72,9 @@ pub enum AgentError {
     /// Nobody answered.
     #[error("no coordinator answered robot {0}'s hello")]
     NoCoordinator(RobotId),
+    /// The coordinator speaks another protocol version.
+    #[error("the coordinator speaks protocol version {0}, this agent speaks {1}")]
+    Version(u16, u16),
     /// The start is not a free cell.
     #[error("start ({0}, {1}) is not a free cell of the world")]
     BadStart(u32, u32),
@@ -239,6 +242,9 @@ pub fn run_agent(
                 _ => {}
             }
         }
+        if let Some(&(_, v)) = bus.take_version_mismatches().first() {
+            return Err(AgentError::Version(v, p2x_protocol::PROTOCOL_VERSION));
+        }
         // 2. registration, and solo exploration while the coordinator is silent
         if welcomed.is_none() && last_hello.is_none_or(|t| now - t >= Duration::from_secs_f64(config.hello_every_s)) {
             hello(bus, at)?;
@@ -381,4 +387,40 @@ fn flush(
         sent.insert(key, packed);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use p2x_protocol::bus::memory::MemoryBus;
+
+    #[test]
+    fn a_coordinator_of_another_protocol_version_is_a_clear_error() {
+        let truth = Grid::from_ascii("#####\n#...#\n#####", 0.2).unwrap();
+        let bus = MemoryBus::new();
+        let stop = AtomicBool::new(false);
+        let err = std::thread::scope(|s| {
+            let agent = s.spawn(|| run_agent(&bus, &AgentConfig::default(), &truth, CellPos::new(1, 2), &stop));
+            let mut newer = Envelope::new(1, Message::Bye);
+            newer.version = p2x_protocol::PROTOCOL_VERSION + 1;
+            let bytes = p2x_protocol::codec::encode(&newer).unwrap();
+            let t0 = Instant::now();
+            while !agent.is_finished() && t0.elapsed() < Duration::from_secs(5) {
+                bus.inject_raw(Route::Downlink(1), &bytes);
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            stop.store(true, Ordering::Relaxed);
+            agent.join().unwrap().unwrap_err()
+        });
+        assert!(matches!(err, AgentError::Version(v, _) if v == p2x_protocol::PROTOCOL_VERSION + 1), "{err}");
+        assert!(err.to_string().contains("protocol version"));
+    }
+
+    #[test]
+    fn a_start_inside_a_wall_is_refused() {
+        let truth = Grid::from_ascii("###\n#.#\n###", 0.2).unwrap();
+        let bus = MemoryBus::new();
+        let r = run_agent(&bus, &AgentConfig::default(), &truth, CellPos::new(0, 0), &AtomicBool::new(false));
+        assert!(matches!(r, Err(AgentError::BadStart(0, 0))));
+    }
 }

@@ -94,6 +94,8 @@ pub struct Counters {
     malformed: AtomicU64,
     oversize: AtomicU64,
     wrong_version: AtomicU64,
+    /// (robot, version) of messages from another protocol version, not yet taken.
+    mismatches: std::sync::Mutex<Vec<(RobotId, u16)>>,
 }
 
 /// A copy of [`Counters`] at one moment.
@@ -122,8 +124,19 @@ impl Counters {
         counter.fetch_add(1, Ordering::Relaxed);
         if let Err(e) = &r {
             tracing::warn!("dropped a message: {e}");
+            if let (DecodeError::Version { got, robot }, Ok(mut m)) = (e, self.mismatches.lock()) {
+                if m.len() < 1024 {
+                    m.push((*robot, *got));
+                }
+            }
         }
         r
+    }
+    /// Take the (robot, version) pairs of messages dropped for another
+    /// protocol version since the last call, so the receiver can refuse the
+    /// sender with the reason.
+    pub fn take_mismatches(&self) -> Vec<(RobotId, u16)> {
+        self.mismatches.lock().map(|mut m| std::mem::take(&mut *m)).unwrap_or_default()
     }
     /// The counts now.
     pub fn snapshot(&self) -> CounterSnapshot {

@@ -150,6 +150,8 @@ pub struct Coordinator {
     report: CoordinatorReport,
     started: Instant,
     joined: usize,
+    /// Robots refused for another protocol version, and when.
+    refused: BTreeMap<RobotId, Instant>,
 }
 
 fn cell(w: WireCell) -> CellPos {
@@ -182,6 +184,7 @@ impl Coordinator {
             last_stages: Vec::new(),
             started: Instant::now(),
             joined: 0,
+            refused: BTreeMap::new(),
             report: CoordinatorReport {
                 finished: false,
                 robots: vec![],
@@ -510,6 +513,17 @@ pub fn run_coordinator(
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => anyhow::bail!("the {} bus closed", bus.name()),
         }
         let now = Instant::now();
+        for (id, version) in bus.take_version_mismatches() {
+            if c.refused.get(&id).is_none_or(|t| now - *t > Duration::from_secs(1)) {
+                c.refused.insert(id, now);
+                let reason = format!(
+                    "robot {id} speaks protocol version {version}, this coordinator speaks {}",
+                    p2x_protocol::PROTOCOL_VERSION
+                );
+                tracing::error!("refused: {reason}");
+                bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
+            }
+        }
         if let Some(p) = &presence {
             while let Ok(ev) = p.try_recv() {
                 if let Presence::Left(id) = ev {
@@ -585,3 +599,6 @@ fn outcome_name(o: &PlanOutcome) -> String {
 fn now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
+
+#[cfg(test)]
+mod tests;

@@ -167,6 +167,9 @@ impl Bus for IceoryxBus {
     fn counters(&self) -> CounterSnapshot {
         self.counters.snapshot()
     }
+    fn take_version_mismatches(&self) -> Vec<(RobotId, u16)> {
+        self.counters.take_mismatches()
+    }
 }
 
 /// Drain the subscriber into the inbox; back off from 20 µs to 1 ms when idle.

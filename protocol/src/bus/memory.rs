@@ -82,4 +82,7 @@ impl Bus for MemoryBus {
     fn counters(&self) -> CounterSnapshot {
         self.counters.snapshot()
     }
+    fn take_version_mismatches(&self) -> Vec<(RobotId, u16)> {
+        self.counters.take_mismatches()
+    }
 }

@@ -107,6 +107,9 @@ pub trait Bus: Send + Sync {
     fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError>;
     /// What this side has received so far.
     fn counters(&self) -> CounterSnapshot;
+    /// (robot, version) of messages dropped since the last call because the
+    /// sender speaks another protocol version.
+    fn take_version_mismatches(&self) -> Vec<(RobotId, u16)>;
 }
 
 /// Shared receive counters of a backend.

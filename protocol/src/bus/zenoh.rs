@@ -155,6 +155,9 @@ impl Bus for ZenohBus {
     fn counters(&self) -> CounterSnapshot {
         self.counters.snapshot()
     }
+    fn take_version_mismatches(&self) -> Vec<(RobotId, u16)> {
+        self.counters.take_mismatches()
+    }
 }
 
 /// A free TCP port on loopback (bound, then released) for a peer to listen on.
