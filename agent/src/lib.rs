@@ -5,8 +5,10 @@
 //!   tiles and the pose, follow the coordinator's goals with A* on its own
 //!   map, report feedback, and explore alone (nearest frontier) while the
 //!   coordinator is silent, re-registering and resyncing when it returns.
+//!   Observations come from the simulator or, for real robots, from `Scan`
+//!   messages a robot bridge publishes on `p2x/<fleet>/robot/<id>/scan`.
 
 pub mod runner;
 pub mod tiles;
 
-pub use runner::{run_agent, AgentConfig, AgentError, AgentReport};
+pub use runner::{run_agent, run_with, AgentConfig, AgentError, AgentReport, Sensing};

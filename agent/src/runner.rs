@@ -72,6 +72,9 @@ pub enum AgentError {
     /// Nobody answered.
     #[error("no coordinator answered robot {0}'s hello")]
     NoCoordinator(RobotId),
+    /// The robot's bridge sent no usable scan.
+    #[error("no scan arrived from robot {0}'s sensor bridge")]
+    NoScan(RobotId),
     /// The coordinator speaks another protocol version.
     #[error("the coordinator speaks protocol version {0}, this agent speaks {1}")]
     Version(u16, u16),
@@ -113,6 +116,26 @@ fn wire(p: CellPos) -> WireCell {
     WireCell { row: p.row, col: p.col }
 }
 
+/// Where an agent's observations come from.
+pub enum Sensing<'a> {
+    /// The simulator: a LiDAR on the ground truth; the agent drives the robot
+    /// along its goals' routes, one cell per step.
+    Simulated {
+        /// Ground truth.
+        truth: &'a Grid,
+        /// Start cell.
+        start: CellPos,
+    },
+    /// A real robot (or a simulator bridge) publishing [`Scan`]s on its
+    /// sensor route; the robot drives itself along the goals' routes (it
+    /// reads them from its downlink) and the agent maps, publishes and
+    /// reports. `frame` is a grid of the fleet's frame (its cells are ignored).
+    Bridge {
+        /// The map frame.
+        frame: &'a Grid,
+    },
+}
+
 /// Run one simulated robot on `truth` from `start` until the coordinator
 /// declares exploration finished or `shutdown` is set.
 pub fn run_agent(
@@ -122,20 +145,46 @@ pub fn run_agent(
     start: CellPos,
     shutdown: &AtomicBool,
 ) -> Result<AgentReport, AgentError> {
-    if truth.get(start) != Some(p2x_core::Cell::Free) {
-        return Err(AgentError::BadStart(start.row, start.col));
-    }
+    run_with(bus, config, Sensing::Simulated { truth, start }, shutdown)
+}
+
+/// Run an agent with the given sensing until the coordinator declares
+/// exploration finished or `shutdown` is set.
+pub fn run_with(
+    bus: &dyn Bus,
+    config: &AgentConfig,
+    sensing: Sensing<'_>,
+    shutdown: &AtomicBool,
+) -> Result<AgentReport, AgentError> {
     let id = config.id;
-    let lidar = Lidar::new(config.lidar, truth.resolution_m());
-    let range_cells = (config.lidar.range_m / truth.resolution_m()).ceil() as u32 + 1;
-    let mut map = blank_like(truth);
+    let template = match &sensing {
+        Sensing::Simulated { truth, start } => {
+            if truth.get(*start) != Some(p2x_core::Cell::Free) {
+                return Err(AgentError::BadStart(start.row, start.col));
+            }
+            *truth
+        }
+        Sensing::Bridge { frame } => *frame,
+    };
+    let lidar = Lidar::new(config.lidar, template.resolution_m());
+    let range_cells = (config.lidar.range_m / template.resolution_m()).ceil() as u32 + 1;
+    let mut map = blank_like(template);
     let frame = frame_of(&map);
     let downlink = bus.listen(Listen::Downlink(id))?;
     let status = bus.listen(Listen::Status)?;
+    let scans = match &sensing {
+        Sensing::Bridge { .. } => Some(bus.listen(Listen::Sensor(id))?),
+        Sensing::Simulated { .. } => None,
+    };
     let _presence = bus.announce(id)?;
-    let mut at = start;
-    let mut path = vec![start];
-    lidar.scan(truth, &mut map, at);
+    let mut at = match &sensing {
+        Sensing::Simulated { truth, start } => {
+            lidar.scan(truth, &mut map, *start);
+            *start
+        }
+        Sensing::Bridge { .. } => first_scan(scans.as_ref(), &mut map, config, shutdown)?,
+    };
+    let mut path = vec![at];
     let mut dirty: BTreeSet<(u32, u32)> = tiles_around(&frame, at.row, at.col, range_cells).collect();
     let mut seq = 0u64;
     let mut sent: HashMap<(u32, u32), Vec<u8>> = HashMap::new();
@@ -263,7 +312,8 @@ pub fn run_agent(
             tracing::warn!("robot {id}: coordinator silent, exploring alone");
             welcomed = None;
         }
-        if silent && following.is_none() && (goals > 0 || welcomed.is_some() || solo_goals > 0) {
+        let drives = matches!(sensing, Sensing::Simulated { .. });
+        if drives && silent && following.is_none() && (goals > 0 || welcomed.is_some() || solo_goals > 0) {
             let seed = p2x_core::rng::mix_seed(&[u64::from(id), solo_decisions]);
             solo_decisions += 1;
             match plan_robot(&map, at, &[], &blacklist, &mut Nearest, &config.plan, seed) {
@@ -283,47 +333,73 @@ pub fn run_agent(
                 }
             }
         }
-        // 3. one move along the route
+        // 3. one move along the route (simulated), or what the robot's scans say
         let mut moved = false;
-        if let Some(f) = following.as_mut() {
-            if now >= next_step {
-                if config.step_hz > 0.0 {
-                    next_step =
-                        next_step.max(now - Duration::from_millis(50)) + Duration::from_secs_f64(1.0 / config.step_hz);
-                }
-                if let Some(next) = f.route.pop_front() {
-                    at = next;
-                    path.push(next);
-                    moved = true;
-                    // the scan may reveal obstacles only: always look at its tiles
-                    lidar.scan(truth, &mut map, at);
-                    dirty.extend(tiles_around(&frame, at.row, at.col, range_cells));
-                }
-                // a target this robot has not seen yet (another robot saw it) stays a goal
-                let seen = map.get(f.target).is_some_and(|c| c != p2x_core::Cell::Unknown);
-                let frontier = is_frontier_with(&map, f.target, config.plan.frontier.ignore_wall_holes);
-                let status = if seen && !frontier {
-                    Some(GoalStatus::Cleared)
-                } else if f.route.is_empty() {
-                    Some(GoalStatus::Reached)
-                } else {
-                    None
-                };
-                if let Some(st) = status {
-                    let done = following.take();
-                    if let Some(f) = done.filter(|f| !f.solo) {
-                        flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
-                        let fb = Feedback {
-                            plan_id: f.plan_id,
-                            status: st,
-                            at: wire(at),
-                            still_frontier: frontier,
-                            map_seq: seq,
-                        };
-                        bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
-                    } else if st == GoalStatus::Reached {
-                        blacklist.push(BlacklistDisc { centre: at, radius_cells: 3.0 });
+        let mut stepped = false;
+        match (&sensing, scans.as_ref()) {
+            (Sensing::Simulated { truth, .. }, _) => {
+                if let Some(f) = following.as_mut().filter(|_| now >= next_step) {
+                    stepped = true;
+                    if config.step_hz > 0.0 {
+                        next_step = next_step.max(now - Duration::from_millis(50))
+                            + Duration::from_secs_f64(1.0 / config.step_hz);
                     }
+                    if let Some(next) = f.route.pop_front() {
+                        at = next;
+                        path.push(next);
+                        moved = true;
+                        // the scan may reveal obstacles only: always look at its tiles
+                        lidar.scan(truth, &mut map, at);
+                        dirty.extend(tiles_around(&frame, at.row, at.col, range_cells));
+                    }
+                }
+            }
+            (Sensing::Bridge { .. }, Some(inbox)) => {
+                while let Ok(e) = inbox.try_recv() {
+                    let Message::Scan(scan) = e.message else { continue };
+                    let Some(cell) = integrate(&mut map, &scan) else { continue };
+                    dirty.extend(tiles_around(&frame, cell.row, cell.col, range_cells));
+                    if cell != at {
+                        at = cell;
+                        path.push(cell);
+                    }
+                    moved = true;
+                    stepped = following.is_some();
+                    if let Some(f) = following.as_mut() {
+                        // the robot drives: drop the route up to where it stands
+                        if let Some(k) = f.route.iter().position(|&c| c == at) {
+                            f.route.drain(..=k);
+                        }
+                    }
+                }
+            }
+            (Sensing::Bridge { .. }, None) => {}
+        }
+        if let Some(f) = following.as_mut().filter(|_| stepped) {
+            // a target this robot has not seen yet (another robot saw it) stays a goal
+            let seen = map.get(f.target).is_some_and(|c| c != p2x_core::Cell::Unknown);
+            let frontier = is_frontier_with(&map, f.target, config.plan.frontier.ignore_wall_holes);
+            let status = if seen && !frontier {
+                Some(GoalStatus::Cleared)
+            } else if f.route.is_empty() {
+                Some(GoalStatus::Reached)
+            } else {
+                None
+            };
+            if let Some(st) = status {
+                let done = following.take();
+                if let Some(f) = done.filter(|f| !f.solo) {
+                    flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+                    let fb = Feedback {
+                        plan_id: f.plan_id,
+                        status: st,
+                        at: wire(at),
+                        still_frontier: frontier,
+                        map_seq: seq,
+                    };
+                    bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
+                } else if st == GoalStatus::Reached {
+                    blacklist.push(BlacklistDisc { centre: at, radius_cells: 3.0 });
                 }
             }
         }
@@ -364,6 +440,43 @@ pub fn run_agent(
     let _ = bus.send(Route::Uplink(id), &Envelope::new(id, Message::Bye));
     let res = map.resolution_m();
     Ok(AgentReport { path_m: path_length_m(&path, res), path, goals, solo_goals, tiles_sent: seq, map, finished })
+}
+
+/// Integrate a scan; the sensor's cell, `None` when it is outside the map.
+fn integrate(map: &mut Grid, scan: &Scan) -> Option<CellPos> {
+    let range = p2x_core::scan::RangeScan {
+        x_m: scan.x_m,
+        y_m: scan.y_m,
+        yaw_rad: scan.yaw_rad,
+        angle_min_rad: scan.angle_min_rad,
+        angle_increment_rad: scan.angle_increment_rad,
+        range_max_m: scan.range_max_m,
+        ranges_m: &scan.ranges_m,
+    };
+    p2x_core::scan::integrate_scan(map, &range)
+}
+
+/// Wait for the bridge's first scan (the robot's start).
+fn first_scan(
+    inbox: Option<&p2x_protocol::bus::Inbox>,
+    map: &mut Grid,
+    config: &AgentConfig,
+    shutdown: &AtomicBool,
+) -> Result<CellPos, AgentError> {
+    let t0 = Instant::now();
+    while !shutdown.load(Ordering::Relaxed) {
+        if config.give_up_after_s > 0.0 && t0.elapsed() > Duration::from_secs_f64(config.give_up_after_s) {
+            break;
+        }
+        let Some(Ok(e)) = inbox.map(|i| i.recv_timeout(Duration::from_millis(50))) else { continue };
+        if let Message::Scan(scan) = e.message {
+            if let Some(cell) = integrate(map, &scan) {
+                return Ok(cell);
+            }
+            tracing::warn!("robot {}: scan pose ({:.2}, {:.2}) m is outside the map", config.id, scan.x_m, scan.y_m);
+        }
+    }
+    Err(AgentError::NoScan(config.id))
 }
 
 /// Send every dirty tile that differs from what was last sent of it (one

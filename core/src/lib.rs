@@ -12,6 +12,7 @@ pub mod p2;
 pub mod raster;
 pub mod rng;
 pub mod rooms;
+pub mod scan;
 pub mod segment;
 pub mod strategy;
 pub mod tsp;

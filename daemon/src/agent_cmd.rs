@@ -4,7 +4,8 @@ use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
-use p2x_agent::{run_agent, AgentConfig};
+use p2x_agent::runner::{run_with, Sensing};
+use p2x_agent::AgentConfig;
 
 use crate::shell_args::{parse_cell, parse_start, TransportArgs, WorldArgs};
 
@@ -24,6 +25,11 @@ pub struct AgentArgs {
     /// Start as ROW,COL grid cell (default: the world's seeded random start).
     #[arg(long)]
     pub start_cell: Option<String>,
+    /// sim: a simulated LiDAR on the world, the agent drives; bridge: scans
+    /// arrive on `p2x/<fleet>/robot/<id>/scan` from a robot (or its bridge),
+    /// which drives itself along the goals' routes; the world only sets the map frame.
+    #[arg(long, default_value = "sim")]
+    pub sensor: String,
     /// Moves per second (0 = as fast as the robot can plan).
     #[arg(long, default_value_t = 0.0)]
     pub step_hz: f64,
@@ -45,22 +51,31 @@ pub struct AgentArgs {
 pub fn run(args: &AgentArgs) -> Result<()> {
     crate::shell_args::init_logging();
     let world = args.world.load()?;
-    let start = match (&args.start, &args.start_cell) {
-        (Some(s), _) => parse_start(&world, s)?,
-        (None, Some(s)) => parse_cell(&world, s)?,
-        (None, None) => p2x_sim::bench::random_start(&world, args.world.seed).context("the world has no free cell")?,
-    };
     let bus = args.transport.open()?;
     let config = AgentConfig {
         id: args.id,
-        name: format!("sim-{}", args.id),
+        name: format!("{}-{}", args.sensor, args.id),
         step_hz: args.step_hz,
         publish_hz: args.publish_hz,
         solo_after_s: args.solo_after,
         ..AgentConfig::default()
     };
     let shutdown = AtomicBool::new(false);
-    let report = run_agent(bus.as_ref(), &config, &world.grid, start, &shutdown)?;
+    let sensing = match args.sensor.as_str() {
+        "sim" => Sensing::Simulated {
+            truth: &world.grid,
+            start: match (&args.start, &args.start_cell) {
+                (Some(s), _) => parse_start(&world, s)?,
+                (None, Some(s)) => parse_cell(&world, s)?,
+                (None, None) => {
+                    p2x_sim::bench::random_start(&world, args.world.seed).context("the world has no free cell")?
+                }
+            },
+        },
+        "bridge" => Sensing::Bridge { frame: &world.grid },
+        other => anyhow::bail!("unknown --sensor `{other}` (sim, bridge)"),
+    };
+    let report = run_with(bus.as_ref(), &config, sensing, &shutdown)?;
     tracing::info!(
         "robot {}: {:.1} m, {} goals ({} alone), {} tiles sent",
         args.id,

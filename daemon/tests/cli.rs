@@ -55,7 +55,8 @@ fn explore_runs_the_built_in_building() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("outcome          Complete"), "{stdout}");
-    assert!(stdout.contains("path length"), "{stdout}");
+    assert!(stdout.contains("coverage         100.00 %"), "{stdout}");
+    assert!(stdout.contains("robot 1") && stdout.contains("separate processes"), "{stdout}");
     assert!(std::fs::metadata(&png).unwrap().len() > 100);
 }
 

@@ -203,6 +203,16 @@ mod tests {
                 finished: false,
             }),
             Message::Bye,
+            Message::Scan(Scan {
+                seq: 1,
+                x_m: 1.0,
+                y_m: 2.0,
+                yaw_rad: 0.1,
+                angle_min_rad: -3.1,
+                angle_increment_rad: 0.01,
+                range_max_m: 12.0,
+                ranges_m: vec![1.5, f32::INFINITY],
+            }),
         ];
         for m in messages.into_iter().chain([tile().message]) {
             let e = Envelope::new(7, m);

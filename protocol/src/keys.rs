@@ -10,6 +10,7 @@
 //! | `p2x/<fleet>/robot/<id>/goal` | coordinator → robot | `Goal` |
 //! | `p2x/<fleet>/robot/<id>/control` | coordinator → robot | `Welcome`, `Refused`, `ResyncRequest` |
 //! | `p2x/<fleet>/coordinator/status` | coordinator → all | `CoordinatorStatus` |
+//! | `p2x/<fleet>/robot/<id>/scan` | robot's sensor bridge → its agent | `Scan` |
 //! | `p2x/<fleet>/alive/<id>` | liveliness token | robot presence |
 
 use crate::bus::{Listen, Route};
@@ -28,7 +29,7 @@ pub fn robot_key(fleet: &str, robot: RobotId, topic: &str) -> String {
 /// Key a message of `kind` takes on `route`.
 pub fn route_key(fleet: &str, route: Route, kind: &str) -> String {
     match route {
-        Route::Uplink(id) | Route::Downlink(id) => robot_key(fleet, id, kind),
+        Route::Uplink(id) | Route::Downlink(id) | Route::Sensor(id) => robot_key(fleet, id, kind),
         Route::Status => format!("p2x/{fleet}/coordinator/status"),
     }
 }
@@ -39,6 +40,7 @@ pub fn listen_keys(fleet: &str, what: Listen) -> Vec<String> {
         Listen::Uplinks => UPLINK_KINDS.iter().map(|k| format!("p2x/{fleet}/robot/*/{k}")).collect(),
         Listen::Downlink(id) => DOWNLINK_KINDS.iter().map(|k| robot_key(fleet, id, k)).collect(),
         Listen::Status => vec![format!("p2x/{fleet}/coordinator/status")],
+        Listen::Sensor(id) => vec![robot_key(fleet, id, "scan")],
     }
 }
 

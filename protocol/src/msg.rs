@@ -124,6 +124,28 @@ pub fn unpack_cells(packed: &[u8], count: usize) -> Option<Vec<WireState>> {
         .collect()
 }
 
+/// A planar range scan from a robot (or its bridge) to its agent: the
+/// sensor pose in the fleet's world frame and one range per ray.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scan {
+    /// Per-robot scan sequence number.
+    pub seq: u64,
+    /// Sensor position x (m).
+    pub x_m: f64,
+    /// Sensor position y (m).
+    pub y_m: f64,
+    /// Sensor heading (rad, counter-clockwise from +x).
+    pub yaw_rad: f64,
+    /// First ray's angle relative to the heading (rad).
+    pub angle_min_rad: f64,
+    /// Angle between rays (rad).
+    pub angle_increment_rad: f64,
+    /// Ranges at or beyond this (m) hit nothing.
+    pub range_max_m: f64,
+    /// Range per ray (m); non-finite = no return.
+    pub ranges_m: Vec<f32>,
+}
+
 /// What a robot is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum RobotMode {
@@ -283,6 +305,8 @@ pub enum Message {
     Status(CoordinatorStatus),
     /// Robot → coordinator: leaving.
     Bye,
+    /// Robot's sensor (bridge) → its agent: a range scan.
+    Scan(Scan),
 }
 
 impl Message {
@@ -297,6 +321,7 @@ impl Message {
             Message::Feedback(_) => "feedback",
             Message::Status(_) => "status",
             Message::Bye => "bye",
+            Message::Scan(_) => "scan",
         }
     }
 }

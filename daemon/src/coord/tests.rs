@@ -13,6 +13,20 @@ use p2x_sim::lidar::LidarConfig;
 
 use super::*;
 
+/// Run `body` on a thread and fail (instead of hanging) if it takes longer than `limit`.
+fn within(limit: Duration, body: impl FnOnce() + Send + 'static) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let handle = std::thread::spawn(move || {
+        body();
+        let _ = tx.send(());
+    });
+    match rx.recv_timeout(limit) {
+        Ok(()) => handle.join().unwrap(),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => std::panic::resume_unwind(handle.join().unwrap_err()),
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => panic!("test still running after {limit:?}"),
+    }
+}
+
 fn config() -> CoordinatorConfig {
     CoordinatorConfig { max_runtime_s: 30.0, cycle_every_s: 0.2, ..CoordinatorConfig::default() }
 }
@@ -41,6 +55,10 @@ fn refusal(inbox: &p2x_protocol::bus::Inbox) -> String {
 
 #[test]
 fn another_protocol_version_or_map_frame_is_refused_with_the_reason() {
+    within(Duration::from_secs(60), another_protocol_version_or_map_frame_is_refused_with_the_reason_body);
+}
+
+fn another_protocol_version_or_map_frame_is_refused_with_the_reason_body() {
     let bus = MemoryBus::new();
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let handle = spawn(bus.clone(), stop.clone());
@@ -64,6 +82,10 @@ fn another_protocol_version_or_map_frame_is_refused_with_the_reason() {
 
 #[test]
 fn two_in_process_agents_explore_over_the_memory_bus() {
+    within(Duration::from_secs(60), two_in_process_agents_explore_over_the_memory_bus_body);
+}
+
+fn two_in_process_agents_explore_over_the_memory_bus_body() {
     let truth = Grid::from_ascii(
         "
         ##############################
@@ -115,4 +137,109 @@ fn two_in_process_agents_explore_over_the_memory_bus() {
     assert_eq!(merged.count(p2x_core::Cell::Free), free, "every free cell was seen");
     assert_eq!(report.lost_tiles, 0);
     assert!(reports.iter().all(|r| r.goals > 0), "both robots worked");
+}
+
+/// A stand-in for a real robot: it publishes range scans (marched on the
+/// ground truth) on its sensor route and drives along the goals' routes.
+fn bridge(bus: &MemoryBus, truth: &Grid, id: RobotId, start: CellPos, stop: &AtomicBool) {
+    let goals = bus.listen(Listen::Downlink(id)).unwrap();
+    let (mut at, mut route) = (start, std::collections::VecDeque::new());
+    let res = truth.resolution_m();
+    let mut seq = 0;
+    while !stop.load(Ordering::Relaxed) {
+        while let Ok(e) = goals.try_recv() {
+            match e.message {
+                Message::Goal(g) if g.target.is_none() => return,
+                Message::Goal(g) => route = g.route.iter().skip(1).map(|c| CellPos::new(c.row, c.col)).collect(),
+                Message::CancelGoal(_) => route.clear(),
+                _ => {}
+            }
+        }
+        if let Some(next) = route.pop_front() {
+            at = next;
+        }
+        let (x, y) = truth.cell_to_world(at);
+        let ranges: Vec<f32> = (0..180)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 180.0;
+                let mut d = 0.0;
+                while d < 2.0 {
+                    d += res / 4.0;
+                    match truth.world_to_cell(x + d * a.cos(), y + d * a.sin()).and_then(|c| truth.get(c)) {
+                        Some(p2x_core::Cell::Free) => {}
+                        _ => return d as f32,
+                    }
+                }
+                f32::INFINITY
+            })
+            .collect();
+        seq += 1;
+        let scan = Scan {
+            seq,
+            x_m: x,
+            y_m: y,
+            yaw_rad: 0.0,
+            angle_min_rad: 0.0,
+            angle_increment_rad: std::f64::consts::TAU / 180.0,
+            range_max_m: 2.0,
+            ranges_m: ranges,
+        };
+        bus.send(Route::Sensor(id), &Envelope::new(id, Message::Scan(scan))).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn a_bridged_robot_explores_from_its_own_scans() {
+    within(Duration::from_secs(60), a_bridged_robot_explores_from_its_own_scans_body);
+}
+
+fn a_bridged_robot_explores_from_its_own_scans_body() {
+    let truth = Grid::from_ascii(
+        "
+        ####################
+        #........#.........#
+        #........#.........#
+        #..................#
+        #........#.........#
+        ####################",
+        0.2,
+    )
+    .unwrap();
+    let bus = MemoryBus::new();
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let coordinator = spawn(bus.clone(), stop.clone());
+    let quit = AtomicBool::new(false);
+    let blank = p2x_sim::mission::blank_like(&truth);
+    let report = std::thread::scope(|s| {
+        s.spawn(|| bridge(&bus, &truth, 1, CellPos::new(2, 2), &quit));
+        let agent = s.spawn(|| {
+            let cfg = AgentConfig { lidar: LidarConfig { range_m: 2.0, rays: 180 }, ..AgentConfig::default() };
+            p2x_agent::runner::run_with(&bus, &cfg, p2x_agent::runner::Sensing::Bridge { frame: &blank }, &quit)
+        });
+        let r = agent.join().unwrap().unwrap();
+        quit.store(true, Ordering::Relaxed);
+        r
+    });
+    let c = coordinator.join().unwrap();
+    assert!(report.finished && c.finished);
+    let merged = c.merged.unwrap();
+    // real scans are not the simulator's cell traversal: a ray grazing a wall
+    // end marks the free cell beside it occupied (obstacles win over free, so
+    // walls never get holes), but the map is the building and nothing is invented
+    let seen = truth
+        .cells()
+        .iter()
+        .zip(merged.cells())
+        .filter(|(t, m)| **t == p2x_core::Cell::Free && **m == p2x_core::Cell::Free)
+        .count();
+    assert!(seen as f64 >= 0.9 * truth.count(p2x_core::Cell::Free) as f64, "{}", merged.to_ascii());
+    let invented = truth
+        .cells()
+        .iter()
+        .zip(merged.cells())
+        .filter(|(t, m)| **t != p2x_core::Cell::Free && **m == p2x_core::Cell::Free)
+        .count();
+    assert_eq!(invented, 0, "{}", merged.to_ascii());
+    assert!(report.path_m > 1.0, "the robot drove to the far room");
 }

@@ -36,7 +36,7 @@ struct Limits {
 fn limits(route: Route) -> Limits {
     match route {
         Route::Uplink(_) => Limits { publishers: MAX_ROBOTS, subscribers: 4, buffer: 256 },
-        Route::Downlink(_) => Limits { publishers: 4, subscribers: 4, buffer: 64 },
+        Route::Downlink(_) | Route::Sensor(_) => Limits { publishers: 4, subscribers: 4, buffer: 64 },
         Route::Status => Limits { publishers: 4, subscribers: MAX_ROBOTS, buffer: 4 },
     }
 }
@@ -86,6 +86,7 @@ impl IceoryxBus {
             Route::Uplink(_) => format!("p2x/{}/uplink", self.fleet),
             Route::Downlink(id) => format!("p2x/{}/robot/{id}/downlink", self.fleet),
             Route::Status => format!("p2x/{}/status", self.fleet),
+            Route::Sensor(id) => format!("p2x/{}/robot/{id}/sensor", self.fleet),
         }
     }
 
@@ -146,6 +147,7 @@ impl Bus for IceoryxBus {
             Listen::Uplinks => Route::Uplink(0),
             Listen::Downlink(id) => Route::Downlink(id),
             Listen::Status => Route::Status,
+            Listen::Sensor(id) => Route::Sensor(id),
         };
         let service = self.service(route)?;
         let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
@@ -187,7 +189,7 @@ fn poll(
                 idle_us = 20;
                 if let Ok(e) = counters.decode(sample.payload()) {
                     // the downlink service of robot k only carries robot k's messages
-                    let keep = !matches!(what, Listen::Downlink(id) if id != e.robot);
+                    let keep = !matches!(what, Listen::Downlink(id) | Listen::Sensor(id) if id != e.robot);
                     if keep && tx.send(e).is_err() {
                         return;
                     }

@@ -27,6 +27,8 @@ pub enum Route {
     Downlink(RobotId),
     /// From the coordinator to everyone.
     Status,
+    /// From robot `id`'s sensor bridge to its agent (scans).
+    Sensor(RobotId),
 }
 
 /// What to listen to.
@@ -38,6 +40,8 @@ pub enum Listen {
     Downlink(RobotId),
     /// The coordinator's status.
     Status,
+    /// One robot's sensor bridge.
+    Sensor(RobotId),
 }
 
 impl Listen {
@@ -45,7 +49,7 @@ impl Listen {
     pub fn hears(&self, route: Route) -> bool {
         match (self, route) {
             (Listen::Uplinks, Route::Uplink(_)) | (Listen::Status, Route::Status) => true,
-            (Listen::Downlink(a), Route::Downlink(b)) => *a == b,
+            (Listen::Downlink(a), Route::Downlink(b)) | (Listen::Sensor(a), Route::Sensor(b)) => *a == b,
             _ => false,
         }
     }
