@@ -113,10 +113,11 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
                 .map_or(String::new(), |t| format!(" ({:.1} %)", 100.0 * s.free_cells as f64 / t.max(1) as f64));
             let paths: Vec<String> = s.robots.iter().map(|r| format!("r{} {:.1} m", r.robot, r.path_m)).collect();
             println!(
-                "[{:>6.1} s] explored {:.0} m²{share}, {} frontiers, cycle {:.1} ms | {}",
+                "[{:>6.1} s] explored {:.0} m²{share}, {} frontiers in {} rooms, cycle {:.1} ms | {}",
                 t0.elapsed().as_secs_f64(),
                 s.free_cells as f64 * res * res,
                 s.frontiers,
+                s.open_rooms,
                 s.cycle_ms,
                 paths.join(", ")
             );

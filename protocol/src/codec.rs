@@ -200,6 +200,7 @@ mod tests {
                 known_cells: 10,
                 free_cells: 8,
                 frontiers: 2,
+                open_rooms: 1,
                 finished: false,
             }),
             Message::Bye,

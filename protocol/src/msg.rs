@@ -275,6 +275,8 @@ pub struct CoordinatorStatus {
     pub free_cells: u64,
     /// Frontier clusters in the last cycle.
     pub frontiers: u32,
+    /// Rooms of the last segmentation that still have frontiers.
+    pub open_rooms: u32,
     /// No frontier is left.
     pub finished: bool,
 }

@@ -119,6 +119,7 @@ fn suite(backend: &str) {
         known_cells: 0,
         free_cells: 0,
         frontiers: 0,
+        open_rooms: 0,
         finished: false,
     };
     coord.send(Route::Status, &Envelope::new(0, Message::Status(status.clone()))).unwrap();

@@ -146,12 +146,15 @@ pub struct Coordinator {
     changed: bool,
     finished: bool,
     last_frontiers: u32,
+    open_rooms: u32,
     last_stages: Vec<StageTime>,
     report: CoordinatorReport,
     started: Instant,
     joined: usize,
     /// Robots refused for another protocol version, and when.
     refused: BTreeMap<RobotId, Instant>,
+    /// Room per cell from the last cycle's segmentation of the merged map.
+    rooms: Option<Vec<u32>>,
 }
 
 fn cell(w: WireCell) -> CellPos {
@@ -181,10 +184,12 @@ impl Coordinator {
             changed: false,
             finished: false,
             last_frontiers: 0,
+            open_rooms: 0,
             last_stages: Vec::new(),
             started: Instant::now(),
             joined: 0,
             refused: BTreeMap::new(),
+            rooms: None,
             report: CoordinatorReport {
                 finished: false,
                 robots: vec![],
@@ -373,7 +378,11 @@ impl Coordinator {
                     let goal = Goal {
                         plan_id,
                         target: Some(wire(choice.target)),
-                        room: None,
+                        room: self
+                            .rooms
+                            .as_ref()
+                            .and_then(|r| r.get(merged.index(choice.target)).copied())
+                            .filter(|&l| l != p2x_core::segment::NO_ROOM),
                         alternatives: choice
                             .alternatives
                             .iter()
@@ -419,7 +428,8 @@ impl Coordinator {
         let seg = segment_rooms(merged, &SegmentParams::default());
         let graph = p2x_core::rooms::RoomGraph::build(merged, &seg, &frontier);
         stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
-        let _ = graph;
+        self.open_rooms = graph.graph.node_weights().filter(|r| r.has_frontier).count() as u32;
+        self.rooms = Some(seg.room);
         let t = Instant::now();
         let ignore = self.config.plan.frontier.ignore_wall_holes;
         for r in self.robots.values_mut() {
@@ -454,6 +464,7 @@ impl Coordinator {
             known_cells: merged.map_or(0, |g| (g.len() - g.count(Cell::Unknown)) as u64),
             free_cells: merged.map_or(0, |g| g.count(Cell::Free) as u64),
             frontiers: self.last_frontiers,
+            open_rooms: self.open_rooms,
             finished: self.finished,
         }
     }
