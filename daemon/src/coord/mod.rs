@@ -319,32 +319,26 @@ impl Coordinator {
         if waiting && now - self.started < Duration::from_secs(10) {
             return Ok(());
         }
-        let ids: Vec<RobotId> = self.robots.keys().copied().collect();
-        for id in ids {
-            // feedback waits until the tiles sent before it are merged
-            let ready = self
-                .robots
-                .get(&id)
-                .and_then(|r| r.pending.as_ref())
-                .is_some_and(|(f, _)| self.robots.get(&id).is_some_and(|r| r.contiguous_seq() >= f.map_seq));
-            let mut latency_from = None;
-            if ready {
-                let Some(r) = self.robots.get_mut(&id) else { continue };
-                if let Some((f, at)) = r.pending.take() {
-                    if matches!(f.status, GoalStatus::Reached | GoalStatus::Unreachable) && f.still_frontier {
-                        if let Some(g) = &r.goal {
-                            let res = merged.resolution_m();
-                            self.blacklist.push(BlacklistDisc {
-                                centre: g.target,
-                                radius_cells: self.config.blacklist_radius_m / res,
-                            });
-                        }
-                    }
-                    r.goal = None;
-                    latency_from = Some(at);
-                    self.changed = true;
+        // 1. feedback whose tiles are all merged ends the robot's goal
+        let res = merged.resolution_m();
+        let mut latency_from: BTreeMap<RobotId, Instant> = BTreeMap::new();
+        for r in self.robots.values_mut() {
+            let merged_up_to = r.contiguous_seq();
+            let Some((f, at)) = r.pending.take_if(|(f, _)| merged_up_to >= f.map_seq) else { continue };
+            if matches!(f.status, GoalStatus::Reached | GoalStatus::Unreachable) && f.still_frontier {
+                if let Some(g) = &r.goal {
+                    let radius_cells = self.config.blacklist_radius_m / res;
+                    self.blacklist.push(BlacklistDisc { centre: g.target, radius_cells });
                 }
             }
+            r.goal = None;
+            latency_from.insert(r.id, at);
+            self.changed = true;
+        }
+        // 2. every robot without a goal is planned (robots that found nothing
+        // last time only when something changed)
+        let ids: Vec<RobotId> = self.robots.keys().copied().collect();
+        for id in ids {
             let Some(r) = self.robots.get(&id) else { continue };
             let on_map = merged.get(r.at) == Some(Cell::Free);
             let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed);
@@ -393,7 +387,7 @@ impl Coordinator {
                     };
                     bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(goal)))?;
                     r.assign(plan_id, choice.target);
-                    if let Some(at) = latency_from {
+                    if let Some(&at) = latency_from.get(&id) {
                         self.report.goal_latency_ms.push(ms(now.elapsed() + (now - at)));
                     }
                 }
