@@ -4,6 +4,7 @@ mod agent_cmd;
 mod bench_cmd;
 mod coord;
 mod daemon_cmd;
+mod dataset_cmd;
 mod explore_cmd;
 mod fleet_cmd;
 mod loadtest_cmd;
@@ -44,6 +45,8 @@ enum Command {
     Loadtest(loadtest_cmd::LoadtestArgs),
     /// Transport benchmark: a 1 MiB map message between two processes over iceoryx2, Zenoh and raw Zenoh.
     BenchTransport(transport_bench_cmd::TransportBenchArgs),
+    /// FPUNet training set: NBV windows of partial maps and floor plans from p2explore_kth.
+    Dataset(dataset_cmd::DatasetArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
     FleetBench(fleet_cmd::FleetBenchArgs),
 }
@@ -67,6 +70,7 @@ fn main() -> Result<()> {
         Command::SegmentEval(args) => segment_cmd::run(args),
         Command::Tsp(args) => tsp_cmd::run(args),
         Command::FleetBench(args) => fleet_cmd::run(args),
+        Command::Dataset(args) => dataset_cmd::run(args),
         Command::Loadtest(args) => loadtest_cmd::run(args),
         Command::BenchTransport(args) => transport_bench_cmd::run(args),
     }

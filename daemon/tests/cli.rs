@@ -132,3 +132,37 @@ fn deploy_zenoh_configs_parse() {
         zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{f}: {e}"));
     }
 }
+
+/// `p2x dataset` on a few dev scenes: NumPy files of the right shape, a
+/// split by scene with no scene in two parts.
+#[test]
+fn dataset_writes_windows_split_by_scene() {
+    let dir = temp("dataset");
+    let data = repo().join("../shared/data/p2explore_kth");
+    let out = p2x()
+        .args(["dataset", "--data", data.to_str().unwrap(), "--limit", "4", "--per-run", "3", "--clutter-draws", "1"])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let split: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("split.json")).unwrap()).unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    let mut total = 0;
+    for part in ["train", "val", "test"] {
+        for s in split[part].as_array().unwrap() {
+            assert!(seen.insert(s.as_str().unwrap().to_string()), "{s} in two parts");
+        }
+        let x = std::fs::read(dir.join(format!("{part}_x.npy"))).unwrap();
+        let y = std::fs::read(dir.join(format!("{part}_y.npy"))).unwrap();
+        assert_eq!(x.len(), y.len());
+        let header_len = u16::from_le_bytes([x[8], x[9]]) as usize;
+        let n = (x.len() - 10 - header_len) / (128 * 128);
+        assert_eq!((x.len() - 10 - header_len) % (128 * 128), 0);
+        assert!(x[10 + header_len..].iter().all(|&b| b <= 2), "codes 0, 1, 2 only");
+        total += n;
+    }
+    assert_eq!(seen.len(), 4);
+    assert!(total >= 4 * 2, "every run gave windows, got {total}");
+}

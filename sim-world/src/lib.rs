@@ -9,6 +9,7 @@ pub use load::{load_world, LoadError};
 pub use world::{World, WorldFormat};
 pub mod bench;
 pub mod clutter;
+pub mod dataset;
 pub mod fleet;
 pub mod generate;
 pub mod lidar;
