@@ -403,8 +403,9 @@ pub fn run_with(
                 }
             }
         }
-        // 4. publication
-        if now - last_flush >= Duration::from_secs_f64(1.0 / config.publish_hz.max(0.1)) {
+        // 4. publication, once a coordinator has registered this robot (tiles
+        // sent before that would be dropped; until then they stay dirty)
+        if welcomed.is_some() && now - last_flush >= Duration::from_secs_f64(1.0 / config.publish_hz.max(0.1)) {
             last_flush = now;
             flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
             pose_seq += 1;

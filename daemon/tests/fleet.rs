@@ -74,8 +74,9 @@ fn fleet(
     step_hz: u32,
     kill_after: Option<Duration>,
 ) -> (Run, Option<f64>) {
-    let dir = temp(&format!("{transport}{}", starts.len()));
-    let fleet = format!("t{}x{}", std::process::id(), starts.len() + 10 * usize::from(kill_after.is_some()));
+    let tag = format!("{transport}{}{}", starts.len(), if kill_after.is_some() { "k" } else { "" });
+    let dir = temp(&tag);
+    let fleet = format!("t{}{tag}", std::process::id());
     let world_args = ["--world", world.to_str().unwrap()];
     let mut transport_args = vec!["--transport".to_string(), transport.into(), "--fleet".into(), fleet];
     let mut agent_transport = transport_args.clone();
@@ -117,7 +118,7 @@ fn fleet(
             .arg("--map-out")
             .arg(dir.join(format!("agent{}.txt", k + 1)))
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(dir.join(format!("agent{}.log", k + 1))).unwrap())
             .spawn()
             .unwrap();
         procs.0.push(agent);
@@ -136,7 +137,8 @@ fn fleet(
             continue;
         }
         let status = wait(child, Duration::from_secs(20));
-        assert!(status.success(), "agent {k} failed: {status}");
+        let log = std::fs::read_to_string(dir.join(format!("agent{k}.log"))).unwrap_or_default();
+        assert!(status.success(), "agent {k} failed: {status}\n{log}");
         agent_maps.push(read_map(&dir.join(format!("agent{k}.txt"))));
     }
     let summary = serde_json::from_str(&std::fs::read_to_string(&summary_path).unwrap()).unwrap();

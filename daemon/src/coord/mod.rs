@@ -216,17 +216,17 @@ impl Coordinator {
         }
         match e.message {
             Message::Hello(h) => self.hello(bus, id, h, now)?,
-            Message::MapTile(t) => self.tile(bus, id, t, now)?,
+            Message::MapTile(t) => self.tile(id, t, now),
             Message::Pose(p) => {
                 if let Some(r) = self.robots.get_mut(&id) {
                     r.pose(cell(p.at), p.path_m);
-                    r.reported_seq = r.reported_seq.max(p.map_seq);
+                    r.report_seq(p.map_seq, now);
                 }
             }
             Message::Feedback(f) => {
                 if let Some(r) = self.robots.get_mut(&id) {
                     r.pose(cell(f.at), r.path_m);
-                    r.reported_seq = r.reported_seq.max(f.map_seq);
+                    r.report_seq(f.map_seq, now);
                     if r.goal.as_ref().is_some_and(|g| g.plan_id == f.plan_id) {
                         r.pending = Some((f, now));
                     }
@@ -272,16 +272,16 @@ impl Coordinator {
         Ok(())
     }
 
-    fn tile(&mut self, bus: &dyn Bus, id: RobotId, t: MapTile, now: Instant) -> Result<()> {
-        let (Some(frame), Some(merged)) = (self.frame, self.merged.as_mut()) else { return Ok(()) };
-        let Some(r) = self.robots.get_mut(&id) else { return Ok(()) };
+    fn tile(&mut self, id: RobotId, t: MapTile, now: Instant) {
+        let (Some(frame), Some(merged)) = (self.frame, self.merged.as_mut()) else { return };
+        let Some(r) = self.robots.get_mut(&id) else { return };
         let (tiles_x, tiles_y) = frame.tiles();
         let (w, h) = frame.tile_size(t.tx, t.ty);
         let states = (t.tx < tiles_x && t.ty < tiles_y).then(|| unpack_cells(&t.packed, (w * h) as usize)).flatten();
         let Some(states) = states else {
             self.report.dropped_messages += 1;
             tracing::warn!("robot {id}: dropped tile ({}, {}) of a wrong size", t.tx, t.ty);
-            return Ok(());
+            return;
         };
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
         p2x_core::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
@@ -291,9 +291,19 @@ impl Coordinator {
             registry::SeqEvent::Late => self.report.out_of_order_tiles += 1,
             registry::SeqEvent::Gap => {}
         }
-        if let Some(lost) = r.stale_gap(now) {
-            self.report.lost_tiles += lost;
-            bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
+    }
+
+    /// Ask every robot whose tiles have been missing for over a second to
+    /// send its whole map again (checked on every loop, not only when a
+    /// tile arrives: a robot waiting for its first goal sends no more).
+    fn resync_stale(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
+        for (&id, r) in &mut self.robots {
+            if let Some(lost) = r.stale_gap(now) {
+                self.report.lost_tiles += lost;
+                tracing::warn!("robot {id}: {lost} tiles missing for over a second; asking for a resync");
+                r.resync_sent = Some(now);
+                bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
+            }
         }
         Ok(())
     }
@@ -540,6 +550,7 @@ pub fn run_coordinator(
         for id in silent {
             c.leave(id, "silent");
         }
+        c.resync_stale(bus, now)?;
         if now - last_cycle >= cycle_every {
             last_cycle = now;
             let t = Instant::now();

@@ -124,6 +124,15 @@ impl RobotEntry {
         self.gap_since = None;
     }
 
+    /// The robot says its map has reached sequence number `seq` (pose or
+    /// feedback): until every tile up to it has arrived, tiles are missing.
+    pub fn report_seq(&mut self, seq: u64, now: Instant) {
+        self.reported_seq = self.reported_seq.max(seq);
+        if self.reported_seq > self.contiguous {
+            self.gap_since.get_or_insert(now);
+        }
+    }
+
     /// Account for a tile's sequence number.
     pub fn sequence(&mut self, seq: u64, now: Instant) -> SeqEvent {
         if seq <= self.contiguous {
@@ -134,25 +143,28 @@ impl RobotEntry {
             while self.ahead.remove(&(self.contiguous + 1)) {
                 self.contiguous += 1;
             }
-            if self.ahead.is_empty() {
+            let was_missing = self.gap_since.is_some();
+            if self.ahead.is_empty() && self.contiguous >= self.reported_seq {
                 self.gap_since = None;
             }
-            return if self.gap_since.is_none() { SeqEvent::InOrder } else { SeqEvent::Late };
+            return if was_missing { SeqEvent::Late } else { SeqEvent::InOrder };
         }
         self.ahead.insert(seq);
         self.gap_since.get_or_insert(now);
         SeqEvent::Gap
     }
 
-    /// A gap open for over a second: count its missing tiles as lost and
-    /// skip past them (the caller asks for a resync).
+    /// Tiles missing for over a second (a gap, or tiles the robot reported
+    /// that never came, e.g. sent before it was registered or lost with a
+    /// resync request): count them as lost and skip past them; the caller
+    /// asks for a resync, which sends the whole map again.
     pub fn stale_gap(&mut self, now: Instant) -> Option<u64> {
         let since = self.gap_since?;
         if now - since < Duration::from_secs(1) {
             return None;
         }
-        let top = *self.ahead.last()?;
-        let lost = top - self.contiguous - self.ahead.len() as u64;
+        let top = self.ahead.last().copied().unwrap_or(0).max(self.reported_seq);
+        let lost = top.saturating_sub(self.contiguous + self.ahead.len() as u64);
         self.contiguous = top;
         self.ahead.clear();
         self.gap_since = None;

@@ -243,3 +243,37 @@ fn a_bridged_robot_explores_from_its_own_scans_body() {
     assert_eq!(invented, 0, "{}", merged.to_ascii());
     assert!(report.path_m > 1.0, "the robot drove to the far room");
 }
+
+fn entry() -> RobotEntry {
+    let now = std::time::Instant::now();
+    RobotEntry::new(1, "r".into(), CellPos::new(0, 0), Box::new(p2x_core::strategy::Nearest), now)
+}
+
+#[test]
+fn reported_tiles_that_never_arrive_go_stale_and_are_skipped() {
+    let t0 = std::time::Instant::now();
+    let mut r = entry();
+    r.report_seq(3, t0);
+    assert!(!r.has_map());
+    assert_eq!(r.stale_gap(t0 + Duration::from_millis(500)), None, "not stale yet");
+    // nothing else arrives: after a second the three are counted and skipped
+    assert_eq!(r.stale_gap(t0 + Duration::from_millis(1100)), Some(3));
+    assert!(r.has_map());
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(5)), None, "asked once");
+}
+
+#[test]
+fn a_gap_closed_in_time_is_not_lost() {
+    let t0 = std::time::Instant::now();
+    let mut r = entry();
+    assert!(matches!(r.sequence(1, t0), registry::SeqEvent::InOrder));
+    assert!(matches!(r.sequence(3, t0), registry::SeqEvent::Gap));
+    r.report_seq(3, t0);
+    assert!(matches!(r.sequence(2, t0), registry::SeqEvent::Late));
+    assert!(r.has_map());
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(2)), None);
+    // a gap left open after the last tile (no tile comes to trigger the check)
+    assert!(matches!(r.sequence(5, t0), registry::SeqEvent::Gap));
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(2)), Some(1));
+    assert_eq!(r.contiguous_seq(), 5);
+}
