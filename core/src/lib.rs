@@ -8,7 +8,11 @@ pub mod frontier;
 pub mod grid;
 pub mod merge;
 pub mod nav;
+#[cfg(feature = "onnx")]
+pub mod onnx;
 pub mod p2;
+pub mod predict;
+pub mod predicted;
 pub mod raster;
 pub mod rng;
 pub mod rooms;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use p2x_sim::bench::{parse_manifest, prepare_scene, run_all, summary_table, StrategyKind};
+use p2x_sim::bench::{parse_manifest, prepare_scene, run_all, summary_table, StrategyKind, StrategyOptions};
 use p2x_sim::render::render_run;
 
 use crate::progress::{fmt_duration, ProgressBar};
@@ -14,12 +14,14 @@ pub struct BenchArgs {
     /// TSV manifest with header `file<TAB>row<TAB>col` (`-1 -1` = seeded random start).
     #[arg(long)]
     pub manifest: PathBuf,
-    /// Comma-separated strategies: nearest, nbv, tsp, p2-observed, oracle (evaluation only).
+    /// Comma-separated strategies: nearest, nbv, tsp, p2-observed, p2, prebased, oracle (evaluation only).
     #[arg(long, default_value = "nearest,nbv,tsp,oracle")]
     pub strategy: String,
-    /// Room-order weight λ of p2-observed (paper: 0.08).
+    /// Room-order weight λ of p2-observed and p2 (paper: 0.08).
     #[arg(long, default_value_t = 0.08)]
     pub lambda: f64,
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
     /// Grid resolution (m/cell) every world is resampled to.
     #[arg(long, default_value_t = 0.2)]
     pub resolution: f64,
@@ -46,6 +48,7 @@ pub struct BenchArgs {
 
 /// Run the benchmark.
 pub fn run(args: &BenchArgs) -> Result<()> {
+    crate::shell_args::init_logging();
     if !(args.resolution.is_finite() && args.resolution > 0.0) {
         bail!("--resolution must be a positive number of metres per cell, got {}", args.resolution);
     }
@@ -53,6 +56,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if kinds.is_empty() {
         bail!("--strategy names no strategy");
     }
+    let options = StrategyOptions {
+        lambda: args.lambda,
+        predictor: if kinds.iter().any(|k| k.needs_model()) { Some(args.model.factory()?) } else { None },
+    };
     let rows = parse_manifest(&args.manifest)?;
     if rows.is_empty() {
         bail!("{}: the manifest lists no scenes", args.manifest.display());
@@ -73,7 +80,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
     let render_errors = std::sync::Mutex::new(Vec::new());
     let started = std::time::Instant::now();
-    let records = run_all(&scenes, &kinds, &config, args.lambda, threads, &|scene, kind, result| {
+    let records = run_all(&scenes, &kinds, &config, &options, threads, &|scene, kind, result| {
         if let Some(dir) = &args.render {
             let name = format!("{}__{}.png", scene.world.name, kind.label().split(' ').next().unwrap_or("run"));
             if let Err(e) = render_run(&scene.world.grid, &result.observed, &result.path, &dir.join(name)) {
@@ -83,7 +90,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             }
         }
         bar.inc(&format!("{} {} {:.1} m", scene.world.name, kind.label(), result.path_length_m));
-    });
+    })?;
     let wall = started.elapsed().as_secs_f64();
     println!("{}", summary_table(&records, &kinds));
     println!(

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use p2x_core::fleet::PlanParams;
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::Cell;
-use p2x_sim::bench::StrategyKind;
+use p2x_sim::bench::{StrategyKind, StrategyOptions};
 use p2x_sim::render::render_fleet;
 use serde::Serialize;
 
@@ -20,12 +20,14 @@ use crate::shell_args::{TransportArgs, WorldArgs};
 pub struct DaemonArgs {
     #[command(flatten)]
     pub transport: TransportArgs,
-    /// Strategy of every robot: nearest, nbv, tsp, p2-observed.
+    /// Strategy of every robot: nearest, nbv, tsp, p2-observed, p2, prebased.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
-    /// Room-order weight λ of p2-observed.
+    /// Room-order weight λ of p2-observed and p2.
     #[arg(long, default_value_t = 0.08)]
     pub lambda: f64,
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
     #[arg(long, default_value_t = 6.0)]
     pub claim_radius: f64,
@@ -91,7 +93,10 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     tracing::info!("coordinator on {} (fleet `{}`), strategy {}", bus.name(), args.transport.fleet, strategy.label());
     let config = CoordinatorConfig {
         strategy,
-        lambda: args.lambda,
+        options: StrategyOptions {
+            lambda: args.lambda,
+            predictor: if strategy.needs_model() { Some(args.model.factory()?) } else { None },
+        },
         plan: PlanParams { claim_radius_m: args.claim_radius, ..PlanParams::default() },
         seed: args.plan_seed,
         silence_timeout_s: args.silence_timeout,

@@ -25,12 +25,14 @@ pub struct ExploreArgs {
     /// iceoryx2 (shared memory, default on one host) or zenoh (loopback TCP).
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
-    /// Strategy: nearest, nbv, tsp, p2-observed.
+    /// Strategy: nearest, nbv, tsp, p2-observed, p2, prebased.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
-    /// Room-order weight λ of p2-observed (paper: 0.08).
+    /// Room-order weight λ of p2-observed and p2 (paper: 0.08).
     #[arg(long, default_value_t = 0.08)]
     pub lambda: f64,
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
     #[arg(long, default_value_t = 6.0)]
     pub claim_radius: f64,
@@ -138,6 +140,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         args.robots.to_string(),
     ]);
     daemon_args.extend(args.world.to_args());
+    daemon_args.extend(args.model.to_args());
     let t0 = Instant::now();
     let mut children = Children(Vec::new());
     let daemon = Command::new(&exe).args(&daemon_args).stdin(Stdio::null()).spawn().context("starting the daemon")?;

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
-use p2x_sim::bench::{parse_manifest, prepare_scene, StrategyKind};
+use p2x_sim::bench::{parse_manifest, prepare_scene, StrategyKind, StrategyOptions};
 use p2x_sim::fleet::{run_fleet, spread_starts};
 use serde::Serialize;
 
@@ -71,6 +71,8 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
+    let options = StrategyOptions::default();
+    kind.make(&options)?; // p2 and prebased need a model: refuse before running
     let rows = parse_manifest(&args.manifest)?;
     let loading = ProgressBar::new("loading", rows.len());
     let mut scenes = Vec::new();
@@ -95,7 +97,8 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                 while let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
-                    let mut strategies: Vec<_> = (0..starts.len()).filter_map(|_| kind.make(0.08)).collect();
+                    let mut strategies: Vec<_> =
+                        (0..starts.len()).filter_map(|_| kind.make(&options).ok().flatten()).collect();
                     let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, args.claim_radius);
                     bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
                     let run = FleetRun {

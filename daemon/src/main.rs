@@ -8,6 +8,8 @@ mod dataset_cmd;
 mod explore_cmd;
 mod fleet_cmd;
 mod loadtest_cmd;
+mod model_args;
+mod predict_cmd;
 mod progress;
 mod segment_cmd;
 mod shell_args;
@@ -47,6 +49,12 @@ enum Command {
     BenchTransport(transport_bench_cmd::TransportBenchArgs),
     /// FPUNet training set: NBV windows of partial maps and floor plans from p2explore_kth.
     Dataset(dataset_cmd::DatasetArgs),
+    /// Wall prediction scores (paper Table I) of an FPUNet model on a `p2x dataset` split.
+    PredictEval(predict_cmd::PredictEvalArgs),
+    /// Predict the floor plan of a partial map: observed | predicted | predicted rooms.
+    Predict(predict_cmd::PredictArgs),
+    /// Inference benchmark: windows per second at batch 1 and 16 on the chosen backend.
+    BenchPredict(predict_cmd::BenchPredictArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
     FleetBench(fleet_cmd::FleetBenchArgs),
 }
@@ -73,5 +81,8 @@ fn main() -> Result<()> {
         Command::Dataset(args) => dataset_cmd::run(args),
         Command::Loadtest(args) => loadtest_cmd::run(args),
         Command::BenchTransport(args) => transport_bench_cmd::run(args),
+        Command::PredictEval(args) => predict_cmd::eval(args),
+        Command::Predict(args) => predict_cmd::predict(args),
+        Command::BenchPredict(args) => predict_cmd::bench(args),
     }
 }

@@ -7,6 +7,8 @@ use std::sync::Mutex;
 
 use p2x_core::nav::free_components;
 use p2x_core::p2::{P2Observed, RoomGuidance};
+use p2x_core::predict::{PredictError, Predictor};
+use p2x_core::predicted::{Prebased, P2};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
 use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
 use p2x_core::{Cell, CellPos};
@@ -48,8 +50,41 @@ pub enum BenchError {
         reason: String,
     },
     /// A strategy name that does not exist.
-    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, oracle)")]
+    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, p2, prebased, oracle)")]
     UnknownStrategy(String),
+    /// A strategy that needs the floor-plan predictor was asked for without one.
+    #[error("strategy `{0}` needs the FPUNet model (--model); it does not run without prediction")]
+    NeedsModel(&'static str),
+    /// The predictor could not be built.
+    #[error("strategy `{0}`: {1}")]
+    Predictor(&'static str, PredictError),
+}
+
+/// Builds a fresh predictor for every `p2` / `prebased` strategy instance.
+pub type PredictorFactory = std::sync::Arc<dyn Fn() -> Result<Box<dyn Predictor>, PredictError> + Send + Sync>;
+
+/// What strategies are built with.
+#[derive(Clone)]
+pub struct StrategyOptions {
+    /// Room-order weight λ of `p2-observed` and `p2` (paper: 0.08).
+    pub lambda: f64,
+    /// The floor-plan predictor of `p2` and `prebased`.
+    pub predictor: Option<PredictorFactory>,
+}
+
+impl Default for StrategyOptions {
+    fn default() -> Self {
+        Self { lambda: 0.08, predictor: None }
+    }
+}
+
+impl std::fmt::Debug for StrategyOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StrategyOptions")
+            .field("lambda", &self.lambda)
+            .field("predictor", &self.predictor.as_ref().map(|_| "factory"))
+            .finish()
+    }
 }
 
 /// One manifest line.
@@ -223,6 +258,10 @@ pub enum StrategyKind {
     Tsp,
     /// Room guidance on the observed map (P² Explore without prediction).
     P2Observed,
+    /// P² Explore: room guidance on the FPUNet-predicted map.
+    P2,
+    /// NBV with the information gain counted on the predicted map.
+    Prebased,
     /// Ground-truth oracle (evaluation only).
     Oracle,
 }
@@ -239,6 +278,8 @@ impl StrategyKind {
             "nbv" => Ok(Self::Nbv),
             "tsp" => Ok(Self::Tsp),
             "p2-observed" => Ok(Self::P2Observed),
+            "p2" => Ok(Self::P2),
+            "prebased" => Ok(Self::Prebased),
             "oracle" => Ok(Self::Oracle),
             other => Err(BenchError::UnknownStrategy(other.into())),
         }
@@ -250,28 +291,49 @@ impl StrategyKind {
             Self::Nbv => "nbv",
             Self::Tsp => "tsp",
             Self::P2Observed => "p2-observed",
+            Self::P2 => "p2",
+            Self::Prebased => "prebased",
             Self::Oracle => "oracle (eval only)",
         }
     }
-    /// A fresh strategy object (`None` for the oracle, which is not one);
-    /// `lambda` is the room-order weight of `p2-observed`.
-    pub fn make(self, lambda: f64) -> Option<Box<dyn Strategy>> {
-        match self {
+    /// Whether the strategy plans on the predicted map.
+    pub fn needs_model(self) -> bool {
+        matches!(self, Self::P2 | Self::Prebased)
+    }
+
+    /// A fresh strategy object (`None` for the oracle, which is not one).
+    /// `p2` and `prebased` fail without a predictor or when it cannot be
+    /// built: they never run without prediction.
+    pub fn make(self, options: &StrategyOptions) -> Result<Option<Box<dyn Strategy>>, BenchError> {
+        let guidance = RoomGuidance { lambda: options.lambda, ..Default::default() };
+        let predictor = || -> Result<Box<dyn Predictor>, BenchError> {
+            let name = self.label();
+            let factory = options.predictor.as_ref().ok_or(BenchError::NeedsModel(name))?;
+            factory().map_err(|e| BenchError::Predictor(name, e))
+        };
+        Ok(match self {
             Self::Nearest => Some(Box::new(Nearest)),
             Self::Nbv => Some(Box::new(Nbv::default())),
             Self::Tsp => Some(Box::new(FrontierTsp::default())),
-            Self::P2Observed => Some(Box::new(P2Observed { guidance: RoomGuidance { lambda, ..Default::default() } })),
+            Self::P2Observed => Some(Box::new(P2Observed { guidance })),
+            Self::P2 => Some(Box::new(P2::new(guidance, predictor()?))),
+            Self::Prebased => Some(Box::new(Prebased::new(predictor()?))),
             Self::Oracle => None,
-        }
+        })
     }
 }
 
 /// Run one strategy on one scene.
-pub fn run_scene(scene: &Scene, kind: StrategyKind, config: &MissionConfig, lambda: f64) -> MissionResult {
-    match kind.make(lambda) {
+pub fn run_scene(
+    scene: &Scene,
+    kind: StrategyKind,
+    config: &MissionConfig,
+    options: &StrategyOptions,
+) -> Result<MissionResult, BenchError> {
+    Ok(match kind.make(options)? {
         Some(mut s) => run_mission(&scene.world.grid, scene.start, s.as_mut(), config, &mut |_| {}),
         None => run_oracle(&scene.world.grid, scene.start, &OracleConfig { lidar: config.lidar, ..Default::default() }),
-    }
+    })
 }
 
 /// One run as written to JSON.
@@ -334,36 +396,53 @@ impl RunRecord {
 
 /// Run every (scene, strategy) pair on `threads` threads, largest scenes
 /// first. `on_done` sees each finished run (for progress, rendering); results
-/// come back in (scene, strategy) order.
+/// come back in (scene, strategy) order. Every strategy is built once before
+/// anything runs, so a missing model fails at once.
 pub fn run_all(
     scenes: &[Scene],
     kinds: &[StrategyKind],
     config: &MissionConfig,
-    lambda: f64,
+    options: &StrategyOptions,
     threads: usize,
     on_done: &(dyn Fn(&Scene, StrategyKind, &MissionResult) + Sync),
-) -> Vec<RunRecord> {
+) -> Result<Vec<RunRecord>, BenchError> {
+    for &k in kinds {
+        k.make(options)?;
+    }
     let mut jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| (0..kinds.len()).map(move |k| (s, k))).collect();
     jobs.sort_by(|a, b| scenes[b.0].reachable_m2.total_cmp(&scenes[a.0].reachable_m2).then(a.cmp(b)));
     let next = AtomicUsize::new(0);
     let out: Mutex<Vec<(usize, usize, RunRecord)>> = Mutex::new(Vec::with_capacity(jobs.len()));
+    let failure: Mutex<Option<BenchError>> = Mutex::new(None);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
             s.spawn(|| loop {
                 let j = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&(si, ki)) = jobs.get(j) else { break };
-                let r = run_scene(&scenes[si], kinds[ki], config, lambda);
-                on_done(&scenes[si], kinds[ki], &r);
-                let rec = RunRecord::new(&scenes[si], kinds[ki], &r);
-                if let Ok(mut o) = out.lock() {
-                    o.push((si, ki, rec));
+                match run_scene(&scenes[si], kinds[ki], config, options) {
+                    Ok(r) => {
+                        on_done(&scenes[si], kinds[ki], &r);
+                        let rec = RunRecord::new(&scenes[si], kinds[ki], &r);
+                        if let Ok(mut o) = out.lock() {
+                            o.push((si, ki, rec));
+                        }
+                    }
+                    Err(e) => {
+                        if let Ok(mut f) = failure.lock() {
+                            f.get_or_insert(e);
+                        }
+                        next.store(jobs.len(), Ordering::Relaxed);
+                    }
                 }
             });
         }
     });
+    if let Some(e) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e);
+    }
     let mut v = out.into_inner().unwrap_or_else(|e| e.into_inner());
     v.sort_by_key(|(s, k, _)| (*s, *k));
-    v.into_iter().map(|(_, _, r)| r).collect()
+    Ok(v.into_iter().map(|(_, _, r)| r).collect())
 }
 
 fn mean_sd(v: &[f64]) -> (f64, f64) {

@@ -10,29 +10,9 @@ use std::io::Write;
 use std::path::Path;
 
 use p2x_core::strategy::{Candidates, Nbv, Strategy};
-use p2x_core::{Cell, CellPos, Grid};
+use p2x_core::{CellPos, Grid};
 
-/// Byte of a cell in a window.
-pub fn cell_code(c: Cell) -> u8 {
-    match c {
-        Cell::Unknown => 0,
-        Cell::Free => 1,
-        Cell::Occupied => 2,
-    }
-}
-
-/// The `size`×`size` window of `grid` centred on `centre` (row-major codes);
-/// cells outside the grid are unknown (0).
-pub fn window(grid: &Grid, centre: CellPos, size: u32) -> Vec<u8> {
-    let half = (size / 2) as i64;
-    let mut out = Vec::with_capacity((size * size) as usize);
-    for r in 0..size as i64 {
-        for c in 0..size as i64 {
-            out.push(cell_code(grid.get_signed(centre.row as i64 - half + r, centre.col as i64 - half + c)));
-        }
-    }
-    out
-}
+pub use p2x_core::predict::{cell_code, window};
 
 /// NBV that records, at every decision, the window of the robot's map and
 /// of the floor plan around the chosen frontier.
@@ -89,18 +69,76 @@ pub fn write_npy(path: &Path, windows: &[Vec<u8>], size: u32) -> std::io::Result
     f.flush()
 }
 
+/// A uint8 N×S×S array read from `.npy`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WindowArray {
+    /// Windows.
+    pub n: usize,
+    /// Window side.
+    pub size: u32,
+    /// N·S² bytes, window after window.
+    pub data: Vec<u8>,
+}
+
+/// Read a uint8, C-order, three-dimensional N×S×S `.npy` file (what
+/// [`write_npy`] and `numpy.save` of such an array write).
+pub fn read_npy(path: &Path) -> Result<WindowArray, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bad = |why: &str| format!("{}: {why}", path.display());
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("not a .npy file"));
+    }
+    let (header_len, start) = match bytes[6] {
+        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
+        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        v => return Err(bad(&format!("unsupported .npy version {v}"))),
+    };
+    let header = bytes.get(start..start + header_len).ok_or_else(|| bad("truncated header"))?;
+    let header = String::from_utf8_lossy(header);
+    if !header.contains("'|u1'") && !header.contains("'u1'") {
+        return Err(bad(&format!("expected dtype uint8, header {header}")));
+    }
+    if header.contains("'fortran_order': True") {
+        return Err(bad("Fortran-order arrays are not supported"));
+    }
+    let shape = header
+        .split("'shape':")
+        .nth(1)
+        .and_then(|r| r.split(')').next())
+        .map(|r| {
+            r.trim()
+                .trim_start_matches('(')
+                .split(',')
+                .filter_map(|d| d.trim().parse::<usize>().ok())
+                .collect::<Vec<_>>()
+        })
+        .ok_or_else(|| bad("no shape in header"))?;
+    let [n, h, w] = shape[..] else { return Err(bad(&format!("expected shape N×S×S, got {shape:?}"))) };
+    if h != w || h == 0 {
+        return Err(bad(&format!("windows must be square, got {h}×{w}")));
+    }
+    let data = bytes[start + header_len..].to_vec();
+    if data.len() != n * h * w {
+        return Err(bad(&format!("{} data bytes for shape ({n}, {h}, {w})", data.len())));
+    }
+    Ok(WindowArray { n, size: h as u32, data })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn windows_pad_with_unknown() {
-        let g = Grid::from_ascii("#.\n..", 0.2).unwrap();
-        let w = window(&g, CellPos::new(0, 0), 4);
-        // centre (0, 0) sits at (2, 2) of the window
-        assert_eq!(&w[8..12], &[0, 0, 2, 1]);
-        assert_eq!(&w[12..16], &[0, 0, 1, 1]);
-        assert!(w[..8].iter().all(|&b| b == 0), "outside the map is unknown");
+    fn npy_round_trips_and_bad_files_are_errors() {
+        let dir = std::env::temp_dir().join(format!("p2x-npy-rt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("a.npy");
+        write_npy(&path, &[vec![1u8; 9], vec![2u8; 9]], 3).unwrap();
+        let a = read_npy(&path).unwrap();
+        assert_eq!((a.n, a.size), (2, 3));
+        assert_eq!(&a.data[9..], &[2u8; 9]);
+        std::fs::write(&path, b"garbage").unwrap();
+        assert!(read_npy(&path).unwrap_err().contains("not a .npy"));
     }
 
     #[test]

@@ -30,7 +30,7 @@ use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::{Bus, Listen, Presence, Route};
 use p2x_protocol::msg::*;
-use p2x_sim::bench::StrategyKind;
+use p2x_sim::bench::{StrategyKind, StrategyOptions};
 use serde::Serialize;
 
 pub use registry::RobotEntry;
@@ -40,8 +40,8 @@ pub use registry::RobotEntry;
 pub struct CoordinatorConfig {
     /// Strategy of every robot.
     pub strategy: StrategyKind,
-    /// Room-order weight of p2-observed.
-    pub lambda: f64,
+    /// Room-order weight λ and the predictor of p2 / prebased.
+    pub options: StrategyOptions,
     /// Planning settings (frontiers, claims, robot radius).
     pub plan: PlanParams,
     /// Radius (m) blacklisted around unresolvable goals.
@@ -67,7 +67,7 @@ impl Default for CoordinatorConfig {
     fn default() -> Self {
         Self {
             strategy: StrategyKind::Tsp,
-            lambda: 0.08,
+            options: StrategyOptions::default(),
             plan: PlanParams::default(),
             blacklist_radius_m: 0.6,
             seed: 1,
@@ -256,7 +256,7 @@ impl Coordinator {
             self.merged = Some(g);
         }
         let fresh = !self.robots.contains_key(&id);
-        let strategy = self.config.strategy.make(self.config.lambda).context("strategy has no fleet mode")?;
+        let strategy = self.config.strategy.make(&self.config.options)?.context("strategy has no fleet mode")?;
         let r = self.robots.entry(id).or_insert_with(|| RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now));
         if fresh {
             self.joined += 1;

@@ -1,0 +1,262 @@
+//! FPUNet inference through `ort` (feature `onnx`).
+//!
+//! Two backends, chosen once per process in [`init_backend`], the only place
+//! that hands `ort` its API table: ONNX Runtime loaded at run time from a
+//! library file (the one the PyPI `onnxruntime` wheel ships), or tract, a
+//! pure-Rust ONNX engine, when no library is found. Both run the same model
+//! file; the caller logs which one runs.
+//!
+//! [`OnnxPredictor`] feeds batches of windows as one-hot N×3×S×S float
+//! tensors (channel k = cells with code k) and takes the argmax of the
+//! logits as the predicted code.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ort::session::builder::GraphOptimizationLevel;
+use ort::session::Session;
+use ort::value::Tensor;
+
+use crate::predict::{PredictError, Predictor};
+
+/// Which inference backend a process asks for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BackendRequest {
+    /// ONNX Runtime from the first of these library files that loads.
+    OnnxRuntime(Vec<PathBuf>),
+    /// tract (pure Rust).
+    Tract,
+    /// ONNX Runtime from the first library that loads, else tract.
+    Auto(Vec<PathBuf>),
+}
+
+/// The backend this process runs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Backend {
+    /// ONNX Runtime.
+    OnnxRuntime {
+        /// The library loaded.
+        library: PathBuf,
+        /// Its version string.
+        version: String,
+    },
+    /// tract.
+    Tract,
+}
+
+impl Backend {
+    /// Short name: `onnxruntime` or `tract`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::OnnxRuntime { .. } => "onnxruntime",
+            Self::Tract => "tract",
+        }
+    }
+}
+
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::OnnxRuntime { library, version } => write!(f, "ONNX Runtime {version} ({})", library.display()),
+            Self::Tract => write!(f, "tract (pure Rust)"),
+        }
+    }
+}
+
+static BACKEND: OnceLock<Backend> = OnceLock::new();
+static ENVIRONMENT: OnceLock<ort::environment::Environment> = OnceLock::new();
+
+/// Load ONNX Runtime from `library` and return its version. The library
+/// stays loaded for the life of the process (ort keeps its function table).
+#[allow(unsafe_code)]
+fn load_onnxruntime(library: &Path) -> Result<String, String> {
+    // SAFETY: loading ONNX Runtime runs its initialisers, which have no
+    // preconditions; `OrtGetApiBase` has the C signature declared by
+    // ort-sys; the table it returns is static in the library, which is
+    // never unloaded (forgotten below), so the copied function pointers
+    // stay valid.
+    unsafe {
+        let lib = libloading::Library::new(library).map_err(|e| e.to_string())?;
+        let get_base: libloading::Symbol<unsafe extern "C" fn() -> *const ort_sys::OrtApiBase> =
+            lib.get(b"OrtGetApiBase").map_err(|e| format!("not ONNX Runtime: {e}"))?;
+        let base = get_base();
+        if base.is_null() {
+            return Err("OrtGetApiBase returned null".into());
+        }
+        let version = std::ffi::CStr::from_ptr(((*base).GetVersionString)()).to_string_lossy().into_owned();
+        let api = ((*base).GetApi)(ort_sys::ORT_API_VERSION);
+        if api.is_null() {
+            return Err(format!("ONNX Runtime {version} does not offer API version {}", ort_sys::ORT_API_VERSION));
+        }
+        ort::set_api((*api).clone());
+        std::mem::forget(lib);
+        Ok(version)
+    }
+}
+
+/// Set up the backend for this process (once; later calls return the
+/// backend already chosen, or an error when they ask for another one).
+pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, PredictError> {
+    if let Some(b) = BACKEND.get() {
+        let compatible = match request {
+            BackendRequest::OnnxRuntime(_) => matches!(b, Backend::OnnxRuntime { .. }),
+            BackendRequest::Tract => *b == Backend::Tract,
+            BackendRequest::Auto(_) => true,
+        };
+        return if compatible { Ok(b) } else { Err(PredictError::Backend(format!("this process already runs {b}"))) };
+    }
+    let (libraries, fallback) = match request {
+        BackendRequest::OnnxRuntime(l) => (l.as_slice(), false),
+        BackendRequest::Tract => (&[][..], true),
+        BackendRequest::Auto(l) => (l.as_slice(), true),
+    };
+    let mut tried = Vec::new();
+    let mut chosen = None;
+    for lib in libraries {
+        match load_onnxruntime(lib) {
+            Ok(version) => {
+                chosen = Some(Backend::OnnxRuntime { library: lib.clone(), version });
+                break;
+            }
+            Err(e) => tried.push(format!("{}: {e}", lib.display())),
+        }
+    }
+    let backend = match chosen {
+        Some(b) => b,
+        None if fallback => {
+            ort::set_api(ort_tract::api());
+            Backend::Tract
+        }
+        None if tried.is_empty() => {
+            return Err(PredictError::Backend(
+                "no ONNX Runtime library given (set ORT_DYLIB_PATH or install the onnxruntime wheel)".into(),
+            ))
+        }
+        None => {
+            return Err(PredictError::Backend(format!(
+                "ONNX Runtime did not load ({}); install it with `python3 -m pip install onnxruntime==1.31.1` or set ORT_DYLIB_PATH",
+                tried.join("; ")
+            )))
+        }
+    };
+    let env = ort::init().with_name("p2x").build().map_err(|e| PredictError::Backend(e.to_string()))?;
+    let _ = ENVIRONMENT.set(env);
+    Ok(BACKEND.get_or_init(|| backend))
+}
+
+/// The backend chosen by [`init_backend`], if any.
+pub fn backend() -> Option<&'static Backend> {
+    BACKEND.get()
+}
+
+/// FPUNet (or any model with the same contract) in an `ort` session.
+pub struct OnnxPredictor {
+    session: Session,
+    input: String,
+    label: String,
+    window: u32,
+}
+
+impl OnnxPredictor {
+    /// Load the model file at `path` (see [`OnnxPredictor::from_bytes`]).
+    pub fn from_file(path: &Path, window: u32, threads: usize) -> Result<Self, PredictError> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| PredictError::Model { path: path.display().to_string(), reason: e.to_string() })?;
+        Self::from_bytes(&bytes, &path.display().to_string(), window, threads)
+    }
+
+    /// Load a model from `bytes` (named `label` in errors and logs) with
+    /// `threads` intra-op threads and check it on one empty window. Fails
+    /// with [`PredictError::Model`] when the bytes are not a usable model,
+    /// [`PredictError::Backend`] when [`init_backend`] was not called.
+    pub fn from_bytes(bytes: &[u8], label: &str, window: u32, threads: usize) -> Result<Self, PredictError> {
+        let model_err = |reason: String| PredictError::Model { path: label.to_string(), reason };
+        let env = ENVIRONMENT
+            .get()
+            .ok_or_else(|| PredictError::Backend("no inference backend set up (init_backend)".into()))?;
+        let session = Session::builder(env)
+            .and_then(|b| b.with_optimization_level(GraphOptimizationLevel::All).map_err(Into::into))
+            .and_then(|b| b.with_intra_threads(threads.max(1)).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_memory(bytes))
+            .map_err(|e| model_err(format!("not a usable ONNX model: {e}")))?;
+        let input = session
+            .inputs()
+            .first()
+            .map(|o| o.name().to_string())
+            .ok_or_else(|| model_err("the model has no input".into()))?;
+        let mut p = Self { session, input, label: label.to_string(), window };
+        let probe = vec![0u8; (window * window) as usize];
+        p.predict(&probe, 1).map_err(|e| model_err(format!("does not take a 1×3×{window}×{window} window: {e}")))?;
+        Ok(p)
+    }
+
+    /// Raw logits for `n` windows (N×3×S×S, row-major).
+    pub fn logits(&mut self, windows: &[u8], n: usize) -> Result<Vec<f32>, PredictError> {
+        let s = self.window as usize;
+        let cells = s * s;
+        if windows.len() != n * cells {
+            return Err(PredictError::Inference(format!("{} bytes for {n} windows of {s}×{s}", windows.len())));
+        }
+        let mut input = vec![0f32; n * 3 * cells];
+        for (k, w) in windows.chunks(cells).enumerate() {
+            for (i, &code) in w.iter().enumerate() {
+                input[(k * 3 + usize::from(code.min(2))) * cells + i] = 1.0;
+            }
+        }
+        let err = |e: ort::Error| PredictError::Inference(e.to_string());
+        let tensor = Tensor::from_array(([n, 3, s, s], input)).map_err(err)?;
+        let outputs = self.session.run(ort::inputs![self.input.as_str() => tensor]).map_err(err)?;
+        let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
+        let expected = [n as i64, 3, s as i64, s as i64];
+        if **shape != expected {
+            return Err(PredictError::Inference(format!("logits of shape {shape:?}, expected {expected:?}")));
+        }
+        Ok(data.to_vec())
+    }
+}
+
+/// Argmax over the 3 class planes of N×3×S×S logits (ties: lower code).
+pub fn argmax_codes(logits: &[f32], n: usize, cells: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(n * cells);
+    for k in 0..n {
+        let planes = &logits[k * 3 * cells..(k + 1) * 3 * cells];
+        for i in 0..cells {
+            let (a, b, c) = (planes[i], planes[cells + i], planes[2 * cells + i]);
+            out.push(if a >= b && a >= c {
+                0
+            } else if b >= c {
+                1
+            } else {
+                2
+            });
+        }
+    }
+    out
+}
+
+impl Predictor for OnnxPredictor {
+    fn describe(&self) -> String {
+        let backend = BACKEND.get().map_or_else(|| "no backend".to_string(), ToString::to_string);
+        format!("{} on {backend}", self.label)
+    }
+    fn window_cells(&self) -> u32 {
+        self.window
+    }
+    fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+        let cells = (self.window * self.window) as usize;
+        let logits = self.logits(windows, n)?;
+        Ok(argmax_codes(&logits, n, cells))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn argmax_picks_the_largest_plane_per_cell() {
+        // 1 window of 2 cells: planes [unknown, free, occupied]
+        let logits = [0.1, 5.0, 0.9, 1.0, 0.3, 0.2];
+        assert_eq!(argmax_codes(&logits, 1, 2), vec![1, 0]);
+    }
+}

@@ -1,0 +1,222 @@
+//! Floor-plan prediction around frontiers and the paper's Algorithm 1.
+//!
+//! Windows are `size`×`size` cells centred on a frontier, one byte per cell:
+//! 0 = unknown (also outside the map: windows are padded with unknown, here
+//! and in the training set alike), 1 = free, 2 = occupied. A [`Predictor`]
+//! (FPUNet through ONNX, see `onnx` behind the feature of that name) maps a
+//! batch of windows to predicted codes; [`merge_predictions`] writes them
+//! into the global map, filling only cells that are unknown in the observed
+//! map (Algorithm 1): an observation is never overwritten.
+
+use crate::grid::{Cell, CellPos, Grid};
+
+/// Window side used by FPUNet (12.8 m at 0.2 m per cell).
+pub const WINDOW_CELLS: u32 = 128;
+
+/// Errors of map prediction.
+#[derive(Debug, thiserror::Error)]
+pub enum PredictError {
+    /// The model file is missing, unreadable or not a valid model.
+    #[error("model {path}: {reason}")]
+    Model {
+        /// The model file.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No inference backend could be set up.
+    #[error("inference backend: {0}")]
+    Backend(String),
+    /// Running the model failed or it returned an unexpected shape.
+    #[error("inference: {0}")]
+    Inference(String),
+}
+
+/// Byte of a cell in a window.
+pub fn cell_code(c: Cell) -> u8 {
+    match c {
+        Cell::Unknown => 0,
+        Cell::Free => 1,
+        Cell::Occupied => 2,
+    }
+}
+
+/// Cell of a window byte (anything above 2 reads as occupied).
+pub fn code_cell(code: u8) -> Cell {
+    match code {
+        0 => Cell::Unknown,
+        1 => Cell::Free,
+        _ => Cell::Occupied,
+    }
+}
+
+/// The `size`×`size` window of `grid` centred on `centre` (row-major codes):
+/// window cell (size/2, size/2) is `centre`; cells outside the grid are
+/// unknown (0).
+pub fn window(grid: &Grid, centre: CellPos, size: u32) -> Vec<u8> {
+    let half = i64::from(size / 2);
+    let mut out = Vec::with_capacity((size * size) as usize);
+    for r in 0..i64::from(size) {
+        for c in 0..i64::from(size) {
+            out.push(cell_code(grid.get_signed(i64::from(centre.row) - half + r, i64::from(centre.col) - half + c)));
+        }
+    }
+    out
+}
+
+/// A floor-plan predictor: batched windows in, predicted codes out.
+pub trait Predictor: Send {
+    /// Short description (model and backend) for logs and reports.
+    fn describe(&self) -> String;
+    /// Window side the model takes.
+    fn window_cells(&self) -> u32 {
+        WINDOW_CELLS
+    }
+    /// Predicted codes for `n` windows laid end to end in `windows`
+    /// (`n`·size² bytes), in the same layout.
+    fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError>;
+}
+
+/// Window centres for the frontier representatives `reps`: greedily, in the
+/// given order, a representative closer than `min_spacing` cells (Chebyshev)
+/// to an already chosen centre is covered by that window and skipped.
+pub fn select_centres(reps: &[CellPos], min_spacing: u32) -> Vec<CellPos> {
+    let mut chosen: Vec<CellPos> = Vec::new();
+    for &p in reps {
+        let covered = chosen.iter().any(|q| p.row.abs_diff(q.row) < min_spacing && p.col.abs_diff(q.col) < min_spacing);
+        if !covered {
+            chosen.push(p);
+        }
+    }
+    chosen
+}
+
+/// Algorithm 1: the predicted global map. Starts from `observed`; for every
+/// window (centre, predicted codes) each cell the prediction calls free or
+/// occupied is written where `observed` is unknown. Observed cells are never
+/// changed; later windows overwrite earlier predictions only in cells still
+/// unknown in `observed` (the last word wins, as in the paper).
+pub fn merge_predictions(observed: &Grid, size: u32, windows: &[(CellPos, &[u8])]) -> Grid {
+    let mut out = observed.clone();
+    let half = i64::from(size / 2);
+    let (h, w) = (i64::from(observed.height()), i64::from(observed.width()));
+    for &(centre, pred) in windows {
+        let (r0, c0) = (i64::from(centre.row) - half, i64::from(centre.col) - half);
+        for r in r0.max(0)..(r0 + i64::from(size)).min(h) {
+            for c in c0.max(0)..(c0 + i64::from(size)).min(w) {
+                let code = pred[((r - r0) * i64::from(size) + (c - c0)) as usize];
+                let pos = CellPos::new(r as u32, c as u32);
+                if code != 0 && observed.get(pos) == Some(Cell::Unknown) {
+                    out.set(pos, code_cell(code));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Predict around `centres` in batches of at most `batch` windows and merge
+/// (Algorithm 1). Returns the predicted global map.
+pub fn predict_map(
+    observed: &Grid,
+    centres: &[CellPos],
+    predictor: &mut dyn Predictor,
+    batch: usize,
+) -> Result<Grid, PredictError> {
+    let size = predictor.window_cells();
+    let cells = (size * size) as usize;
+    let mut preds = Vec::with_capacity(centres.len() * cells);
+    for chunk in centres.chunks(batch.max(1)) {
+        let input: Vec<u8> = chunk.iter().flat_map(|&p| window(observed, p, size)).collect();
+        let out = predictor.predict(&input, chunk.len())?;
+        if out.len() != chunk.len() * cells {
+            return Err(PredictError::Inference(format!(
+                "{} codes for {} windows of {size}×{size}",
+                out.len(),
+                chunk.len()
+            )));
+        }
+        preds.extend(out);
+    }
+    let windows: Vec<(CellPos, &[u8])> = centres.iter().copied().zip(preds.chunks(cells)).collect();
+    Ok(merge_predictions(observed, size, &windows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn windows_pad_with_unknown() {
+        let g = Grid::from_ascii("#.\n..", 0.2).unwrap();
+        let w = window(&g, CellPos::new(0, 0), 4);
+        // centre (0, 0) sits at (2, 2) of the window
+        assert_eq!(&w[8..12], &[0, 0, 2, 1]);
+        assert_eq!(&w[12..16], &[0, 0, 1, 1]);
+        assert!(w[..8].iter().all(|&b| b == 0), "outside the map is unknown");
+    }
+
+    #[test]
+    fn predictions_fill_unknown_cells_only() {
+        let g = Grid::from_ascii("#..?\n#.??\n####", 0.2).unwrap();
+        // a 4×4 window centred on (1, 2) covers rows -1..3 and cols 0..4
+        let pred: Vec<u8> = vec![2; 16];
+        let out = merge_predictions(&g, 4, &[(CellPos::new(1, 2), &pred)]);
+        assert_eq!(out.to_ascii(), "#..#\n#.##\n####\n");
+        // unknown predictions leave unknown cells alone
+        let out = merge_predictions(&g, 4, &[(CellPos::new(1, 2), &[0; 16])]);
+        assert_eq!(out, g);
+    }
+
+    #[test]
+    fn nearby_frontiers_share_a_window() {
+        let reps = [CellPos::new(50, 50), CellPos::new(60, 40), CellPos::new(50, 90), CellPos::new(10, 10)];
+        assert_eq!(select_centres(&reps, 32), vec![CellPos::new(50, 50), CellPos::new(50, 90), CellPos::new(10, 10)]);
+    }
+
+    /// Predicts occupied everywhere (a test double for the contract, not FPUNet).
+    struct AllWalls;
+    impl Predictor for AllWalls {
+        fn describe(&self) -> String {
+            "all walls".into()
+        }
+        fn window_cells(&self) -> u32 {
+            8
+        }
+        fn predict(&mut self, _w: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+            Ok(vec![2; n * 64])
+        }
+    }
+
+    fn grid_strategy() -> impl Strategy<Value = Grid> {
+        (3u32..20, 3u32..20).prop_flat_map(|(w, h)| {
+            proptest::collection::vec(0u8..3, (w * h) as usize).prop_map(move |codes| {
+                let mut g = Grid::filled(w, h, 0.2, Cell::Unknown).unwrap();
+                for (i, c) in codes.into_iter().enumerate() {
+                    g.set(CellPos::new(i as u32 / w, i as u32 % w), code_cell(c));
+                }
+                g
+            })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn algorithm_1_never_changes_an_observed_cell(
+            g in grid_strategy(),
+            centres in proptest::collection::vec((0u32..20, 0u32..20), 1..6),
+            batch in 1usize..4,
+        ) {
+            let centres: Vec<CellPos> = centres.into_iter().map(|(r, c)| CellPos::new(r, c)).collect();
+            let out = predict_map(&g, &centres, &mut AllWalls, batch).unwrap();
+            for (i, (&o, &p)) in g.cells().iter().zip(out.cells()).enumerate() {
+                if o != Cell::Unknown {
+                    prop_assert_eq!(o, p, "observed cell {} changed", i);
+                } else {
+                    prop_assert!(p == Cell::Unknown || p == Cell::Occupied);
+                }
+            }
+        }
+    }
+}

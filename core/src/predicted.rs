@@ -1,0 +1,224 @@
+//! Strategies that plan on the predicted floor plan.
+//!
+//! - [`P2`]: the paper's method — FPUNet predicts around every frontier
+//!   cluster, Algorithm 1 merges the windows into the predicted global map,
+//!   and room guidance (segmentation, room graph, open-TSP room order,
+//!   `C(f) = exp(λ·u)·C_N`) runs on it. Path costs stay on the observed map.
+//! - [`Prebased`]: Shrestha et al. 2019 as the paper compares against — NBV
+//!   whose information gain is the area, within sensor range of the
+//!   frontier, that is unknown in the observed map and predicted free.
+//!
+//! When inference fails during a run the decision is taken on the observed
+//! map and counted in `failures`; a predictor that cannot be built at all
+//! never gets here (the caller refuses to start).
+
+use crate::grid::{Cell, CellPos, Grid};
+use crate::p2::RoomGuidance;
+use crate::predict::{predict_map, select_centres, Predictor};
+use crate::strategy::{Candidates, Nbv, Nearest, Strategy, UnknownCounter};
+
+/// How the windows of one decision are chosen and batched.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowPlan {
+    /// Windows per inference call.
+    pub batch: usize,
+    /// Frontier representatives closer than this share of the window side
+    /// to a chosen window centre share its window (they keep at least a
+    /// quarter window of predicted context around them at 0.25).
+    pub spacing_of_window: f64,
+}
+
+impl Default for WindowPlan {
+    fn default() -> Self {
+        Self { batch: 16, spacing_of_window: 0.25 }
+    }
+}
+
+/// A predictor with its window plan and failure count.
+pub struct Prediction {
+    predictor: Box<dyn Predictor>,
+    /// Window choice and batching.
+    pub plan: WindowPlan,
+    /// Decisions whose inference failed (taken on the observed map).
+    pub failures: u64,
+    /// Windows predicted so far.
+    pub windows: u64,
+}
+
+impl Prediction {
+    /// Wrap `predictor` with the default window plan.
+    pub fn new(predictor: Box<dyn Predictor>) -> Self {
+        Self { predictor, plan: WindowPlan::default(), failures: 0, windows: 0 }
+    }
+
+    /// The predictor's description.
+    pub fn describe(&self) -> String {
+        self.predictor.describe()
+    }
+
+    /// The predicted global map around the candidates' frontier clusters
+    /// (the observed map itself when inference fails).
+    pub fn predicted_map(&mut self, c: &Candidates<'_>) -> Grid {
+        let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
+        let spacing = (f64::from(self.predictor.window_cells()) * self.plan.spacing_of_window).round() as u32;
+        let centres = select_centres(&reps, spacing.max(1));
+        self.windows += centres.len() as u64;
+        match predict_map(c.map, &centres, self.predictor.as_mut(), self.plan.batch) {
+            Ok(g) => g,
+            Err(_) => {
+                self.failures += 1;
+                c.map.clone()
+            }
+        }
+    }
+}
+
+/// Strategy `p2`: room guidance on the predicted global map.
+pub struct P2 {
+    /// Room guidance settings (λ, segmentation, solver).
+    pub guidance: RoomGuidance,
+    /// The floor-plan predictor.
+    pub prediction: Prediction,
+}
+
+impl P2 {
+    /// `p2` with `guidance` and `predictor`.
+    pub fn new(guidance: RoomGuidance, predictor: Box<dyn Predictor>) -> Self {
+        Self { guidance, prediction: Prediction::new(predictor) }
+    }
+}
+
+impl Strategy for P2 {
+    fn name(&self) -> &'static str {
+        "p2"
+    }
+    fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
+        if c.clusters.is_empty() {
+            return None;
+        }
+        let predicted = self.prediction.predicted_map(c);
+        match self.guidance.costs(c, &predicted).costs {
+            Some(costs) => (0..costs.len()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b))),
+            None => Nearest.choose(c),
+        }
+    }
+}
+
+/// Strategy `prebased`: NBV with the information gain counted on the
+/// predicted map.
+pub struct Prebased {
+    /// Sensor range and gain weight.
+    pub nbv: Nbv,
+    /// The floor-plan predictor.
+    pub prediction: Prediction,
+}
+
+impl Prebased {
+    /// `prebased` with the default NBV settings.
+    pub fn new(predictor: Box<dyn Predictor>) -> Self {
+        Self { nbv: Nbv::default(), prediction: Prediction::new(predictor) }
+    }
+}
+
+/// Cells unknown in `observed` and free in `predicted`, as free cells of a
+/// grid of the same frame (everything else unknown).
+pub fn predicted_gain_grid(observed: &Grid, predicted: &Grid) -> Grid {
+    let mut out = observed.clone();
+    for (o, (&obs, &pred)) in out.cells_mut().iter_mut().zip(observed.cells().iter().zip(predicted.cells())) {
+        *o = if obs == Cell::Unknown && pred == Cell::Free { Cell::Free } else { Cell::Unknown };
+    }
+    out
+}
+
+impl Strategy for Prebased {
+    fn name(&self) -> &'static str {
+        "prebased"
+    }
+    fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
+        if c.clusters.is_empty() {
+            return None;
+        }
+        let predicted = self.prediction.predicted_map(c);
+        let gain = UnknownCounter::new(&predicted_gain_grid(c.map, &predicted), Cell::Free);
+        let u = self.nbv.utilities(c, &gain);
+        (0..u.len()).max_by(|&a, &b| u[a].total_cmp(&u[b]).then(b.cmp(&a)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predict::PredictError;
+    use crate::strategy::FrontierParams;
+
+    /// Predicts free everywhere the window is unknown (a test double for
+    /// the contract, not FPUNet).
+    struct OpenSpace;
+    impl Predictor for OpenSpace {
+        fn describe(&self) -> String {
+            "open space".into()
+        }
+        fn window_cells(&self) -> u32 {
+            16
+        }
+        fn predict(&mut self, w: &[u8], _n: usize) -> Result<Vec<u8>, PredictError> {
+            Ok(w.iter().map(|&b| if b == 0 { 1 } else { b }).collect())
+        }
+    }
+
+    struct Broken;
+    impl Predictor for Broken {
+        fn describe(&self) -> String {
+            "broken".into()
+        }
+        fn predict(&mut self, _w: &[u8], _n: usize) -> Result<Vec<u8>, PredictError> {
+            Err(PredictError::Inference("no".into()))
+        }
+    }
+
+    fn corridor() -> Grid {
+        // robot at the left; an unknown pocket up, a long unknown corridor right
+        Grid::from_ascii(
+            "###???########################\n\
+             #...................??????????\n\
+             #...................??????????\n\
+             ##############################",
+            0.2,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn prebased_counts_gain_on_the_prediction_only() {
+        let g = corridor();
+        let c = Candidates::prepare(&g, CellPos::new(1, 1), &[], &FrontierParams::default(), 0);
+        assert!(c.clusters.len() >= 2, "{:?}", c.clusters);
+        let mut s = Prebased::new(Box::new(OpenSpace));
+        s.nbv = Nbv { sensor_range_m: 0.6, gain_weight_per_m2: 100.0 };
+        let k = s.choose(&c).unwrap();
+        assert!(c.clusters[k].representative.col >= 15, "the big predicted-free area wins: {:?}", c.clusters[k]);
+        assert_eq!(s.prediction.failures, 0);
+        assert!(s.prediction.windows >= 1);
+        let gain = predicted_gain_grid(&g, &merge_all_free(&g));
+        assert_eq!(gain.count(Cell::Free), g.count(Cell::Unknown));
+    }
+
+    fn merge_all_free(g: &Grid) -> Grid {
+        let mut out = g.clone();
+        for c in out.cells_mut() {
+            if *c == Cell::Unknown {
+                *c = Cell::Free;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn failed_inference_falls_back_to_the_observed_map_and_is_counted() {
+        let g = corridor();
+        let c = Candidates::prepare(&g, CellPos::new(1, 1), &[], &FrontierParams::default(), 0);
+        let mut s = P2::new(RoomGuidance::default(), Box::new(Broken));
+        assert!(s.choose(&c).is_some());
+        assert_eq!(s.prediction.failures, 1);
+    }
+}

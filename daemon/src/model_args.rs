@@ -1,0 +1,139 @@
+//! The FPUNet model and inference backend of `p2`, `prebased`, `predict`,
+//! `predict-eval` and `bench-predict`: which file, which backend, found how.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use p2x_core::onnx::{init_backend, Backend, BackendRequest, OnnxPredictor};
+use p2x_core::predict::{Predictor, WINDOW_CELLS};
+use p2x_sim::bench::PredictorFactory;
+
+/// The committed FPUNet model (`model/fpunet.onnx`), built into the binary
+/// so the main job runs anywhere.
+pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../model/fpunet.onnx");
+
+/// Name of the built-in model in logs and on the command line.
+pub const BUILTIN_NAME: &str = "builtin";
+
+/// Model and backend arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ModelArgs {
+    /// FPUNet ONNX model (N×3×128×128 one-hot in, logits out); `builtin` is
+    /// the committed model/fpunet.onnx.
+    #[arg(long, default_value = BUILTIN_NAME)]
+    pub model: String,
+    /// Inference backend: auto (ONNX Runtime when its library is found,
+    /// else tract), onnxruntime, tract.
+    #[arg(long, default_value = "auto")]
+    pub backend: String,
+    /// ONNX Runtime library (default: $ORT_DYLIB_PATH, the onnxruntime
+    /// Python package's, then the system's libonnxruntime.so).
+    #[arg(long)]
+    pub ort_lib: Option<PathBuf>,
+    /// Intra-op threads per model session.
+    #[arg(long, default_value_t = 1)]
+    pub inference_threads: usize,
+}
+
+/// Where ONNX Runtime may be, in the order tried.
+pub fn onnxruntime_candidates(explicit: Option<&PathBuf>) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Some(p) = explicit {
+        v.push(p.clone());
+        return v;
+    }
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
+        v.push(PathBuf::from(p));
+    }
+    if let Some(dir) = python_onnxruntime_dir() {
+        if let Ok(entries) = std::fs::read_dir(dir.join("capi")) {
+            let mut libs: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("libonnxruntime.so")))
+                .collect();
+            libs.sort();
+            v.extend(libs);
+        }
+    }
+    v.push(PathBuf::from("libonnxruntime.so"));
+    v
+}
+
+/// The installed `onnxruntime` Python package's folder, asked of python3.
+fn python_onnxruntime_dir() -> Option<PathBuf> {
+    let python = std::env::var_os("P2X_PYTHON").unwrap_or_else(|| "python3".into());
+    let out = std::process::Command::new(python)
+        .args(["-c", "import os, onnxruntime; print(os.path.dirname(onnxruntime.__file__))"])
+        .stderr(std::process::Stdio::null())
+        .output()
+        .ok()?;
+    let text = String::from_utf8(out.stdout).ok()?;
+    out.status.success().then(|| PathBuf::from(text.trim()))
+}
+
+impl ModelArgs {
+    /// The same settings as command-line arguments, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec![
+            "--model".into(),
+            self.model.clone(),
+            "--backend".into(),
+            self.backend.clone(),
+            "--inference-threads".into(),
+            self.inference_threads.to_string(),
+        ];
+        if let Some(lib) = &self.ort_lib {
+            v.extend(["--ort-lib".into(), lib.display().to_string()]);
+        }
+        v
+    }
+
+    /// Set up the backend (once per process) and log which one runs.
+    pub fn backend(&self) -> Result<&'static Backend> {
+        let request = match self.backend.as_str() {
+            "auto" => BackendRequest::Auto(onnxruntime_candidates(self.ort_lib.as_ref())),
+            "onnxruntime" | "ort" => BackendRequest::OnnxRuntime(onnxruntime_candidates(self.ort_lib.as_ref())),
+            "tract" => BackendRequest::Tract,
+            other => bail!("unknown --backend `{other}` (auto, onnxruntime, tract)"),
+        };
+        let first = p2x_core::onnx::backend().is_none();
+        let b = init_backend(&request)?;
+        if first {
+            if *b == Backend::Tract && self.backend == "auto" {
+                tracing::info!("inference on {b}: no ONNX Runtime library found (set ORT_DYLIB_PATH)");
+            } else {
+                tracing::info!("inference on {b}");
+            }
+        }
+        Ok(b)
+    }
+
+    /// The model's bytes and its name.
+    fn model_bytes(&self) -> Result<(Arc<Vec<u8>>, String)> {
+        if self.model == BUILTIN_NAME {
+            return Ok((Arc::new(BUILTIN_MODEL.to_vec()), "builtin model/fpunet.onnx".into()));
+        }
+        let bytes = std::fs::read(&self.model).with_context(|| format!("reading the model {}", self.model))?;
+        Ok((Arc::new(bytes), self.model.clone()))
+    }
+
+    /// Load the model once (a bad file fails here, before anything runs).
+    pub fn load(&self) -> Result<OnnxPredictor> {
+        self.backend()?;
+        let (bytes, name) = self.model_bytes()?;
+        Ok(OnnxPredictor::from_bytes(&bytes, &name, WINDOW_CELLS, self.inference_threads)?)
+    }
+
+    /// A factory of predictors (one session per strategy instance), checked
+    /// by loading the model once.
+    pub fn factory(&self) -> Result<PredictorFactory> {
+        let probe = self.load()?;
+        tracing::info!("FPUNet: {}", probe.describe());
+        let (bytes, name) = self.model_bytes()?;
+        let threads = self.inference_threads;
+        Ok(Arc::new(move || {
+            OnnxPredictor::from_bytes(&bytes, &name, WINDOW_CELLS, threads).map(|p| Box::new(p) as Box<dyn Predictor>)
+        }))
+    }
+}

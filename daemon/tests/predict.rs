@@ -1,0 +1,162 @@
+//! FPUNet through the `p2x` binary: the committed model under both
+//! backends, clear refusals for missing or corrupt models, and `p2` /
+//! `prebased` exploring a dev scene on its predictions.
+//!
+//! The ONNX Runtime half needs the `onnxruntime` Python wheel (the README
+//! set-up and `.ci/run` install it) or `ORT_DYLIB_PATH`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use p2x_core::predict::window;
+use p2x_core::{Cell, CellPos};
+
+fn p2x() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_p2x"))
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("p2x-predict-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn shared(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel)
+}
+
+fn text(out: &Output) -> String {
+    format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
+/// A small data set folder: windows of a dev scene with everything right of
+/// the centre column unknown (input) and the floor plan (label).
+fn tiny_dataset(dir: &Path) {
+    let scene = p2x_sim::load_world(&shared("p2explore_kth/cluttered/50055637.png"), 0.2, None).unwrap();
+    let plan = p2x_sim::load_world(&shared("p2explore_kth/floor_plans/50055637.png"), 0.2, None).unwrap();
+    let (h, w) = (scene.grid.height(), scene.grid.width());
+    let centres: Vec<CellPos> = (0..6).map(|k| CellPos::new(h / 4 + k * h / 12, w / 4 + k * w / 12)).collect();
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    for c in centres {
+        let mut partial = scene.grid.clone();
+        for r in 0..h {
+            for col in c.col..w {
+                partial.set(CellPos::new(r, col), Cell::Unknown);
+            }
+        }
+        xs.push(window(&partial, c, 128));
+        ys.push(window(&plan.grid, c, 128));
+    }
+    p2x_sim::dataset::write_npy(&dir.join("test_x.npy"), &xs, 128).unwrap();
+    p2x_sim::dataset::write_npy(&dir.join("test_y.npy"), &ys, 128).unwrap();
+}
+
+fn eval(dir: &Path, backend: &str, extra: &[&str]) -> (Output, Option<serde_json::Value>) {
+    let json = dir.join(format!("{backend}.json"));
+    let out = p2x()
+        .args(["predict-eval", "--dataset"])
+        .arg(dir)
+        .args(["--backend", backend, "--batch", "4", "--json"])
+        .arg(&json)
+        .args(extra)
+        .output()
+        .unwrap();
+    let doc = std::fs::read_to_string(&json).ok().map(|t| serde_json::from_str(&t).unwrap());
+    (out, doc)
+}
+
+#[test]
+fn the_model_gives_the_same_argmax_under_both_backends() {
+    let dir = temp("backends");
+    tiny_dataset(&dir);
+    let (out, tract) = eval(&dir, "tract", &[]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("tract"), "the backend is logged: {}", text(&out));
+    let (out, ort) = eval(&dir, "onnxruntime", &[]);
+    assert!(out.status.success(), "ONNX Runtime must be installed (pip install onnxruntime==1.31.1): {}", text(&out));
+    let (tract, ort) = (tract.unwrap(), ort.unwrap());
+    assert!(ort["backend"].as_str().unwrap().contains("ONNX Runtime"), "{ort}");
+    assert_eq!(tract["windows"], 6);
+    assert_eq!(tract["prediction_checksum"], ort["prediction_checksum"], "argmax differs: {tract} vs {ort}");
+    assert_eq!(tract["whole_window"], ort["whole_window"]);
+    // the model predicts walls in what it has not seen
+    assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
+}
+
+#[test]
+fn missing_or_corrupt_models_are_refused_with_the_reason() {
+    let dir = temp("bad");
+    tiny_dataset(&dir);
+    let (out, _) = eval(&dir, "tract", &["--model", dir.join("nope.onnx").to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("reading the model") && text(&out).contains("nope.onnx"), "{}", text(&out));
+    let corrupt = dir.join("corrupt.onnx");
+    std::fs::write(&corrupt, b"this is not an onnx file").unwrap();
+    let (out, _) = eval(&dir, "tract", &["--model", corrupt.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("not a usable ONNX model"), "{}", text(&out));
+    // p2 refuses to start rather than run without prediction
+    let manifest = dir.join("m.tsv");
+    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
+    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    for strategy in ["p2", "prebased"] {
+        let out = p2x()
+            .args(["bench", "--manifest"])
+            .arg(&manifest)
+            .args(["--strategy", strategy, "--backend", "tract", "--model"])
+            .arg(&corrupt)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{strategy} ran with a corrupt model: {}", text(&out));
+        assert!(text(&out).contains("not a usable ONNX model"), "{}", text(&out));
+        assert!(!text(&out).contains("all scenes"), "nothing ran: {}", text(&out));
+    }
+}
+
+#[test]
+fn p2_and_prebased_explore_a_dev_scene_on_predictions() {
+    let dir = temp("bench");
+    let manifest = dir.join("m.tsv");
+    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
+    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    let json = dir.join("runs.json");
+    let out = p2x()
+        .args(["bench", "--manifest"])
+        .arg(&manifest)
+        .args(["--strategy", "p2,prebased", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("FPUNet: builtin model/fpunet.onnx on"), "{}", text(&out));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for r in doc["runs"].as_array().unwrap() {
+        assert_eq!(r["outcome"], "complete", "{r}");
+        assert!(r["coverage"].as_f64().unwrap() >= 0.99, "{r}");
+    }
+}
+
+#[test]
+fn predict_draws_observed_predicted_and_rooms() {
+    let dir = temp("draw");
+    // a partial map: the left half of a dev scene
+    let scene = p2x_sim::load_world(&shared("p2explore_kth/cluttered/50055637.png"), 0.2, None).unwrap();
+    let mut partial = scene.grid.clone();
+    let (h, w) = (partial.height(), partial.width());
+    for r in 0..h {
+        for c in w / 2..w {
+            partial.set(CellPos::new(r, c), Cell::Unknown);
+        }
+    }
+    let map = dir.join("partial.txt");
+    std::fs::write(&map, partial.to_ascii()).unwrap();
+    let png = dir.join("pred.png");
+    let out = p2x().arg("predict").arg(&map).arg("--out").arg(&png).args(["--backend", "tract"]).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("windows predicted"), "{}", text(&out));
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+}

@@ -1,0 +1,69 @@
+"""ONNX export of a trained network, and a check against ONNX Runtime.
+
+    python model/export.py --arch fpunet --width 8 --checkpoint best.pt --out fpunet.onnx
+
+The file is self-contained (weights inside, no `.onnx.data`), takes
+`window` N×3×128×128 float32 (one-hot, channel k = code k) with a dynamic
+batch axis and returns `logits` N×3×128×128; the argmax over dim 1 is the
+predicted code (0 unknown, 1 free, 2 occupied).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import nets
+
+OPSET = 17
+
+
+def export_onnx(model: torch.nn.Module, path: Path, size: int = 128) -> None:
+    """Write `model` (eval mode) to one self-contained ONNX file."""
+    model.eval()
+    dummy = torch.zeros(1, 3, size, size)
+    torch.onnx.export(
+        model,
+        (dummy,),
+        str(path),
+        input_names=["window"],
+        output_names=["logits"],
+        dynamic_axes={"window": {0: "batch"}, "logits": {0: "batch"}},
+        opset_version=OPSET,
+        dynamo=False,
+    )
+    if path.with_suffix(".onnx.data").exists() or any(path.parent.glob(path.name + ".data")):
+        raise SystemExit(f"{path}: the export wrote external data; it must be one file")
+
+
+def check_onnx(model: torch.nn.Module, path: Path, x: torch.Tensor) -> float:
+    """Fraction of cells whose argmax ONNX Runtime and PyTorch agree on."""
+    import onnxruntime as ort
+
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    ours = sess.run(["logits"], {"window": x.numpy().astype(np.float32)})[0].argmax(axis=1)
+    model.eval()
+    with torch.no_grad():
+        theirs = model(x).argmax(dim=1).numpy()
+    return float((ours == theirs).mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--arch", choices=["fpunet", "unet"], required=True)
+    ap.add_argument("--width", type=int, required=True)
+    ap.add_argument("--checkpoint", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    model = nets.build(args.arch, args.width)
+    model.load_state_dict(torch.load(args.checkpoint))
+    export_onnx(model, args.out)
+    x = torch.nn.functional.one_hot(torch.randint(0, 3, (4, 128, 128)), 3).permute(0, 3, 1, 2).float()
+    print(f"wrote {args.out} ({args.out.stat().st_size} bytes); argmax agreement with ONNX Runtime {check_onnx(model, args.out, x):.4f}")
+
+
+if __name__ == "__main__":
+    main()

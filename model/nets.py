@@ -1,0 +1,171 @@
+"""FPUNet and the plain UNet baseline (PyTorch).
+
+Both take a one-hot 3×128×128 window (channel k = cells with code k: 0
+unknown, 1 free, 2 occupied) and return 3-class logits in the same code order,
+so the argmax is the predicted code.
+
+FPUNet follows the paper (Sec. II-A): a UNet++ backbone (nested, dense skip
+pathways) with deep supervision, whose blocks carry an anisotropic
+convolution: 1×k and k×1 kernels for k in {3, 5, 7}, mixed per pixel by
+learned softmax weights, added back residually. `width` sets the channels of
+the first level (level i has width·2^i); the paper's model is far wider.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+KERNELS = (3, 5, 7)
+
+
+def softmax_channels(x: torch.Tensor) -> torch.Tensor:
+    """Softmax over dim 1, written out so it exports as plain element-wise
+    ONNX ops (tract runs those much faster than its channel Softmax)."""
+    e = torch.exp(x - x.amax(dim=1, keepdim=True))
+    return e / e.sum(dim=1, keepdim=True)
+
+
+class AnisotropicConv(nn.Module):
+    """Unidirectional kernels of several sizes, mixed per pixel.
+
+    Branches: 1×k and k×1 convolutions for every k in `KERNELS`. A 1×1
+    convolution predicts one weight per branch and pixel (softmax over the
+    branches); the mixture is added to the input (residual)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        branches = []
+        for k in KERNELS:
+            branches.append(nn.Conv2d(channels, channels, (1, k), padding=(0, k // 2), bias=False))
+            branches.append(nn.Conv2d(channels, channels, (k, 1), padding=(k // 2, 0), bias=False))
+        self.branches = nn.ModuleList(branches)
+        self.gate = nn.Conv2d(channels, len(branches), 1)
+        self.norm = nn.BatchNorm2d(channels)
+        self.act = nn.ReLU(inplace=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        w = softmax_channels(self.gate(x))
+        mix = sum(w[:, i : i + 1] * b(x) for i, b in enumerate(self.branches))
+        return self.act(self.norm(x + mix))
+
+
+def conv_bn_relu(cin: int, cout: int) -> nn.Sequential:
+    """3×3 convolution, batch norm, ReLU."""
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class FpBlock(nn.Module):
+    """FPUNet node: a 3×3 convolution to `cout`, then an anisotropic block."""
+
+    def __init__(self, cin: int, cout: int):
+        super().__init__()
+        self.conv = conv_bn_relu(cin, cout)
+        self.aniso = AnisotropicConv(cout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.aniso(self.conv(x))
+
+
+class UNetBlock(nn.Sequential):
+    """Plain UNet node: two 3×3 convolutions."""
+
+    def __init__(self, cin: int, cout: int):
+        super().__init__(conv_bn_relu(cin, cout), conv_bn_relu(cout, cout))
+
+
+class FPUNet(nn.Module):
+    """UNet++ of `depth` levels with FpBlock nodes and deep supervision.
+
+    Node X[i][j] (level i, j-th on its skip path) sees X[i][0..j] and the
+    upsampled X[i+1][j-1]. Heads on X[0][1..depth-1]; in training all head
+    logits are returned (deep supervision), in eval mode their mean."""
+
+    def __init__(self, width: int = 8, depth: int = 4, classes: int = 3):
+        super().__init__()
+        ch = [width * 2**i for i in range(depth)]
+        self.depth = depth
+        self.pool = nn.MaxPool2d(2)
+        self.up = nn.Upsample(scale_factor=2, mode="nearest")
+        self.nodes = nn.ModuleDict()
+        for i in range(depth):
+            self.nodes[f"{i}_0"] = FpBlock(3 if i == 0 else ch[i - 1], ch[i])
+        for j in range(1, depth):
+            for i in range(depth - j):
+                self.nodes[f"{i}_{j}"] = FpBlock(ch[i] * j + ch[i + 1], ch[i])
+        self.heads = nn.ModuleList(nn.Conv2d(ch[0], classes, 1) for _ in range(1, depth))
+
+    def forward(self, x: torch.Tensor):
+        grid: dict[tuple[int, int], torch.Tensor] = {}
+        for i in range(self.depth):
+            grid[(i, 0)] = self.nodes[f"{i}_0"](x if i == 0 else self.pool(grid[(i - 1, 0)]))
+        for j in range(1, self.depth):
+            for i in range(self.depth - j):
+                inputs = [grid[(i, k)] for k in range(j)] + [self.up(grid[(i + 1, j - 1)])]
+                grid[(i, j)] = self.nodes[f"{i}_{j}"](torch.cat(inputs, dim=1))
+        outs = [h(grid[(0, j)]) for j, h in zip(range(1, self.depth), self.heads)]
+        if self.training:
+            return outs
+        return torch.stack(outs).mean(dim=0)
+
+
+class UNet(nn.Module):
+    """Plain 4-level UNet (Ronneberger 2015) with batch norm: the baseline."""
+
+    def __init__(self, width: int = 16, depth: int = 4, classes: int = 3):
+        super().__init__()
+        ch = [width * 2**i for i in range(depth + 1)]
+        self.down = nn.ModuleList(UNetBlock(3 if i == 0 else ch[i - 1], ch[i]) for i in range(depth + 1))
+        self.upconv = nn.ModuleList(nn.ConvTranspose2d(ch[i + 1], ch[i], 2, stride=2) for i in range(depth))
+        self.upblock = nn.ModuleList(UNetBlock(2 * ch[i], ch[i]) for i in range(depth))
+        self.pool = nn.MaxPool2d(2)
+        self.head = nn.Conv2d(ch[0], classes, 1)
+
+    def forward(self, x: torch.Tensor):
+        skips = []
+        for i, block in enumerate(self.down):
+            x = block(x if i == 0 else self.pool(x))
+            skips.append(x)
+        x = skips.pop()
+        for i in reversed(range(len(self.upconv))):
+            x = self.upblock[i](torch.cat([skips[i], self.upconv[i](x)], dim=1))
+        out = self.head(x)
+        return [out] if self.training else out
+
+
+def build(arch: str, width: int) -> nn.Module:
+    """The network named `arch` ("fpunet" or "unet") at `width`."""
+    if arch == "fpunet":
+        return FPUNet(width=width)
+    if arch == "unet":
+        return UNet(width=width)
+    raise ValueError(f"unknown architecture {arch!r} (fpunet, unet)")
+
+
+def count_params(model: nn.Module) -> int:
+    """Trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+def count_macs(model: nn.Module, size: int = 128) -> int:
+    """Multiply-accumulates of one forward pass on a 1×3×size×size input,
+    counted over convolutions (incl. transposed) by forward hooks."""
+    total = 0
+
+    def hook(m: nn.Module, _inp, out: torch.Tensor) -> None:
+        nonlocal total
+        kh, kw = m.kernel_size
+        per_out = (m.in_channels // m.groups) * kh * kw
+        if isinstance(m, nn.ConvTranspose2d):
+            per_out //= m.stride[0] * m.stride[1]  # each output sees k²/s² taps
+        total += out.numel() * per_out
+
+    handles = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d))]
+    was_training = model.training
+    model.eval()
+    with torch.no_grad():
+        model(torch.zeros(1, 3, size, size))
+    model.train(was_training)
+    for h in handles:
+        h.remove()
+    return total
