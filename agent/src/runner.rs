@@ -185,9 +185,13 @@ pub fn run_with(
         Sensing::Bridge { .. } => first_scan(scans.as_ref(), &mut map, config, shutdown)?,
     };
     let mut path = vec![at];
-    let mut dirty: BTreeSet<(u32, u32)> = tiles_around(&frame, at.row, at.col, range_cells).collect();
-    let mut seq = 0u64;
-    let mut sent: HashMap<(u32, u32), Vec<u8>> = HashMap::new();
+    let mut out = Outbox {
+        bus,
+        id,
+        dirty: tiles_around(&frame, at.row, at.col, range_cells).collect(),
+        sent: HashMap::new(),
+        seq: 0,
+    };
     let mut pose_seq = 0u64;
     let t0 = Instant::now();
     let mut welcomed: Option<u64> = None; // coordinator instance
@@ -232,21 +236,13 @@ pub fn run_with(
                 }
                 Message::Refused(r) => return Err(AgentError::Refused { id, reason: r.reason }),
                 Message::ResyncRequest => {
-                    sent.clear();
+                    out.sent.clear();
                     let (tx, ty) = frame.tiles();
-                    dirty.extend((0..ty).flat_map(|y| (0..tx).map(move |x| (x, y))));
+                    out.dirty.extend((0..ty).flat_map(|y| (0..tx).map(move |x| (x, y))));
                 }
                 Message::CancelGoal(plan_id) if following.as_ref().is_some_and(|f| !f.solo && f.plan_id == plan_id) => {
                     following = None;
-                    flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
-                    let fb = Feedback {
-                        plan_id,
-                        status: GoalStatus::Cleared,
-                        at: wire(at),
-                        still_frontier: false,
-                        map_seq: seq,
-                    };
-                    bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
+                    out.feedback(&map, plan_id, GoalStatus::Cleared, at, false)?;
                 }
                 Message::Goal(g) => match g.target {
                     None => finished = true,
@@ -271,19 +267,8 @@ pub fn run_with(
                             }
                             None => {
                                 following = None;
-                                flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
-                                let fb = Feedback {
-                                    plan_id: g.plan_id,
-                                    status: GoalStatus::Unreachable,
-                                    at: wire(at),
-                                    still_frontier: is_frontier_with(
-                                        &map,
-                                        target,
-                                        config.plan.frontier.ignore_wall_holes,
-                                    ),
-                                    map_seq: seq,
-                                };
-                                bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
+                                let still = is_frontier_with(&map, target, config.plan.frontier.ignore_wall_holes);
+                                out.feedback(&map, g.plan_id, GoalStatus::Unreachable, at, still)?;
                             }
                         }
                     }
@@ -350,7 +335,7 @@ pub fn run_with(
                         moved = true;
                         // the scan may reveal obstacles only: always look at its tiles
                         lidar.scan(truth, &mut map, at);
-                        dirty.extend(tiles_around(&frame, at.row, at.col, range_cells));
+                        out.dirty.extend(tiles_around(&frame, at.row, at.col, range_cells));
                     }
                 }
             }
@@ -358,7 +343,7 @@ pub fn run_with(
                 while let Ok(e) = inbox.try_recv() {
                     let Message::Scan(scan) = e.message else { continue };
                     let Some(cell) = integrate(&mut map, &scan) else { continue };
-                    dirty.extend(tiles_around(&frame, cell.row, cell.col, range_cells));
+                    out.dirty.extend(tiles_around(&frame, cell.row, cell.col, range_cells));
                     if cell != at {
                         at = cell;
                         path.push(cell);
@@ -389,15 +374,7 @@ pub fn run_with(
             if let Some(st) = status {
                 let done = following.take();
                 if let Some(f) = done.filter(|f| !f.solo) {
-                    flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
-                    let fb = Feedback {
-                        plan_id: f.plan_id,
-                        status: st,
-                        at: wire(at),
-                        still_frontier: frontier,
-                        map_seq: seq,
-                    };
-                    bus.send(Route::Uplink(id), &Envelope::new(id, Message::Feedback(fb)))?;
+                    out.feedback(&map, f.plan_id, st, at, frontier)?;
                 } else if st == GoalStatus::Reached {
                     blacklist.push(BlacklistDisc { centre: at, radius_cells: 3.0 });
                 }
@@ -407,7 +384,7 @@ pub fn run_with(
         // sent before that would be dropped; until then they stay dirty)
         if welcomed.is_some() && now - last_flush >= Duration::from_secs_f64(1.0 / config.publish_hz.max(0.1)) {
             last_flush = now;
-            flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+            out.flush(&map)?;
             pose_seq += 1;
             let mode = match &following {
                 Some(f) if f.solo => RobotMode::Solo,
@@ -420,7 +397,7 @@ pub fn run_with(
                 yaw_rad: 0.0,
                 path_m: path_length_m(&path, map.resolution_m()),
                 mode,
-                map_seq: seq,
+                map_seq: out.seq,
             };
             bus.send(Route::Uplink(id), &Envelope::new(id, Message::Pose(pose)))?;
         }
@@ -428,19 +405,19 @@ pub fn run_with(
             std::thread::sleep(Duration::from_micros(if following.is_some() { 200 } else { 2000 }));
         }
     }
-    flush(bus, id, &map, &mut dirty, &mut sent, &mut seq)?;
+    out.flush(&map)?;
     let last = Pose {
         seq: pose_seq + 1,
         at: wire(at),
         yaw_rad: 0.0,
         path_m: path_length_m(&path, map.resolution_m()),
         mode: RobotMode::Finished,
-        map_seq: seq,
+        map_seq: out.seq,
     };
     bus.send(Route::Uplink(id), &Envelope::new(id, Message::Pose(last)))?;
     let _ = bus.send(Route::Uplink(id), &Envelope::new(id, Message::Bye));
     let res = map.resolution_m();
-    Ok(AgentReport { path_m: path_length_m(&path, res), path, goals, solo_goals, tiles_sent: seq, map, finished })
+    Ok(AgentReport { path_m: path_length_m(&path, res), path, goals, solo_goals, tiles_sent: out.seq, map, finished })
 }
 
 /// Integrate a scan; the sensor's cell, `None` when it is outside the map.
@@ -480,27 +457,50 @@ fn first_scan(
     Err(AgentError::NoScan(config.id))
 }
 
-/// Send every dirty tile that differs from what was last sent of it (one
-/// message each, increasing sequence numbers).
-fn flush(
-    bus: &dyn Bus,
+/// What the robot publishes of its map: tiles changed since they were last
+/// sent, numbered in order.
+struct Outbox<'b> {
+    bus: &'b dyn Bus,
     id: RobotId,
-    map: &Grid,
-    dirty: &mut BTreeSet<(u32, u32)>,
-    sent: &mut HashMap<(u32, u32), Vec<u8>>,
-    seq: &mut u64,
-) -> Result<(), BusError> {
-    for key in std::mem::take(dirty) {
-        let packed = pack_tile(map, key.0, key.1);
-        if sent.get(&key) == Some(&packed) {
-            continue;
+    /// Tiles that may have changed.
+    dirty: BTreeSet<(u32, u32)>,
+    /// What was last sent of each tile.
+    sent: HashMap<(u32, u32), Vec<u8>>,
+    /// Sequence number of the last tile sent.
+    seq: u64,
+}
+
+impl Outbox<'_> {
+    /// Send every dirty tile that differs from what was last sent of it (one
+    /// message each, increasing sequence numbers).
+    fn flush(&mut self, map: &Grid) -> Result<(), BusError> {
+        for key in std::mem::take(&mut self.dirty) {
+            let packed = pack_tile(map, key.0, key.1);
+            if self.sent.get(&key) == Some(&packed) {
+                continue;
+            }
+            self.seq += 1;
+            let tile = MapTile { seq: self.seq, tx: key.0, ty: key.1, packed: packed.clone() };
+            self.bus.send(Route::Uplink(self.id), &Envelope::new(self.id, Message::MapTile(tile)))?;
+            self.sent.insert(key, packed);
         }
-        *seq += 1;
-        let tile = MapTile { seq: *seq, tx: key.0, ty: key.1, packed: packed.clone() };
-        bus.send(Route::Uplink(id), &Envelope::new(id, Message::MapTile(tile)))?;
-        sent.insert(key, packed);
+        Ok(())
     }
-    Ok(())
+
+    /// Flush, then report how goal `plan_id` ended; the feedback names the
+    /// last tile sent, so the coordinator merges the tiles before it plans.
+    fn feedback(
+        &mut self,
+        map: &Grid,
+        plan_id: u64,
+        status: GoalStatus,
+        at: CellPos,
+        still_frontier: bool,
+    ) -> Result<(), BusError> {
+        self.flush(map)?;
+        let fb = Feedback { plan_id, status, at: wire(at), still_frontier, map_seq: self.seq };
+        self.bus.send(Route::Uplink(self.id), &Envelope::new(self.id, Message::Feedback(fb)))
+    }
 }
 
 #[cfg(test)]
