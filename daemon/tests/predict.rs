@@ -160,3 +160,14 @@ fn predict_draws_observed_predicted_and_rooms() {
     assert!(text(&out).contains("windows predicted"), "{}", text(&out));
     assert!(std::fs::metadata(&png).unwrap().len() > 1000);
 }
+
+#[test]
+fn the_main_job_runs_p2_across_processes() {
+    let dir = temp("explore");
+    let png = dir.join("run.png");
+    let out =
+        p2x().args(["explore", "--building", "small-office", "--strategy", "p2", "--out"]).arg(&png).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("FPUNet: builtin model/fpunet.onnx on"), "{}", text(&out));
+    assert!(text(&out).contains("coverage         100.00 %"), "{}", text(&out));
+}
