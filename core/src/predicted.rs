@@ -12,9 +12,11 @@
 //! map and counted in `failures`; a predictor that cannot be built at all
 //! never gets here (the caller refuses to start).
 
+use std::collections::HashMap;
+
 use crate::grid::{Cell, CellPos, Grid};
 use crate::p2::RoomGuidance;
-use crate::predict::{predict_map, select_centres, Predictor};
+use crate::predict::{merge_predictions, select_centres, window, Predictor};
 use crate::strategy::{Candidates, Nbv, Nearest, Strategy, UnknownCounter};
 
 /// How the windows of one decision are chosen and batched.
@@ -34,21 +36,30 @@ impl Default for WindowPlan {
     }
 }
 
-/// A predictor with its window plan and failure count.
+/// A predictor with its window plan, a cache and counters.
+///
+/// The cache keeps the previous decision's predictions by window centre and
+/// input content: a window whose centre and every input cell are unchanged
+/// (frontiers far from the robot, whose surroundings it did not scan) gets
+/// the same prediction without running the model again. Results are
+/// identical to predicting every window.
 pub struct Prediction {
     predictor: Box<dyn Predictor>,
     /// Window choice and batching.
     pub plan: WindowPlan,
     /// Decisions whose inference failed (taken on the observed map).
     pub failures: u64,
-    /// Windows predicted so far.
+    /// Windows used so far (predicted or from the cache).
     pub windows: u64,
+    /// Windows run through the model so far.
+    pub inferred: u64,
+    cache: HashMap<CellPos, (Vec<u8>, Vec<u8>)>,
 }
 
 impl Prediction {
     /// Wrap `predictor` with the default window plan.
     pub fn new(predictor: Box<dyn Predictor>) -> Self {
-        Self { predictor, plan: WindowPlan::default(), failures: 0, windows: 0 }
+        Self { predictor, plan: WindowPlan::default(), failures: 0, windows: 0, inferred: 0, cache: HashMap::new() }
     }
 
     /// The predictor's description.
@@ -59,17 +70,44 @@ impl Prediction {
     /// The predicted global map around the candidates' frontier clusters
     /// (the observed map itself when inference fails).
     pub fn predicted_map(&mut self, c: &Candidates<'_>) -> Grid {
+        let size = self.predictor.window_cells();
         let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
-        let spacing = (f64::from(self.predictor.window_cells()) * self.plan.spacing_of_window).round() as u32;
+        let spacing = (f64::from(size) * self.plan.spacing_of_window).round() as u32;
         let centres = select_centres(&reps, spacing.max(1));
         self.windows += centres.len() as u64;
-        match predict_map(c.map, &centres, self.predictor.as_mut(), self.plan.batch) {
-            Ok(g) => g,
-            Err(_) => {
-                self.failures += 1;
-                c.map.clone()
+        let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(c.map, p, size)).collect();
+        let mut fresh: HashMap<CellPos, (Vec<u8>, Vec<u8>)> = HashMap::with_capacity(centres.len());
+        let mut todo: Vec<usize> = Vec::new();
+        for (k, (&p, input)) in centres.iter().zip(&inputs).enumerate() {
+            match self.cache.remove(&p).filter(|(cached, _)| cached == input) {
+                Some(hit) => {
+                    fresh.insert(p, hit);
+                }
+                None => todo.push(k),
             }
         }
+        let cells = (size * size) as usize;
+        for chunk in todo.chunks(self.plan.batch.max(1)) {
+            let batch: Vec<u8> = chunk.iter().flat_map(|&k| inputs[k].iter().copied()).collect();
+            match self.predictor.predict(&batch, chunk.len()) {
+                Ok(out) if out.len() == chunk.len() * cells => {
+                    self.inferred += chunk.len() as u64;
+                    for (&k, pred) in chunk.iter().zip(out.chunks(cells)) {
+                        fresh.insert(centres[k], (inputs[k].clone(), pred.to_vec()));
+                    }
+                }
+                _ => {
+                    self.failures += 1;
+                    self.cache.clear();
+                    return c.map.clone();
+                }
+            }
+        }
+        let windows: Vec<(CellPos, &[u8])> =
+            centres.iter().filter_map(|p| fresh.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
+        let out = merge_predictions(c.map, size, &windows);
+        self.cache = fresh;
+        out
     }
 }
 
@@ -211,6 +249,19 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn unchanged_windows_come_from_the_cache_with_the_same_result() {
+        let g = corridor();
+        let c = Candidates::prepare(&g, CellPos::new(1, 1), &[], &FrontierParams::default(), 0);
+        let mut cached = Prediction::new(Box::new(OpenSpace));
+        let first = cached.predicted_map(&c);
+        let second = cached.predicted_map(&c);
+        assert_eq!(first, second);
+        assert!(cached.windows >= 2 && cached.inferred == cached.windows / 2, "{} {}", cached.windows, cached.inferred);
+        let mut plain = Prediction::new(Box::new(OpenSpace));
+        assert_eq!(plain.predicted_map(&c), second);
     }
 
     #[test]
