@@ -11,7 +11,7 @@ use p2x_core::predict::{predict_map, select_centres, Predictor};
 use p2x_core::segment::{segment_rooms, SegmentParams, NO_ROOM};
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_sim::dataset::read_npy;
-use p2x_sim::render::{auto_scale, render_map, Picture};
+use p2x_sim::render::{auto_scale, fill_cell, render_map, Picture};
 use serde::Serialize;
 
 use crate::model_args::ModelArgs;
@@ -180,12 +180,12 @@ pub fn predict(args: &PredictArgs) -> Result<()> {
         if o == Cell::Unknown && p != Cell::Unknown {
             // predicted cells: free pale orange, walls dark orange
             let colour = if p == Cell::Free { [255, 226, 190] } else { [200, 90, 20] };
-            fill(&mut middle, pos, scale, colour);
+            fill_cell(&mut middle, pos, scale, colour);
         }
         let room = seg.room[i];
         if room != NO_ROOM && p == Cell::Free {
             let h = u64::from(room).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
-            fill(
+            fill_cell(
                 &mut right,
                 pos,
                 scale,
@@ -203,14 +203,6 @@ pub fn predict(args: &PredictArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
-}
-
-fn fill(pic: &mut Picture, p: CellPos, scale: u32, colour: [u8; 3]) {
-    for dr in 0..scale {
-        for dc in 0..scale {
-            pic.put(i64::from(p.row * scale + dr), i64::from(p.col * scale + dc), colour);
-        }
-    }
 }
 
 /// Pictures of one height next to each other with an 8-pixel gap.

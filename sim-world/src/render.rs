@@ -85,7 +85,8 @@ pub fn render_map(truth: &Grid, observed: Option<&Grid>, scale: u32) -> Picture 
     pic
 }
 
-fn fill_cell(pic: &mut Picture, p: CellPos, scale: u32, colour: [u8; 3]) {
+/// Paint cell `p` as a `scale`×`scale` block.
+pub fn fill_cell(pic: &mut Picture, p: CellPos, scale: u32, colour: [u8; 3]) {
     for dr in 0..scale {
         for dc in 0..scale {
             pic.put((p.row * scale + dr) as i64, (p.col * scale + dc) as i64, colour);
