@@ -71,6 +71,15 @@ impl RoomGuidance {
             .collect();
         Guided { costs: Some(costs), order, graph }
     }
+
+    /// The candidate with the lowest cost `C(f)` with rooms taken from `map`,
+    /// the nearest frontier when the robot stands in no room.
+    pub fn choose(&self, c: &Candidates<'_>, map: &Grid) -> Option<usize> {
+        match self.costs(c, map).costs {
+            Some(costs) => (0..costs.len()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b))),
+            None => Nearest.choose(c),
+        }
+    }
 }
 
 /// Strategy `p2-observed`: room guidance on the robot's observed map.
@@ -88,10 +97,7 @@ impl Strategy for P2Observed {
         if c.clusters.is_empty() {
             return None;
         }
-        match self.guidance.costs(c, c.map).costs {
-            Some(costs) => (0..costs.len()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b))),
-            None => Nearest.choose(c),
-        }
+        self.guidance.choose(c, c.map)
     }
 }
 

@@ -17,7 +17,7 @@ use std::collections::HashMap;
 use crate::grid::{Cell, CellPos, Grid};
 use crate::p2::RoomGuidance;
 use crate::predict::{merge_predictions, select_centres, window, Predictor};
-use crate::strategy::{Candidates, Nbv, Nearest, Strategy, UnknownCounter};
+use crate::strategy::{Candidates, Nbv, Strategy, UnknownCounter};
 
 /// How the windows of one decision are chosen and batched.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -135,10 +135,7 @@ impl Strategy for P2 {
             return None;
         }
         let predicted = self.prediction.predicted_map(c);
-        match self.guidance.costs(c, &predicted).costs {
-            Some(costs) => (0..costs.len()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b))),
-            None => Nearest.choose(c),
-        }
+        self.guidance.choose(c, &predicted)
     }
 }
 
