@@ -14,11 +14,13 @@ pub mod p2;
 pub mod predict;
 pub mod predicted;
 pub mod raster;
+pub mod rays;
 pub mod rng;
 pub mod rooms;
 pub mod scan;
 pub mod segment;
 pub mod strategy;
+pub mod tour;
 pub mod tsp;
 pub mod tsplib;
 

@@ -75,6 +75,69 @@ pub trait Predictor: Send {
     /// Predicted codes for `n` windows laid end to end in `windows`
     /// (`n`·size² bytes), in the same layout.
     fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError>;
+    /// Predicted codes for the windows of `centres` (laid end to end in
+    /// `windows`, as [`window`] cuts them). A model looks only at the input;
+    /// [`GroundTruth`] looks at the centres.
+    fn predict_at(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Vec<u8>, PredictError> {
+        self.predict(windows, centres.len())
+    }
+    /// Whether this predictor knows the ground truth (evaluation only).
+    fn is_ground_truth(&self) -> bool {
+        false
+    }
+}
+
+/// The most optimistic predictor, for evaluation only: every window is the
+/// world's true floor plan (clutter included; anything not free reads as
+/// occupied, as the LiDAR sees it). With the same windows and the same
+/// Algorithm 1 merge it fills only cells unknown in the observed map, so a
+/// predictive strategy run with it shows what perfect prediction is worth.
+pub struct GroundTruth {
+    truth: Grid,
+    size: u32,
+}
+
+impl GroundTruth {
+    /// Windows of `size` cells cut from `truth`.
+    pub fn new(truth: Grid, size: u32) -> Self {
+        Self { truth, size }
+    }
+}
+
+impl Predictor for GroundTruth {
+    fn describe(&self) -> String {
+        "ground truth (evaluation only)".into()
+    }
+    fn window_cells(&self) -> u32 {
+        self.size
+    }
+    fn predict(&mut self, _windows: &[u8], _n: usize) -> Result<Vec<u8>, PredictError> {
+        Err(PredictError::Inference("the ground-truth predictor needs the window centres".into()))
+    }
+    fn predict_at(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Vec<u8>, PredictError> {
+        let cells = (self.size * self.size) as usize;
+        if windows.len() != centres.len() * cells {
+            return Err(PredictError::Inference(format!("{} bytes for {} windows", windows.len(), centres.len())));
+        }
+        let half = i64::from(self.size / 2);
+        let mut out = Vec::with_capacity(windows.len());
+        for &centre in centres {
+            for r in 0..i64::from(self.size) {
+                for c in 0..i64::from(self.size) {
+                    let (row, col) = (i64::from(centre.row) - half + r, i64::from(centre.col) - half + c);
+                    out.push(match self.truth.contains(row, col) {
+                        false => 0, // outside the world: nothing to predict
+                        true if self.truth.get_signed(row, col) == Cell::Free => 1,
+                        true => 2,
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+    fn is_ground_truth(&self) -> bool {
+        true
+    }
 }
 
 /// Window centres for the frontier representatives `reps`: greedily, in the
@@ -128,7 +191,7 @@ pub fn predict_map(
     let mut preds = Vec::with_capacity(centres.len() * cells);
     for chunk in centres.chunks(batch.max(1)) {
         let input: Vec<u8> = chunk.iter().flat_map(|&p| window(observed, p, size)).collect();
-        let out = predictor.predict(&input, chunk.len())?;
+        let out = predictor.predict_at(&input, chunk)?;
         if out.len() != chunk.len() * cells {
             return Err(PredictError::Inference(format!(
                 "{} codes for {} windows of {size}×{size}",

@@ -67,6 +67,11 @@ impl Prediction {
         self.predictor.describe()
     }
 
+    /// Whether the predictor is the ground truth (evaluation only).
+    pub fn is_ground_truth(&self) -> bool {
+        self.predictor.is_ground_truth()
+    }
+
     /// The predicted global map around the candidates' frontier clusters
     /// (the observed map itself when inference fails).
     pub fn predicted_map(&mut self, c: &Candidates<'_>) -> Grid {
@@ -89,7 +94,8 @@ impl Prediction {
         let cells = (size * size) as usize;
         for chunk in todo.chunks(self.plan.batch.max(1)) {
             let batch: Vec<u8> = chunk.iter().flat_map(|&k| inputs[k].iter().copied()).collect();
-            match self.predictor.predict(&batch, chunk.len()) {
+            let at: Vec<CellPos> = chunk.iter().map(|&k| centres[k]).collect();
+            match self.predictor.predict_at(&batch, &at) {
                 Ok(out) if out.len() == chunk.len() * cells => {
                     self.inferred += chunk.len() as u64;
                     for (&k, pred) in chunk.iter().zip(out.chunks(cells)) {

@@ -20,7 +20,7 @@ use crate::shell_args::{TransportArgs, WorldArgs};
 pub struct DaemonArgs {
     #[command(flatten)]
     pub transport: TransportArgs,
-    /// Strategy of every robot: nearest, nbv, tsp, p2-observed, p2, prebased.
+    /// Strategy of every robot: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, p2-tour-rooms, p2-tour-value.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2.
@@ -89,14 +89,16 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         anyhow::bail!("the oracle sees ground truth and cannot coordinate a fleet");
     }
     let truth = if args.evaluate { Some(args.world.load()?) } else { None };
+    let options = StrategyOptions {
+        lambda: args.lambda,
+        predictor: if strategy.needs_model() { Some(args.model.source()?) } else { None },
+    };
+    strategy.make(&options, None)?; // a predictor that cannot run here fails before anything starts
     let bus = args.transport.open()?;
     tracing::info!("coordinator on {} (fleet `{}`), strategy {}", bus.name(), args.transport.fleet, strategy.label());
     let config = CoordinatorConfig {
         strategy,
-        options: StrategyOptions {
-            lambda: args.lambda,
-            predictor: if strategy.needs_model() { Some(args.model.factory()?) } else { None },
-        },
+        options,
         plan: PlanParams { claim_radius_m: args.claim_radius, ..PlanParams::default() },
         seed: args.plan_seed,
         silence_timeout_s: args.silence_timeout,

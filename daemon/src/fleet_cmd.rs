@@ -72,7 +72,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
     let options = StrategyOptions::default();
-    kind.make(&options)?; // p2 and prebased need a model: refuse before running
+    kind.make(&options, None)?; // p2 and prebased need a model: refuse before running
     let rows = parse_manifest(&args.manifest)?;
     let loading = ProgressBar::new("loading", rows.len());
     let mut scenes = Vec::new();
@@ -97,8 +97,9 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                 while let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
-                    let mut strategies: Vec<_> =
-                        (0..starts.len()).filter_map(|_| kind.make(&options).ok().flatten()).collect();
+                    let mut strategies: Vec<_> = (0..starts.len())
+                        .filter_map(|_| kind.make(&options, Some(&scene.world.grid)).ok().flatten())
+                        .collect();
                     let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, args.claim_radius);
                     bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
                     let run = FleetRun {

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use p2x_core::onnx::{init_backend, Backend, BackendRequest, OnnxPredictor};
 use p2x_core::predict::{Predictor, WINDOW_CELLS};
-use p2x_sim::bench::PredictorFactory;
+use p2x_sim::bench::{PredictorFactory, PredictorSource};
 
 /// The committed FPUNet model (`model/fpunet.onnx`), built into the binary
 /// so the main job runs anywhere.
@@ -16,11 +16,15 @@ pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../model/fpunet.onnx");
 /// Name of the built-in model in logs and on the command line.
 pub const BUILTIN_NAME: &str = "builtin";
 
+/// `--model` value of the ground-truth predictor (evaluation only).
+pub const GROUND_TRUTH_NAME: &str = "ground-truth";
+
 /// Model and backend arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelArgs {
     /// FPUNet ONNX model (N×3×128×128 one-hot in, logits out); `builtin` is
-    /// the committed model/fpunet.onnx.
+    /// the committed model/fpunet.onnx; `ground-truth` fills every window
+    /// with the simulated world's true cells (evaluation only, `bench`).
     #[arg(long, default_value = BUILTIN_NAME)]
     pub model: String,
     /// Inference backend: auto (ONNX Runtime when its library is found,
@@ -123,6 +127,16 @@ impl ModelArgs {
         self.backend()?;
         let (bytes, name) = self.model_bytes()?;
         Ok(OnnxPredictor::from_bytes(&bytes, &name, WINDOW_CELLS, self.inference_threads)?)
+    }
+
+    /// Where predictions come from: the ground truth, or the model (loaded
+    /// once here as a check).
+    pub fn source(&self) -> Result<PredictorSource> {
+        if self.model == GROUND_TRUTH_NAME {
+            tracing::info!("predictor: the ground truth (evaluation only)");
+            return Ok(PredictorSource::GroundTruth);
+        }
+        Ok(PredictorSource::Model(self.factory()?))
     }
 
     /// A factory of predictors (one session per strategy instance), checked

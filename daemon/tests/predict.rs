@@ -171,3 +171,35 @@ fn the_main_job_runs_p2_across_processes() {
     assert!(text(&out).contains("FPUNet: builtin model/fpunet.onnx on"), "{}", text(&out));
     assert!(text(&out).contains("coverage         100.00 %"), "{}", text(&out));
 }
+
+#[test]
+fn p2_tour_explores_a_dev_scene_on_both_backends_and_on_the_ground_truth() {
+    let dir = temp("tour");
+    let manifest = dir.join("m.tsv");
+    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
+    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    for model in [&["--backend", "onnxruntime"][..], &["--backend", "tract"], &["--model", "ground-truth"]] {
+        let json = dir.join("runs.json");
+        let out = p2x()
+            .args(["bench", "--manifest"])
+            .arg(&manifest)
+            .args(["--strategy", "p2-tour,tsp", "--json"])
+            .arg(&json)
+            .args(model)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{model:?}: {}", text(&out));
+        let ground_truth = model[0] == "--model";
+        assert_eq!(text(&out).contains("p2-tour [ground truth, eval only]"), ground_truth, "{}", text(&out));
+        let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        for r in doc["runs"].as_array().unwrap() {
+            assert_eq!(r["outcome"], "complete", "{r}");
+            assert!(r["coverage"].as_f64().unwrap() >= 0.99, "{r}");
+            assert_eq!(r["ground_truth"], ground_truth && r["strategy"] == "p2_tour", "{r}");
+        }
+    }
+    // the ground truth is evaluation only: a coordinator refuses it
+    let out = p2x().args(["daemon", "--strategy", "p2-tour", "--model", "ground-truth"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(text(&out).contains("evaluation only"), "{}", text(&out));
+}

@@ -7,11 +7,12 @@ use std::sync::Mutex;
 
 use p2x_core::nav::free_components;
 use p2x_core::p2::{P2Observed, RoomGuidance};
-use p2x_core::predict::{PredictError, Predictor};
+use p2x_core::predict::{GroundTruth, PredictError, Predictor, WINDOW_CELLS};
 use p2x_core::predicted::{Prebased, P2};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
 use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
-use p2x_core::{Cell, CellPos};
+use p2x_core::tour::{P2Tour, TourRule};
+use p2x_core::{Cell, CellPos, Grid};
 use serde::Serialize;
 use thiserror::Error;
 
@@ -50,7 +51,7 @@ pub enum BenchError {
         reason: String,
     },
     /// A strategy name that does not exist.
-    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, p2, prebased, oracle)")]
+    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, p2-tour-rooms, p2-tour-value, oracle)")]
     UnknownStrategy(String),
     /// A strategy that needs the floor-plan predictor was asked for without one.
     #[error("strategy `{0}` needs the FPUNet model (--model); it does not run without prediction")]
@@ -58,18 +59,37 @@ pub enum BenchError {
     /// The predictor could not be built.
     #[error("strategy `{0}`: {1}")]
     Predictor(&'static str, PredictError),
+    /// The ground-truth predictor was asked for where no ground truth exists.
+    #[error("strategy `{0}`: the ground-truth predictor is evaluation only and needs a simulated world (p2x bench)")]
+    NoGroundTruth(&'static str),
 }
 
 /// Builds a fresh predictor for every `p2` / `prebased` strategy instance.
 pub type PredictorFactory = std::sync::Arc<dyn Fn() -> Result<Box<dyn Predictor>, PredictError> + Send + Sync>;
+
+/// Where the predictive strategies get their predictions.
+#[derive(Clone)]
+pub enum PredictorSource {
+    /// A model (FPUNet): a fresh session per strategy instance.
+    Model(PredictorFactory),
+    /// The world's true floor plan in every window: evaluation only.
+    GroundTruth,
+}
+
+impl PredictorSource {
+    /// Whether this is the ground truth (labelled in every output).
+    pub fn is_ground_truth(&self) -> bool {
+        matches!(self, Self::GroundTruth)
+    }
+}
 
 /// What strategies are built with.
 #[derive(Clone)]
 pub struct StrategyOptions {
     /// Room-order weight λ of `p2-observed` and `p2` (paper: 0.08).
     pub lambda: f64,
-    /// The floor-plan predictor of `p2` and `prebased`.
-    pub predictor: Option<PredictorFactory>,
+    /// The floor-plan predictor of `p2`, `prebased` and the `p2-tour` family.
+    pub predictor: Option<PredictorSource>,
 }
 
 impl Default for StrategyOptions {
@@ -82,7 +102,10 @@ impl std::fmt::Debug for StrategyOptions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("StrategyOptions")
             .field("lambda", &self.lambda)
-            .field("predictor", &self.predictor.as_ref().map(|_| "factory"))
+            .field(
+                "predictor",
+                &self.predictor.as_ref().map(|p| if p.is_ground_truth() { "ground truth" } else { "model" }),
+            )
             .finish()
     }
 }
@@ -262,6 +285,12 @@ pub enum StrategyKind {
     P2,
     /// NBV with the information gain counted on the predicted map.
     Prebased,
+    /// Viewpoint cover of the predicted map, toured (the predictive planner).
+    P2Tour,
+    /// Room order on the predicted map, then a tour of the first room's clusters.
+    P2TourRooms,
+    /// Frontier tour with the predicted hidden space behind each cluster as service cost.
+    P2TourValue,
     /// Ground-truth oracle (evaluation only).
     Oracle,
 }
@@ -280,6 +309,9 @@ impl StrategyKind {
             "p2-observed" => Ok(Self::P2Observed),
             "p2" => Ok(Self::P2),
             "prebased" => Ok(Self::Prebased),
+            "p2-tour" => Ok(Self::P2Tour),
+            "p2-tour-rooms" => Ok(Self::P2TourRooms),
+            "p2-tour-value" => Ok(Self::P2TourValue),
             "oracle" => Ok(Self::Oracle),
             other => Err(BenchError::UnknownStrategy(other.into())),
         }
@@ -293,23 +325,41 @@ impl StrategyKind {
             Self::P2Observed => "p2-observed",
             Self::P2 => "p2",
             Self::Prebased => "prebased",
+            Self::P2Tour => "p2-tour",
+            Self::P2TourRooms => "p2-tour-rooms",
+            Self::P2TourValue => "p2-tour-value",
             Self::Oracle => "oracle (eval only)",
         }
     }
     /// Whether the strategy plans on the predicted map.
     pub fn needs_model(self) -> bool {
-        matches!(self, Self::P2 | Self::Prebased)
+        matches!(self, Self::P2 | Self::Prebased | Self::P2Tour | Self::P2TourRooms | Self::P2TourValue)
     }
 
     /// A fresh strategy object (`None` for the oracle, which is not one).
-    /// `p2` and `prebased` fail without a predictor or when it cannot be
-    /// built: they never run without prediction.
-    pub fn make(self, options: &StrategyOptions) -> Result<Option<Box<dyn Strategy>>, BenchError> {
+    /// Predictive strategies fail without a predictor or when it cannot be
+    /// built: they never run without prediction. `truth` is the simulated
+    /// world, which only the ground-truth predictor reads.
+    pub fn make(
+        self,
+        options: &StrategyOptions,
+        truth: Option<&Grid>,
+    ) -> Result<Option<Box<dyn Strategy>>, BenchError> {
         let guidance = RoomGuidance { lambda: options.lambda, ..Default::default() };
         let predictor = || -> Result<Box<dyn Predictor>, BenchError> {
             let name = self.label();
-            let factory = options.predictor.as_ref().ok_or(BenchError::NeedsModel(name))?;
-            factory().map_err(|e| BenchError::Predictor(name, e))
+            match options.predictor.as_ref().ok_or(BenchError::NeedsModel(name))? {
+                PredictorSource::Model(factory) => factory().map_err(|e| BenchError::Predictor(name, e)),
+                PredictorSource::GroundTruth => {
+                    let truth = truth.ok_or(BenchError::NoGroundTruth(name))?;
+                    Ok(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)))
+                }
+            }
+        };
+        let tour = |rule: TourRule| -> Result<Option<Box<dyn Strategy>>, BenchError> {
+            let mut t = P2Tour::new(rule, predictor()?);
+            t.guidance = guidance.clone();
+            Ok(Some(Box::new(t)))
         };
         Ok(match self {
             Self::Nearest => Some(Box::new(Nearest)),
@@ -318,6 +368,9 @@ impl StrategyKind {
             Self::P2Observed => Some(Box::new(P2Observed { guidance })),
             Self::P2 => Some(Box::new(P2::new(guidance, predictor()?))),
             Self::Prebased => Some(Box::new(Prebased::new(predictor()?))),
+            Self::P2Tour => tour(TourRule::Coverage)?,
+            Self::P2TourRooms => tour(TourRule::Rooms)?,
+            Self::P2TourValue => tour(TourRule::Value)?,
             Self::Oracle => None,
         })
     }
@@ -330,7 +383,7 @@ pub fn run_scene(
     config: &MissionConfig,
     options: &StrategyOptions,
 ) -> Result<MissionResult, BenchError> {
-    Ok(match kind.make(options)? {
+    Ok(match kind.make(options, Some(&scene.world.grid))? {
         Some(mut s) => run_mission(&scene.world.grid, scene.start, s.as_mut(), config, &mut |_| {}),
         None => run_oracle(&scene.world.grid, scene.start, &OracleConfig { lidar: config.lidar, ..Default::default() }),
     })
@@ -347,6 +400,9 @@ pub struct RunRecord {
     pub strategy: StrategyKind,
     /// True for the ground-truth oracle: an evaluation reference, not a strategy.
     pub oracle: bool,
+    /// True for a predictive strategy run on the ground-truth predictor:
+    /// evaluation only, like the oracle.
+    pub ground_truth: bool,
     /// Start cell (row, col) in the benchmark grid.
     pub start_cell: (u32, u32),
     /// Size class.
@@ -373,12 +429,14 @@ pub struct RunRecord {
 
 impl RunRecord {
     /// The record of a finished run.
-    pub fn new(scene: &Scene, kind: StrategyKind, r: &MissionResult) -> Self {
+    pub fn new(scene: &Scene, kind: StrategyKind, options: &StrategyOptions, r: &MissionResult) -> Self {
         Self {
             scene: scene.world.name.clone(),
             file: scene.row.file.display().to_string(),
             strategy: kind,
             oracle: kind == StrategyKind::Oracle,
+            ground_truth: kind.needs_model()
+                && options.predictor.as_ref().is_some_and(PredictorSource::is_ground_truth),
             start_cell: (scene.start.row, scene.start.col),
             size_class: SizeClass::of(scene.reachable_m2),
             reachable_free_m2: scene.reachable_m2,
@@ -407,7 +465,7 @@ pub fn run_all(
     on_done: &(dyn Fn(&Scene, StrategyKind, &MissionResult) + Sync),
 ) -> Result<Vec<RunRecord>, BenchError> {
     for &k in kinds {
-        k.make(options)?;
+        k.make(options, scenes.first().map(|s| &s.world.grid))?;
     }
     let mut jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| (0..kinds.len()).map(move |k| (s, k))).collect();
     jobs.sort_by(|a, b| scenes[b.0].reachable_m2.total_cmp(&scenes[a.0].reachable_m2).then(a.cmp(b)));
@@ -422,7 +480,7 @@ pub fn run_all(
                 match run_scene(&scenes[si], kinds[ki], config, options) {
                     Ok(r) => {
                         on_done(&scenes[si], kinds[ki], &r);
-                        let rec = RunRecord::new(&scenes[si], kinds[ki], &r);
+                        let rec = RunRecord::new(&scenes[si], kinds[ki], options, &r);
                         if let Ok(mut o) = out.lock() {
                             o.push((si, ki, rec));
                         }
@@ -469,32 +527,38 @@ pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
         let _ = writeln!(out, "\n{label}: {scenes} scenes");
         let _ = writeln!(
             out,
-            "  {:<20} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>10}",
-            "strategy", "path m", "sd", "cov mean", "cov min", "fail", "x oracle", "plan ms"
+            "  {:<20} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>9} {:>10}",
+            "strategy", "path m", "sd", "cov mean", "cov min", "fail", "x oracle", "x tsp", "plan ms"
         );
         let oracle_mean = mean_sd(&in_class.iter().filter(|r| r.oracle).map(|r| r.path_length_m).collect::<Vec<_>>()).0;
+        let tsp_mean = mean_sd(
+            &in_class.iter().filter(|r| r.strategy == StrategyKind::Tsp).map(|r| r.path_length_m).collect::<Vec<_>>(),
+        )
+        .0;
         for &k in kinds {
             let runs: Vec<&&RunRecord> = in_class.iter().filter(|r| r.strategy == k).collect();
+            let label = match runs.first() {
+                Some(r) if r.ground_truth => format!("{} [ground truth, eval only]", k.label()),
+                _ => k.label().to_string(),
+            };
             let paths: Vec<f64> = runs.iter().map(|r| r.path_length_m).collect();
             let covs: Vec<f64> = runs.iter().map(|r| r.coverage).collect();
             let plan: Vec<f64> = runs.iter().map(|r| r.plan_median_ms).collect();
             let (m, sd) = mean_sd(&paths);
             let fails = runs.iter().filter(|r| r.outcome != Outcome::Complete).count();
-            let ratio = if oracle_mean.is_finite() && oracle_mean > 0.0 {
-                format!("{:.3}", m / oracle_mean)
-            } else {
-                "-".into()
-            };
+            let ratio =
+                |base: f64| if base.is_finite() && base > 0.0 { format!("{:.3}", m / base) } else { "-".into() };
             let _ = writeln!(
                 out,
-                "  {:<20} {:>10.1} {:>9.1} {:>9.4} {:>9.4} {:>6} {:>9} {:>10.2}",
-                k.label(),
+                "  {:<20} {:>10.1} {:>9.1} {:>9.4} {:>9.4} {:>6} {:>9} {:>9} {:>10.2}",
+                label,
                 m,
                 sd,
                 mean_sd(&covs).0,
                 covs.iter().copied().fold(f64::INFINITY, f64::min),
                 fails,
-                ratio,
+                ratio(oracle_mean),
+                ratio(tsp_mean),
                 crate::mission::median(&plan)
             );
         }

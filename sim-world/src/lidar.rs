@@ -3,6 +3,7 @@
 //! seen, and a ray stops after the first non-free ground-truth cell. Non-free
 //! ground truth (walls, furniture, outside) is observed as occupied.
 
+use p2x_core::rays::RayTable;
 use p2x_core::{Cell, CellPos, Grid};
 
 /// LiDAR settings.
@@ -23,25 +24,18 @@ impl Default for LidarConfig {
 /// Precomputed cell offsets of every ray for one grid resolution.
 #[derive(Debug, Clone)]
 pub struct Lidar {
-    rays: Vec<Vec<(i32, i32)>>,
+    table: RayTable,
 }
 
 impl Lidar {
     /// Ray tables for `config` on cells of `resolution_m`.
     pub fn new(config: LidarConfig, resolution_m: f64) -> Self {
-        let range = config.range_m / resolution_m;
-        let rays = (0..config.rays.max(1))
-            .map(|k| {
-                let angle = std::f64::consts::TAU * k as f64 / config.rays.max(1) as f64;
-                ray_cells(angle, range)
-            })
-            .collect();
-        Self { rays }
+        Self { table: RayTable::new(config.range_m / resolution_m, config.rays) }
     }
 
     /// The offsets (row, col) of one ray, nearest first.
     pub fn ray(&self, k: usize) -> &[(i32, i32)] {
-        &self.rays[k]
+        self.table.ray(k)
     }
 
     /// Scan from `pos`: write what the rays see into `observed` (same size as
@@ -64,7 +58,7 @@ impl Lidar {
             return 0;
         }
         see((r0 * w + c0) as usize, o);
-        for ray in &self.rays {
+        for ray in self.table.rays() {
             for &(dr, dc) in ray {
                 let (r, c) = (r0 + dr as i64, c0 + dc as i64);
                 if r < 0 || c < 0 || r >= h || c >= w {
@@ -90,7 +84,7 @@ impl Lidar {
             }
         };
         push((r0 * w + c0) as usize);
-        for ray in &self.rays {
+        for ray in self.table.rays() {
             for &(dr, dc) in ray {
                 let (r, c) = (r0 + dr as i64, c0 + dc as i64);
                 if r < 0 || c < 0 || r >= h || c >= w {
@@ -106,60 +100,9 @@ impl Lidar {
     }
 }
 
-/// Cells crossed by a ray from (0.5, 0.5) in direction `angle` (x = column,
-/// y = row) up to `range` cells, excluding the start cell.
-fn ray_cells(angle: f64, range: f64) -> Vec<(i32, i32)> {
-    let (dx, dy) = (angle.cos(), angle.sin());
-    let (mut col, mut row) = (0i32, 0i32);
-    let step_c = if dx > 0.0 { 1 } else { -1 };
-    let step_r = if dy > 0.0 { 1 } else { -1 };
-    let t_delta_x = if dx.abs() < 1e-12 { f64::INFINITY } else { 1.0 / dx.abs() };
-    let t_delta_y = if dy.abs() < 1e-12 { f64::INFINITY } else { 1.0 / dy.abs() };
-    let mut t_max_x = if dx.abs() < 1e-12 { f64::INFINITY } else { 0.5 * t_delta_x };
-    let mut t_max_y = if dy.abs() < 1e-12 { f64::INFINITY } else { 0.5 * t_delta_y };
-    let mut out = Vec::new();
-    loop {
-        let t = if t_max_x < t_max_y {
-            let t = t_max_x;
-            t_max_x += t_delta_x;
-            col += step_c;
-            t
-        } else {
-            let t = t_max_y;
-            t_max_y += t_delta_y;
-            row += step_r;
-            t
-        };
-        if t > range {
-            break;
-        }
-        out.push((row, col));
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn axis_rays_are_straight_and_bounded() {
-        let l = Lidar::new(LidarConfig { range_m: 1.0, rays: 4 }, 0.2);
-        // range 5 cells: entry distances 0.5, 1.5, 2.5, 3.5, 4.5
-        assert_eq!(l.ray(0), &[(0, 1), (0, 2), (0, 3), (0, 4), (0, 5)]);
-        assert_eq!(l.ray(1), &[(1, 0), (2, 0), (3, 0), (4, 0), (5, 0)]);
-    }
-
-    #[test]
-    fn diagonal_ray_by_hand() {
-        // 40° from (0.5,0.5): crosses x=1 at t=0.653, y=1 at 0.778, x=2 at
-        // 1.958, y=2 at 2.333, x=3 at 3.264 (beyond a 3-cell range).
-        let cells = ray_cells(40f64.to_radians(), 3.0);
-        assert_eq!(cells, vec![(0, 1), (1, 1), (1, 2), (2, 2)]);
-        // a shallow ray: tan = 0.25 from (0.5,0.5) crosses row 1 at x = 2.5
-        let cells = ray_cells(0.25f64.atan(), 4.0);
-        assert_eq!(cells, vec![(0, 1), (0, 2), (1, 2), (1, 3), (1, 4)]);
-    }
 
     #[test]
     fn scan_stops_at_walls_and_marks_them() {

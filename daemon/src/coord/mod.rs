@@ -256,7 +256,7 @@ impl Coordinator {
             self.merged = Some(g);
         }
         let fresh = !self.robots.contains_key(&id);
-        let strategy = self.config.strategy.make(&self.config.options)?.context("strategy has no fleet mode")?;
+        let strategy = self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
         let r = self.robots.entry(id).or_insert_with(|| RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now));
         if fresh {
             self.joined += 1;
