@@ -512,11 +512,23 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
+/// A strategy's name in reports: predictive strategies run on the ground
+/// truth are marked as evaluation only, like the oracle.
+fn report_label(kind: StrategyKind, records: &[RunRecord]) -> String {
+    match records.iter().find(|r| r.strategy == kind) {
+        Some(r) if r.ground_truth => format!("{} [ground truth, eval only]", kind.label()),
+        _ => kind.label().to_string(),
+    }
+}
+
 /// The per-size-class table: mean ± sd path length, mean and minimum
-/// coverage, failures, and the ratio of mean path to the oracle's.
+/// coverage, failures, and the ratios of mean path to the oracle's and to
+/// `tsp`'s (when they ran).
 pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
     use std::fmt::Write;
     let mut out = String::new();
+    let labels: Vec<String> = kinds.iter().map(|&k| report_label(k, records)).collect();
+    let width = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0).max(20);
     for class in [Some(SizeClass::Small), Some(SizeClass::Medium), Some(SizeClass::Large), None] {
         let in_class: Vec<&RunRecord> = records.iter().filter(|r| class.is_none_or(|c| r.size_class == c)).collect();
         let scenes = in_class.iter().map(|r| &r.file).collect::<std::collections::BTreeSet<_>>().len();
@@ -527,7 +539,7 @@ pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
         let _ = writeln!(out, "\n{label}: {scenes} scenes");
         let _ = writeln!(
             out,
-            "  {:<20} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>9} {:>10}",
+            "  {:<width$} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>9} {:>10}",
             "strategy", "path m", "sd", "cov mean", "cov min", "fail", "x oracle", "x tsp", "plan ms"
         );
         let oracle_mean = mean_sd(&in_class.iter().filter(|r| r.oracle).map(|r| r.path_length_m).collect::<Vec<_>>()).0;
@@ -535,12 +547,8 @@ pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
             &in_class.iter().filter(|r| r.strategy == StrategyKind::Tsp).map(|r| r.path_length_m).collect::<Vec<_>>(),
         )
         .0;
-        for &k in kinds {
+        for (&k, label) in kinds.iter().zip(&labels) {
             let runs: Vec<&&RunRecord> = in_class.iter().filter(|r| r.strategy == k).collect();
-            let label = match runs.first() {
-                Some(r) if r.ground_truth => format!("{} [ground truth, eval only]", k.label()),
-                _ => k.label().to_string(),
-            };
             let paths: Vec<f64> = runs.iter().map(|r| r.path_length_m).collect();
             let covs: Vec<f64> = runs.iter().map(|r| r.coverage).collect();
             let plan: Vec<f64> = runs.iter().map(|r| r.plan_median_ms).collect();
@@ -550,7 +558,7 @@ pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
                 |base: f64| if base.is_finite() && base > 0.0 { format!("{:.3}", m / base) } else { "-".into() };
             let _ = writeln!(
                 out,
-                "  {:<20} {:>10.1} {:>9.1} {:>9.4} {:>9.4} {:>6} {:>9} {:>9} {:>10.2}",
+                "  {:<width$} {:>10.1} {:>9.1} {:>9.4} {:>9.4} {:>6} {:>9} {:>9} {:>10.2}",
                 label,
                 m,
                 sd,

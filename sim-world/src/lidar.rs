@@ -74,29 +74,12 @@ impl Lidar {
 
     /// The linear indices of the cells one scan from `pos` sees (each once).
     pub fn visible(&self, truth: &Grid, pos: CellPos, out: &mut Vec<u32>, stamp: &mut [u32], mark: u32) {
-        let (w, h) = (truth.width() as i64, truth.height() as i64);
-        let t = truth.cells();
-        let (r0, c0) = (pos.row as i64, pos.col as i64);
-        let mut push = |i: usize| {
+        self.table.cast(truth, pos, |i| {
             if stamp[i] != mark {
                 stamp[i] = mark;
                 out.push(i as u32);
             }
-        };
-        push((r0 * w + c0) as usize);
-        for ray in self.table.rays() {
-            for &(dr, dc) in ray {
-                let (r, c) = (r0 + dr as i64, c0 + dc as i64);
-                if r < 0 || c < 0 || r >= h || c >= w {
-                    break;
-                }
-                let i = (r * w + c) as usize;
-                push(i);
-                if t[i] != Cell::Free {
-                    break;
-                }
-            }
-        }
+        });
     }
 }
 
