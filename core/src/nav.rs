@@ -139,6 +139,12 @@ impl DistanceField {
 /// search ends once all those cells are settled (others may stay
 /// [`UNREACHABLE`] or hold upper bounds: costs of real, longer paths).
 pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> DistanceField {
+    distance_field_within(grid, source, stop_after, u32::MAX)
+}
+
+/// [`distance_field`] that also ends once every cell up to `max_cost` is
+/// settled: cells beyond hold [`UNREACHABLE`] or upper bounds.
+pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize], max_cost: u32) -> DistanceField {
     let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
     let mut cost = vec![UNREACHABLE; cells.len()];
@@ -162,6 +168,9 @@ pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> Dis
     queue.push(0, s as u32);
     while let Some((d, i)) = queue.pop() {
         let i = i as usize;
+        if d > max_cost {
+            break;
+        }
         if d > cost[i] {
             continue;
         }
@@ -192,6 +201,23 @@ pub fn pairwise_costs(grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
     let mut pair = vec![0u32; n * n];
     for i in 0..n.saturating_sub(1) {
         let field = distance_field(grid, cells[i], &idx[i + 1..]);
+        for j in i + 1..n {
+            pair[i * n + j] = field.cost[idx[j]];
+            pair[j * n + i] = field.cost[idx[j]];
+        }
+    }
+    pair
+}
+
+/// [`pairwise_costs`] with every search ending at `max_cost`: a pair whose
+/// path is not settled by then gets an upper bound found on the way, or
+/// [`UNREACHABLE`] (it is either unreachable or costs more than `max_cost`).
+pub fn pairwise_costs_within(grid: &Grid, cells: &[CellPos], max_cost: u32) -> Vec<u32> {
+    let n = cells.len();
+    let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
+    let mut pair = vec![0u32; n * n];
+    for i in 0..n.saturating_sub(1) {
+        let field = distance_field_within(grid, cells[i], &idx[i + 1..], max_cost);
         for j in i + 1..n {
             pair[i * n + j] = field.cost[idx[j]];
             pair[j * n + i] = field.cost[idx[j]];
@@ -417,6 +443,24 @@ mod tests {
             for (j, &b) in cells.iter().enumerate() {
                 let want = if i == j { 0 } else { full.cost[g.index(b)] };
                 assert_eq!(pair[i * cells.len() + j], want, "{a:?} -> {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn bounded_pairwise_costs_are_exact_within_the_bound_and_never_too_low() {
+        let g = Grid::from_ascii(ROOM, 0.2).unwrap();
+        let cells =
+            [CellPos::new(1, 1), CellPos::new(1, 7), CellPos::new(3, 4), CellPos::new(1, 2), CellPos::new(0, 0)];
+        let exact = pairwise_costs(&g, &cells);
+        for max_cost in [0, COST_STRAIGHT, 3 * COST_STRAIGHT, 10 * COST_STRAIGHT, u32::MAX] {
+            let bounded = pairwise_costs_within(&g, &cells, max_cost);
+            for (k, (&b, &e)) in bounded.iter().zip(&exact).enumerate() {
+                if e <= max_cost {
+                    assert_eq!(b, e, "pair {k} within {max_cost}");
+                } else {
+                    assert!(b == UNREACHABLE || b >= e, "pair {k}: {b} below the true {e}");
+                }
             }
         }
     }

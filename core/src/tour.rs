@@ -5,74 +5,48 @@
 //! of what lies behind a frontier. These planners tour *with* the predicted
 //! floor plan (FPUNet around every frontier cluster, merged by Algorithm 1):
 //!
-//! - [`TourRule::Coverage`] (`p2-tour`): the oracle's viewpoint cover on the
-//!   predicted map. Targets are the cells unknown in the observed map and
-//!   predicted free, plus the unknown neighbours of every frontier cell (they
-//!   must be seen for the frontier to clear). Candidate viewpoints are the
-//!   cluster representatives and a lattice over the predicted-free unknown
-//!   space; a greedy set cover picks those whose rays (cast on the predicted
-//!   map) see the targets, and the open tour from the robot runs over them
-//!   with path costs on the predicted map. The goal is the frontier cluster
-//!   through which the tour's first viewpoint is entered.
-//! - [`TourRule::Rooms`] (`p2-tour-rooms`): the paper's room order on the
-//!   predicted map, then the open TSP over the clusters of the first room
-//!   with frontiers, ending towards the next room in the order.
-//! - [`TourRule::Value`] (`p2-tour-value`): the `tsp` tour over clusters,
-//!   where leaving a cluster first costs the round trip into the predicted
-//!   hidden space behind it, so the tour ends in the deepest predicted region
-//!   and finishes predicted dead ends before it.
+//! `p2-tour` runs the oracle's viewpoint cover on the predicted map.
+//! Targets are the cells unknown in the observed map and predicted free,
+//! plus the unknown neighbours of every frontier cell (they must be seen for
+//! the frontier to clear). Candidate viewpoints are the cluster
+//! representatives and a lattice over the predicted-free unknown space; a
+//! greedy set cover picks those whose rays (cast on the predicted map) see
+//! the targets, and the open tour from the robot runs over them with path
+//! costs on the predicted map. The goal is the frontier cluster through
+//! which the tour's first viewpoint is entered. It falls back to the plain
+//! frontier tour when the prediction gives it nothing to cover.
 //!
-//! Each rule falls back to the plain frontier tour when the prediction gives
-//! it nothing to work with (no target, the robot in no room).
+//! Two other ways of touring with the prediction were measured on the 119
+//! dev scenes and dropped because even with the ground truth as predictor
+//! they were no shorter than `tsp` (README, "Prediction with the tour"): the
+//! paper's room order followed by a tour of the first room's clusters
+//! (1.24 × `tsp`), and the frontier tour with the predicted hidden depth
+//! behind each cluster as a service cost (1.01 × `tsp`).
 
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, VecDeque};
+use std::collections::BinaryHeap;
 
 use crate::frontier::NEIGHBOURS_8;
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::{distance_field, octile, pairwise_costs, COST_STRAIGHT, UNREACHABLE};
-use crate::p2::RoomGuidance;
+use crate::nav::{distance_field, octile, pairwise_costs_within, DistanceField, COST_STRAIGHT, UNREACHABLE};
 use crate::predict::Predictor;
 use crate::predicted::Prediction;
 use crate::rays::RayTable;
-use crate::rooms::{room_of, RoomGraph};
-use crate::segment::segment_rooms;
 use crate::strategy::{Candidates, FrontierTsp, Strategy};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// A large finite cost for pairs without a path.
 const NO_PATH: f64 = 1e12;
 
-/// How the tour uses the prediction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TourRule {
-    /// Viewpoint cover of the predicted unknown space, toured (`p2-tour`).
-    Coverage,
-    /// Room order first, then the clusters of the first room (`p2-tour-rooms`).
-    Rooms,
-    /// Frontier tour with the predicted hidden space as service cost (`p2-tour-value`).
-    Value,
-}
-
-impl TourRule {
-    /// The strategy name of the rule.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Coverage => "p2-tour",
-            Self::Rooms => "p2-tour-rooms",
-            Self::Value => "p2-tour-value",
-        }
-    }
-}
-
-/// Settings of the predictive tours.
+/// Settings of `p2-tour`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TourParams {
     /// Sensor range (m) of the viewpoints' footprints.
     pub sensor_range_m: f64,
     /// Rays per footprint.
     pub rays: u32,
-    /// Spacing (m) of the lattice of viewpoints in predicted space.
+    /// Spacing (m) of the lattice of viewpoints in predicted space (0: no
+    /// lattice, the representatives only).
     pub viewpoint_spacing_m: f64,
     /// A viewpoint inside the predicted space is chosen only while it sees at
     /// least this many new targets (a frontier representative for any).
@@ -82,9 +56,10 @@ pub struct TourParams {
     pub commit: bool,
     /// Predicted-free targets count only where a path on the predicted map reaches them.
     pub reachable_targets_only: bool,
-    /// Tour costs on the observed map when every chosen viewpoint is a
-    /// frontier representative (else on the predicted map).
-    pub costs_on_observed: bool,
+    /// Tour path costs are exact between viewpoints up to this far apart
+    /// (m, on the predicted map); further pairs are estimated (infinite:
+    /// every pair exact).
+    pub exact_cost_radius_m: f64,
     /// Tour solver (the seed is mixed with each decision's seed).
     pub solver: SolverOptions,
 }
@@ -98,20 +73,16 @@ impl Default for TourParams {
             min_gain_cells: 10,
             commit: true,
             reachable_targets_only: true,
-            costs_on_observed: false,
+            exact_cost_radius_m: 24.0,
             solver: SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() },
         }
     }
 }
 
-/// Strategy `p2-tour` (and its variants): a tour planned on the predicted map.
+/// Strategy `p2-tour`: the viewpoint cover of the predicted map, toured.
 pub struct P2Tour {
-    /// Which tour.
-    pub rule: TourRule,
     /// Footprints, lattice, solver.
     pub params: TourParams,
-    /// Room segmentation and order (for [`TourRule::Rooms`]).
-    pub guidance: RoomGuidance,
     /// The floor-plan predictor.
     pub prediction: Prediction,
     rays: Option<(f64, RayTable)>,
@@ -119,22 +90,15 @@ pub struct P2Tour {
 }
 
 impl P2Tour {
-    /// A tour of `rule` with default settings on `predictor`.
-    pub fn new(rule: TourRule, predictor: Box<dyn Predictor>) -> Self {
-        Self {
-            rule,
-            params: TourParams::default(),
-            guidance: RoomGuidance::default(),
-            prediction: Prediction::new(predictor),
-            rays: None,
-            committed: None,
-        }
+    /// `p2-tour` with default settings on `predictor`.
+    pub fn new(predictor: Box<dyn Predictor>) -> Self {
+        Self { params: TourParams::default(), prediction: Prediction::new(predictor), rays: None, committed: None }
     }
 }
 
 impl Strategy for P2Tour {
     fn name(&self) -> &'static str {
-        self.rule.name()
+        "p2-tour"
     }
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
         match c.clusters.len() {
@@ -144,20 +108,15 @@ impl Strategy for P2Tour {
         }
         let predicted = self.prediction.predicted_map(c);
         let solver = SolverOptions { seed: self.params.solver.seed ^ c.seed, ..self.params.solver };
-        let choice = match self.rule {
-            TourRule::Coverage => {
-                let res = c.map.resolution_m();
-                if self.rays.as_ref().is_none_or(|(r, _)| *r != res) {
-                    self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
-                }
-                match &self.rays {
-                    Some((_, rays)) => coverage_choice(c, &predicted, rays, &self.params, &solver, &mut self.committed),
-                    None => None,
-                }
-            }
-            TourRule::Rooms => rooms_choice(c, &predicted, &self.guidance, &solver),
-            TourRule::Value => Some(value_choice(c, &predicted, &solver)),
+        let res = c.map.resolution_m();
+        if self.rays.as_ref().is_none_or(|(r, _)| *r != res) {
+            self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
+        }
+        let choice = match &self.rays {
+            Some((_, rays)) => coverage_choice(c, &predicted, rays, &self.params, &solver, &mut self.committed),
+            None => None,
         };
+        // (the fallback's seed is the base seed: `FrontierTsp` mixes in the decision's again)
         choice.or_else(|| FrontierTsp { solver }.choose(c))
     }
 }
@@ -213,21 +172,29 @@ pub fn greedy_cover(sets: &[Vec<u32>], targets: usize, min_gain: impl Fn(usize) 
     chosen
 }
 
-/// The open tour from `nodes[0]` over `nodes` with path costs on `map`
-/// (`extra[k]` added to every edge leaving node `k`); returns the order
-/// without the start.
-fn open_tour(map: &Grid, nodes: &[CellPos], extra: &[f64], solver: &SolverOptions) -> Vec<usize> {
+/// The open tour from `nodes[0]` over `nodes` with path costs on `map`;
+/// returns the order without the start. Path costs are exact up to
+/// `exact_cost`; a pair further apart costs its octile distance × 1.4 (at
+/// least `exact_cost`): a far pair's exact cost barely moves the first steps
+/// of the tour, and the searches stay local.
+fn open_tour(map: &Grid, nodes: &[CellPos], exact_cost: u32, solver: &SolverOptions) -> Vec<usize> {
     let n = nodes.len();
-    let pair = pairwise_costs(map, nodes);
+    let pair = pairwise_costs_within(map, nodes, exact_cost);
     let costs = CostMatrix::from_fn(n, |a, b| match (a, b) {
         (_, 0) => 0.0,
-        _ if pair[a * n + b] == UNREACHABLE => NO_PATH,
-        _ => f64::from(pair[a * n + b]) + extra.get(a).copied().unwrap_or(0.0),
+        _ if pair[a * n + b] == UNREACHABLE => {
+            if exact_cost == u32::MAX {
+                NO_PATH
+            } else {
+                (1.4 * f64::from(octile(nodes[a], nodes[b]))).max(f64::from(exact_cost))
+            }
+        }
+        _ => f64::from(pair[a * n + b]),
     });
     solve_open_path(&costs, 0, solver).order.into_iter().skip(1).collect()
 }
 
-/// [`TourRule::Coverage`]: the cluster to head for, `None` when no viewpoint
+/// The cluster `p2-tour` heads for, `None` when no viewpoint
 /// sees enough (the caller falls back to the frontier tour).
 pub fn coverage_choice(
     c: &Candidates<'_>,
@@ -299,8 +266,11 @@ pub fn coverage_choice(
         return None;
     }
     let nodes: Vec<CellPos> = std::iter::once(c.robot).chain(chosen.iter().map(|&j| viewpoints[j])).collect();
-    let cost_map = if params.costs_on_observed && chosen.iter().all(|&j| j < n) { c.map } else { predicted };
-    let first = chosen[*open_tour(cost_map, &nodes, &[], solver).first()? - 1];
+    let exact_cost = match params.exact_cost_radius_m {
+        r if r.is_finite() => (r / c.map.resolution_m() * f64::from(COST_STRAIGHT)).min(f64::from(u32::MAX - 1)) as u32,
+        _ => u32::MAX,
+    };
+    let first = chosen[*open_tour(predicted, &nodes, exact_cost, solver).first()? - 1];
     if first < c.clusters.len() {
         return Some(first);
     }
@@ -311,7 +281,7 @@ pub fn coverage_choice(
 /// The cluster through which the shortest path on the predicted map from
 /// the robot to `goal` leaves the observed map (the nearest cluster to the
 /// last observed cell on that path).
-fn entry_cluster(c: &Candidates<'_>, predicted: &Grid, field: &crate::nav::DistanceField, goal: CellPos) -> usize {
+fn entry_cluster(c: &Candidates<'_>, predicted: &Grid, field: &DistanceField, goal: CellPos) -> usize {
     let path = field.path_to(predicted, goal).unwrap_or_default();
     let obs = c.map.cells();
     let entry = path.iter().take_while(|&&p| obs[c.map.index(p)] != Cell::Unknown).last().copied().unwrap_or(c.robot);
@@ -320,100 +290,6 @@ fn entry_cluster(c: &Candidates<'_>, predicted: &Grid, field: &crate::nav::Dista
         return k;
     }
     (0..c.clusters.len()).min_by_key(|&k| (octile(c.clusters[k].representative, entry), k)).unwrap_or(0)
-}
-
-/// [`TourRule::Rooms`]: the tour over the clusters of the first room in the
-/// room order (on the predicted map), ending towards the next room; `None`
-/// when the robot stands in no room or no cluster lies in an ordered room.
-pub fn rooms_choice(
-    c: &Candidates<'_>,
-    predicted: &Grid,
-    guidance: &RoomGuidance,
-    solver: &SolverOptions,
-) -> Option<usize> {
-    let seg = segment_rooms(predicted, &guidance.segment);
-    let frontier: Vec<usize> = c.clusters.iter().flat_map(|k| k.cells.iter().copied()).collect();
-    let graph = RoomGraph::build(predicted, &seg, &frontier);
-    let start = room_of(&seg, predicted, c.robot)?;
-    let order = graph.visit_order(start, &guidance.solver);
-    let room_of_cluster: Vec<u32> = c.clusters.iter().map(|cl| seg.room[c.map.index(cl.representative)]).collect();
-    let (pos, members) = order.iter().enumerate().find_map(|(k, &room)| {
-        let members: Vec<usize> = (0..c.clusters.len()).filter(|&j| room_of_cluster[j] == room).collect();
-        (!members.is_empty()).then_some((k, members))
-    })?;
-    if members.len() == 1 {
-        return Some(members[0]);
-    }
-    let mut nodes: Vec<CellPos> =
-        std::iter::once(c.robot).chain(members.iter().map(|&j| c.clusters[j].representative)).collect();
-    let next_centre = order.get(pos + 1).and_then(|&room| {
-        let (r, col) = graph.graph[petgraph::graph::NodeIndex::new(room as usize)].centre;
-        let p = CellPos::new(r.round().max(0.0) as u32, col.round().max(0.0) as u32);
-        (predicted.get(p) == Some(Cell::Free)).then_some(p)
-    });
-    let Some(end) = next_centre else {
-        let first = *open_tour(c.map, &nodes, &[], solver).first()?;
-        return Some(members[first - 1]);
-    };
-    // the next room's centre as a fixed last node: nothing may follow it
-    nodes.push(end);
-    let n = nodes.len();
-    let pair = pairwise_costs(predicted, &nodes);
-    let costs = CostMatrix::from_fn(n, |a, b| match (a, b) {
-        (_, 0) => 0.0,
-        (a, _) if a == n - 1 => NO_PATH,
-        _ if pair[a * n + b] == UNREACHABLE => NO_PATH,
-        _ => f64::from(pair[a * n + b]),
-    });
-    let order = solve_open_path(&costs, 0, solver).order;
-    let first = *order.get(1).filter(|&&k| k < n - 1)?;
-    Some(members[first - 1])
-}
-
-/// Depth (path cost units) of the predicted hidden space behind each
-/// cluster: a breadth-first flood from all cluster cells at once through
-/// cells unknown in the observed map and predicted free, each cell going to
-/// the cluster that reaches it first.
-pub fn hidden_depths(c: &Candidates<'_>, predicted: &Grid) -> Vec<u32> {
-    let (obs, pred) = (c.map.cells(), predicted.cells());
-    let (w, h) = (i64::from(c.map.width()), i64::from(c.map.height()));
-    let mut owner = vec![u32::MAX; obs.len()];
-    let mut depth = vec![0u32; c.clusters.len()];
-    let mut queue = VecDeque::new();
-    for (k, cl) in c.clusters.iter().enumerate() {
-        for &i in &cl.cells {
-            if owner[i] == u32::MAX {
-                owner[i] = k as u32;
-                queue.push_back((i, 0u32));
-            }
-        }
-    }
-    while let Some((i, d)) = queue.pop_front() {
-        let k = owner[i] as usize;
-        depth[k] = depth[k].max(d);
-        let (r, col) = ((i as i64) / w, (i as i64) % w);
-        for (dr, dc) in NEIGHBOURS_8 {
-            let (rr, cc) = (r + dr, col + dc);
-            if rr < 0 || cc < 0 || rr >= h || cc >= w {
-                continue;
-            }
-            let j = (rr * w + cc) as usize;
-            if owner[j] == u32::MAX && obs[j] == Cell::Unknown && pred[j] == Cell::Free {
-                owner[j] = k as u32;
-                queue.push_back((j, d + 1));
-            }
-        }
-    }
-    depth.into_iter().map(|d| d * COST_STRAIGHT).collect()
-}
-
-/// [`TourRule::Value`]: the first cluster of the frontier tour in which
-/// leaving cluster `k` first costs twice its predicted hidden depth.
-pub fn value_choice(c: &Candidates<'_>, predicted: &Grid, solver: &SolverOptions) -> usize {
-    let depth = hidden_depths(c, predicted);
-    let nodes: Vec<CellPos> = std::iter::once(c.robot).chain(c.clusters.iter().map(|cl| cl.representative)).collect();
-    let extra: Vec<f64> = std::iter::once(0.0).chain(depth.iter().map(|&d| 2.0 * f64::from(d))).collect();
-    open_tour(c.map, &nodes, &extra, solver).first().map_or(0, |&k| k - 1)
 }
 
 #[cfg(test)]
@@ -460,17 +336,18 @@ mod tests {
     }
 
     #[test]
-    fn every_rule_finishes_the_robots_room_before_crossing() {
+    fn p2_tour_finishes_the_robots_room_before_crossing() {
         let (truth, partial, robot) = floor_and_partial();
         let c = Candidates::prepare(&partial, robot, &[], &FrontierParams::default(), 0);
-        assert!(c.clusters.len() >= 2, "{:?}", c.clusters);
-        for rule in [TourRule::Coverage, TourRule::Rooms, TourRule::Value] {
-            let mut s = P2Tour::new(rule, Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)));
-            let k = s.choose(&c).unwrap();
-            let rep = c.clusters[k].representative;
-            assert!(rep.col < 20, "{}: the pocket in the robot's own room first, got {rep:?}", rule.name());
-            assert_eq!(s.choose(&c), Some(k), "{}: the same choice for the same input", rule.name());
-        }
+        assert_eq!(c.clusters.len(), 2, "{:?}", c.clusters);
+        // without prediction, the door to the middle room is nearer and first on the frontier tour
+        let door = FrontierTsp::default().choose(&c).unwrap();
+        assert!(c.clusters[door].representative.col > 20, "{:?}", c.clusters[door]);
+        let mut s = P2Tour::new(Box::new(GroundTruth::new(truth, WINDOW_CELLS)));
+        let k = s.choose(&c).unwrap();
+        let rep = c.clusters[k].representative;
+        assert!(rep.col < 20, "the pocket in the robot's own room first, got {rep:?}");
+        assert_eq!(s.choose(&c), Some(k), "the same choice for the same input");
     }
 
     #[test]
@@ -479,15 +356,5 @@ mod tests {
         assert_eq!(greedy_cover(&sets, 6, |_| 1), vec![1, 0, 2]);
         assert_eq!(greedy_cover(&sets, 6, |_| 3), vec![1], "sets that see too little are left out");
         assert_eq!(greedy_cover(&sets, 6, |j| if j == 2 { 1 } else { 3 }), vec![1, 2]);
-    }
-
-    #[test]
-    fn hidden_depth_is_the_predicted_space_behind_a_cluster() {
-        let observed = Grid::from_ascii("#?????#\n#.....#\n#######", 0.2).unwrap();
-        let predicted = Grid::from_ascii("#.....#\n#.....#\n#######", 0.2).unwrap();
-        let c = Candidates::prepare(&observed, CellPos::new(1, 1), &[], &FrontierParams::default(), 0);
-        let depth = hidden_depths(&c, &predicted);
-        assert_eq!(depth.len(), c.clusters.len());
-        assert!(depth.iter().all(|&d| d == COST_STRAIGHT), "{depth:?}");
     }
 }

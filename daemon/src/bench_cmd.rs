@@ -14,7 +14,7 @@ pub struct BenchArgs {
     /// TSV manifest with header `file<TAB>row<TAB>col` (`-1 -1` = seeded random start).
     #[arg(long)]
     pub manifest: PathBuf,
-    /// Comma-separated strategies: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, p2-tour-rooms, p2-tour-value, oracle (evaluation only).
+    /// Comma-separated strategies: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, oracle (evaluation only).
     #[arg(long, default_value = "nearest,nbv,tsp,oracle")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2 (paper: 0.08).

@@ -20,7 +20,7 @@ use crate::shell_args::{TransportArgs, WorldArgs};
 pub struct DaemonArgs {
     #[command(flatten)]
     pub transport: TransportArgs,
-    /// Strategy of every robot: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, p2-tour-rooms, p2-tour-value.
+    /// Strategy of every robot: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2.

@@ -25,7 +25,7 @@ pub struct ExploreArgs {
     /// iceoryx2 (shared memory, default on one host) or zenoh (loopback TCP).
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
-    /// Strategy: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, p2-tour-rooms, p2-tour-value.
+    /// Strategy: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2 (paper: 0.08).

@@ -11,7 +11,7 @@ use p2x_core::predict::{GroundTruth, PredictError, Predictor, WINDOW_CELLS};
 use p2x_core::predicted::{Prebased, P2};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
 use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
-use p2x_core::tour::{P2Tour, TourRule};
+use p2x_core::tour::P2Tour;
 use p2x_core::{Cell, CellPos, Grid};
 use serde::Serialize;
 use thiserror::Error;
@@ -51,7 +51,7 @@ pub enum BenchError {
         reason: String,
     },
     /// A strategy name that does not exist.
-    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, p2-tour-rooms, p2-tour-value, oracle)")]
+    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, oracle)")]
     UnknownStrategy(String),
     /// A strategy that needs the floor-plan predictor was asked for without one.
     #[error("strategy `{0}` needs the FPUNet model (--model); it does not run without prediction")]
@@ -88,7 +88,7 @@ impl PredictorSource {
 pub struct StrategyOptions {
     /// Room-order weight λ of `p2-observed` and `p2` (paper: 0.08).
     pub lambda: f64,
-    /// The floor-plan predictor of `p2`, `prebased` and the `p2-tour` family.
+    /// The floor-plan predictor of `p2`, `prebased` and `p2-tour`.
     pub predictor: Option<PredictorSource>,
 }
 
@@ -287,10 +287,6 @@ pub enum StrategyKind {
     Prebased,
     /// Viewpoint cover of the predicted map, toured (the predictive planner).
     P2Tour,
-    /// Room order on the predicted map, then a tour of the first room's clusters.
-    P2TourRooms,
-    /// Frontier tour with the predicted hidden space behind each cluster as service cost.
-    P2TourValue,
     /// Ground-truth oracle (evaluation only).
     Oracle,
 }
@@ -310,8 +306,6 @@ impl StrategyKind {
             "p2" => Ok(Self::P2),
             "prebased" => Ok(Self::Prebased),
             "p2-tour" => Ok(Self::P2Tour),
-            "p2-tour-rooms" => Ok(Self::P2TourRooms),
-            "p2-tour-value" => Ok(Self::P2TourValue),
             "oracle" => Ok(Self::Oracle),
             other => Err(BenchError::UnknownStrategy(other.into())),
         }
@@ -326,14 +320,12 @@ impl StrategyKind {
             Self::P2 => "p2",
             Self::Prebased => "prebased",
             Self::P2Tour => "p2-tour",
-            Self::P2TourRooms => "p2-tour-rooms",
-            Self::P2TourValue => "p2-tour-value",
             Self::Oracle => "oracle (eval only)",
         }
     }
     /// Whether the strategy plans on the predicted map.
     pub fn needs_model(self) -> bool {
-        matches!(self, Self::P2 | Self::Prebased | Self::P2Tour | Self::P2TourRooms | Self::P2TourValue)
+        matches!(self, Self::P2 | Self::Prebased | Self::P2Tour)
     }
 
     /// A fresh strategy object (`None` for the oracle, which is not one).
@@ -356,11 +348,6 @@ impl StrategyKind {
                 }
             }
         };
-        let tour = |rule: TourRule| -> Result<Option<Box<dyn Strategy>>, BenchError> {
-            let mut t = P2Tour::new(rule, predictor()?);
-            t.guidance = guidance.clone();
-            Ok(Some(Box::new(t)))
-        };
         Ok(match self {
             Self::Nearest => Some(Box::new(Nearest)),
             Self::Nbv => Some(Box::new(Nbv::default())),
@@ -368,9 +355,7 @@ impl StrategyKind {
             Self::P2Observed => Some(Box::new(P2Observed { guidance })),
             Self::P2 => Some(Box::new(P2::new(guidance, predictor()?))),
             Self::Prebased => Some(Box::new(Prebased::new(predictor()?))),
-            Self::P2Tour => tour(TourRule::Coverage)?,
-            Self::P2TourRooms => tour(TourRule::Rooms)?,
-            Self::P2TourValue => tour(TourRule::Value)?,
+            Self::P2Tour => Some(Box::new(P2Tour::new(predictor()?))),
             Self::Oracle => None,
         })
     }

@@ -50,26 +50,22 @@ fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
 #[test]
 fn p2_tour_on_the_ground_truth_covers_a_real_scene_and_is_deterministic() {
     use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
-    use p2x_core::tour::{P2Tour, TourRule};
+    use p2x_core::tour::P2Tour;
     let dir = temp_dir("mission-tour");
     let scene = shared_data().join("p2explore_kth/cluttered/0510040942_A-40.png").canonicalize().unwrap();
     let manifest = dir.join("m.tsv");
     std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
     let scene = prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1, None).unwrap();
     let config = MissionConfig { seed: 1, ..Default::default() };
-    let run = |rule: TourRule| {
-        let mut s = P2Tour::new(rule, Box::new(GroundTruth::new(scene.world.grid.clone(), WINDOW_CELLS)));
+    let run = || {
+        let mut s = P2Tour::new(Box::new(GroundTruth::new(scene.world.grid.clone(), WINDOW_CELLS)));
         let r = run_mission(&scene.world.grid, scene.start, &mut s, &config, &mut |_| {});
         assert_eq!(s.prediction.failures, 0);
         r
     };
-    for rule in [TourRule::Coverage, TourRule::Rooms, TourRule::Value] {
-        let a = run(rule);
-        assert_eq!(a.outcome, Outcome::Complete, "{}", rule.name());
-        assert!(a.coverage >= 0.99, "{}: coverage {}", rule.name(), a.coverage);
-        if rule == TourRule::Coverage {
-            let b = run(rule);
-            assert_eq!(a.path, b.path, "the same seed gives the same mission");
-        }
-    }
+    let a = run();
+    assert_eq!(a.outcome, Outcome::Complete);
+    assert!(a.coverage >= 0.99, "coverage {}", a.coverage);
+    let b = run();
+    assert_eq!(a.path, b.path, "the same seed gives the same mission");
 }
