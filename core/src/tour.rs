@@ -1,11 +1,10 @@
-//! `p2-tour`: predictive planners that keep the tour.
+//! `p2-tour`: a predictive planner that keeps the tour.
 //!
 //! The paper's rule (`p2`) makes one greedy choice per decision; the
 //! frontier TSP (`tsp`) optimises the whole remaining tour but knows nothing
-//! of what lies behind a frontier. These planners tour *with* the predicted
+//! of what lies behind a frontier. `p2-tour` tours *with* the predicted
 //! floor plan (FPUNet around every frontier cluster, merged by Algorithm 1):
-//!
-//! `p2-tour` runs the oracle's viewpoint cover on the predicted map.
+//! it runs the oracle's viewpoint cover on the predicted map.
 //! Targets are the cells unknown in the observed map and predicted free,
 //! plus the unknown neighbours of every frontier cell (they must be seen for
 //! the frontier to clear). Candidate viewpoints are the cluster
@@ -221,15 +220,8 @@ pub fn coverage_choice(
     if let Some(v) = committed.take() {
         let i = predicted.index(v);
         if params.commit && obs[i] == Cell::Unknown && field.cost[i] != UNREACHABLE {
-            let mut gain = 0;
-            let mut stamp = vec![false; predicted.len()];
-            rays.cast(predicted, v, |i| {
-                if target[i] && !stamp[i] {
-                    stamp[i] = true;
-                    gain += 1;
-                }
-            });
-            if gain >= min_gain.max(1) {
+            let mut stamp = vec![u32::MAX; predicted.len()];
+            if footprint(predicted, rays, v, &target, &mut stamp, 0).len() >= min_gain.max(1) {
                 *committed = Some(v);
                 return Some(entry_cluster(c, predicted, &field, v));
             }
@@ -247,16 +239,7 @@ pub fn coverage_choice(
     let sets: Vec<Vec<u32>> = viewpoints
         .iter()
         .enumerate()
-        .map(|(v, &p)| {
-            let mut seen = Vec::new();
-            rays.cast(predicted, p, |i| {
-                if target[i] && stamp[i] != v as u32 {
-                    stamp[i] = v as u32;
-                    seen.push(i as u32);
-                }
-            });
-            seen
-        })
+        .map(|(v, &p)| footprint(predicted, rays, p, &target, &mut stamp, v as u32))
         .collect();
     // a frontier is worth its visit for any target; a viewpoint inside the
     // predicted space only for `min_gain` of them
@@ -276,6 +259,26 @@ pub fn coverage_choice(
     }
     *committed = Some(viewpoints[first]);
     Some(entry_cluster(c, predicted, &field, viewpoints[first]))
+}
+
+/// The targets a scan from `pos` on the predicted map sees, each once
+/// (`stamp[i] == mark` marks those already listed).
+fn footprint(
+    predicted: &Grid,
+    rays: &RayTable,
+    pos: CellPos,
+    target: &[bool],
+    stamp: &mut [u32],
+    mark: u32,
+) -> Vec<u32> {
+    let mut seen = Vec::new();
+    rays.cast(predicted, pos, |i| {
+        if target[i] && stamp[i] != mark {
+            stamp[i] = mark;
+            seen.push(i as u32);
+        }
+    });
+    seen
 }
 
 /// The cluster through which the shortest path on the predicted map from
