@@ -28,6 +28,14 @@ fn shared(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data").join(rel)
 }
 
+/// A one-line manifest in `dir` of a small dev scene with a seeded start.
+fn dev_scene_manifest(dir: &Path) -> PathBuf {
+    let manifest = dir.join("m.tsv");
+    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
+    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    manifest
+}
+
 fn text(out: &Output) -> String {
     format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
 }
@@ -100,9 +108,7 @@ fn missing_or_corrupt_models_are_refused_with_the_reason() {
     assert!(!out.status.success());
     assert!(text(&out).contains("not a usable ONNX model"), "{}", text(&out));
     // p2 refuses to start rather than run without prediction
-    let manifest = dir.join("m.tsv");
-    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
-    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    let manifest = dev_scene_manifest(&dir);
     for strategy in ["p2", "prebased"] {
         let out = p2x()
             .args(["bench", "--manifest"])
@@ -120,9 +126,7 @@ fn missing_or_corrupt_models_are_refused_with_the_reason() {
 #[test]
 fn p2_and_prebased_explore_a_dev_scene_on_predictions() {
     let dir = temp("bench");
-    let manifest = dir.join("m.tsv");
-    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
-    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    let manifest = dev_scene_manifest(&dir);
     let json = dir.join("runs.json");
     let out = p2x()
         .args(["bench", "--manifest"])
@@ -175,9 +179,7 @@ fn the_main_job_runs_p2_across_processes() {
 #[test]
 fn p2_tour_explores_a_dev_scene_on_both_backends_and_on_the_ground_truth() {
     let dir = temp("tour");
-    let manifest = dir.join("m.tsv");
-    let scene = shared("p2explore_kth/cluttered/0510030939_A_40_1_103.png");
-    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
+    let manifest = dev_scene_manifest(&dir);
     for model in [&["--backend", "onnxruntime"][..], &["--backend", "tract"], &["--model", "ground-truth"]] {
         let json = dir.join("runs.json");
         let out = p2x()

@@ -3,18 +3,23 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
-use p2x_sim::bench::{parse_manifest, prepare_scene};
+use p2x_sim::bench::{parse_manifest, prepare_scene, Scene};
 use p2x_sim::mission::{run_mission, MissionConfig, Outcome};
 use p2x_sim::oracle::{run_oracle, OracleConfig};
 use p2x_tests::{shared_data, temp_dir};
 
-#[test]
-fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
-    let dir = temp_dir("mission");
+/// A medium dev scene with its seeded start, through a manifest in `dir_name`.
+fn dev_scene(dir_name: &str) -> Scene {
+    let dir = temp_dir(dir_name);
     let scene = shared_data().join("p2explore_kth/cluttered/0510040942_A-40.png").canonicalize().unwrap();
     let manifest = dir.join("m.tsv");
     std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
-    let scene = prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1, None).unwrap();
+    prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1, None).unwrap()
+}
+
+#[test]
+fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
+    let scene = dev_scene("mission");
     let config = MissionConfig { seed: 1, ..Default::default() };
     let oracle = run_oracle(&scene.world.grid, scene.start, &OracleConfig::default());
     assert!(oracle.coverage >= 0.999, "oracle coverage {}", oracle.coverage);
@@ -51,11 +56,7 @@ fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
 fn p2_tour_on_the_ground_truth_covers_a_real_scene_and_is_deterministic() {
     use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
     use p2x_core::tour::P2Tour;
-    let dir = temp_dir("mission-tour");
-    let scene = shared_data().join("p2explore_kth/cluttered/0510040942_A-40.png").canonicalize().unwrap();
-    let manifest = dir.join("m.tsv");
-    std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
-    let scene = prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1, None).unwrap();
+    let scene = dev_scene("mission-tour");
     let config = MissionConfig { seed: 1, ..Default::default() };
     let run = || {
         let mut s = P2Tour::new(Box::new(GroundTruth::new(scene.world.grid.clone(), WINDOW_CELLS)));
