@@ -196,17 +196,7 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
 /// [`UNREACHABLE`] where no path exists): one early-stopping Dijkstra per
 /// cell, each settling only the cells after it.
 pub fn pairwise_costs(grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
-    let n = cells.len();
-    let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
-    let mut pair = vec![0u32; n * n];
-    for i in 0..n.saturating_sub(1) {
-        let field = distance_field(grid, cells[i], &idx[i + 1..]);
-        for j in i + 1..n {
-            pair[i * n + j] = field.cost[idx[j]];
-            pair[j * n + i] = field.cost[idx[j]];
-        }
-    }
-    pair
+    pairwise_costs_within(grid, cells, u32::MAX)
 }
 
 /// [`pairwise_costs`] with every search ending at `max_cost`: a pair whose

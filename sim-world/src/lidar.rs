@@ -41,34 +41,16 @@ impl Lidar {
     /// Scan from `pos`: write what the rays see into `observed` (same size as
     /// `truth`). Returns how many free cells changed from unknown.
     pub fn scan(&self, truth: &Grid, observed: &mut Grid, pos: CellPos) -> usize {
-        let (w, h) = (truth.width() as i64, truth.height() as i64);
         let t = truth.cells();
         let o = observed.cells_mut();
         let mut new = 0;
-        let mut see = |i: usize, o: &mut [Cell]| {
+        self.table.cast(truth, pos, |i| {
             let v = if t[i] == Cell::Free { Cell::Free } else { Cell::Occupied };
             if o[i] == Cell::Unknown && v == Cell::Free {
                 new += 1;
             }
             o[i] = v;
-            t[i] == Cell::Free
-        };
-        let (r0, c0) = (pos.row as i64, pos.col as i64);
-        if r0 >= h || c0 >= w {
-            return 0;
-        }
-        see((r0 * w + c0) as usize, o);
-        for ray in self.table.rays() {
-            for &(dr, dc) in ray {
-                let (r, c) = (r0 + dr as i64, c0 + dc as i64);
-                if r < 0 || c < 0 || r >= h || c >= w {
-                    break;
-                }
-                if !see((r * w + c) as usize, o) {
-                    break;
-                }
-            }
-        }
+        });
         new
     }
 
