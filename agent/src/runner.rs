@@ -7,6 +7,8 @@ use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use p2x_protocol::validate::duration_s;
+
 use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{astar, path_length_m};
@@ -195,6 +197,7 @@ pub fn run_with(
     let mut pose_seq = 0u64;
     let t0 = Instant::now();
     let mut welcomed: Option<u64> = None; // coordinator instance
+    let mut welcomed_at = t0;
     let mut last_heard = t0;
     let mut last_hello: Option<Instant> = None;
     let mut last_flush = t0;
@@ -211,15 +214,31 @@ pub fn run_with(
         let now = Instant::now();
         // 1. messages
         while let Ok(e) = status.try_recv() {
-            if let Message::Status(s) = e.message {
-                last_heard = now;
-                if s.finished {
-                    finished = true; // in case the final goal was missed
+            match e.message {
+                Message::Status(s) => {
+                    last_heard = now;
+                    if s.finished {
+                        finished = true; // in case the final goal was missed
+                    }
+                    let listed = s.robots.iter().any(|r| r.robot == id);
+                    let settled = now - welcomed_at > Duration::from_secs(1);
+                    if !listed && (welcomed != Some(s.coordinator) || settled) {
+                        // a coordinator that does not know us (new, restarted,
+                        // or it dropped us): register again
+                        if welcomed.is_some() {
+                            tracing::warn!(
+                                "robot {id}: the coordinator no longer lists this robot; saying hello again"
+                            );
+                        }
+                        welcomed = None;
+                    }
                 }
-                if welcomed != Some(s.coordinator) && s.robots.iter().all(|r| r.robot != id) {
-                    // a coordinator that does not know us (new, restarted or back)
+                Message::Stopping(s) => {
+                    tracing::warn!("robot {id}: coordinator {:x} is stopping", s.coordinator);
                     welcomed = None;
+                    last_heard = now.checked_sub(duration_s(config.solo_after_s)).unwrap_or(last_heard);
                 }
+                _ => {}
             }
         }
         while let Ok(e) = downlink.try_recv() {
@@ -230,11 +249,17 @@ pub fn run_with(
                         tracing::info!("robot {id}: welcomed by coordinator {:x}", w.coordinator);
                     }
                     welcomed = Some(w.coordinator);
+                    welcomed_at = now;
                     if following.as_ref().is_some_and(|f| f.solo) {
                         following = None; // hand control back
                     }
                 }
-                Message::Refused(r) => return Err(AgentError::Refused { id, reason: r.reason }),
+                // a coordinator refuses a hello; a refusal while registered
+                // is not its word (a peer on the robot's key)
+                Message::Refused(r) if welcomed.is_none() => return Err(AgentError::Refused { id, reason: r.reason }),
+                Message::Refused(r) => {
+                    tracing::warn!("robot {id}: ignored a refusal while registered ({})", r.reason);
+                }
                 Message::ResyncRequest => {
                     out.sent.clear();
                     let (tx, ty) = frame.tiles();
@@ -276,20 +301,22 @@ pub fn run_with(
                 _ => {}
             }
         }
-        if let Some(&(_, v)) = bus.take_version_mismatches().first() {
+        // another version's coordinator ends an unregistered agent; once
+        // registered, its own coordinator speaks this version
+        if let Some(&(_, v)) = bus.take_version_mismatches().first().filter(|_| welcomed.is_none()) {
             return Err(AgentError::Version(v, p2x_protocol::PROTOCOL_VERSION));
         }
         // 2. registration, and solo exploration while the coordinator is silent
-        if welcomed.is_none() && last_hello.is_none_or(|t| now - t >= Duration::from_secs_f64(config.hello_every_s)) {
+        if welcomed.is_none() && last_hello.is_none_or(|t| now - t >= duration_s(config.hello_every_s)) {
             hello(bus, at)?;
             last_hello = Some(now);
         }
-        let silent = now - last_heard > Duration::from_secs_f64(config.solo_after_s);
+        let silent = now - last_heard > duration_s(config.solo_after_s);
         if silent
             && config.give_up_after_s > 0.0
             && welcomed.is_none()
             && goals == 0
-            && now - t0 > Duration::from_secs_f64(config.give_up_after_s)
+            && now - t0 > duration_s(config.give_up_after_s)
         {
             return Err(AgentError::NoCoordinator(id));
         }
@@ -326,8 +353,7 @@ pub fn run_with(
                 if let Some(f) = following.as_mut().filter(|_| now >= next_step) {
                     stepped = true;
                     if config.step_hz > 0.0 {
-                        next_step = next_step.max(now - Duration::from_millis(50))
-                            + Duration::from_secs_f64(1.0 / config.step_hz);
+                        next_step = next_step.max(now - Duration::from_millis(50)) + duration_s(1.0 / config.step_hz);
                     }
                     if let Some(next) = f.route.pop_front() {
                         at = next;
@@ -382,7 +408,7 @@ pub fn run_with(
         }
         // 4. publication, once a coordinator has registered this robot (tiles
         // sent before that would be dropped; until then they stay dirty)
-        if welcomed.is_some() && now - last_flush >= Duration::from_secs_f64(1.0 / config.publish_hz.max(0.1)) {
+        if welcomed.is_some() && now - last_flush >= duration_s(1.0 / config.publish_hz) {
             last_flush = now;
             out.flush(&map)?;
             pose_seq += 1;
@@ -443,7 +469,7 @@ fn first_scan(
 ) -> Result<CellPos, AgentError> {
     let t0 = Instant::now();
     while !shutdown.load(Ordering::Relaxed) {
-        if config.give_up_after_s > 0.0 && t0.elapsed() > Duration::from_secs_f64(config.give_up_after_s) {
+        if config.give_up_after_s > 0.0 && t0.elapsed() > duration_s(config.give_up_after_s) {
             break;
         }
         let Some(Ok(e)) = inbox.map(|i| i.recv_timeout(Duration::from_millis(50))) else { continue };

@@ -1,7 +1,6 @@
 //! `p2x agent`: one simulated robot as a process.
 
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
 use p2x_agent::runner::{run_with, Sensing};
@@ -31,13 +30,13 @@ pub struct AgentArgs {
     #[arg(long, default_value = "sim")]
     pub sensor: String,
     /// Moves per second (0 = as fast as the robot can plan).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, value_parser = crate::bounds::rate_or_zero_hz, default_value_t = 0.0)]
     pub step_hz: f64,
     /// Map tile and pose publications per second.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, value_parser = crate::bounds::rate_hz, default_value_t = 10.0)]
     pub publish_hz: f64,
     /// Explore alone after this many seconds without the coordinator.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 3.0)]
     pub solo_after: f64,
     /// Write the driven path (one ROW,COL cell per line) here at the end.
     #[arg(long)]
@@ -60,7 +59,7 @@ pub fn run(args: &AgentArgs) -> Result<()> {
         solo_after_s: args.solo_after,
         ..AgentConfig::default()
     };
-    let shutdown = AtomicBool::new(false);
+    let shutdown = crate::shell_args::shutdown_on_signals()?;
     let sensing = match args.sensor.as_str() {
         "sim" => Sensing::Simulated {
             truth: &world.grid,

@@ -18,12 +18,12 @@ pub struct BenchArgs {
     #[arg(long, default_value = "nearest,nbv,tsp,oracle")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2 (paper: 0.08).
-    #[arg(long, default_value_t = 0.08)]
+    #[arg(long, value_parser = crate::bounds::weight, default_value_t = 0.08)]
     pub lambda: f64,
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
     /// Grid resolution (m/cell) every world is resampled to.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
     pub resolution: f64,
     /// Write every run with all metrics to this JSON file.
     #[arg(long)]
@@ -42,7 +42,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub clutter: Option<u64>,
     /// Robot radius (m) by which obstacles are grown for planning (0 as in the paper).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, value_parser = crate::bounds::metres, default_value_t = 0.0)]
     pub robot_radius: f64,
 }
 

@@ -1,7 +1,7 @@
 //! `p2x daemon`: the coordinator as a process.
 
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -24,21 +24,21 @@ pub struct DaemonArgs {
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2.
-    #[arg(long, default_value_t = 0.08)]
+    #[arg(long, value_parser = crate::bounds::weight, default_value_t = 0.08)]
     pub lambda: f64,
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
-    #[arg(long, default_value_t = 6.0)]
+    #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
     pub claim_radius: f64,
     /// A robot silent this long (s) has left.
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 3.0)]
     pub silence_timeout: f64,
     /// Keep running after exploration is finished (a long-lived deployment).
     #[arg(long)]
     pub keep_running: bool,
     /// Stop after this many seconds (0 = never).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 0.0)]
     pub max_runtime: f64,
     /// Hold planning until this many robots have joined (at most 10 s).
     #[arg(long, default_value_t = 0)]
@@ -61,7 +61,7 @@ pub struct DaemonArgs {
     #[arg(long)]
     pub map_out: Option<PathBuf>,
     /// Print a progress line at most this often (s); 0 = never.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 2.0)]
     pub progress_every: f64,
 }
 
@@ -107,7 +107,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         expect_robots: args.expect_robots,
         ..CoordinatorConfig::default()
     };
-    let shutdown = AtomicBool::new(false);
+    let shutdown = crate::shell_args::shutdown_on_signals()?;
     let t0 = Instant::now();
     let mut last_line = t0;
     let every = args.progress_every;
@@ -157,6 +157,10 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     if let Some(path) = &args.summary_json {
         std::fs::write(path, serde_json::to_string_pretty(&summary)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if shutdown.load(Ordering::Relaxed) {
+        eprintln!("coordinator stopped by a signal; summary, map and picture written");
+        return Ok(());
     }
     if !report.finished && !args.keep_running && args.max_runtime == 0.0 {
         anyhow::bail!("the coordinator stopped before exploration finished");

@@ -6,6 +6,7 @@
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -29,12 +30,12 @@ pub struct ExploreArgs {
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Room-order weight λ of p2-observed and p2 (paper: 0.08).
-    #[arg(long, default_value_t = 0.08)]
+    #[arg(long, value_parser = crate::bounds::weight, default_value_t = 0.08)]
     pub lambda: f64,
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
-    #[arg(long, default_value_t = 6.0)]
+    #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
     pub claim_radius: f64,
     /// Start of the first robot as ROW,COL in the world's own pixels (default:
     /// seeded random); the others start on the nearest free cells.
@@ -44,7 +45,7 @@ pub struct ExploreArgs {
     #[arg(long)]
     pub start_cell: Option<String>,
     /// Robot speed in moves per second (0 = as fast as planning allows).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, value_parser = crate::bounds::rate_or_zero_hz, default_value_t = 0.0)]
     pub step_hz: f64,
     /// Output picture.
     #[arg(long, default_value = "explore.png")]
@@ -53,12 +54,68 @@ pub struct ExploreArgs {
     #[arg(long)]
     pub summary_json: Option<PathBuf>,
     /// Give up after this many seconds.
-    #[arg(long, default_value_t = 1800.0)]
+    #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 1800.0)]
     pub timeout: f64,
 }
 
-/// Child processes, killed if the parent leaves early.
+/// Child processes (the daemon first), killed if the parent leaves early.
 struct Children(Vec<(String, Child)>);
+
+impl Children {
+    /// Send SIGTERM to every child still running.
+    fn terminate(&mut self) {
+        for (_, c) in &mut self.0 {
+            if matches!(c.try_wait(), Ok(None)) {
+                if let Some(pid) = rustix::process::Pid::from_raw(c.id() as i32) {
+                    let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+                }
+            }
+        }
+    }
+
+    /// Wait for the daemon, then for the agents (told the end, they stop).
+    /// A child that fails, an agent that dies while the daemon runs, or a
+    /// signal (forwarded to every child) is an error naming the child.
+    fn wait(&mut self, shutdown: &AtomicBool) -> Result<()> {
+        let mut daemon_done = false;
+        let mut deadline: Option<Instant> = None;
+        loop {
+            if shutdown.load(Ordering::Relaxed) {
+                self.terminate();
+                let grace = Instant::now() + Duration::from_secs(10);
+                while self.0.iter_mut().any(|(_, c)| matches!(c.try_wait(), Ok(None))) && Instant::now() < grace {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                bail!("stopped by a signal (forwarded to the daemon and every agent)");
+            }
+            let mut running = 0;
+            for (k, (name, child)) in self.0.iter_mut().enumerate() {
+                match child.try_wait()? {
+                    None => running += 1,
+                    Some(s) if !s.success() => bail!("{name} failed ({s})"),
+                    Some(_) if k == 0 && !daemon_done => {
+                        daemon_done = true;
+                        deadline = Some(Instant::now() + Duration::from_secs(10));
+                    }
+                    Some(_) => {}
+                }
+            }
+            if running == 0 && daemon_done {
+                return Ok(());
+            }
+            if deadline.is_some_and(|d| Instant::now() > d) {
+                let mut late = Vec::new();
+                for (name, c) in &mut self.0 {
+                    if matches!(c.try_wait(), Ok(None)) {
+                        late.push(name.as_str());
+                    }
+                }
+                bail!("{} did not stop after the end of exploration", late.join(", "));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
 
 impl Drop for Children {
     fn drop(&mut self) {
@@ -141,6 +198,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     ]);
     daemon_args.extend(args.world.to_args());
     daemon_args.extend(args.model.to_args());
+    let shutdown = crate::shell_args::shutdown_on_signals()?;
     let t0 = Instant::now();
     let mut children = Children(Vec::new());
     let daemon = Command::new(&exe).args(&daemon_args).stdin(Stdio::null()).spawn().context("starting the daemon")?;
@@ -166,25 +224,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             .with_context(|| format!("starting agent {}", k + 1))?;
         children.0.push((format!("agent {}", k + 1), child));
     }
-    let status = children.0[0].1.wait().context("waiting for the daemon")?;
-    if !status.success() {
-        bail!("the daemon failed ({status})");
-    }
-    // agents stop once told exploration is finished
-    let deadline = Instant::now() + Duration::from_secs(10);
-    for (name, child) in children.0.iter_mut().skip(1) {
-        loop {
-            match child.try_wait()? {
-                Some(s) if s.success() => break,
-                Some(s) => bail!("{name} failed ({s})"),
-                None if Instant::now() > deadline => {
-                    let _ = child.kill();
-                    bail!("{name} did not stop after the end of exploration");
-                }
-                None => std::thread::sleep(Duration::from_millis(20)),
-            }
-        }
-    }
+    children.wait(&shutdown)?;
     let text = std::fs::read_to_string(&summary_path).with_context(|| format!("reading {}", summary_path.display()))?;
     let s: serde_json::Value = serde_json::from_str(&text)?;
     if args.summary_json.is_none() {

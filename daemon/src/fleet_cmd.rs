@@ -30,10 +30,10 @@ pub struct FleetBenchArgs {
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
-    #[arg(long, default_value_t = 6.0)]
+    #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
     pub claim_radius: f64,
     /// Grid resolution (m/cell).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
     pub resolution: f64,
     /// Seed for random starts and strategies.
     #[arg(long, default_value_t = 1)]

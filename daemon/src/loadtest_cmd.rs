@@ -23,13 +23,13 @@ pub struct LoadtestArgs {
     #[arg(long, default_value_t = 50)]
     pub agents: usize,
     /// Duration (s).
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 60.0)]
     pub duration: f64,
     /// Map and pose publications per agent per second.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, value_parser = crate::bounds::rate_hz, default_value_t = 2.0)]
     pub rate_hz: f64,
     /// Agent speed (moves per second; 5 = 1 m/s at 0.2 m).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, value_parser = crate::bounds::rate_or_zero_hz, default_value_t = 5.0)]
     pub step_hz: f64,
     /// Coordinator strategy.
     #[arg(long, default_value = "nearest")]

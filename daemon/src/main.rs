@@ -2,6 +2,7 @@
 
 mod agent_cmd;
 mod bench_cmd;
+mod bounds;
 mod coord;
 mod daemon_cmd;
 mod dataset_cmd;

@@ -147,7 +147,7 @@ pub struct PredictArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Resolution (m/cell) of the map.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
     pub resolution: f64,
     #[command(flatten)]
     pub model: ModelArgs,

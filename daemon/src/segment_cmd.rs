@@ -89,7 +89,7 @@ pub struct SegmentArgs {
     /// World file (any format `p2x bench` reads).
     pub map: PathBuf,
     /// Grid resolution (m/cell); default: the file's own (0.2 m for vector formats).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::resolution_m)]
     pub resolution: Option<f64>,
     /// Output picture: rooms coloured, doors, centres and the room graph.
     #[arg(long)]

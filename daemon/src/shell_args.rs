@@ -22,7 +22,7 @@ pub struct WorldArgs {
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
     /// Grid resolution (m/cell).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
     pub resolution: f64,
 }
 
@@ -113,8 +113,9 @@ impl TransportArgs {
 
 /// Parse `ROW,COL` in the world's own pixels into a free cell.
 pub fn parse_start(world: &World, text: &str) -> Result<p2x_core::CellPos> {
-    let (r, c) = text.split_once(',').context("--start must be ROW,COL")?;
-    let (r, c): (f64, f64) = (r.trim().parse()?, c.trim().parse()?);
+    let bad = || format!("--start `{text}` must be ROW,COL (two numbers)");
+    let (r, c) = text.split_once(',').with_context(bad)?;
+    let (r, c): (f64, f64) = (r.trim().parse().with_context(bad)?, c.trim().parse().with_context(bad)?);
     let cell = world.native_to_cell(r, c).with_context(|| format!("start {r},{c} is outside the map"))?;
     if world.grid.get(cell) != Some(p2x_core::Cell::Free) {
         bail!("start {r},{c} is not a free cell");
@@ -122,10 +123,11 @@ pub fn parse_start(world: &World, text: &str) -> Result<p2x_core::CellPos> {
     Ok(cell)
 }
 
-/// Parse `ROW,COL` as a free grid cell.
+/// Parse `ROW,COL` (the `--start-cell` flag) as a free grid cell.
 pub fn parse_cell(world: &World, text: &str) -> Result<p2x_core::CellPos> {
-    let (r, c) = text.split_once(',').context("a cell must be ROW,COL")?;
-    let cell = p2x_core::CellPos::new(r.trim().parse()?, c.trim().parse()?);
+    let bad = || format!("--start-cell `{text}` must be ROW,COL (two whole numbers from 0)");
+    let (r, c) = text.split_once(',').with_context(bad)?;
+    let cell = p2x_core::CellPos::new(r.trim().parse().with_context(bad)?, c.trim().parse().with_context(bad)?);
     if world.grid.get(cell) != Some(p2x_core::Cell::Free) {
         bail!("cell {text} is not a free cell of the {}x{} grid", world.grid.width(), world.grid.height());
     }
@@ -137,4 +139,18 @@ pub fn init_logging() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// A flag set by the first SIGTERM or SIGINT, so the process stops its loop
+/// and writes what it has; a second signal of either kind ends it at once.
+pub fn shutdown_on_signals() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [SIGTERM, SIGINT] {
+        // the second signal exits (status 1) because the flag is already set
+        signal_hook::flag::register_conditional_shutdown(sig, 1, flag.clone())
+            .context("installing a signal handler")?;
+        signal_hook::flag::register(sig, flag.clone()).context("installing a signal handler")?;
+    }
+    Ok(flag)
 }

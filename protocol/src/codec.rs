@@ -1,15 +1,25 @@
-//! The one codec entry point: postcard, a fixed header (version, robot) then
-//! the message. Decoding never panics: bad bytes give a [`DecodeError`], and
-//! the [`Counters`] of the receiving side count them.
+//! The one codec entry point: postcard, a fixed header (magic, version,
+//! robot) then the message. Decoding never panics: bad bytes give a
+//! [`DecodeError`], every decoded message is checked against the bounds of
+//! [`crate::validate`], and the [`Counters`] of the receiving side count each
+//! drop by cause and log it at most once a second per cause.
 
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use crate::msg::{Envelope, Message, RobotId};
+use crate::validate::{self, Invalid};
 use crate::PROTOCOL_VERSION;
 
 /// Largest message accepted (bytes): a resync sends tiles one by one, so
 /// nothing legitimate comes near it.
 pub const MAX_MESSAGE_BYTES: usize = 4 << 20;
+
+/// First bytes of every p2x message, in every protocol version: bytes that
+/// do not start with them are malformed, never "another version".
+pub const MAGIC: [u8; 4] = *b"P2X\x00";
 
 /// Why bytes were not a message.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -17,7 +27,7 @@ pub enum DecodeError {
     /// Longer than [`MAX_MESSAGE_BYTES`].
     #[error("message of {0} bytes is over the {MAX_MESSAGE_BYTES}-byte limit")]
     Oversize(usize),
-    /// The header says another protocol version.
+    /// The header (magic included) decodes and says another protocol version.
     #[error("robot {robot} speaks protocol version {got}, this build speaks {PROTOCOL_VERSION}")]
     Version {
         /// The sender's version.
@@ -25,9 +35,28 @@ pub enum DecodeError {
         /// The robot in the header.
         robot: RobotId,
     },
-    /// Not a valid message.
+    /// Not a p2x message.
     #[error("malformed message: {0}")]
     Malformed(String),
+    /// A well-formed message outside the bounds of [`crate::validate`].
+    #[error("invalid message: {0}")]
+    Invalid(Invalid),
+    /// The header names another robot than the key it came on.
+    #[error("a message for robot {header} came on robot {key}'s key")]
+    Spoofed {
+        /// Robot id in the header.
+        header: RobotId,
+        /// Robot id of the key.
+        key: RobotId,
+    },
+    /// A message kind the key does not carry.
+    #[error("a {kind} message came on a key for {key_kind} messages")]
+    WrongKey {
+        /// The message's kind.
+        kind: &'static str,
+        /// The key's kind.
+        key_kind: String,
+    },
 }
 
 /// Why a message could not be encoded.
@@ -41,8 +70,8 @@ pub enum EncodeError {
     Failed(String),
 }
 
-fn header(e: &Envelope) -> (u16, RobotId) {
-    (e.version, e.robot)
+fn header(e: &Envelope) -> ([u8; 4], u16, RobotId) {
+    (MAGIC, e.version, e.robot)
 }
 
 /// Encoded size of `e` in bytes.
@@ -70,13 +99,17 @@ pub fn encode_into(e: &Envelope, buf: &mut [u8]) -> Result<usize, EncodeError> {
     Ok(head + body)
 }
 
-/// Decode one message; trailing bytes are malformed.
+/// Decode one message and check its bounds; trailing bytes are malformed.
 pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
         return Err(DecodeError::Oversize(bytes.len()));
     }
     let bad = |err: postcard::Error| DecodeError::Malformed(err.to_string());
-    let ((version, robot), rest): ((u16, RobotId), &[u8]) = postcard::take_from_bytes(bytes).map_err(bad)?;
+    if !bytes.starts_with(&MAGIC) {
+        return Err(DecodeError::Malformed("not a p2x message (no magic)".into()));
+    }
+    let ((_, version, robot), rest): (([u8; 4], u16, RobotId), &[u8]) =
+        postcard::take_from_bytes(bytes).map_err(bad)?;
     if version != PROTOCOL_VERSION {
         return Err(DecodeError::Version { got: version, robot });
     }
@@ -84,53 +117,189 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
     if !rest.is_empty() {
         return Err(DecodeError::Malformed(format!("{} trailing bytes", rest.len())));
     }
+    validate::check(&message).map_err(DecodeError::Invalid)?;
     Ok(Envelope { version, robot, message })
 }
 
-/// Counts of what a receiver got: good messages and each kind of bad bytes.
+/// What the transport knows of where bytes came from: the robot id and the
+/// message kind its key expression (or service) names, where it names them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Origin<'a> {
+    /// The robot the key belongs to (0 for the coordinator's status).
+    pub robot: Option<RobotId>,
+    /// The message kind the key carries ([`Message::kind`]).
+    pub kind: Option<&'a str>,
+}
+
+/// Why a receiver dropped bytes (one counter each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(usize)]
+pub enum DropCause {
+    /// Not a p2x message.
+    Malformed,
+    /// Over the size limit.
+    Oversize,
+    /// A p2x header of another protocol version.
+    WrongVersion,
+    /// Out of the bounds of [`crate::validate`].
+    Invalid,
+    /// The header's robot id is not the one of the key it came on.
+    Spoofed,
+    /// A message kind the key does not carry.
+    WrongKey,
+}
+
+impl DropCause {
+    /// Counter name.
+    pub fn name(self) -> &'static str {
+        match self {
+            DropCause::Malformed => "malformed",
+            DropCause::Oversize => "oversize",
+            DropCause::WrongVersion => "wrong_version",
+            DropCause::Invalid => "invalid",
+            DropCause::Spoofed => "spoofed",
+            DropCause::WrongKey => "wrong_key",
+        }
+    }
+}
+
+/// A log line per cause at most once per period, with the count of lines
+/// held back since the last one.
+#[derive(Debug)]
+pub struct LogLimit {
+    period: Duration,
+    last: Mutex<HashMap<&'static str, (Instant, u64)>>,
+}
+
+impl Default for LogLimit {
+    fn default() -> Self {
+        Self::new(Duration::from_secs(1))
+    }
+}
+
+impl LogLimit {
+    /// At most one line per cause per `period`.
+    pub fn new(period: Duration) -> Self {
+        Self { period, last: Mutex::new(HashMap::new()) }
+    }
+    /// Log `line()` as a warning unless a line of `cause` was logged within
+    /// the period; returns whether it was logged.
+    pub fn warn(&self, cause: &'static str, line: impl FnOnce() -> String) -> bool {
+        let now = Instant::now();
+        let Ok(mut last) = self.last.lock() else { return false };
+        match last.get_mut(cause) {
+            Some((at, held)) if now.duration_since(*at) < self.period => {
+                *held += 1;
+                false
+            }
+            entry => {
+                let held = entry.map_or(0, |(_, h)| *h);
+                last.insert(cause, (now, 0));
+                drop(last);
+                let more = if held > 0 { format!(" ({held} more like it not logged)") } else { String::new() };
+                tracing::warn!("{}{more}", line());
+                true
+            }
+        }
+    }
+}
+
+/// Counts of what a receiver got: good messages and each kind of drop.
 #[derive(Debug, Default)]
 pub struct Counters {
     received: AtomicU64,
-    malformed: AtomicU64,
-    oversize: AtomicU64,
-    wrong_version: AtomicU64,
+    dropped: [AtomicU64; 6],
     /// (robot, version) of messages from another protocol version, not yet taken.
-    mismatches: std::sync::Mutex<Vec<(RobotId, u16)>>,
+    mismatches: Mutex<Vec<(RobotId, u16)>>,
+    log: LogLimit,
 }
 
 /// A copy of [`Counters`] at one moment.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct CounterSnapshot {
-    /// Messages decoded.
+    /// Messages accepted.
     pub received: u64,
-    /// Dropped: not a valid message.
+    /// Dropped: not a p2x message.
     pub malformed: u64,
     /// Dropped: over the size limit.
     pub oversize: u64,
     /// Dropped: another protocol version.
     pub wrong_version: u64,
+    /// Dropped: out of bounds (sizes, numbers, frames).
+    pub invalid: u64,
+    /// Dropped: header robot id differs from the key's.
+    pub spoofed: u64,
+    /// Dropped: a message kind its key does not carry.
+    pub wrong_key: u64,
+}
+
+impl CounterSnapshot {
+    /// Every message dropped, whatever the cause.
+    pub fn dropped(&self) -> u64 {
+        self.malformed + self.oversize + self.wrong_version + self.invalid + self.spoofed + self.wrong_key
+    }
+}
+
+fn cause_of(e: &DecodeError) -> DropCause {
+    match e {
+        DecodeError::Malformed(_) => DropCause::Malformed,
+        DecodeError::Oversize(_) => DropCause::Oversize,
+        DecodeError::Version { .. } => DropCause::WrongVersion,
+        DecodeError::Invalid(_) => DropCause::Invalid,
+        DecodeError::Spoofed { .. } => DropCause::Spoofed,
+        DecodeError::WrongKey { .. } => DropCause::WrongKey,
+    }
 }
 
 impl Counters {
-    /// Decode `bytes`, counting the outcome; a bad message is logged and dropped.
+    /// Decode `bytes` with nothing known of their origin (see [`Counters::accept`]).
     pub fn decode(&self, bytes: &[u8]) -> Result<Envelope, DecodeError> {
-        let r = decode(bytes);
-        let counter = match &r {
-            Ok(_) => &self.received,
-            Err(DecodeError::Malformed(_)) => &self.malformed,
-            Err(DecodeError::Oversize(_)) => &self.oversize,
-            Err(DecodeError::Version { .. }) => &self.wrong_version,
+        self.accept(bytes, Origin::default())
+    }
+
+    /// Decode `bytes` that came from `origin`: a message whose header robot
+    /// differs from the origin's (another version's header included), or
+    /// whose kind the origin does not carry, is dropped too. Every drop is
+    /// counted by cause and logged, at most once a second per cause.
+    pub fn accept(&self, bytes: &[u8], origin: Origin<'_>) -> Result<Envelope, DecodeError> {
+        let spoof = |header: RobotId| match origin.robot {
+            Some(key) if key != header => Some(DecodeError::Spoofed { header, key }),
+            _ => None,
         };
-        counter.fetch_add(1, Ordering::Relaxed);
-        if let Err(e) = &r {
-            tracing::warn!("dropped a message: {e}");
-            if let (DecodeError::Version { got, robot }, Ok(mut m)) = (e, self.mismatches.lock()) {
-                if m.len() < 1024 {
-                    m.push((*robot, *got));
+        let r = match decode(bytes) {
+            Ok(e) => match (spoof(e.robot), origin.kind) {
+                (Some(err), _) => Err(err),
+                (None, Some(k)) if k != e.message.kind() => {
+                    Err(DecodeError::WrongKey { kind: e.message.kind(), key_kind: k.to_string() })
+                }
+                _ => Ok(e),
+            },
+            Err(DecodeError::Version { robot, got }) => {
+                Err(spoof(robot).unwrap_or(DecodeError::Version { robot, got }))
+            }
+            Err(e) => Err(e),
+        };
+        match &r {
+            Ok(_) => {
+                self.received.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => {
+                let cause = cause_of(e);
+                self.dropped[cause as usize].fetch_add(1, Ordering::Relaxed);
+                self.log.warn(cause.name(), || format!("dropped a message: {e}"));
+                if let (DecodeError::Version { got, robot }, Ok(mut m)) = (e, self.mismatches.lock()) {
+                    if m.len() < 1024 {
+                        m.push((*robot, *got));
+                    }
                 }
             }
         }
         r
+    }
+    /// Count bytes that came on a key naming no robot (dropped unread).
+    pub fn drop_bad_key(&self, key: &str) {
+        self.dropped[DropCause::WrongKey as usize].fetch_add(1, Ordering::Relaxed);
+        self.log.warn(DropCause::WrongKey.name(), || format!("dropped a message on key {key}: it names no robot"));
     }
     /// Take the (robot, version) pairs of messages dropped for another
     /// protocol version since the last call, so the receiver can refuse the
@@ -140,11 +309,15 @@ impl Counters {
     }
     /// The counts now.
     pub fn snapshot(&self) -> CounterSnapshot {
+        let n = |c: DropCause| self.dropped[c as usize].load(Ordering::Relaxed);
         CounterSnapshot {
             received: self.received.load(Ordering::Relaxed),
-            malformed: self.malformed.load(Ordering::Relaxed),
-            oversize: self.oversize.load(Ordering::Relaxed),
-            wrong_version: self.wrong_version.load(Ordering::Relaxed),
+            malformed: n(DropCause::Malformed),
+            oversize: n(DropCause::Oversize),
+            wrong_version: n(DropCause::WrongVersion),
+            invalid: n(DropCause::Invalid),
+            spoofed: n(DropCause::Spoofed),
+            wrong_key: n(DropCause::WrongKey),
         }
     }
 }
@@ -204,6 +377,7 @@ mod tests {
                 finished: false,
             }),
             Message::Bye,
+            Message::Stopping(Stopping { coordinator: 9 }),
             Message::Scan(Scan {
                 seq: 1,
                 x_m: 1.0,
@@ -250,6 +424,58 @@ mod tests {
         assert!(err.to_string().contains("protocol version"));
         let s = c.snapshot();
         assert_eq!((s.received, s.malformed, s.oversize, s.wrong_version), (1, 2, 1, 1));
+        assert_eq!(s.dropped(), 4);
+    }
+
+    #[test]
+    fn garbage_is_malformed_never_another_version() {
+        let c = Counters::default();
+        // two varints that once read as "robot 3 speaks version 9"
+        assert!(matches!(c.decode(&[9, 3, 0]), Err(DecodeError::Malformed(_))));
+        assert!(c.take_mismatches().is_empty(), "garbage must not trigger a refusal");
+        let mut newer = Envelope::new(3, Message::Bye);
+        newer.version = PROTOCOL_VERSION + 1;
+        let bytes = encode(&newer).unwrap();
+        assert!(bytes.starts_with(&MAGIC));
+        // another version's header on robot 4's key is a spoof, not robot 3's version
+        let on_4 = Origin { robot: Some(4), kind: None };
+        assert!(matches!(c.accept(&bytes, on_4), Err(DecodeError::Spoofed { header: 3, key: 4 })));
+        assert!(c.take_mismatches().is_empty());
+        assert!(matches!(c.decode(&bytes), Err(DecodeError::Version { got: _, robot: 3 })));
+        assert_eq!(c.take_mismatches(), vec![(3, PROTOCOL_VERSION + 1)]);
+    }
+
+    #[test]
+    fn header_and_key_must_agree() {
+        let c = Counters::default();
+        let bye = encode(&Envelope::new(1, Message::Bye)).unwrap();
+        assert!(c.accept(&bye, Origin { robot: Some(1), kind: Some("bye") }).is_ok());
+        let as_2 = c.accept(&bye, Origin { robot: Some(2), kind: Some("bye") });
+        assert_eq!(as_2, Err(DecodeError::Spoofed { header: 1, key: 2 }));
+        let on_map = c.accept(&bye, Origin { robot: Some(1), kind: Some("map") });
+        assert!(matches!(on_map, Err(DecodeError::WrongKey { kind: "bye", .. })));
+        let s = c.snapshot();
+        assert_eq!((s.received, s.spoofed, s.wrong_key, s.dropped()), (1, 1, 1, 2));
+    }
+
+    #[test]
+    fn out_of_bounds_messages_are_invalid() {
+        let c = Counters::default();
+        let frame = MapFrame { width: 0, height: 10, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
+        let hello =
+            Envelope::new(1, Message::Hello(Hello { name: "r".into(), frame, at: WireCell { row: 0, col: 0 } }));
+        assert!(matches!(c.decode(&encode(&hello).unwrap()), Err(DecodeError::Invalid(_))));
+        assert_eq!(c.snapshot().invalid, 1);
+    }
+
+    #[test]
+    fn log_lines_are_rate_limited_per_cause() {
+        let log = LogLimit::new(Duration::from_secs(3600));
+        assert!(log.warn("a", || "first".into()));
+        assert!(!log.warn("a", || "held".into()));
+        assert!(log.warn("b", || "other cause".into()));
+        let log = LogLimit::new(Duration::ZERO);
+        assert!(log.warn("a", || "1".into()) && log.warn("a", || "2".into()));
     }
 
     proptest::proptest! {

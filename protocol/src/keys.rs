@@ -44,6 +44,19 @@ pub fn listen_keys(fleet: &str, what: Listen) -> Vec<String> {
     }
 }
 
+/// The robot and message kind a key names: `(id, kind)` for
+/// `p2x/<fleet>/robot/<id>/<kind>`, `(0, "status")` for the status key;
+/// `None` for anything else.
+pub fn origin_of<'k>(fleet: &str, key: &'k str) -> Option<(RobotId, &'k str)> {
+    let rest = key.strip_prefix("p2x/")?.strip_prefix(fleet)?.strip_prefix('/')?;
+    if rest == "coordinator/status" {
+        return Some((0, "status"));
+    }
+    let (id, kind) = rest.strip_prefix("robot/")?.split_once('/')?;
+    let id: RobotId = id.parse().ok().filter(|_| id.bytes().all(|b| b.is_ascii_digit()))?;
+    (!kind.contains('/')).then_some((id, kind))
+}
+
 /// Prefix of presence tokens: `p2x/<fleet>/alive/`.
 pub fn alive_prefix(fleet: &str) -> String {
     format!("p2x/{fleet}/alive/")
@@ -65,5 +78,10 @@ mod tests {
         assert_eq!(route_key("lab", Route::Downlink(3), "goal"), "p2x/lab/robot/3/goal");
         assert_eq!(listen_keys("lab", Listen::Uplinks).len(), 5);
         assert_eq!(alive("lab", 4), "p2x/lab/alive/4");
+        assert_eq!(origin_of("lab", "p2x/lab/robot/12/map"), Some((12, "map")));
+        assert_eq!(origin_of("lab", "p2x/lab/coordinator/status"), Some((0, "status")));
+        for bad in ["p2x/lab/robot/x/map", "p2x/lab/robot/+1/map", "p2x/other/robot/1/map", "p2x/lab/robot/1/a/b"] {
+            assert_eq!(origin_of("lab", bad), None, "{bad}");
+        }
     }
 }

@@ -4,6 +4,7 @@
 //!   status) inside an [`msg::Envelope`] whose header never changes layout;
 //! - [`codec`]: the one postcard encode / decode entry point, with size and
 //!   version checks and drop counters;
+//! - [`validate`]: the bounds every decoded message must keep;
 //! - [`keys`]: Zenoh key expressions under `p2x/<fleet>/…`;
 //! - [`bus`]: the `Bus` trait and its Zenoh, iceoryx2 and in-memory backends.
 
@@ -11,6 +12,8 @@ pub mod bus;
 pub mod codec;
 pub mod keys;
 pub mod msg;
+pub mod validate;
 
 /// Version every wire message carries; peers with another version are refused.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// Version 2 added the [`codec::MAGIC`] header bytes and the message bounds.
+pub const PROTOCOL_VERSION: u16 = 2;

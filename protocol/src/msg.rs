@@ -309,6 +309,16 @@ pub enum Message {
     Bye,
     /// Robot's sensor (bridge) → its agent: a range scan.
     Scan(Scan),
+    /// Coordinator → everyone: it is stopping (a signal or its runtime
+    /// limit); robots explore alone and register with the next one.
+    Stopping(Stopping),
+}
+
+/// The coordinator's last word before it stops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stopping {
+    /// Coordinator instance.
+    pub coordinator: u64,
 }
 
 impl Message {
@@ -321,7 +331,7 @@ impl Message {
             Message::Pose(_) => "pose",
             Message::Goal(_) | Message::CancelGoal(_) => "goal",
             Message::Feedback(_) => "feedback",
-            Message::Status(_) => "status",
+            Message::Status(_) | Message::Stopping(_) => "status",
             Message::Bye => "bye",
             Message::Scan(_) => "scan",
         }

@@ -184,3 +184,28 @@ fn bad_bytes_are_dropped_and_counted() {
     let c = bus.counters();
     assert_eq!((c.received, c.malformed, c.wrong_version), (1, 2, 1));
 }
+
+/// Over real Zenoh sessions the key names the sender: another robot's
+/// header, a kind the key does not carry and oversize payloads are dropped
+/// (the last by Zenoh itself while reassembling, before any copy of ours).
+#[test]
+fn zenoh_drops_spoofed_misrouted_and_oversize_messages() {
+    let f = fleet("s");
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let coord = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
+    let peer = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+    let inbox = coord.listen(Listen::Uplinks).unwrap();
+    handshake(&inbox, &peer, 2);
+    let key = |id: u32, kind: &str| p2x_protocol::keys::robot_key(&f, id, kind);
+    let bye_of_1 = p2x_protocol::codec::encode(&Envelope::new(1, Message::Bye)).unwrap();
+    peer.put_raw(&key(2, "bye"), bye_of_1.clone()).unwrap(); // robot 1's bye on robot 2's key
+    peer.put_raw(&key(1, "map"), bye_of_1).unwrap(); // a bye on the map key
+    peer.put_raw(&key(1, "map"), vec![0u8; 16 << 20]).unwrap(); // 16 MiB
+    peer.send(Route::Uplink(2), &Envelope::new(2, Message::Bye)).unwrap();
+    let e = inbox.recv_timeout(WAIT).unwrap();
+    assert_eq!((e.robot, e.message), (2, Message::Bye), "only the honest bye arrives");
+    assert!(inbox.recv_timeout(Duration::from_millis(300)).is_err());
+    let c = coord.counters();
+    assert_eq!((c.spoofed, c.wrong_key, c.oversize), (1, 1, 0), "{c:?}: Zenoh dropped the 16 MiB itself");
+}

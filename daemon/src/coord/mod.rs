@@ -22,6 +22,8 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use p2x_protocol::validate::duration_s;
+
 use anyhow::{Context, Result};
 use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
 use p2x_core::frontier::{cluster_frontiers, frontier_cells_with, is_frontier_with};
@@ -29,6 +31,7 @@ use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::{Bus, Listen, Presence, Route};
+use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
 use p2x_sim::bench::{StrategyKind, StrategyOptions};
 use serde::Serialize;
@@ -122,8 +125,12 @@ pub struct CoordinatorReport {
     pub lost_tiles: u64,
     /// Tiles that arrived after a later one.
     pub out_of_order_tiles: u64,
-    /// Messages dropped as undecodable, oversize or of another version.
+    /// Messages dropped, whatever the cause (the sum of `drops`).
     pub dropped_messages: u64,
+    /// Messages dropped per cause: the bus's (malformed, oversize,
+    /// wrong_version, invalid, spoofed, wrong_key) and the coordinator's
+    /// (out_of_frame, seq_window, bad_tile, unregistered, frame_mismatch).
+    pub drops: BTreeMap<String, u64>,
     /// Messages received.
     pub messages: u64,
     /// Wall time (s).
@@ -155,7 +162,14 @@ pub struct Coordinator {
     refused: BTreeMap<RobotId, Instant>,
     /// Room per cell from the last cycle's segmentation of the merged map.
     rooms: Option<Vec<u32>>,
+    /// Rate limit of the drop log lines.
+    log: LogLimit,
 }
+
+/// Tile sequence numbers (and reported map sequence numbers) further than
+/// this ahead of the highest one seen are dropped: no robot sends a million
+/// tiles between two messages, and a forged number would count them lost.
+const SEQ_WINDOW: u64 = 1 << 20;
 
 fn cell(w: WireCell) -> CellPos {
     CellPos::new(w.row, w.col)
@@ -190,6 +204,7 @@ impl Coordinator {
             joined: 0,
             refused: BTreeMap::new(),
             rooms: None,
+            log: LogLimit::default(),
             report: CoordinatorReport {
                 finished: false,
                 robots: vec![],
@@ -201,11 +216,41 @@ impl Coordinator {
                 lost_tiles: 0,
                 out_of_order_tiles: 0,
                 dropped_messages: 0,
+                drops: BTreeMap::new(),
                 messages: 0,
                 wall_s: 0.0,
                 merged: None,
             },
         }
+    }
+
+    /// Count a message dropped for `cause`, with a rate-limited log line.
+    fn drop_message(&mut self, cause: &'static str, line: impl FnOnce() -> String) {
+        *self.report.drops.entry(cause.to_string()).or_default() += 1;
+        self.log.warn(cause, line);
+    }
+
+    /// Whether a message of robot `id` that puts it on `at` and says its map
+    /// reached `map_seq` may be acted on: the robot is registered, the cell
+    /// is in the frame and the sequence number in the window. Otherwise the
+    /// message is dropped and counted.
+    fn plausible(&mut self, id: RobotId, at: WireCell, map_seq: u64) -> bool {
+        let Some(r) = self.robots.get(&id) else {
+            self.drop_message("unregistered", || format!("dropped a message of robot {id}: it has not said hello"));
+            return false;
+        };
+        let top = r.highest_seq();
+        if !self.frame.is_some_and(|f| at.row < f.height && at.col < f.width) {
+            self.drop_message("out_of_frame", || {
+                format!("robot {id}: dropped a pose ({}, {}) outside the map frame", at.row, at.col)
+            });
+            return false;
+        }
+        if map_seq > top.saturating_add(SEQ_WINDOW) {
+            self.drop_message("seq_window", || format!("robot {id}: dropped map sequence {map_seq}, far beyond {top}"));
+            return false;
+        }
+        true
     }
 
     fn handle(&mut self, bus: &dyn Bus, e: Envelope, now: Instant) -> Result<()> {
@@ -218,12 +263,18 @@ impl Coordinator {
             Message::Hello(h) => self.hello(bus, id, h, now)?,
             Message::MapTile(t) => self.tile(id, t, now),
             Message::Pose(p) => {
+                if !self.plausible(id, p.at, p.map_seq) {
+                    return Ok(());
+                }
                 if let Some(r) = self.robots.get_mut(&id) {
                     r.pose(cell(p.at), p.path_m);
                     r.report_seq(p.map_seq, now);
                 }
             }
             Message::Feedback(f) => {
+                if !self.plausible(id, f.at, f.map_seq) {
+                    return Ok(());
+                }
                 if let Some(r) = self.robots.get_mut(&id) {
                     r.pose(cell(f.at), r.path_m);
                     r.report_seq(f.map_seq, now);
@@ -245,17 +296,33 @@ impl Coordinator {
                 "map frame {}x{} at {} m differs from the fleet's {}x{} at {} m",
                 h.frame.width, h.frame.height, h.frame.resolution_m, frame.width, frame.height, frame.resolution_m
             );
-            tracing::warn!("refused robot {id}: {reason}");
+            self.drop_message("frame_mismatch", || format!("refused robot {id}: {reason}"));
             bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
             return Ok(());
         }
+        if h.at.row >= frame.height || h.at.col >= frame.width {
+            self.drop_message("out_of_frame", || format!("dropped robot {id}'s hello: its cell is outside the frame"));
+            return Ok(());
+        }
         if self.merged.is_none() {
-            let mut g = Grid::filled(frame.width, frame.height, frame.resolution_m, Cell::Unknown)
-                .context("the first robot's map frame is empty")?;
+            // the codec bounds every frame (p2x_protocol::validate), so this holds
+            let Ok(mut g) = Grid::filled(frame.width, frame.height, frame.resolution_m, Cell::Unknown) else {
+                self.frame = None;
+                self.drop_message("bad_frame", || format!("dropped robot {id}'s hello: no grid fits its frame"));
+                return Ok(());
+            };
             g.set_origin_m((frame.origin_x_m, frame.origin_y_m));
             self.merged = Some(g);
         }
         let fresh = !self.robots.contains_key(&id);
+        if let Some(r) = self.robots.get_mut(&id).filter(|r| r.goal.is_some() || r.pending.is_some()) {
+            // a hello from a robot with a goal: it restarted and forgot the goal
+            tracing::warn!("robot {id} said hello again: its goal is cancelled and it is planned afresh");
+            r.goal = None;
+            r.pending = None;
+            r.done = false;
+            self.changed = true;
+        }
         let strategy = self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
         let r = self.robots.entry(id).or_insert_with(|| RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now));
         if fresh {
@@ -274,13 +341,22 @@ impl Coordinator {
 
     fn tile(&mut self, id: RobotId, t: MapTile, now: Instant) {
         let (Some(frame), Some(merged)) = (self.frame, self.merged.as_mut()) else { return };
-        let Some(r) = self.robots.get_mut(&id) else { return };
+        let Some(r) = self.robots.get_mut(&id) else {
+            self.drop_message("unregistered", || format!("dropped a tile of robot {id}: it has not said hello"));
+            return;
+        };
+        let top = r.highest_seq();
+        if t.seq > top.saturating_add(SEQ_WINDOW) {
+            self.drop_message("seq_window", || {
+                format!("robot {id}: dropped tile sequence {}, far beyond {top}", t.seq)
+            });
+            return;
+        }
         let (tiles_x, tiles_y) = frame.tiles();
         let (w, h) = frame.tile_size(t.tx, t.ty);
         let states = (t.tx < tiles_x && t.ty < tiles_y).then(|| unpack_cells(&t.packed, (w * h) as usize)).flatten();
         let Some(states) = states else {
-            self.report.dropped_messages += 1;
-            tracing::warn!("robot {id}: dropped tile ({}, {}) of a wrong size", t.tx, t.ty);
+            self.drop_message("bad_tile", || format!("robot {id}: dropped tile ({}, {}) of a wrong size", t.tx, t.ty));
             return;
         };
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
@@ -478,7 +554,18 @@ impl Coordinator {
         robots.append(&mut self.departed);
         robots.sort_by_key(|r| r.robot);
         let c = bus.counters();
-        self.report.dropped_messages += c.malformed + c.oversize + c.wrong_version;
+        let bus_drops = [
+            ("malformed", c.malformed),
+            ("oversize", c.oversize),
+            ("wrong_version", c.wrong_version),
+            ("invalid", c.invalid),
+            ("spoofed", c.spoofed),
+            ("wrong_key", c.wrong_key),
+        ];
+        for (cause, n) in bus_drops.into_iter().filter(|&(_, n)| n > 0) {
+            *self.report.drops.entry(cause.to_string()).or_default() += n;
+        }
+        self.report.dropped_messages = self.report.drops.values().sum();
         CoordinatorReport {
             finished: self.finished,
             robots,
@@ -502,9 +589,9 @@ pub fn run_coordinator(
     let inbox = bus.listen(Listen::Uplinks)?;
     let presence = bus.presence()?;
     let t0 = Instant::now();
-    let cycle_every = Duration::from_secs_f64(config.cycle_every_s);
-    let status_every = Duration::from_secs_f64(config.status_every_s);
-    let silence = Duration::from_secs_f64(config.silence_timeout_s);
+    let cycle_every = duration_s(config.cycle_every_s);
+    let status_every = duration_s(config.status_every_s);
+    let silence = duration_s(config.silence_timeout_s);
     let max_runtime = config.max_runtime_s;
     let exit_when_finished = config.exit_when_finished;
     let mut c = Coordinator::new(config, instance);
@@ -513,7 +600,7 @@ pub fn run_coordinator(
     let mut finished_at: Option<Instant> = None;
     while !shutdown.load(Ordering::Relaxed) {
         let now = Instant::now();
-        if max_runtime > 0.0 && now - t0 > Duration::from_secs_f64(max_runtime) {
+        if max_runtime > 0.0 && now - t0 > duration_s(max_runtime) {
             break;
         }
         match inbox.recv_timeout(Duration::from_millis(5)) {
@@ -596,6 +683,11 @@ pub fn run_coordinator(
             break;
         }
     }
+    if !c.finished {
+        // a signal or the runtime limit: the robots go on alone and join the next coordinator
+        tracing::warn!("coordinator stopping before exploration finished; telling the robots");
+        let _ = bus.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: instance })));
+    }
     // what already arrived is merged and counted, not dropped with the process
     let now = Instant::now();
     while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
@@ -616,5 +708,7 @@ fn now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
+#[cfg(test)]
+mod hostile_tests;
 #[cfg(test)]
 mod tests;

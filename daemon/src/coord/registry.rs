@@ -119,6 +119,11 @@ impl RobotEntry {
         self.contiguous
     }
 
+    /// Highest map sequence number seen from the robot (tiles or reports).
+    pub fn highest_seq(&self) -> u64 {
+        self.contiguous.max(self.reported_seq).max(self.ahead.last().copied().unwrap_or(0))
+    }
+
     /// Forget sequence state (the robot restarts its numbering or resyncs).
     pub fn reset_sequence(&mut self) {
         self.gap_since = None;

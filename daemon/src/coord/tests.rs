@@ -14,7 +14,7 @@ use p2x_sim::lidar::LidarConfig;
 use super::*;
 
 /// Run `body` on a thread and fail (instead of hanging) if it takes longer than `limit`.
-fn within(limit: Duration, body: impl FnOnce() + Send + 'static) {
+pub(super) fn within(limit: Duration, body: impl FnOnce() + Send + 'static) {
     let (tx, rx) = std::sync::mpsc::channel();
     let handle = std::thread::spawn(move || {
         body();

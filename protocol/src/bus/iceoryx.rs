@@ -187,10 +187,16 @@ fn poll(
         match subscriber.receive() {
             Ok(Some(sample)) => {
                 idle_us = 20;
-                if let Ok(e) = counters.decode(sample.payload()) {
-                    // the downlink service of robot k only carries robot k's messages
-                    let keep = !matches!(what, Listen::Downlink(id) | Listen::Sensor(id) if id != e.robot);
-                    if keep && tx.send(e).is_err() {
+                // a robot's downlink and sensor services carry only its own
+                // messages; the uplink is shared, so any local process may
+                // speak for any robot (iceoryx2 trusts the host's users)
+                let robot = match what {
+                    Listen::Downlink(id) | Listen::Sensor(id) => Some(id),
+                    Listen::Status => Some(0),
+                    Listen::Uplinks => None,
+                };
+                if let Ok(e) = counters.accept(sample.payload(), codec::Origin { robot, kind: None }) {
+                    if tx.send(e).is_err() {
                         return;
                     }
                 }

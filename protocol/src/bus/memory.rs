@@ -27,9 +27,11 @@ impl MemoryBus {
         Self::default()
     }
     /// Deliver raw bytes on `route`, as a faulty or hostile peer might send
-    /// them (for tests of the drop-and-count path).
+    /// them (for tests of the drop-and-count path). Like a Zenoh key, the
+    /// route names the robot: a header naming another one is dropped.
     pub fn inject_raw(&self, route: Route, bytes: &[u8]) {
-        if let Ok(e) = self.counters.decode(bytes) {
+        let origin = codec::Origin { robot: Some(route.robot()), kind: None };
+        if let Ok(e) = self.counters.accept(bytes, origin) {
             self.deliver(route, e);
         }
     }

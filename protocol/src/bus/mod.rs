@@ -31,6 +31,17 @@ pub enum Route {
     Sensor(RobotId),
 }
 
+impl Route {
+    /// The robot whose messages this route carries: its own id, or 0 for
+    /// the coordinator's status (every sender stamps its header so).
+    pub fn robot(self) -> RobotId {
+        match self {
+            Route::Uplink(id) | Route::Downlink(id) | Route::Sensor(id) => id,
+            Route::Status => 0,
+        }
+    }
+}
+
 /// What to listen to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Listen {

@@ -47,7 +47,7 @@ impl ZenohBus {
     /// Open a session for `fleet`.
     pub fn open(fleet: &str, mode: &ZenohMode) -> Result<Self, BusError> {
         let fail = |e: zenoh::Error| BusError::transport(BACKEND, e);
-        let config = match mode {
+        let mut config = match mode {
             ZenohMode::ConfigFile(path) => zenoh::Config::from_file(path)
                 .map_err(|e| BusError::transport(BACKEND, format!("config {}: {e}", path.display())))?,
             ZenohMode::Peer { listen, connect } => {
@@ -60,6 +60,9 @@ impl ZenohBus {
                 c
             }
         };
+        // refuse oversize messages while they are reassembled, not after
+        let limit = (codec::MAX_MESSAGE_BYTES + (64 << 10)).to_string();
+        config.insert_json5("transport/link/rx/max_message_size", &limit).map_err(fail)?;
         let session = zenoh::open(config).wait().map_err(fail)?;
         Ok(Self {
             fleet: fleet.to_string(),
@@ -72,11 +75,18 @@ impl ZenohBus {
 
     fn subscribe(&self, key: &str, tx: std::sync::mpsc::Sender<Envelope>) -> Result<(), BusError> {
         let counters = self.counters.clone();
+        let fleet = self.fleet.clone();
         let sub = self
             .session
             .declare_subscriber(key.to_string())
             .callback(move |sample| {
-                if let Ok(e) = counters.decode(&sample.payload().to_bytes()) {
+                // the key names the sender and the kind: the header must agree
+                let Some((robot, kind)) = keys::origin_of(&fleet, sample.key_expr().as_str()) else {
+                    counters.drop_bad_key(sample.key_expr().as_str());
+                    return;
+                };
+                let origin = codec::Origin { robot: Some(robot), kind: Some(kind) };
+                if let Ok(e) = counters.accept(&sample.payload().to_bytes(), origin) {
                     let _ = tx.send(e);
                 }
             })
@@ -84,6 +94,18 @@ impl ZenohBus {
             .map_err(|e| BusError::transport(BACKEND, e))?;
         self.subscribers.lock().map_err(|e| BusError::transport(BACKEND, e))?.push(sub);
         Ok(())
+    }
+}
+
+impl ZenohBus {
+    /// Put raw bytes on `key` (under nothing: the whole key expression), as a
+    /// faulty or hostile peer would: fault injection and its tests.
+    pub fn put_raw(&self, key: &str, bytes: Vec<u8>) -> Result<(), BusError> {
+        self.session
+            .put(key.to_string(), bytes)
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .map_err(|e| BusError::transport(BACKEND, e))
     }
 }
 

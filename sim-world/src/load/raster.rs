@@ -63,6 +63,9 @@ pub fn decode_png(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
     Ok(GrayImage { width: w, height: h, pixels, was_colour: channels > 1 })
 }
 
+/// Largest PGM accepted, in pixels (a header may claim anything).
+pub const MAX_PGM_PIXELS: u64 = 1 << 31;
+
 /// Decode a binary (P5) or ASCII (P2) PGM; 16-bit values are scaled to 8 bits.
 pub fn decode_pgm(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
     let bad = |reason: &str| LoadError::Decode { path: path.to_path_buf(), reason: reason.to_string() };
@@ -94,7 +97,11 @@ pub fn decode_pgm(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
     if w == 0 || h == 0 || maxval == 0 || maxval > 65535 {
         return Err(bad("bad PGM header values"));
     }
-    let n = w as usize * h as usize;
+    let n64 = u64::from(w) * u64::from(h);
+    if n64 > MAX_PGM_PIXELS {
+        return Err(bad(&format!("PGM of {w}x{h} pixels is over the limit of {MAX_PGM_PIXELS}")));
+    }
+    let n = n64 as usize;
     let scale = |v: u32| ((v.min(maxval) as u64 * 255 + maxval as u64 / 2) / maxval as u64) as u8;
     let pixels = match magic.as_str() {
         "P5" => {
@@ -115,7 +122,7 @@ pub fn decode_pgm(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
                 .collect()
         }
         "P2" => {
-            let mut out = Vec::with_capacity(n);
+            let mut out = Vec::with_capacity(n.min(bytes.len() / 2 + 1)); // ≥ 2 bytes a pixel
             for _ in 0..n {
                 out.push(scale(num("pixel")?));
             }
@@ -277,6 +284,10 @@ mod tests {
         assert_eq!(img.pixels, vec![0, 255]);
         assert!(decode_pgm(p, b"P5\n2 2\n255\n\x00").is_err());
         assert!(decode_pgm(p, b"P6\n2 2\n255\n").is_err());
+        // a header that claims 4e9 x 4e9 pixels is an error, not a panic
+        assert!(decode_pgm(p, b"P5\n4000000000 4000000000\n255\n\x00").is_err());
+        assert!(decode_pgm(p, b"P2\n4000000000 4000000000\n255\n0 0").is_err());
+        assert!(decode_pgm(p, b"P2\n40000 40000\n255\n0 0").is_err());
     }
 
     #[test]
