@@ -1,0 +1,121 @@
+//! Graceful stops and restarts, as separate processes over iceoryx2 on a
+//! generated building: SIGTERM ends the daemon and agents with their files
+//! written, and an agent killed and restarted within the silence timeout
+//! finishes the mission. Every wait is bounded.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn p2x() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_p2x"))
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("p2x-signals-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Children killed when the test ends, however it ends.
+struct Procs(Vec<Child>);
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        assert!(t0.elapsed() < limit, "process {} still running after {limit:?}", child.id());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn terminate(child: &Child) {
+    let pid = rustix::process::Pid::from_raw(child.id() as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::TERM).unwrap();
+}
+
+const WORLD: [&str; 6] = ["--building", "small-office", "--seed", "3", "--resolution", "0.2"];
+
+fn daemon(fleet: &str, dir: &std::path::Path, extra: &[&str]) -> Child {
+    p2x()
+        .args(["daemon", "--transport", "iceoryx2", "--fleet", fleet])
+        .args(WORLD)
+        .args(["--evaluate", "--progress-every", "0", "--max-runtime", "120"])
+        .args(extra)
+        .arg("--summary-json")
+        .arg(dir.join("summary.json"))
+        .arg("--map-out")
+        .arg(dir.join("merged.txt"))
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn agent(fleet: &str, id: u32, step_hz: u32, log: &std::path::Path) -> Child {
+    p2x()
+        .args(["agent", "--transport", "iceoryx2", "--fleet", fleet, "--id", &id.to_string()])
+        .args(WORLD)
+        .args(["--step-hz", &step_hz.to_string()])
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn sigterm_stops_daemon_and_agent_with_their_files_written() {
+    let dir = temp("term");
+    let fleet = format!("sig{}", std::process::id());
+    let mut procs = Procs(vec![daemon(&fleet, &dir, &[])]);
+    procs.0.push(agent(&fleet, 1, 10, &dir.join("agent.log")));
+    std::thread::sleep(Duration::from_secs(4));
+    terminate(&procs.0[0]);
+    let status = wait(&mut procs.0[0], Duration::from_secs(20));
+    assert!(status.success(), "the daemon stops cleanly on SIGTERM: {status}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["finished"], false);
+    assert!(summary["tiles"].as_u64().unwrap() > 0, "the map it had is in the summary");
+    assert!(dir.join("merged.txt").exists(), "and the map is written");
+    // the agent heard the daemon stop and goes on alone; SIGTERM ends it cleanly
+    terminate(&procs.0[1]);
+    let status = wait(&mut procs.0[1], Duration::from_secs(20));
+    let log = std::fs::read_to_string(dir.join("agent.log")).unwrap();
+    assert!(status.success(), "the agent stops cleanly on SIGTERM: {status}\n{log}");
+    assert!(log.contains("is stopping"), "the daemon told the agent it stopped:\n{log}");
+}
+
+#[test]
+fn an_agent_restarted_within_the_silence_timeout_finishes_the_mission() {
+    let dir = temp("restart");
+    let fleet = format!("rst{}", std::process::id());
+    let mut procs = Procs(vec![daemon(&fleet, &dir, &["--silence-timeout", "5"])]);
+    procs.0.push(agent(&fleet, 1, 40, &dir.join("agent-a.log")));
+    std::thread::sleep(Duration::from_secs(3));
+    // kill -9: no bye; the restarted agent says hello under the same id while
+    // the daemon still holds the old one's goal
+    procs.0[1].kill().unwrap();
+    let _ = procs.0[1].wait();
+    procs.0.push(agent(&fleet, 1, 0, &dir.join("agent-b.log")));
+    let status = wait(&mut procs.0[0], Duration::from_secs(150));
+    assert!(status.success(), "daemon failed: {status}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["finished"], true, "{summary}");
+    assert!(summary["coverage"].as_f64().unwrap() >= 0.99, "{}", summary["coverage"]);
+    let status = wait(&mut procs.0[2], Duration::from_secs(20));
+    assert!(status.success(), "the restarted agent finished: {status}");
+}
