@@ -8,6 +8,7 @@ mod daemon_cmd;
 mod dataset_cmd;
 mod explore_cmd;
 mod fleet_cmd;
+mod fuzz_cmd;
 mod loadtest_cmd;
 mod model_args;
 mod predict_cmd;
@@ -56,6 +57,8 @@ enum Command {
     Predict(predict_cmd::PredictArgs),
     /// Inference benchmark: windows per second at batch 1 and 16 on the chosen backend.
     BenchPredict(predict_cmd::BenchPredictArgs),
+    /// Fuzz the receive path, the coordinator and an agent with seeded hostile input; fails on any panic.
+    Fuzz(fuzz_cmd::FuzzArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
     FleetBench(fleet_cmd::FleetBenchArgs),
 }
@@ -79,6 +82,7 @@ fn main() -> Result<()> {
         Command::SegmentEval(args) => segment_cmd::run(args),
         Command::Tsp(args) => tsp_cmd::run(args),
         Command::FleetBench(args) => fleet_cmd::run(args),
+        Command::Fuzz(args) => fuzz_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),
         Command::Loadtest(args) => loadtest_cmd::run(args),
         Command::BenchTransport(args) => transport_bench_cmd::run(args),

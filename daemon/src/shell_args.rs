@@ -136,8 +136,13 @@ pub fn parse_cell(world: &World, text: &str) -> Result<p2x_core::CellPos> {
 
 /// Log to stderr, `RUST_LOG` style filter (default `info`; zenoh and iceoryx2 at `warn`).
 pub fn init_logging() {
+    init_logging_at("info,zenoh=warn,zenoh_transport=warn");
+}
+
+/// Log to stderr with `default` as the filter unless `RUST_LOG` sets one.
+pub fn init_logging_at(default: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }
 

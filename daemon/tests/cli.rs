@@ -73,6 +73,40 @@ fn bad_input_gives_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown strategy `bogus`"));
     let out = p2x().args(["explore", "--building", "castle"]).output().unwrap();
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown building preset"));
+    // numbers that once panicked or were silently changed: each error names its flag
+    for (cmd, flag, value) in [
+        ("daemon", "--silence-timeout", "-1"),
+        ("daemon", "--silence-timeout", "NaN"),
+        ("daemon", "--max-runtime", "1e300"),
+        ("agent", "--publish-hz", "0"),
+        ("agent", "--solo-after", "inf"),
+        ("explore", "--timeout", "-5"),
+        ("loadtest", "--rate-hz", "nan"),
+    ] {
+        let out = p2x().args([cmd, &format!("{flag}={value}")]).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(flag) && !err.contains("panicked"),
+            "{cmd} {flag}={value}: {err}"
+        );
+    }
+    let out = p2x().args(["explore", "--start-cell=-1,-1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--start-cell"), "{err}");
+}
+
+#[test]
+fn fuzzing_the_receive_path_coordinator_and_agent_finds_no_panic() {
+    let dir = temp("fuzz");
+    let json = dir.join("fuzz.json");
+    let out = p2x().args(["fuzz", "--inputs", "300000", "--seed", "5", "--json"]).arg(&json).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["panics"], 0);
+    assert!(r["accepted"].as_u64().unwrap() > 10_000, "{r}");
+    assert!(r["coordinator_messages"].as_u64().unwrap() > 10_000, "{r}");
+    assert!(r["dropped"]["malformed"].as_u64().unwrap() > 10_000, "{r}");
+    assert!(r["dropped"]["spoofed"].as_u64().unwrap() > 1_000, "{r}");
 }
 
 #[test]

@@ -5,11 +5,13 @@
 //! - [`codec`]: the one postcard encode / decode entry point, with size and
 //!   version checks and drop counters;
 //! - [`validate`]: the bounds every decoded message must keep;
+//! - [`fuzz`]: a seeded structure-aware generator of hostile input;
 //! - [`keys`]: Zenoh key expressions under `p2x/<fleet>/…`;
 //! - [`bus`]: the `Bus` trait and its Zenoh, iceoryx2 and in-memory backends.
 
 pub mod bus;
 pub mod codec;
+pub mod fuzz;
 pub mod keys;
 pub mod msg;
 pub mod validate;
