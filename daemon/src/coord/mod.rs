@@ -15,130 +15,33 @@
 //!   robots whose goal another robot has cleared. Each robot is planned
 //!   from its own pose with [`p2x_core::fleet::plan_robot`], the other
 //!   robots' goals claimed.
+//! - Hostile input: the bus has already dropped what does not decode, breaks
+//!   a bound or names another robot than its key; the coordinator drops (and
+//!   counts per cause in `drops`) messages of unregistered robots, cells
+//!   outside the frame, sequence numbers far beyond the robot's, and tiles
+//!   of a wrong size. A hello from a robot with a goal (it restarted) cancels
+//!   the goal.
 
 mod registry;
+mod report;
+mod run;
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use p2x_protocol::validate::duration_s;
-
 use anyhow::{Context, Result};
-use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
+use p2x_core::fleet::{plan_robot, PlanOutcome};
 use p2x_core::frontier::{cluster_frontiers, frontier_cells_with, is_frontier_with};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
-use p2x_protocol::bus::{Bus, Listen, Presence, Route};
+use p2x_protocol::bus::{Bus, Route};
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
-use p2x_sim::bench::{StrategyKind, StrategyOptions};
-use serde::Serialize;
 
 pub use registry::RobotEntry;
-
-/// Coordinator settings.
-#[derive(Debug, Clone)]
-pub struct CoordinatorConfig {
-    /// Strategy of every robot.
-    pub strategy: StrategyKind,
-    /// Room-order weight λ and the predictor of p2 / prebased.
-    pub options: StrategyOptions,
-    /// Planning settings (frontiers, claims, robot radius).
-    pub plan: PlanParams,
-    /// Radius (m) blacklisted around unresolvable goals.
-    pub blacklist_radius_m: f64,
-    /// Seed of the strategies.
-    pub seed: u64,
-    /// A robot silent this long (s) has left.
-    pub silence_timeout_s: f64,
-    /// Timer planning cycle period (s).
-    pub cycle_every_s: f64,
-    /// Status heartbeat period (s).
-    pub status_every_s: f64,
-    /// Stop once exploration is finished (after telling the robots).
-    pub exit_when_finished: bool,
-    /// Stop after this long (s) even if not finished; 0 = never.
-    pub max_runtime_s: f64,
-    /// Hold planning until this many robots have joined (at most 10 s), so a
-    /// fleet starts together; exploration cannot finish before they have.
-    pub expect_robots: usize,
-}
-
-impl Default for CoordinatorConfig {
-    fn default() -> Self {
-        Self {
-            strategy: StrategyKind::Tsp,
-            options: StrategyOptions::default(),
-            plan: PlanParams::default(),
-            blacklist_radius_m: 0.6,
-            seed: 1,
-            silence_timeout_s: 3.0,
-            cycle_every_s: 1.0,
-            status_every_s: 0.5,
-            exit_when_finished: true,
-            max_runtime_s: 0.0,
-            expect_robots: 0,
-        }
-    }
-}
-
-/// One robot in the final report.
-#[derive(Debug, Clone, Serialize)]
-pub struct RobotSummary {
-    /// Robot id.
-    pub robot: RobotId,
-    /// Its name.
-    pub name: String,
-    /// Path it reported (m).
-    pub path_m: f64,
-    /// Goals it was sent.
-    pub goals: u64,
-    /// Whether it left before the end.
-    pub left: bool,
-    /// When the coordinator noticed it had left (s since the coordinator started).
-    pub left_at_s: Option<f64>,
-    /// Cells it reported standing on, in order.
-    #[serde(skip)]
-    pub trail: Vec<CellPos>,
-}
-
-/// What a coordinator run measured.
-#[derive(Debug, Clone, Serialize)]
-pub struct CoordinatorReport {
-    /// Exploration finished (no frontier left).
-    pub finished: bool,
-    /// Robots, with their paths.
-    pub robots: Vec<RobotSummary>,
-    /// Timer planning cycles run.
-    pub cycles: u64,
-    /// Cycle durations (ms).
-    pub cycle_ms: Vec<f64>,
-    /// Per-robot decisions: planning latency (ms).
-    pub decision_ms: Vec<f64>,
-    /// Goal latency: feedback received → new goal sent (ms).
-    pub goal_latency_ms: Vec<f64>,
-    /// Map tiles merged.
-    pub tiles: u64,
-    /// Tiles never received (sequence gaps).
-    pub lost_tiles: u64,
-    /// Tiles that arrived after a later one.
-    pub out_of_order_tiles: u64,
-    /// Messages dropped, whatever the cause (the sum of `drops`).
-    pub dropped_messages: u64,
-    /// Messages dropped per cause: the bus's (malformed, oversize,
-    /// wrong_version, invalid, spoofed, wrong_key) and the coordinator's
-    /// (out_of_frame, seq_window, bad_tile, unregistered, frame_mismatch).
-    pub drops: BTreeMap<String, u64>,
-    /// Messages received.
-    pub messages: u64,
-    /// Wall time (s).
-    pub wall_s: f64,
-    /// The merged map (absent when no robot ever joined).
-    #[serde(skip)]
-    pub merged: Option<Grid>,
-}
+pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
+pub use run::run_coordinator;
 
 /// The coordinator's state between events.
 pub struct Coordinator {
@@ -576,136 +479,12 @@ impl Coordinator {
     }
 }
 
-/// Run the coordinator on `bus` until exploration is finished (when so
-/// configured), `shutdown` is set, or the runtime limit passes;
-/// `on_status` sees every status published.
-pub fn run_coordinator(
-    bus: &dyn Bus,
-    config: CoordinatorConfig,
-    shutdown: &AtomicBool,
-    on_status: &mut dyn FnMut(&CoordinatorStatus),
-) -> Result<CoordinatorReport> {
-    let instance = p2x_core::rng::mix_seed(&[std::process::id() as u64, now_ns()]);
-    let inbox = bus.listen(Listen::Uplinks)?;
-    let presence = bus.presence()?;
-    let t0 = Instant::now();
-    let cycle_every = duration_s(config.cycle_every_s);
-    let status_every = duration_s(config.status_every_s);
-    let silence = duration_s(config.silence_timeout_s);
-    let max_runtime = config.max_runtime_s;
-    let exit_when_finished = config.exit_when_finished;
-    let mut c = Coordinator::new(config, instance);
-    let (mut last_cycle, mut last_status) = (t0, t0);
-    let mut cycle_ms = 0.0;
-    let mut finished_at: Option<Instant> = None;
-    while !shutdown.load(Ordering::Relaxed) {
-        let now = Instant::now();
-        if max_runtime > 0.0 && now - t0 > duration_s(max_runtime) {
-            break;
-        }
-        match inbox.recv_timeout(Duration::from_millis(5)) {
-            Ok(e) => {
-                let now = Instant::now();
-                c.handle(bus, e, now)?;
-                while let Ok(e) = inbox.try_recv() {
-                    c.handle(bus, e, now)?;
-                }
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => anyhow::bail!("the {} bus closed", bus.name()),
-        }
-        let now = Instant::now();
-        for (id, version) in bus.take_version_mismatches() {
-            if c.refused.get(&id).is_none_or(|t| now - *t > Duration::from_secs(1)) {
-                c.refused.insert(id, now);
-                let reason = format!(
-                    "robot {id} speaks protocol version {version}, this coordinator speaks {}",
-                    p2x_protocol::PROTOCOL_VERSION
-                );
-                tracing::error!("refused: {reason}");
-                bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
-            }
-        }
-        if let Some(p) = &presence {
-            while let Ok(ev) = p.try_recv() {
-                if let Presence::Left(id) = ev {
-                    c.leave(id, "liveliness token gone");
-                }
-            }
-        }
-        let silent: Vec<RobotId> = c.robots.values().filter(|r| now - r.last_heard > silence).map(|r| r.id).collect();
-        for id in silent {
-            c.leave(id, "silent");
-        }
-        c.resync_stale(bus, now)?;
-        if now - last_cycle >= cycle_every {
-            last_cycle = now;
-            let t = Instant::now();
-            c.last_stages = c.cycle(bus);
-            let ta = Instant::now();
-            c.assign(bus, now)?;
-            c.last_stages.push(StageTime { stage: "assignment".into(), ms: ms(ta.elapsed()) });
-            cycle_ms = ms(t.elapsed());
-            c.report.cycles += 1;
-            c.report.cycle_ms.push(cycle_ms);
-        } else {
-            c.assign(bus, now)?;
-        }
-        if c.finished && finished_at.is_none() {
-            finished_at = Some(now);
-        }
-        if now - last_status >= status_every || finished_at == Some(now) {
-            last_status = now;
-            let s = c.status(cycle_ms);
-            on_status(&s);
-            bus.send(Route::Status, &Envelope::new(0, Message::Status(s)))?;
-            if c.finished {
-                // the end, repeated until every robot has said bye
-                for id in c.robots.keys().copied().collect::<Vec<_>>() {
-                    let done = Goal {
-                        plan_id: 0,
-                        target: None,
-                        room: None,
-                        alternatives: vec![],
-                        route: vec![],
-                        expiry_ms: 0,
-                    };
-                    bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(done)))?;
-                }
-            }
-        }
-        // linger until every robot said bye (at most 3 s)
-        let lingered = finished_at.map(|t| now - t);
-        if exit_when_finished
-            && lingered
-                .is_some_and(|d| (c.robots.is_empty() && d > Duration::from_millis(200)) || d > Duration::from_secs(3))
-        {
-            break;
-        }
-    }
-    if !c.finished {
-        // a signal or the runtime limit: the robots go on alone and join the next coordinator
-        tracing::warn!("coordinator stopping before exploration finished; telling the robots");
-        let _ = bus.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: instance })));
-    }
-    // what already arrived is merged and counted, not dropped with the process
-    let now = Instant::now();
-    while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
-        c.handle(bus, e, now)?;
-    }
-    Ok(c.finish_report(t0.elapsed(), bus))
-}
-
 fn outcome_name(o: &PlanOutcome) -> String {
     match o {
         PlanOutcome::Goal(g) => format!("goal ({}, {}) {:.1} m", g.target.row, g.target.col, g.cost_m),
         PlanOutcome::NoPath(t) => format!("no path to ({}, {})", t.row, t.col),
         PlanOutcome::Done => "done".into(),
     }
-}
-
-fn now_ns() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
 #[cfg(test)]

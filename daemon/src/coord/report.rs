@@ -1,0 +1,111 @@
+//! The coordinator's settings and its final report.
+
+use std::collections::BTreeMap;
+
+use p2x_core::fleet::PlanParams;
+use p2x_core::{CellPos, Grid};
+use p2x_protocol::msg::RobotId;
+use p2x_sim::bench::{StrategyKind, StrategyOptions};
+use serde::Serialize;
+
+/// Coordinator settings.
+#[derive(Debug, Clone)]
+pub struct CoordinatorConfig {
+    /// Strategy of every robot.
+    pub strategy: StrategyKind,
+    /// Room-order weight λ and the predictor of p2 / prebased.
+    pub options: StrategyOptions,
+    /// Planning settings (frontiers, claims, robot radius).
+    pub plan: PlanParams,
+    /// Radius (m) blacklisted around unresolvable goals.
+    pub blacklist_radius_m: f64,
+    /// Seed of the strategies.
+    pub seed: u64,
+    /// A robot silent this long (s) has left.
+    pub silence_timeout_s: f64,
+    /// Timer planning cycle period (s).
+    pub cycle_every_s: f64,
+    /// Status heartbeat period (s).
+    pub status_every_s: f64,
+    /// Stop once exploration is finished (after telling the robots).
+    pub exit_when_finished: bool,
+    /// Stop after this long (s) even if not finished; 0 = never.
+    pub max_runtime_s: f64,
+    /// Hold planning until this many robots have joined (at most 10 s), so a
+    /// fleet starts together; exploration cannot finish before they have.
+    pub expect_robots: usize,
+}
+
+impl Default for CoordinatorConfig {
+    fn default() -> Self {
+        Self {
+            strategy: StrategyKind::Tsp,
+            options: StrategyOptions::default(),
+            plan: PlanParams::default(),
+            blacklist_radius_m: 0.6,
+            seed: 1,
+            silence_timeout_s: 3.0,
+            cycle_every_s: 1.0,
+            status_every_s: 0.5,
+            exit_when_finished: true,
+            max_runtime_s: 0.0,
+            expect_robots: 0,
+        }
+    }
+}
+
+/// One robot in the final report.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotSummary {
+    /// Robot id.
+    pub robot: RobotId,
+    /// Its name.
+    pub name: String,
+    /// Path it reported (m).
+    pub path_m: f64,
+    /// Goals it was sent.
+    pub goals: u64,
+    /// Whether it left before the end.
+    pub left: bool,
+    /// When the coordinator noticed it had left (s since the coordinator started).
+    pub left_at_s: Option<f64>,
+    /// Cells it reported standing on, in order.
+    #[serde(skip)]
+    pub trail: Vec<CellPos>,
+}
+
+/// What a coordinator run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct CoordinatorReport {
+    /// Exploration finished (no frontier left).
+    pub finished: bool,
+    /// Robots, with their paths.
+    pub robots: Vec<RobotSummary>,
+    /// Timer planning cycles run.
+    pub cycles: u64,
+    /// Cycle durations (ms).
+    pub cycle_ms: Vec<f64>,
+    /// Per-robot decisions: planning latency (ms).
+    pub decision_ms: Vec<f64>,
+    /// Goal latency: feedback received → new goal sent (ms).
+    pub goal_latency_ms: Vec<f64>,
+    /// Map tiles merged.
+    pub tiles: u64,
+    /// Tiles never received (sequence gaps).
+    pub lost_tiles: u64,
+    /// Tiles that arrived after a later one.
+    pub out_of_order_tiles: u64,
+    /// Messages dropped, whatever the cause (the sum of `drops`).
+    pub dropped_messages: u64,
+    /// Messages dropped per cause: the bus's (malformed, oversize,
+    /// wrong_version, invalid, spoofed, wrong_key) and the coordinator's
+    /// (out_of_frame, seq_window, bad_tile, unregistered, frame_mismatch).
+    pub drops: BTreeMap<String, u64>,
+    /// Messages received.
+    pub messages: u64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// The merged map (absent when no robot ever joined).
+    #[serde(skip)]
+    pub merged: Option<Grid>,
+}
