@@ -53,6 +53,11 @@ pub struct ExploreArgs {
     /// Also write the run's report as JSON.
     #[arg(long)]
     pub summary_json: Option<PathBuf>,
+    /// Run the fleet over Zenoh with mutual TLS and access control: a fresh
+    /// CA and certificates (`p2x certs`) in a temporary directory, the daemon
+    /// as the TLS router, each agent with its own certificate.
+    #[arg(long)]
+    pub secure: bool,
     /// Give up after this many seconds.
     #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 1800.0)]
     pub timeout: f64,
@@ -155,27 +160,49 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         start.row,
         start.col,
         kind.label(),
-        args.transport
+        if args.secure { "zenoh with mutual TLS" } else { args.transport.as_str() }
     );
+    let transport_name = if args.secure { "zenoh".to_string() } else { args.transport.clone() };
     let transport = TransportArgs {
-        transport: args.transport.clone(),
+        transport: transport_name.clone(),
         fleet: format!("explore{}", std::process::id()),
         zenoh_listen: String::new(),
         zenoh_connect: String::new(),
         zenoh_config: None,
     };
-    let endpoint = match args.transport.as_str() {
-        "zenoh" => format!("tcp/127.0.0.1:{}", p2x_protocol::bus::zenoh::free_loopback_port()?),
+    if args.secure && args.transport != "zenoh" && args.transport != "iceoryx2" {
+        bail!("unknown transport `{}` (iceoryx2, zenoh)", args.transport);
+    }
+    let port = p2x_protocol::bus::zenoh::free_loopback_port()?;
+    let endpoint = match transport_name.as_str() {
+        "zenoh" => format!("tcp/127.0.0.1:{port}"),
         "iceoryx2" => String::new(),
         other => bail!("unknown transport `{other}` (iceoryx2, zenoh)"),
+    };
+    let secure = if args.secure {
+        let dir = std::env::temp_dir().join(format!("{}-certs", transport.fleet));
+        let hosts = ["localhost".to_string(), "127.0.0.1".to_string()];
+        let files = crate::certs_cmd::write_fleet(
+            &transport.fleet,
+            args.robots as u32,
+            &dir,
+            &hosts,
+            &format!("tls/127.0.0.1:{port}"),
+        )?;
+        eprintln!("secure fleet: mutual TLS and access control, certificates in {}", files.dir.display());
+        Some(files)
+    } else {
+        None
     };
     let exe = std::env::current_exe().context("locating the p2x binary")?;
     let summary_path =
         args.summary_json.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("{}.json", transport.fleet)));
     let mut daemon_args: Vec<String> = vec!["daemon".into()];
     daemon_args.extend(transport.child_args(""));
-    if !endpoint.is_empty() {
-        daemon_args.extend(["--zenoh-listen".into(), endpoint.clone()]);
+    match &secure {
+        Some(files) => daemon_args.extend(["--zenoh-config".into(), files.coordinator_config.display().to_string()]),
+        None if !endpoint.is_empty() => daemon_args.extend(["--zenoh-listen".into(), endpoint.clone()]),
+        None => {}
     }
     daemon_args.extend([
         "--strategy".into(),
@@ -205,7 +232,13 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
     children.0.push(("daemon".into(), daemon));
     for (k, s) in starts.iter().enumerate() {
         let mut a: Vec<String> = vec!["agent".into()];
-        a.extend(transport.child_args(&endpoint));
+        match &secure {
+            Some(files) => {
+                a.extend(transport.child_args(""));
+                a.extend(["--zenoh-config".into(), files.robot_config(k as u32 + 1).display().to_string()]);
+            }
+            None => a.extend(transport.child_args(&endpoint)),
+        }
         a.extend(args.world.to_args());
         a.extend([
             "--id".into(),

@@ -3,6 +3,7 @@
 mod agent_cmd;
 mod bench_cmd;
 mod bounds;
+mod certs_cmd;
 mod coord;
 mod daemon_cmd;
 mod dataset_cmd;
@@ -57,6 +58,8 @@ enum Command {
     Predict(predict_cmd::PredictArgs),
     /// Inference benchmark: windows per second at batch 1 and 16 on the chosen backend.
     BenchPredict(predict_cmd::BenchPredictArgs),
+    /// A fleet's CA, robot and coordinator certificates, and mutual-TLS Zenoh configs with access control.
+    Certs(certs_cmd::CertsArgs),
     /// Fuzz the receive path, the coordinator and an agent with seeded hostile input; fails on any panic.
     Fuzz(fuzz_cmd::FuzzArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
@@ -83,6 +86,7 @@ fn main() -> Result<()> {
         Command::Tsp(args) => tsp_cmd::run(args),
         Command::FleetBench(args) => fleet_cmd::run(args),
         Command::Fuzz(args) => fuzz_cmd::run(args),
+        Command::Certs(args) => certs_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),
         Command::Loadtest(args) => loadtest_cmd::run(args),
         Command::BenchTransport(args) => transport_bench_cmd::run(args),

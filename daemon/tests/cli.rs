@@ -61,6 +61,26 @@ fn explore_runs_the_built_in_building() {
 }
 
 #[test]
+fn explore_secure_runs_the_fleet_over_mutual_tls() {
+    let dir = temp("secure");
+    let json = dir.join("summary.json");
+    let out = p2x()
+        .args(["explore", "--secure", "--robots", "2", "--building", "small-office", "--out"])
+        .arg(dir.join("run.png"))
+        .arg("--summary-json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stderr.contains("mutual TLS"), "{stderr}");
+    assert!(stdout.contains("outcome          Complete") && stdout.contains("over zenoh"), "{stdout}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(s["dropped_messages"], 0, "{s}");
+    assert_eq!(s["lost_tiles"], 0, "{s}");
+}
+
+#[test]
 fn bad_input_gives_clear_errors() {
     let dir = temp("bad");
     let manifest = dir.join("m.tsv");
