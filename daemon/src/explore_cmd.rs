@@ -290,8 +290,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         pct(&cycles, 0.99)
     );
     println!(
-        "map tiles        {} merged, {} lost, {} out of order",
-        s["tiles"], s["lost_tiles"], s["out_of_order_tiles"]
+        "map tiles        {} merged, {} lost, {} out of order, {} re-sent by resyncs",
+        s["tiles"], s["lost_tiles"], s["out_of_order_tiles"], s["resynced_tiles"]
     );
     println!("wall time        {:.2} s", t0.elapsed().as_secs_f64());
     println!("picture          {}", args.out.display());

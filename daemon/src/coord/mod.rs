@@ -117,6 +117,7 @@ impl Coordinator {
                 goal_latency_ms: vec![],
                 tiles: 0,
                 lost_tiles: 0,
+                resynced_tiles: 0,
                 out_of_order_tiles: 0,
                 dropped_messages: 0,
                 drops: BTreeMap::new(),
@@ -226,17 +227,29 @@ impl Coordinator {
             r.done = false;
             self.changed = true;
         }
-        let strategy = self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
-        let r = self.robots.entry(id).or_insert_with(|| RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now));
         if fresh {
-            self.joined += 1;
-            tracing::info!("robot {id} ({}) joined at ({}, {})", h.name, h.at.row, h.at.col);
+            let strategy =
+                self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
+            let mut entry = RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now);
+            match self.departed.iter().position(|d| d.robot == id) {
+                Some(k) => {
+                    entry.rejoin(&self.departed.remove(k));
+                    tracing::info!("robot {id} ({}) rejoined at ({}, {})", h.name, h.at.row, h.at.col);
+                }
+                None => {
+                    self.joined += 1;
+                    tracing::info!("robot {id} ({}) joined at ({}, {})", h.name, h.at.row, h.at.col);
+                }
+            }
+            self.robots.insert(id, entry);
             self.changed = true;
         }
+        let Some(r) = self.robots.get_mut(&id) else { return Ok(()) };
         bus.send(Route::Downlink(id), &Envelope::new(id, Message::Welcome(Welcome { coordinator: self.instance })))?;
         if r.resync_sent.is_none_or(|t| now - t > Duration::from_secs(1)) {
             r.resync_sent = Some(now);
             r.reset_sequence();
+            r.resync_requested();
             bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
         }
         Ok(())
@@ -278,7 +291,7 @@ impl Coordinator {
     pub(crate) fn resync_stale(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
         for (&id, r) in &mut self.robots {
             if let Some(lost) = r.stale_gap(now) {
-                self.report.lost_tiles += lost;
+                r.resync_requested();
                 tracing::warn!("robot {id}: {lost} tiles missing for over a second; asking for a resync");
                 r.resync_sent = Some(now);
                 bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
@@ -456,6 +469,8 @@ impl Coordinator {
         let mut robots: Vec<RobotSummary> = self.robots.values().map(|r| r.summary(false)).collect();
         robots.append(&mut self.departed);
         robots.sort_by_key(|r| r.robot);
+        self.report.lost_tiles = robots.iter().map(|r| r.lost_tiles).sum();
+        self.report.resynced_tiles = robots.iter().map(|r| r.resynced_tiles).sum();
         let c = bus.counters();
         let bus_drops = [
             ("malformed", c.malformed),

@@ -56,6 +56,12 @@ pub struct RobotEntry {
     ahead: BTreeSet<u64>,
     /// Since when the oldest gap is open.
     gap_since: Option<Instant>,
+    /// Tiles skipped over in gaps and not yet sent again by a resync.
+    unrecovered: u64,
+    /// Tiles skipped over and then sent again by a completed resync.
+    recovered: u64,
+    /// The highest sequence number when the open resync was asked for.
+    resync_from: Option<u64>,
 }
 
 /// How a tile's sequence number fits.
@@ -89,6 +95,9 @@ impl RobotEntry {
             contiguous: 0,
             ahead: BTreeSet::new(),
             gap_since: None,
+            unrecovered: 0,
+            recovered: 0,
+            resync_from: None,
         }
     }
 
@@ -129,6 +138,31 @@ impl RobotEntry {
         self.gap_since = None;
     }
 
+    /// A resync was asked for: every tile the robot has comes again after
+    /// the highest sequence number seen so far.
+    pub fn resync_requested(&mut self) {
+        self.resync_from = Some(self.highest_seq());
+    }
+
+    /// Tiles skipped and never sent again (the merged map may miss them).
+    pub fn unrecovered(&self) -> u64 {
+        self.unrecovered
+    }
+
+    /// Tiles skipped, then sent again by a resync.
+    pub fn recovered(&self) -> u64 {
+        self.recovered
+    }
+
+    /// Close the open resync once the robot reported a map past it and
+    /// every tile up to that report arrived: the skipped tiles are recovered.
+    fn settle_resync(&mut self) {
+        if self.resync_from.is_some_and(|from| self.reported_seq > from && self.has_map()) {
+            self.recovered += std::mem::take(&mut self.unrecovered);
+            self.resync_from = None;
+        }
+    }
+
     /// The robot says its map has reached sequence number `seq` (pose or
     /// feedback): until every tile up to it has arrived, tiles are missing.
     pub fn report_seq(&mut self, seq: u64, now: Instant) {
@@ -136,6 +170,7 @@ impl RobotEntry {
         if self.reported_seq > self.contiguous {
             self.gap_since.get_or_insert(now);
         }
+        self.settle_resync();
     }
 
     /// Account for a tile's sequence number.
@@ -152,6 +187,7 @@ impl RobotEntry {
             if self.ahead.is_empty() && self.contiguous >= self.reported_seq {
                 self.gap_since = None;
             }
+            self.settle_resync();
             return if was_missing { SeqEvent::Late } else { SeqEvent::InOrder };
         }
         self.ahead.insert(seq);
@@ -161,8 +197,8 @@ impl RobotEntry {
 
     /// Tiles missing for over a second (a gap, or tiles the robot reported
     /// that never came, e.g. sent before it was registered or lost with a
-    /// resync request): count them as lost and skip past them; the caller
-    /// asks for a resync, which sends the whole map again.
+    /// resync request): skip past them, counted as unrecovered until a
+    /// resync sends the whole map again; the caller asks for it.
     pub fn stale_gap(&mut self, now: Instant) -> Option<u64> {
         let since = self.gap_since?;
         if now - since < Duration::from_secs(1) {
@@ -173,6 +209,7 @@ impl RobotEntry {
         self.contiguous = top;
         self.ahead.clear();
         self.gap_since = None;
+        self.unrecovered += lost;
         Some(lost)
     }
 
@@ -185,7 +222,20 @@ impl RobotEntry {
             goals: self.goals,
             left,
             left_at_s: None,
+            lost_tiles: self.unrecovered,
+            resynced_tiles: self.recovered,
             trail: self.trail.clone(),
         }
+    }
+
+    /// Take over what the coordinator knew of this robot before it left:
+    /// its trail, goal count and tiles still missing (a resync recovers them).
+    pub fn rejoin(&mut self, before: &RobotSummary) {
+        let mut trail = before.trail.clone();
+        trail.extend(self.trail.iter().copied().filter(|&c| Some(&c) != before.trail.last()));
+        self.trail = trail;
+        self.goals += before.goals;
+        self.unrecovered += before.lost_tiles;
+        self.recovered += before.resynced_tiles;
     }
 }

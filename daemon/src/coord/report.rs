@@ -69,6 +69,10 @@ pub struct RobotSummary {
     pub left: bool,
     /// When the coordinator noticed it had left (s since the coordinator started).
     pub left_at_s: Option<f64>,
+    /// Its tiles skipped in sequence gaps and never sent again.
+    pub lost_tiles: u64,
+    /// Its tiles skipped in gaps, then sent again by a resync.
+    pub resynced_tiles: u64,
     /// Cells it reported standing on, in order.
     #[serde(skip)]
     pub trail: Vec<CellPos>,
@@ -91,8 +95,12 @@ pub struct CoordinatorReport {
     pub goal_latency_ms: Vec<f64>,
     /// Map tiles merged.
     pub tiles: u64,
-    /// Tiles never received (sequence gaps).
+    /// Tiles never received: skipped in a sequence gap and not sent again by
+    /// a resync (the sum over robots).
     pub lost_tiles: u64,
+    /// Tiles skipped in a gap (or sent to a previous coordinator) that a
+    /// resync sent again.
+    pub resynced_tiles: u64,
     /// Tiles that arrived after a later one.
     pub out_of_order_tiles: u64,
     /// Messages dropped, whatever the cause (the sum of `drops`).

@@ -277,3 +277,26 @@ fn a_gap_closed_in_time_is_not_lost() {
     assert_eq!(r.stale_gap(t0 + Duration::from_secs(2)), Some(1));
     assert_eq!(r.contiguous_seq(), 5);
 }
+
+#[test]
+fn tiles_skipped_then_resent_by_a_resync_are_not_lost() {
+    let t0 = std::time::Instant::now();
+    let mut r = entry();
+    // a restarted coordinator: the robot's numbering is at 500 already
+    r.resync_requested();
+    r.report_seq(500, t0);
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(2)), Some(500));
+    assert_eq!((r.unrecovered(), r.recovered()), (500, 0));
+    r.resync_requested();
+    // the resync: every tile again, numbered on, and a pose naming the last
+    for seq in 501..=540 {
+        r.sequence(seq, t0);
+    }
+    assert_eq!(r.unrecovered(), 500, "not done until the robot reports past the resync");
+    r.report_seq(540, t0);
+    assert_eq!((r.unrecovered(), r.recovered()), (0, 500));
+    // a gap that no resync fills stays lost
+    r.report_seq(545, t0);
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(4)), Some(5));
+    assert_eq!(r.summary(true).lost_tiles, 5);
+}
