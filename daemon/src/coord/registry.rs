@@ -145,11 +145,13 @@ impl RobotEntry {
     }
 
     /// Tiles skipped and never sent again (the merged map may miss them).
+    #[cfg(test)]
     pub fn unrecovered(&self) -> u64 {
         self.unrecovered
     }
 
     /// Tiles skipped, then sent again by a resync.
+    #[cfg(test)]
     pub fn recovered(&self) -> u64 {
         self.recovered
     }
