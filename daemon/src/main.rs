@@ -4,6 +4,7 @@ mod agent_cmd;
 mod bench_cmd;
 mod bounds;
 mod certs_cmd;
+mod chaos_cmd;
 mod coord;
 mod daemon_cmd;
 mod dataset_cmd;
@@ -60,6 +61,8 @@ enum Command {
     BenchPredict(predict_cmd::BenchPredictArgs),
     /// A fleet's CA, robot and coordinator certificates, and mutual-TLS Zenoh configs with access control.
     Certs(certs_cmd::CertsArgs),
+    /// Seeded fault injection over a whole Zenoh mission: kills, restarts, pauses and a hostile peer; a JSON report.
+    Chaos(chaos_cmd::ChaosArgs),
     /// Fuzz the receive path, the coordinator and an agent with seeded hostile input; fails on any panic.
     Fuzz(fuzz_cmd::FuzzArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
@@ -87,6 +90,7 @@ fn main() -> Result<()> {
         Command::FleetBench(args) => fleet_cmd::run(args),
         Command::Fuzz(args) => fuzz_cmd::run(args),
         Command::Certs(args) => certs_cmd::run(args),
+        Command::Chaos(args) => chaos_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),
         Command::Loadtest(args) => loadtest_cmd::run(args),
         Command::BenchTransport(args) => transport_bench_cmd::run(args),

@@ -121,6 +121,7 @@ impl Coordinator {
                 out_of_order_tiles: 0,
                 dropped_messages: 0,
                 drops: BTreeMap::new(),
+                left_reasons: BTreeMap::new(),
                 messages: 0,
                 wall_s: 0.0,
                 merged: None,
@@ -302,6 +303,7 @@ impl Coordinator {
 
     fn leave(&mut self, id: RobotId, why: &str) {
         if let Some(r) = self.robots.remove(&id) {
+            *self.report.left_reasons.entry(why.to_string()).or_default() += 1;
             if self.finished {
                 tracing::info!("robot {id} left ({why})");
             } else {

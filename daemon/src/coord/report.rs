@@ -109,6 +109,8 @@ pub struct CoordinatorReport {
     /// wrong_version, invalid, spoofed, wrong_key) and the coordinator's
     /// (out_of_frame, seq_window, bad_tile, unregistered, frame_mismatch).
     pub drops: BTreeMap<String, u64>,
+    /// Why robots left, and how often (`said bye`, `silent`, `liveliness token gone`).
+    pub left_reasons: BTreeMap<String, u64>,
     /// Messages received.
     pub messages: u64,
     /// Wall time (s).
