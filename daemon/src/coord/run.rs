@@ -29,6 +29,87 @@ pub fn run_coordinator(
     let max_runtime = config.max_runtime_s;
     let exit_when_finished = config.exit_when_finished;
     let mut c = Coordinator::new(config, instance);
+    let beat = Heartbeat::default();
+    let done = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        s.spawn(|| beat.run(bus, status_every, &done));
+        let r = drive(
+            bus,
+            &mut c,
+            &inbox,
+            presence.as_ref(),
+            &beat,
+            shutdown,
+            on_status,
+            t0,
+            cycle_every,
+            status_every,
+            silence,
+            max_runtime,
+            exit_when_finished,
+        );
+        done.store(true, Ordering::Relaxed);
+        r
+    })?;
+    // what already arrived is merged and counted, not dropped with the process
+    let now = Instant::now();
+    while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
+        c.handle(bus, e, now)?;
+    }
+    Ok(c.finish_report(t0.elapsed(), bus))
+}
+
+/// The last status published, sent again by a thread of its own whenever
+/// the loop has been silent for longer than the status period (a planning
+/// cycle on a huge map): robots keep hearing the coordinator and stay
+/// registered, and liveness never waits for planning.
+#[derive(Default)]
+struct Heartbeat {
+    last: std::sync::Mutex<Option<(Instant, CoordinatorStatus)>>,
+}
+
+impl Heartbeat {
+    fn published(&self, s: &CoordinatorStatus) {
+        if let Ok(mut last) = self.last.lock() {
+            *last = Some((Instant::now(), s.clone()));
+        }
+    }
+    fn run(&self, bus: &dyn Bus, every: Duration, done: &AtomicBool) {
+        let every = every.max(Duration::from_millis(50));
+        while !done.load(Ordering::Relaxed) {
+            std::thread::sleep(every / 4);
+            let due = self.last.lock().ok().and_then(|mut last| match last.as_mut() {
+                Some((at, s)) if at.elapsed() > every + every / 2 => {
+                    *at = Instant::now();
+                    Some(s.clone())
+                }
+                _ => None,
+            });
+            if let Some(s) = due {
+                let _ = bus.send(Route::Status, &Envelope::new(0, Message::Status(s)));
+            }
+        }
+    }
+}
+
+/// The loop: events, timers, status, until the end.
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    bus: &dyn Bus,
+    c: &mut Coordinator,
+    inbox: &p2x_protocol::bus::Inbox,
+    presence: Option<&std::sync::mpsc::Receiver<Presence>>,
+    beat: &Heartbeat,
+    shutdown: &AtomicBool,
+    on_status: &mut dyn FnMut(&CoordinatorStatus),
+    t0: Instant,
+    cycle_every: Duration,
+    status_every: Duration,
+    silence: Duration,
+    max_runtime: f64,
+    exit_when_finished: bool,
+) -> Result<()> {
+    let instance = c.instance;
     let (mut last_cycle, mut last_status) = (t0, t0);
     let mut cycle_ms = 0.0;
     let mut finished_at: Option<Instant> = None;
@@ -60,7 +141,7 @@ pub fn run_coordinator(
                 bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
             }
         }
-        if let Some(p) = &presence {
+        if let Some(p) = presence {
             while let Ok(ev) = p.try_recv() {
                 if let Presence::Left(id) = ev {
                     c.leave(id, "liveliness token gone");
@@ -92,6 +173,7 @@ pub fn run_coordinator(
             last_status = now;
             let s = c.status(cycle_ms);
             on_status(&s);
+            beat.published(&s);
             bus.send(Route::Status, &Envelope::new(0, Message::Status(s)))?;
             if c.finished {
                 // the end, repeated until every robot has said bye
@@ -122,14 +204,49 @@ pub fn run_coordinator(
         tracing::warn!("coordinator stopping before exploration finished; telling the robots");
         let _ = bus.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: instance })));
     }
-    // what already arrived is merged and counted, not dropped with the process
-    let now = Instant::now();
-    while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
-        c.handle(bus, e, now)?;
-    }
-    Ok(c.finish_report(t0.elapsed(), bus))
+    Ok(())
 }
 
 fn now_ns() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use p2x_protocol::bus::memory::MemoryBus;
+
+    #[test]
+    fn the_heartbeat_speaks_while_the_loop_is_busy_and_only_then() {
+        let bus = MemoryBus::new();
+        let heard = bus.listen(Listen::Status).unwrap();
+        let (beat, done) = (Heartbeat::default(), AtomicBool::new(false));
+        let every = Duration::from_millis(100);
+        let s = CoordinatorStatus {
+            coordinator: 3,
+            cycles: 0,
+            cycle_ms: 0.0,
+            stages: vec![],
+            robots: vec![],
+            known_cells: 0,
+            free_cells: 0,
+            frontiers: 0,
+            open_rooms: 0,
+            finished: false,
+        };
+        std::thread::scope(|sc| {
+            sc.spawn(|| beat.run(&bus, every, &done));
+            // the loop publishes on time: the heartbeat stays quiet
+            for _ in 0..6 {
+                beat.published(&s);
+                std::thread::sleep(every / 2);
+            }
+            assert!(heard.try_recv().is_err(), "the heartbeat spoke over a live loop");
+            // the loop blocks for a second (a long planning cycle): statuses keep coming
+            std::thread::sleep(Duration::from_secs(1));
+            done.store(true, Ordering::Relaxed);
+        });
+        let beats = std::iter::from_fn(|| heard.try_recv().ok()).count();
+        assert!((4..=8).contains(&beats), "{beats} heartbeats in a 1 s stall at a 100 ms period");
+    }
 }
