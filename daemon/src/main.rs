@@ -15,6 +15,7 @@ mod loadtest_cmd;
 mod model_args;
 mod predict_cmd;
 mod progress;
+mod router_cmd;
 mod segment_cmd;
 mod shell_args;
 mod transport_bench_cmd;
@@ -63,6 +64,8 @@ enum Command {
     Certs(certs_cmd::CertsArgs),
     /// Seeded fault injection over a whole Zenoh mission: kills, restarts, pauses and a hostile peer; a JSON report.
     Chaos(chaos_cmd::ChaosArgs),
+    /// A plain Zenoh router for robots and the daemon to connect to (where `zenohd` is not installed).
+    Router(router_cmd::RouterArgs),
     /// Fuzz the receive path, the coordinator and an agent with seeded hostile input; fails on any panic.
     Fuzz(fuzz_cmd::FuzzArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
@@ -91,6 +94,7 @@ fn main() -> Result<()> {
         Command::Fuzz(args) => fuzz_cmd::run(args),
         Command::Certs(args) => certs_cmd::run(args),
         Command::Chaos(args) => chaos_cmd::run(args),
+        Command::Router(args) => router_cmd::run(args),
         Command::Dataset(args) => dataset_cmd::run(args),
         Command::Loadtest(args) => loadtest_cmd::run(args),
         Command::BenchTransport(args) => transport_bench_cmd::run(args),
