@@ -265,6 +265,15 @@ pub fn run_with(
                     let (tx, ty) = frame.tiles();
                     out.dirty.extend((0..ty).flat_map(|y| (0..tx).map(move |x| (x, y))));
                 }
+                Message::ResyncSince(since) => {
+                    // only the tiles the coordinator may not have: last sent after `since`
+                    let again: Vec<(u32, u32)> =
+                        out.sent.iter().filter(|(_, (_, seq))| *seq > since).map(|(k, _)| *k).collect();
+                    for key in again {
+                        out.sent.remove(&key);
+                        out.dirty.insert(key);
+                    }
+                }
                 Message::CancelGoal(plan_id) if following.as_ref().is_some_and(|f| !f.solo && f.plan_id == plan_id) => {
                     following = None;
                     out.feedback(&map, plan_id, GoalStatus::Cleared, at, false)?;
@@ -490,8 +499,8 @@ struct Outbox<'b> {
     id: RobotId,
     /// Tiles that may have changed.
     dirty: BTreeSet<(u32, u32)>,
-    /// What was last sent of each tile.
-    sent: HashMap<(u32, u32), Vec<u8>>,
+    /// What was last sent of each tile, and under which sequence number.
+    sent: HashMap<(u32, u32), (Vec<u8>, u64)>,
     /// Sequence number of the last tile sent.
     seq: u64,
 }
@@ -502,13 +511,13 @@ impl Outbox<'_> {
     fn flush(&mut self, map: &Grid) -> Result<(), BusError> {
         for key in std::mem::take(&mut self.dirty) {
             let packed = pack_tile(map, key.0, key.1);
-            if self.sent.get(&key) == Some(&packed) {
+            if self.sent.get(&key).is_some_and(|(last, _)| *last == packed) {
                 continue;
             }
             self.seq += 1;
             let tile = MapTile { seq: self.seq, tx: key.0, ty: key.1, packed: packed.clone() };
             self.bus.send(Route::Uplink(self.id), &Envelope::new(self.id, Message::MapTile(tile)))?;
-            self.sent.insert(key, packed);
+            self.sent.insert(key, (packed, self.seq));
         }
         Ok(())
     }

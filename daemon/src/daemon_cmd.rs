@@ -60,6 +60,13 @@ pub struct DaemonArgs {
     /// Write the merged map as ASCII (`.` free, `#` occupied, `?` unknown).
     #[arg(long)]
     pub map_out: Option<PathBuf>,
+    /// Save the merged map, registry, paths and blacklist here every
+    /// `--snapshot-every` seconds and on exit, and resume from it at start.
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
+    /// How often to save the state (s).
+    #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 2.0)]
+    pub snapshot_every: f64,
     /// Print a progress line at most this often (s); 0 = never.
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 2.0)]
     pub progress_every: f64,
@@ -105,6 +112,8 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         exit_when_finished: !args.keep_running,
         max_runtime_s: args.max_runtime,
         expect_robots: args.expect_robots,
+        state_dir: args.state_dir.clone(),
+        snapshot_every_s: args.snapshot_every,
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;

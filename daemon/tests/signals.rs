@@ -50,6 +50,10 @@ fn terminate(child: &Child) {
 const WORLD: [&str; 6] = ["--building", "small-office", "--seed", "3", "--resolution", "0.2"];
 
 fn daemon(fleet: &str, dir: &std::path::Path, extra: &[&str]) -> Child {
+    daemon_logged(fleet, dir, extra, Stdio::null())
+}
+
+fn daemon_logged(fleet: &str, dir: &std::path::Path, extra: &[&str], stderr: Stdio) -> Child {
     p2x()
         .args(["daemon", "--transport", "iceoryx2", "--fleet", fleet])
         .args(WORLD)
@@ -60,6 +64,7 @@ fn daemon(fleet: &str, dir: &std::path::Path, extra: &[&str]) -> Child {
         .arg("--map-out")
         .arg(dir.join("merged.txt"))
         .stdout(Stdio::null())
+        .stderr(stderr)
         .spawn()
         .unwrap()
 }
@@ -118,4 +123,36 @@ fn an_agent_restarted_within_the_silence_timeout_finishes_the_mission() {
     assert!(summary["coverage"].as_f64().unwrap() >= 0.99, "{}", summary["coverage"]);
     let status = wait(&mut procs.0[2], Duration::from_secs(20));
     assert!(status.success(), "the restarted agent finished: {status}");
+}
+
+#[test]
+fn a_daemon_killed_and_restarted_from_its_state_dir_resumes_the_map() {
+    let dir = temp("state");
+    let state = dir.join("state");
+    let fleet = format!("st{}", std::process::id());
+    let state_args = ["--state-dir", state.to_str().unwrap(), "--snapshot-every", "0.5"];
+    let mut procs = Procs(vec![daemon(&fleet, &dir, &state_args)]);
+    procs.0.push(agent(&fleet, 1, 20, &dir.join("agent.log")));
+    std::thread::sleep(Duration::from_secs(4));
+    procs.0[0].kill().unwrap(); // -9: only the snapshots survive
+    let _ = procs.0[0].wait();
+    assert!(state.join("coordinator.state").exists(), "a snapshot was written");
+    let log = std::fs::File::create(dir.join("daemon2.log")).unwrap();
+    procs.0[0] = daemon_logged(&fleet, &dir, &state_args, Stdio::from(log));
+    let status = wait(&mut procs.0[0], Duration::from_secs(150));
+    let log = std::fs::read_to_string(dir.join("daemon2.log")).unwrap();
+    assert!(status.success(), "{status}\n{log}");
+    assert!(log.contains("resumed from"), "{log}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["finished"], true, "{summary}");
+    assert!(summary["coverage"].as_f64().unwrap() >= 0.99, "{summary}");
+    assert_eq!(summary["lost_tiles"], 0, "{summary}");
+    // only what changed since the snapshot came again, not the whole map
+    let (tiles, resent) = (summary["tiles"].as_u64().unwrap(), summary["resynced_tiles"].as_u64().unwrap());
+    assert!(resent * 2 < tiles, "{resent} of {tiles} tiles re-sent");
+    let robot = &summary["robots"][0];
+    assert!(robot["goals"].as_u64().unwrap() > 1, "the robot's goal count carried over: {robot}");
+    let status = wait(&mut procs.0[1], Duration::from_secs(20));
+    assert!(status.success(), "the agent never noticed a restart it did not need to: {status}");
 }

@@ -347,6 +347,7 @@ mod tests {
             Message::Welcome(Welcome { coordinator: 9 }),
             Message::Refused(Refused { reason: "no".into() }),
             Message::ResyncRequest,
+            Message::ResyncSince(40),
             Message::CancelGoal(4),
             Message::Pose(Pose { seq: 1, at, yaw_rad: 0.5, path_m: 2.0, mode: RobotMode::Following, map_seq: 4 }),
             Message::Goal(Goal {

@@ -107,7 +107,8 @@ pub fn message(r: &mut FuzzRng) -> Message {
             let n = if r.chance(80) { 4096 } else { r.len(5000, 4096) };
             Message::MapTile(MapTile { seq: r.u64(64), tx: r.u32(3), ty: r.u32(3), packed: states(r, n) })
         }
-        4 => Message::ResyncRequest,
+        4 if r.chance(50) => Message::ResyncRequest,
+        4 => Message::ResyncSince(r.u64(64)),
         5 => Message::Pose(Pose {
             seq: r.u64(64),
             at: cell(r),

@@ -8,7 +8,7 @@
 //! | `p2x/<fleet>/robot/<id>/feedback` | robot → coordinator | `Feedback` |
 //! | `p2x/<fleet>/robot/<id>/bye` | robot → coordinator | `Bye` |
 //! | `p2x/<fleet>/robot/<id>/goal` | coordinator → robot | `Goal` |
-//! | `p2x/<fleet>/robot/<id>/control` | coordinator → robot | `Welcome`, `Refused`, `ResyncRequest` |
+//! | `p2x/<fleet>/robot/<id>/control` | coordinator → robot | `Welcome`, `Refused`, `ResyncRequest`, `ResyncSince` |
 //! | `p2x/<fleet>/coordinator/status` | coordinator → all | `CoordinatorStatus` |
 //! | `p2x/<fleet>/robot/<id>/scan` | robot's sensor bridge → its agent | `Scan` |
 //! | `p2x/<fleet>/alive/<id>` | liveliness token | robot presence |

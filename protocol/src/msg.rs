@@ -294,6 +294,9 @@ pub enum Message {
     MapTile(MapTile),
     /// Coordinator → robot: send every tile again.
     ResyncRequest,
+    /// Coordinator → robot: send again every tile last sent after this
+    /// sequence number (a coordinator resumed from its saved state).
+    ResyncSince(u64),
     /// Robot → coordinator: pose.
     Pose(Pose),
     /// Coordinator → robot: goal.
@@ -326,7 +329,7 @@ impl Message {
     pub fn kind(&self) -> &'static str {
         match self {
             Message::Hello(_) => "hello",
-            Message::Welcome(_) | Message::Refused(_) | Message::ResyncRequest => "control",
+            Message::Welcome(_) | Message::Refused(_) | Message::ResyncRequest | Message::ResyncSince(_) => "control",
             Message::MapTile(_) => "map",
             Message::Pose(_) => "pose",
             Message::Goal(_) | Message::CancelGoal(_) => "goal",

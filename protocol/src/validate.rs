@@ -167,6 +167,7 @@ pub fn check(m: &Message) -> Result<(), Invalid> {
         | Message::Welcome(_)
         | Message::Stopping(_)
         | Message::ResyncRequest
+        | Message::ResyncSince(_)
         | Message::CancelGoal(_)
         | Message::Bye => Ok(()),
     }

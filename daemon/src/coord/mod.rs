@@ -25,6 +25,7 @@
 mod registry;
 mod report;
 mod run;
+mod state;
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -251,7 +252,9 @@ impl Coordinator {
             r.resync_sent = Some(now);
             r.reset_sequence();
             r.resync_requested();
-            bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
+            // what it sent after the last tile in order (everything, for a new robot)
+            let since = r.contiguous_seq();
+            bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncSince(since)))?;
         }
         Ok(())
     }
@@ -291,11 +294,12 @@ impl Coordinator {
     /// tile arrives: a robot waiting for its first goal sends no more).
     pub(crate) fn resync_stale(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
         for (&id, r) in &mut self.robots {
+            let since = r.contiguous_seq();
             if let Some(lost) = r.stale_gap(now) {
                 r.resync_requested();
-                tracing::warn!("robot {id}: {lost} tiles missing for over a second; asking for a resync");
+                tracing::warn!("robot {id}: {lost} tiles missing for over a second; asking for those since {since}");
                 r.resync_sent = Some(now);
-                bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncRequest))?;
+                bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncSince(since)))?;
             }
         }
         Ok(())

@@ -64,6 +64,29 @@ pub struct RobotEntry {
     resync_from: Option<u64>,
 }
 
+/// What a snapshot keeps of a registered robot (see `state.rs`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct SavedRobot {
+    /// Id.
+    pub id: RobotId,
+    /// Name from its hello.
+    pub name: String,
+    /// Last reported cell (row, col).
+    pub at: (u32, u32),
+    /// Path it reported (m).
+    pub path_m: f64,
+    /// Cells it reported, in order.
+    pub trail: Vec<(u32, u32)>,
+    /// Goals sent.
+    pub goals: u64,
+    /// Highest sequence number with every earlier one received.
+    pub contiguous: u64,
+    /// Tiles skipped and not yet sent again.
+    pub unrecovered: u64,
+    /// Tiles skipped, then sent again.
+    pub recovered: u64,
+}
+
 /// How a tile's sequence number fits.
 pub enum SeqEvent {
     /// The next one expected.
@@ -99,6 +122,37 @@ impl RobotEntry {
             recovered: 0,
             resync_from: None,
         }
+    }
+
+    /// What a snapshot keeps of it.
+    pub fn saved(&self) -> SavedRobot {
+        SavedRobot {
+            id: self.id,
+            name: self.name.clone(),
+            at: (self.at.row, self.at.col),
+            path_m: self.path_m,
+            trail: self.trail.iter().map(|c| (c.row, c.col)).collect(),
+            goals: self.goals,
+            contiguous: self.contiguous,
+            unrecovered: self.unrecovered,
+            recovered: self.recovered,
+        }
+    }
+
+    /// A robot from a snapshot, heard `now` (it is dropped after the silence
+    /// timeout unless it speaks). The tiles it sent after the snapshot open a
+    /// gap, and the gap asks for them alone (`ResyncSince`).
+    pub fn restored(saved: &SavedRobot, strategy: Box<dyn Strategy>, now: Instant) -> Self {
+        let at = CellPos::new(saved.at.0, saved.at.1);
+        let mut r = Self::new(saved.id, saved.name.clone(), at, strategy, now);
+        r.path_m = saved.path_m;
+        r.trail = saved.trail.iter().map(|&(row, col)| CellPos::new(row, col)).collect();
+        r.goals = saved.goals;
+        r.contiguous = saved.contiguous;
+        r.reported_seq = saved.contiguous;
+        r.unrecovered = saved.unrecovered;
+        r.recovered = saved.recovered;
+        r
     }
 
     /// Record a reported pose.

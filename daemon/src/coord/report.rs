@@ -34,6 +34,10 @@ pub struct CoordinatorConfig {
     /// Hold planning until this many robots have joined (at most 10 s), so a
     /// fleet starts together; exploration cannot finish before they have.
     pub expect_robots: usize,
+    /// Save the state here (and resume from it at start); `None` = keep nothing.
+    pub state_dir: Option<std::path::PathBuf>,
+    /// Save the state this often (s).
+    pub snapshot_every_s: f64,
 }
 
 impl Default for CoordinatorConfig {
@@ -50,6 +54,8 @@ impl Default for CoordinatorConfig {
             exit_when_finished: true,
             max_runtime_s: 0.0,
             expect_robots: 0,
+            state_dir: None,
+            snapshot_every_s: 2.0,
         }
     }
 }

@@ -3,7 +3,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use p2x_protocol::bus::{Bus, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
@@ -28,7 +28,11 @@ pub fn run_coordinator(
     let silence = duration_s(config.silence_timeout_s);
     let max_runtime = config.max_runtime_s;
     let exit_when_finished = config.exit_when_finished;
+    let state_dir = config.state_dir.clone();
     let mut c = Coordinator::new(config, instance);
+    if let Some(dir) = &state_dir {
+        c.load_state(dir, t0)?;
+    }
     let beat = Heartbeat::default();
     let done = AtomicBool::new(false);
     std::thread::scope(|s| {
@@ -55,6 +59,9 @@ pub fn run_coordinator(
     let now = Instant::now();
     while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
         c.handle(bus, e, now)?;
+    }
+    if let Some(dir) = &state_dir {
+        c.save_state(dir).with_context(|| format!("saving the state to {}", dir.display()))?;
     }
     Ok(c.finish_report(t0.elapsed(), bus))
 }
@@ -110,7 +117,8 @@ fn drive(
     exit_when_finished: bool,
 ) -> Result<()> {
     let instance = c.instance;
-    let (mut last_cycle, mut last_status) = (t0, t0);
+    let (mut last_cycle, mut last_status, mut last_save) = (t0, t0, t0);
+    let save_every = duration_s(c.config.snapshot_every_s);
     let mut cycle_ms = 0.0;
     let mut finished_at: Option<Instant> = None;
     while !shutdown.load(Ordering::Relaxed) {
@@ -168,6 +176,12 @@ fn drive(
         }
         if c.finished && finished_at.is_none() {
             finished_at = Some(now);
+        }
+        if let Some(dir) = c.config.state_dir.as_ref().filter(|_| now - last_save >= save_every) {
+            last_save = now;
+            if let Err(e) = c.save_state(dir) {
+                c.log.warn("state", || format!("could not save the state: {e:#}"));
+            }
         }
         if now - last_status >= status_every || finished_at == Some(now) {
             last_status = now;
