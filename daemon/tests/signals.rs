@@ -156,3 +156,59 @@ fn a_daemon_killed_and_restarted_from_its_state_dir_resumes_the_map() {
     let status = wait(&mut procs.0[1], Duration::from_secs(20));
     assert!(status.success(), "the agent never noticed a restart it did not need to: {status}");
 }
+
+/// The children of process `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(child) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else { continue };
+        // pid (comm) state ppid …: the comm may hold spaces, so read after the last ')'
+        let ppid = stat.rsplit_once(')').and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok());
+        if ppid == Some(pid) {
+            out.push(child);
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .is_ok_and(|s| !s.rsplit_once(')').is_some_and(|(_, r)| r.trim_start().starts_with('Z')))
+}
+
+fn explore(dir: &std::path::Path) -> Child {
+    p2x()
+        .args(["explore", "--building", "small-office", "--robots", "2", "--step-hz", "5", "--out"])
+        .arg(dir.join("run.png"))
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("explore.log")).unwrap())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn explore_forwards_sigterm_to_its_children_and_fails_when_one_dies() {
+    let dir = temp("explore");
+    // SIGTERM: forwarded, every child gone, a clear error
+    let mut run = explore(&dir);
+    std::thread::sleep(Duration::from_secs(3));
+    let kids = children_of(run.id());
+    assert_eq!(kids.len(), 3, "daemon and two agents");
+    terminate(&run);
+    let status = wait(&mut run, Duration::from_secs(20));
+    let log = std::fs::read_to_string(dir.join("explore.log")).unwrap();
+    assert!(!status.success() && log.contains("stopped by a signal"), "{status}\n{log}");
+    assert!(kids.iter().all(|&k| !alive(k)), "children left running after SIGTERM");
+    // an agent killed under it: explore ends at once with the agent named
+    let mut run = explore(&dir);
+    std::thread::sleep(Duration::from_secs(3));
+    let kids = children_of(run.id());
+    let agent = *kids.iter().max().unwrap(); // started last
+    let pid = rustix::process::Pid::from_raw(agent as i32).unwrap();
+    rustix::process::kill_process(pid, rustix::process::Signal::KILL).unwrap();
+    let status = wait(&mut run, Duration::from_secs(20));
+    let log = std::fs::read_to_string(dir.join("explore.log")).unwrap();
+    assert!(!status.success() && log.contains("agent 2 failed"), "{status}\n{log}");
+    assert!(kids.iter().all(|&k| !alive(k)), "children left running after an agent died");
+}
