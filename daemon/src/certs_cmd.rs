@@ -1,7 +1,10 @@
 //! `p2x certs`: a fleet's certificate authority, one certificate per robot
-//! (common name = its id) and one for the coordinator, and the Zenoh configs
-//! that use them: the coordinator as a mutual-TLS router whose access control
-//! confines robot K to `p2x/<fleet>/robot/K/**`, and each robot as a client.
+//! (common name = its id), one for the coordinator and one for a router, and
+//! the Zenoh configs that use them: the coordinator as a mutual-TLS router
+//! whose access control confines robot K to `p2x/<fleet>/robot/K/**`
+//! (`coordinator.json5`), or a standalone router with the same access control
+//! (`router.json5`) and the coordinator as its client
+//! (`coordinator-client.json5`); each robot a client (`robot-K.json5`).
 
 use std::path::{Path, PathBuf};
 
@@ -83,10 +86,31 @@ fn quoted(p: &Path) -> String {
 /// The coordinator's access control: default deny; robot K may publish and
 /// hold its token only under its own keys and read only its own keys and
 /// the status.
-fn access_control(fleet: &str, robots: u32) -> serde_json::Value {
+fn access_control(fleet: &str, robots: u32, coordinator_is_client: bool) -> serde_json::Value {
     let mut rules = Vec::new();
     let mut subjects = Vec::new();
     let mut policies = Vec::new();
+    if coordinator_is_client {
+        // a standalone router: the coordinator (its own certificate) may do anything in the fleet
+        let all = [
+            "put",
+            "delete",
+            "declare_subscriber",
+            "query",
+            "declare_queryable",
+            "reply",
+            "liveliness_token",
+            "declare_liveliness_subscriber",
+            "liveliness_query",
+        ];
+        rules.push(serde_json::json!({
+            "id": "coordinator", "flows": ["ingress", "egress"], "permission": "allow",
+            "messages": all, "key_exprs": [format!("p2x/{fleet}/**")],
+        }));
+        subjects.push(serde_json::json!({ "id": "coordinator", "cert_common_names": [COORDINATOR_CN] }));
+        policies
+            .push(serde_json::json!({ "id": "coordinator", "rules": ["coordinator"], "subjects": ["coordinator"] }));
+    }
     for k in 1..=robots {
         let own = format!("p2x/{fleet}/robot/{k}/**");
         let status = format!("p2x/{fleet}/coordinator/status");
@@ -117,6 +141,24 @@ fn access_control(fleet: &str, robots: u32) -> serde_json::Value {
         "enabled": true, "default_permission": "deny",
         "rules": rules, "subjects": subjects, "policies": policies,
     })
+}
+
+/// A Zenoh client config with its own certificate.
+fn client_config(fleet: &str, who: &str, endpoint: &str, ca: &Path, cert: &Path, key: &Path) -> String {
+    format!(
+        "// p2x fleet `{fleet}`, {who}: a Zenoh client of the fleet's router, with its own certificate.\n\
+         // Made by `p2x certs`; pass it as `--zenoh-config <this file>` with `--transport zenoh --fleet {fleet}`.\n\
+         {{\n  mode: \"client\",\n\
+         \x20 // keep trying: robots may start before the coordinator, and it may restart\n\
+         \x20 connect: {{ endpoints: [\"{endpoint}\"], timeout_ms: -1, exit_on_failure: false }},\n\
+         \x20 scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n\
+         \x20 transport: {{ link: {{ tls: {{\n\
+         \x20   root_ca_certificate: {}, connect_certificate: {}, connect_private_key: {},\n\
+         \x20   enable_mtls: true, verify_name_on_connect: true }} }} }},\n}}\n",
+        quoted(ca),
+        quoted(cert),
+        quoted(key)
+    )
 }
 
 /// Write the CA, the certificates and the Zenoh configs of a fleet to `dir`.
@@ -158,27 +200,38 @@ pub fn write_fleet(fleet: &str, robots: u32, dir: &Path, hosts: &[String], endpo
         quoted(&ca_pem),
         quoted(&c_pem),
         quoted(&c_key),
-        serde_json::to_string_pretty(&access_control(fleet, robots))?
+        serde_json::to_string_pretty(&access_control(fleet, robots, false))?
     );
     let coordinator_config = write(&dir, "coordinator.json5", &coordinator)?;
+    // the other topology: a standalone router (zenohd or `p2x router`) with the
+    // same access control, the coordinator one of its clients
+    let (cert, key) = issue("router", hosts, &ca, &ca_key)?;
+    let (r_pem, r_key) = (write(&dir, "router.pem", &cert.pem())?, write(&dir, "router.key", &key.serialize_pem())?);
+    let router = format!(
+        "// p2x fleet `{fleet}`: a standalone Zenoh router with mutual TLS and access control.\n\
+         // Made by `p2x certs`; run `zenohd -c <this file>` or `p2x router --zenoh-config <this file>`.\n\
+         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{endpoint}\"] }},\n\
+         \x20 scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n\
+         \x20 transport: {{ link: {{ rx: {{ max_message_size: {max} }}, tls: {{\n\
+         \x20   root_ca_certificate: {}, listen_certificate: {}, listen_private_key: {},\n\
+         \x20   enable_mtls: true, verify_name_on_connect: true }} }} }},\n\
+         \x20 access_control: {},\n}}\n",
+        quoted(&ca_pem),
+        quoted(&r_pem),
+        quoted(&r_key),
+        serde_json::to_string_pretty(&access_control(fleet, robots, true))?
+    );
+    write(&dir, "router.json5", &router)?;
+    write(
+        &dir,
+        "coordinator-client.json5",
+        &client_config(fleet, "the coordinator", endpoint, &ca_pem, &c_pem, &c_key),
+    )?;
     for k in 1..=robots {
         let (cert, key) = issue(&k.to_string(), &[format!("robot-{k}")], &ca, &ca_key)?;
         let pem = write(&dir, &format!("robot-{k}.pem"), &cert.pem())?;
         let key = write(&dir, &format!("robot-{k}.key"), &key.serialize_pem())?;
-        let robot = format!(
-            "// p2x fleet `{fleet}`, robot {k}: a Zenoh client of the coordinator, with its own certificate.\n\
-             // Made by `p2x certs`; run `p2x agent --transport zenoh --fleet {fleet} --id {k} --zenoh-config <this file>`.\n\
-             {{\n  mode: \"client\",\n\
-             \x20 // keep trying: robots may start before the coordinator, and it may restart\n\
-             \x20 connect: {{ endpoints: [\"{endpoint}\"], timeout_ms: -1, exit_on_failure: false }},\n\
-             \x20 scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n\
-             \x20 transport: {{ link: {{ tls: {{\n\
-             \x20   root_ca_certificate: {}, connect_certificate: {}, connect_private_key: {},\n\
-             \x20   enable_mtls: true, verify_name_on_connect: true }} }} }},\n}}\n",
-            quoted(&ca_pem),
-            quoted(&pem),
-            quoted(&key)
-        );
+        let robot = client_config(fleet, &format!("robot {k}"), endpoint, &ca_pem, &pem, &key);
         write(&dir, &format!("robot-{k}.json5"), &robot)?;
     }
     Ok(FleetFiles { coordinator_config, dir })

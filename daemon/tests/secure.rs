@@ -180,3 +180,41 @@ fn no_certificate_or_plain_tcp_gets_nothing_through() {
     // and the honest robot still is
     f.heard(&f.robot(1), &hello(1));
 }
+
+/// The other topology: a standalone router (`p2x router` with `router.json5`)
+/// holds the access control, and the coordinator is one of its clients.
+#[test]
+fn a_standalone_router_confines_robots_the_same_way() {
+    let f = setup("router");
+    drop(f.uplinks);
+    drop(f.coordinator); // free the port for the router
+    std::thread::sleep(Duration::from_millis(300));
+    let mut router = Command::new(env!("CARGO_BIN_EXE_p2x"))
+        .args(["router", "--zenoh-config"])
+        .arg(f.dir.join("router.json5"))
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let coordinator = ZenohBus::open(&f.fleet, &ZenohMode::ConfigFile(f.dir.join("coordinator-client.json5"))).unwrap();
+    let uplinks = coordinator.listen(Listen::Uplinks).unwrap();
+    let f = Fleet { uplinks, coordinator, ..f };
+    let (robot, mallory) = (f.robot(1), f.robot(2));
+    f.heard(&robot, &hello(1));
+    f.heard(&mallory, &hello(2));
+    mallory.put_raw(&robot_key(&f.fleet, 1, "map"), encode(&tile_of(1)).unwrap()).unwrap();
+    mallory.put_raw(&robot_key(&f.fleet, 1, "bye"), encode(&Envelope::new(1, Message::Bye)).unwrap()).unwrap();
+    let got = f.heard(&mallory, &hello(2));
+    assert!(got.iter().all(|e| e.robot != 1), "robot 2 spoke as robot 1 through the router: {got:?}");
+    // the coordinator's goals reach robot 1 through the router
+    let robot_in = robot.listen(Listen::Downlink(1)).unwrap();
+    let goal = Envelope::new(1, Message::CancelGoal(7));
+    let t0 = Instant::now();
+    let mut heard = false;
+    while t0.elapsed() < WAIT && !heard {
+        f.coordinator.send(Route::Downlink(1), &goal).unwrap();
+        heard = robot_in.recv_timeout(Duration::from_millis(200)).is_ok_and(|e| e == goal);
+    }
+    let _ = router.kill();
+    let _ = router.wait();
+    assert!(heard, "robot 1 never heard the coordinator through the router");
+}
