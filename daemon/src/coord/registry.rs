@@ -62,6 +62,11 @@ pub struct RobotEntry {
     recovered: u64,
     /// The highest sequence number when the open resync was asked for.
     resync_from: Option<u64>,
+    /// Path (m) driven before it left and rejoined, added to what a
+    /// restarted agent reports; `Some` until its first pose tells which.
+    rejoined_path_m: Option<f64>,
+    /// Added to the path the robot reports.
+    path_base_m: f64,
 }
 
 /// What a snapshot keeps of a registered robot (see `state.rs`).
@@ -121,6 +126,8 @@ impl RobotEntry {
             unrecovered: 0,
             recovered: 0,
             resync_from: None,
+            rejoined_path_m: None,
+            path_base_m: 0.0,
         }
     }
 
@@ -161,7 +168,12 @@ impl RobotEntry {
             self.trail.push(at);
         }
         self.at = at;
-        self.path_m = path_m;
+        if let Some(before) = self.rejoined_path_m.take() {
+            // a process that lived on reports at least its old path; a
+            // restarted one starts from 0 and its path continues the old one
+            self.path_base_m = if path_m + 1e-6 >= before { 0.0 } else { before };
+        }
+        self.path_m = self.path_base_m + path_m;
     }
 
     /// Record a goal sent.
@@ -291,6 +303,8 @@ impl RobotEntry {
         trail.extend(self.trail.iter().copied().filter(|&c| Some(&c) != before.trail.last()));
         self.trail = trail;
         self.goals += before.goals;
+        self.rejoined_path_m = Some(before.path_m);
+        self.path_m = before.path_m;
         self.unrecovered += before.lost_tiles;
         self.recovered += before.resynced_tiles;
     }

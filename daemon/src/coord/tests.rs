@@ -300,3 +300,23 @@ fn tiles_skipped_then_resent_by_a_resync_are_not_lost() {
     assert_eq!(r.stale_gap(t0 + Duration::from_secs(4)), Some(5));
     assert_eq!(r.summary(true).lost_tiles, 5);
 }
+
+#[test]
+fn a_rejoining_robot_continues_its_path_and_counters() {
+    let mut before = entry();
+    before.assign(1, CellPos::new(1, 1));
+    before.pose(CellPos::new(0, 1), 12.0);
+    let left = before.summary(true);
+    // a restarted agent: its own odometry starts again at 0
+    let mut restarted = entry();
+    restarted.rejoin(&left);
+    restarted.pose(CellPos::new(0, 2), 0.5);
+    assert_eq!((restarted.path_m, restarted.goals), (12.5, 1));
+    // a process that lived through a partition reports its whole path
+    let mut lived = entry();
+    lived.rejoin(&left);
+    lived.pose(CellPos::new(0, 2), 14.0);
+    assert_eq!(lived.path_m, 14.0);
+    // the old trail, the hello cell, the new pose
+    assert_eq!(lived.summary(false).trail.len(), 4, "the trail goes on");
+}
