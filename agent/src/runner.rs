@@ -283,9 +283,10 @@ pub fn run_with(
                     Some(t) => {
                         let target = CellPos::new(t.row, t.col);
                         goals += 1;
-                        // the coordinator's path when it starts here, else A* on the own map
+                        // the coordinator's path when it starts here and is a real
+                        // path in the frame (one king move a step), else A* on the own map
                         let given: Vec<CellPos> = g.route.iter().map(|c| CellPos::new(c.row, c.col)).collect();
-                        let route = if given.first() == Some(&at) {
+                        let route = if given.first() == Some(&at) && is_path_in(&map, &given) {
                             Some(given)
                         } else {
                             astar(&map, at, target).map(|(r, _)| r)
@@ -455,6 +456,14 @@ pub fn run_with(
     Ok(AgentReport { path_m: path_length_m(&path, res), path, goals, solo_goals, tiles_sent: out.seq, map, finished })
 }
 
+/// Whether `route` stays inside `map` and moves one cell (a king move) a
+/// step: a route from the wire is followed only then.
+fn is_path_in(map: &Grid, route: &[CellPos]) -> bool {
+    let inside = |c: &CellPos| c.row < map.height() && c.col < map.width();
+    route.iter().all(inside)
+        && route.windows(2).all(|w| w[0].row.abs_diff(w[1].row) <= 1 && w[0].col.abs_diff(w[1].col) <= 1)
+}
+
 /// Integrate a scan; the sensor's cell, `None` when it is outside the map.
 fn integrate(map: &mut Grid, scan: &Scan) -> Option<CellPos> {
     let range = p2x_core::scan::RangeScan {
@@ -563,6 +572,15 @@ mod tests {
         });
         assert!(matches!(err, AgentError::Version(v, _) if v == p2x_protocol::PROTOCOL_VERSION + 1), "{err}");
         assert!(err.to_string().contains("protocol version"));
+    }
+
+    #[test]
+    fn routes_from_the_wire_are_followed_only_inside_the_map_one_step_at_a_time() {
+        let map = Grid::from_ascii("#####\n#...#\n#####", 0.2).unwrap();
+        let c = CellPos::new;
+        assert!(is_path_in(&map, &[c(1, 1), c(1, 2), c(1, 3)]));
+        assert!(!is_path_in(&map, &[c(1, 1), c(1, 3)]), "a jump");
+        assert!(!is_path_in(&map, &[c(1, 1), c(u32::MAX, u32::MAX)]), "outside the map");
     }
 
     #[test]

@@ -93,3 +93,46 @@ fn a_refusal_while_registered_is_ignored_and_a_dropped_robot_says_hello_again() 
         assert!(report.finished);
     });
 }
+
+/// A forged goal whose route leaves the map (found by `p2x chaos`: the agent
+/// drove off the map and died allocating for it) is planned on the own map.
+#[test]
+fn a_goal_whose_route_leaves_the_map_does_not_kill_the_agent() {
+    let truth = world();
+    let bus = MemoryBus::new();
+    let uplinks = bus.listen(Listen::Uplinks).unwrap();
+    let stop = AtomicBool::new(false);
+    let cfg = AgentConfig { solo_after_s: 30.0, ..AgentConfig::default() };
+    std::thread::scope(|s| {
+        let agent = s.spawn(|| run_agent(&bus, &cfg, &truth, CellPos::new(1, 1), &stop));
+        assert!(next_hello(&bus, &uplinks, &[1]));
+        welcome(&bus);
+        let far = WireCell { row: u32::MAX - 7, col: u32::MAX - 7 };
+        let goal = Goal {
+            plan_id: 3,
+            target: Some(far),
+            room: None,
+            alternatives: vec![],
+            route: vec![WireCell { row: 1, col: 1 }, far, WireCell { row: 2, col: 2 }],
+            expiry_ms: 1000,
+        };
+        bus.send(Route::Downlink(1), &Envelope::new(1, Message::Goal(goal))).unwrap();
+        let t0 = Instant::now();
+        let mut unreachable = false;
+        while t0.elapsed() < WAIT && !unreachable {
+            bus.send(Route::Status, &status(&[1])).unwrap();
+            if let Ok(e) = uplinks.recv_timeout(Duration::from_millis(100)) {
+                unreachable = matches!(e.message, Message::Feedback(f) if f.status == GoalStatus::Unreachable);
+            }
+        }
+        assert!(unreachable, "the agent reports the goal unreachable");
+        assert!(!agent.is_finished(), "the agent died");
+        finish(&bus);
+        let t0 = Instant::now();
+        while !agent.is_finished() && t0.elapsed() < WAIT {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        stop.store(true, Ordering::Relaxed);
+        assert!(agent.join().unwrap().is_ok());
+    });
+}
