@@ -9,8 +9,9 @@ use crate::msg::*;
 /// Largest map frame, in cells: 1 km² at 0.125 m (64 Mi cells, one byte each
 /// in the merged map).
 pub const MAX_FRAME_CELLS: u64 = 1 << 26;
-/// Largest map frame area (m²): 1 km².
-pub const MAX_FRAME_AREA_M2: f64 = 1e6;
+/// Largest map frame area (m²): 1010 m × 1010 m, the 1 km² campus with its
+/// outer walls and margin (the built-in campus is 5004 × 5004 cells at 0.2 m).
+pub const MAX_FRAME_AREA_M2: f64 = 1010.0 * 1010.0;
 /// Finest and coarsest accepted cell sides (m).
 pub const RESOLUTION_RANGE_M: (f64, f64) = (0.01, 10.0);
 /// Largest |coordinate| (m) of a frame origin or a scan pose.
@@ -199,8 +200,9 @@ mod tests {
         for f in bad {
             assert!(matches!(check_frame(&f), Err(Invalid::Frame(_))), "{f:?}");
         }
-        // the 1 km² campus at 0.2 m is fine
-        assert!(check_frame(&MapFrame { width: 5000, height: 5000, ..frame() }).is_ok());
+        // the built-in 1 km² campus (walls included) at 0.2 m is fine
+        assert!(check_frame(&MapFrame { width: 5004, height: 5004, ..frame() }).is_ok());
+        assert!(check_frame(&MapFrame { width: 5100, height: 5100, ..frame() }).is_err());
     }
 
     #[test]
