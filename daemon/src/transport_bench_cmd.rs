@@ -1,8 +1,9 @@
-//! `p2x bench-transport`: a 1 MiB map message between two processes on one
-//! host — round-trip latency (p50, p99) and one-way throughput — over the
-//! iceoryx2 bus, the Zenoh bus (both through the postcard codec) and raw
-//! Zenoh puts of the same size (no codec), each against a child process
-//! that echoes.
+//! `p2x bench-transport`: map messages of 64 B, 4 KiB, 64 KiB and 1 MiB
+//! between two processes on one host — round-trip latency (p50, p99) and
+//! throughput — over the iceoryx2 bus, the Zenoh bus (both through the
+//! postcard codec) and raw Zenoh puts of the same size (no codec), each
+//! against a child process that echoes; `--json` writes one record per
+//! transport and size.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -19,9 +20,13 @@ use crate::shell_args::TransportArgs;
 /// Arguments of `p2x bench-transport`.
 #[derive(Debug, clap::Args)]
 pub struct TransportBenchArgs {
-    /// Message size (bytes of tile payload).
-    #[arg(long, default_value_t = 1 << 20)]
-    pub size: usize,
+    /// Message sizes (bytes of tile payload), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "64,4096,65536,1048576")]
+    pub sizes: Vec<usize>,
+    /// Write one record per transport and size as JSON (fields `transport`,
+    /// `size_bytes`, `rtt_p50_us`, `rtt_p99_us`, `mib_per_s`).
+    #[arg(long)]
+    pub json: Option<std::path::PathBuf>,
     /// Round trips for the latency figures.
     #[arg(long, default_value_t = 200)]
     pub round_trips: usize,
@@ -137,6 +142,52 @@ impl Link {
     }
 }
 
+/// One transport at one message size.
+#[derive(Debug, serde::Serialize)]
+pub struct TransportRecord {
+    /// iceoryx2, zenoh or zenoh-raw.
+    pub transport: String,
+    /// Payload bytes.
+    pub size_bytes: usize,
+    /// Median round trip (µs).
+    pub rtt_p50_us: f64,
+    /// 99th percentile round trip (µs).
+    pub rtt_p99_us: f64,
+    /// Throughput, both directions (MiB/s).
+    pub mib_per_s: f64,
+}
+
+fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) -> Result<TransportRecord> {
+    let payload = vec![0x5au8; size];
+    let mut rtt = Vec::with_capacity(round_trips);
+    for k in 0..round_trips {
+        let s = Instant::now();
+        link.send(&payload, k as u64)?;
+        let n = link.recv(WAIT).with_context(|| format!("{t}: round trip {k} lost"))?;
+        if n != size {
+            bail!("{t}: echoed {n} bytes instead of {size}");
+        }
+        rtt.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    // throughput: `burst` messages sent back to back, each echoed
+    let s = Instant::now();
+    for k in 0..burst {
+        link.send(&payload, k as u64)?;
+    }
+    for k in 0..burst {
+        link.recv(WAIT).with_context(|| format!("{t}: burst message {k} lost"))?;
+    }
+    let secs = s.elapsed().as_secs_f64();
+    let mib = (2 * burst * size) as f64 / (1 << 20) as f64;
+    Ok(TransportRecord {
+        transport: t.to_string(),
+        size_bytes: size,
+        rtt_p50_us: percentile(&rtt, 0.5),
+        rtt_p99_us: percentile(&rtt, 0.99),
+        mib_per_s: mib / secs,
+    })
+}
+
 /// Run the benchmark (or the echoing child).
 pub fn run(args: &TransportBenchArgs) -> Result<()> {
     if let Some(t) = &args.echo {
@@ -146,9 +197,12 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let payload = vec![0x5au8; args.size];
     let exe = std::env::current_exe()?;
-    println!("{:<12}{:>12}{:>12}{:>16}", "transport", "rtt p50 ms", "rtt p99 ms", "throughput MiB/s");
+    if args.sizes.is_empty() || args.sizes.iter().any(|&n| n == 0 || n > 3 << 20) {
+        bail!("--sizes must be between 1 byte and 3 MiB each");
+    }
+    println!("{:<12}{:>10}{:>14}{:>14}{:>18}", "transport", "bytes", "rtt p50 µs", "rtt p99 µs", "throughput MiB/s");
+    let mut records = Vec::new();
     for t in args.transports.split(',').map(str::trim) {
         let fleet = format!("tb{}{}", std::process::id(), t.replace('-', ""));
         let endpoint = if t == "iceoryx2" {
@@ -175,31 +229,19 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
             }
         }
         while link.recv(Duration::from_millis(300)).is_some() {}
-        let mut rtt = Vec::with_capacity(args.round_trips);
-        for k in 0..args.round_trips {
-            let s = Instant::now();
-            link.send(&payload, k as u64)?;
-            let n = link.recv(WAIT).with_context(|| format!("{t}: round trip {k} lost"))?;
-            if n != args.size {
-                bail!("{t}: echoed {n} bytes instead of {}", args.size);
-            }
-            rtt.push(s.elapsed().as_secs_f64() * 1e3);
+        for &size in &args.sizes {
+            let r = measure(&link, t, size, args.round_trips, args.burst)?;
+            println!("{:<12}{:>10}{:>14.1}{:>14.1}{:>18.1}", t, size, r.rtt_p50_us, r.rtt_p99_us, r.mib_per_s);
+            records.push(r);
         }
-        // throughput: `burst` full-size messages sent back to back, each echoed
-        let s = Instant::now();
-        for k in 0..args.burst {
-            link.send(&payload, k as u64)?;
-        }
-        for k in 0..args.burst {
-            link.recv(WAIT).with_context(|| format!("{t}: burst message {k} lost"))?;
-        }
-        let secs = s.elapsed().as_secs_f64();
-        let mib = (2 * args.burst * args.size) as f64 / (1 << 20) as f64;
-        println!("{:<12}{:>12.3}{:>12.3}{:>16.0}", t, percentile(&rtt, 0.5), percentile(&rtt, 0.99), mib / secs);
         drop(link);
         let _ = child.kill();
         let _ = child.wait();
     }
-    println!("(round trip = one {}-byte message there and back between two processes; throughput counts both directions of {} echoed messages)", args.size, args.burst);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&records)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    println!("(round trip = one message there and back between two processes; throughput counts both directions of {} echoed messages)", args.burst);
     Ok(())
 }

@@ -220,3 +220,25 @@ fn dataset_writes_windows_split_by_scene() {
     assert_eq!(seen.len(), 4);
     assert!(total >= 4 * 2, "every run gave windows, got {total}");
 }
+
+#[test]
+fn bench_transport_writes_one_json_record_per_transport_and_size() {
+    let dir = temp("transport");
+    let json = dir.join("t.json");
+    let out = p2x()
+        .args(["bench-transport", "--transports", "iceoryx2,zenoh", "--sizes", "64,65536"])
+        .args(["--round-trips", "20", "--burst", "10", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = r.as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    for row in rows {
+        for field in ["rtt_p50_us", "rtt_p99_us", "mib_per_s"] {
+            assert!(row[field].as_f64().unwrap() > 0.0, "{row}");
+        }
+        assert!(row["transport"].is_string() && row["size_bytes"].as_u64().is_some(), "{row}");
+    }
+}

@@ -1,8 +1,11 @@
 //! iceoryx2 backend: zero-copy publish–subscribe between processes on one
 //! host. Messages are encoded straight into the loaned shared-memory sample;
 //! receivers decode from shared memory. Publishers retry until delivered
-//! (no overflow), so map data is never lost. No presence: the coordinator
-//! relies on silence timeouts.
+//! (no overflow), so map data is never lost. Each publish–subscribe service
+//! has an event service beside it (`…/wake`): a sender notifies after every
+//! sample, and a receiver sleeps in the listener until notified, with no
+//! polling (a 50 ms timeout only checks for shutdown). No presence: the
+//! coordinator relies on silence timeouts.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -44,13 +47,16 @@ fn limits(route: Route) -> Limits {
 type Service = ipc_threadsafe::Service;
 type Pub = iceoryx2::port::publisher::Publisher<Service, [u8], ()>;
 type PubSubFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, [u8], ()>;
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Service>;
+type Notifier = iceoryx2::port::notifier::Notifier<Service>;
 
 /// A bus over iceoryx2 services `p2x/<fleet>/uplink`, `…/robot/<id>/downlink`, `…/status`.
 pub struct IceoryxBus {
     fleet: String,
     node: Arc<Node<Service>>,
     services: Mutex<HashMap<String, Arc<PubSubFactory>>>,
-    publishers: Mutex<HashMap<String, Pub>>,
+    events: Mutex<HashMap<String, Arc<EventFactory>>>,
+    publishers: Mutex<HashMap<String, (Pub, Notifier)>>,
     counters: SharedCounters,
     stop: Arc<AtomicBool>,
 }
@@ -75,6 +81,7 @@ impl IceoryxBus {
             fleet: fleet.to_string(),
             node: Arc::new(node),
             services: Mutex::new(HashMap::new()),
+            events: Mutex::new(HashMap::new()),
             publishers: Mutex::new(HashMap::new()),
             counters: SharedCounters::default(),
             stop: Arc::new(AtomicBool::new(false)),
@@ -115,6 +122,29 @@ impl IceoryxBus {
         services.insert(name.to_string(), s.clone());
         Ok(s)
     }
+
+    /// The event service that wakes `route`'s receivers.
+    fn event(&self, route: Route) -> Result<Arc<EventFactory>, BusError> {
+        let name = format!("{}/wake", self.service_name(route));
+        let limits = limits(route);
+        let mut events = self.events.lock().map_err(fail)?;
+        if let Some(e) = events.get(&name) {
+            return Ok(e.clone());
+        }
+        let service_name: ServiceName = name.as_str().try_into().map_err(fail)?;
+        let e = self
+            .node
+            .service_builder(&service_name)
+            .event()
+            .max_notifiers(limits.publishers)
+            .max_listeners(limits.subscribers)
+            .max_nodes(MAX_ROBOTS + 8)
+            .open_or_create()
+            .map_err(fail)?;
+        let e = Arc::new(e);
+        events.insert(name, e.clone());
+        Ok(e)
+    }
 }
 
 impl Bus for IceoryxBus {
@@ -134,12 +164,14 @@ impl Bus for IceoryxBus {
                 .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
                 .create()
                 .map_err(fail)?;
-            pubs.insert(name.clone(), p);
+            let n = self.event(route)?.notifier_builder().create().map_err(fail)?;
+            pubs.insert(name.clone(), (p, n));
         }
-        let publisher = pubs.get(&name).ok_or_else(|| fail("publisher vanished"))?;
+        let (publisher, notifier) = pubs.get(&name).ok_or_else(|| fail("publisher vanished"))?;
         let mut sample = publisher.loan_slice(len).map_err(fail)?;
         codec::encode_into(message, sample.payload_mut())?;
         sample.send().map_err(fail)?;
+        notifier.notify().map_err(fail)?;
         Ok(())
     }
     fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
@@ -151,12 +183,13 @@ impl Bus for IceoryxBus {
         };
         let service = self.service(route)?;
         let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
+        let listener = self.event(route)?.listener_builder().create().map_err(fail)?;
         let (tx, rx) = channel();
         let counters = self.counters.clone();
         let stop = self.stop.clone();
         std::thread::Builder::new()
             .name("iceoryx2-listen".into())
-            .spawn(move || poll(subscriber, tx, counters, stop, what))
+            .spawn(move || receive(subscriber, listener, tx, counters, stop, what))
             .map_err(fail)?;
         Ok(rx)
     }
@@ -174,41 +207,47 @@ impl Bus for IceoryxBus {
     }
 }
 
-/// Drain the subscriber into the inbox; back off from 20 µs to 1 ms when idle.
-fn poll(
+/// Drain the subscriber into the inbox, then sleep in the event listener
+/// until a sender notifies (50 ms at most, to see `stop`). A sample sent
+/// between the last drain and the wait leaves its notification pending, so
+/// the wait returns at once: nothing waits for a timeout.
+fn receive(
     subscriber: iceoryx2::port::subscriber::Subscriber<Service, [u8], ()>,
+    listener: iceoryx2::port::listener::Listener<Service>,
     tx: Sender<Envelope>,
     counters: SharedCounters,
     stop: Arc<AtomicBool>,
     what: Listen,
 ) {
-    let mut idle_us = 20u64;
+    // a robot's downlink and sensor services carry only its own messages;
+    // the uplink is shared, so any local process may speak for any robot
+    // (iceoryx2 trusts the host's users)
+    let robot = match what {
+        Listen::Downlink(id) | Listen::Sensor(id) => Some(id),
+        Listen::Status => Some(0),
+        Listen::Uplinks => None,
+    };
     while !stop.load(Ordering::Relaxed) {
-        match subscriber.receive() {
-            Ok(Some(sample)) => {
-                idle_us = 20;
-                // a robot's downlink and sensor services carry only its own
-                // messages; the uplink is shared, so any local process may
-                // speak for any robot (iceoryx2 trusts the host's users)
-                let robot = match what {
-                    Listen::Downlink(id) | Listen::Sensor(id) => Some(id),
-                    Listen::Status => Some(0),
-                    Listen::Uplinks => None,
-                };
-                if let Ok(e) = counters.accept(sample.payload(), codec::Origin { robot, kind: None }) {
-                    if tx.send(e).is_err() {
-                        return;
+        loop {
+            match subscriber.receive() {
+                Ok(Some(sample)) => {
+                    if let Ok(e) = counters.accept(sample.payload(), codec::Origin { robot, kind: None }) {
+                        if tx.send(e).is_err() {
+                            return;
+                        }
                     }
                 }
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::warn!("iceoryx2 receive failed: {e:?}");
+                    std::thread::sleep(Duration::from_millis(1));
+                    break;
+                }
             }
-            Ok(None) => {
-                std::thread::sleep(Duration::from_micros(idle_us));
-                idle_us = (idle_us * 2).min(1000);
-            }
-            Err(e) => {
-                tracing::warn!("iceoryx2 receive failed: {e:?}");
-                std::thread::sleep(Duration::from_millis(1));
-            }
+        }
+        if let Err(e) = listener.timed_wait(|_| {}, Duration::from_millis(50)) {
+            tracing::warn!("iceoryx2 event wait failed: {e:?}");
+            std::thread::sleep(Duration::from_millis(1));
         }
     }
 }
