@@ -143,6 +143,24 @@ fn access_control(fleet: &str, robots: u32, coordinator_is_client: bool) -> serd
     })
 }
 
+/// A mutual-TLS Zenoh router config: `(CA, certificate, key)` files and the access control.
+fn router_config(title: &str, endpoint: &str, tls: (&Path, &Path, &Path), acl: &serde_json::Value) -> Result<String> {
+    let max = p2x_protocol::codec::MAX_MESSAGE_BYTES + (64 << 10);
+    Ok(format!(
+        "// {title}\n\
+         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{endpoint}\"] }},\n\
+         \x20 scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n\
+         \x20 transport: {{ link: {{ rx: {{ max_message_size: {max} }}, tls: {{\n\
+         \x20   root_ca_certificate: {}, listen_certificate: {}, listen_private_key: {},\n\
+         \x20   enable_mtls: true, verify_name_on_connect: true }} }} }},\n\
+         \x20 access_control: {},\n}}\n",
+        quoted(tls.0),
+        quoted(tls.1),
+        quoted(tls.2),
+        serde_json::to_string_pretty(acl)?
+    ))
+}
+
 /// A Zenoh client config with its own certificate.
 fn client_config(fleet: &str, who: &str, endpoint: &str, ca: &Path, cert: &Path, key: &Path) -> String {
     format!(
@@ -187,40 +205,29 @@ pub fn write_fleet(fleet: &str, robots: u32, dir: &Path, hosts: &[String], endpo
     let (cert, key) = issue(COORDINATOR_CN, hosts, &ca, &ca_key)?;
     let c_pem = write(&dir, "coordinator.pem", &cert.pem())?;
     let c_key = write(&dir, "coordinator.key", &key.serialize_pem())?;
-    let max = (p2x_protocol::codec::MAX_MESSAGE_BYTES + (64 << 10)).to_string();
-    let coordinator = format!(
-        "// p2x fleet `{fleet}`: the coordinator as a Zenoh router with mutual TLS and access control.\n\
-         // Made by `p2x certs`; run `p2x daemon --transport zenoh --fleet {fleet} --zenoh-config <this file>`.\n\
-         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{endpoint}\"] }},\n\
-         \x20 scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n\
-         \x20 transport: {{ link: {{ rx: {{ max_message_size: {max} }}, tls: {{\n\
-         \x20   root_ca_certificate: {}, listen_certificate: {}, listen_private_key: {},\n\
-         \x20   enable_mtls: true, verify_name_on_connect: true }} }} }},\n\
-         \x20 access_control: {},\n}}\n",
-        quoted(&ca_pem),
-        quoted(&c_pem),
-        quoted(&c_key),
-        serde_json::to_string_pretty(&access_control(fleet, robots, false))?
-    );
+    let coordinator = router_config(
+        &format!(
+            "p2x fleet `{fleet}`: the coordinator as a Zenoh router with mutual TLS and access control.\n\
+             // Made by `p2x certs`; run `p2x daemon --transport zenoh --fleet {fleet} --zenoh-config <this file>`."
+        ),
+        endpoint,
+        (&ca_pem, &c_pem, &c_key),
+        &access_control(fleet, robots, false),
+    )?;
     let coordinator_config = write(&dir, "coordinator.json5", &coordinator)?;
     // the other topology: a standalone router (zenohd or `p2x router`) with the
     // same access control, the coordinator one of its clients
     let (cert, key) = issue("router", hosts, &ca, &ca_key)?;
     let (r_pem, r_key) = (write(&dir, "router.pem", &cert.pem())?, write(&dir, "router.key", &key.serialize_pem())?);
-    let router = format!(
-        "// p2x fleet `{fleet}`: a standalone Zenoh router with mutual TLS and access control.\n\
-         // Made by `p2x certs`; run `zenohd -c <this file>` or `p2x router --zenoh-config <this file>`.\n\
-         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{endpoint}\"] }},\n\
-         \x20 scouting: {{ multicast: {{ enabled: false }}, gossip: {{ enabled: false }} }},\n\
-         \x20 transport: {{ link: {{ rx: {{ max_message_size: {max} }}, tls: {{\n\
-         \x20   root_ca_certificate: {}, listen_certificate: {}, listen_private_key: {},\n\
-         \x20   enable_mtls: true, verify_name_on_connect: true }} }} }},\n\
-         \x20 access_control: {},\n}}\n",
-        quoted(&ca_pem),
-        quoted(&r_pem),
-        quoted(&r_key),
-        serde_json::to_string_pretty(&access_control(fleet, robots, true))?
-    );
+    let router = router_config(
+        &format!(
+            "p2x fleet `{fleet}`: a standalone Zenoh router with mutual TLS and access control.\n\
+             // Made by `p2x certs`; run `zenohd -c <this file>` or `p2x router --zenoh-config <this file>`."
+        ),
+        endpoint,
+        (&ca_pem, &r_pem, &r_key),
+        &access_control(fleet, robots, true),
+    )?;
     write(&dir, "router.json5", &router)?;
     write(
         &dir,

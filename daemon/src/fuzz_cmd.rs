@@ -163,16 +163,7 @@ pub fn run(args: &FuzzArgs) -> Result<()> {
     let c = counters.snapshot();
     report.inputs = args.inputs;
     report.accepted = c.received;
-    for (cause, n) in [
-        ("malformed", c.malformed),
-        ("oversize", c.oversize),
-        ("wrong_version", c.wrong_version),
-        ("invalid", c.invalid),
-        ("spoofed", c.spoofed),
-        ("wrong_key", c.wrong_key),
-    ] {
-        report.dropped.insert(cause.into(), n);
-    }
+    report.dropped = c.by_cause().into_iter().map(|(cause, n)| (cause.to_string(), n)).collect();
     report.wall_s = t0.elapsed().as_secs_f64();
     report.inputs_per_s = args.inputs as f64 / report.wall_s.max(1e-9);
     println!("{}", serde_json::to_string_pretty(&report)?);

@@ -234,6 +234,17 @@ pub struct CounterSnapshot {
 }
 
 impl CounterSnapshot {
+    /// The drops as (cause name, count), one per [`DropCause`].
+    pub fn by_cause(&self) -> [(&'static str, u64); 6] {
+        [
+            (DropCause::Malformed.name(), self.malformed),
+            (DropCause::Oversize.name(), self.oversize),
+            (DropCause::WrongVersion.name(), self.wrong_version),
+            (DropCause::Invalid.name(), self.invalid),
+            (DropCause::Spoofed.name(), self.spoofed),
+            (DropCause::WrongKey.name(), self.wrong_key),
+        ]
+    }
     /// Every message dropped, whatever the cause.
     pub fn dropped(&self) -> u64 {
         self.malformed + self.oversize + self.wrong_version + self.invalid + self.spoofed + self.wrong_key

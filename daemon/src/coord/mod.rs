@@ -477,16 +477,7 @@ impl Coordinator {
         robots.sort_by_key(|r| r.robot);
         self.report.lost_tiles = robots.iter().map(|r| r.lost_tiles).sum();
         self.report.resynced_tiles = robots.iter().map(|r| r.resynced_tiles).sum();
-        let c = bus.counters();
-        let bus_drops = [
-            ("malformed", c.malformed),
-            ("oversize", c.oversize),
-            ("wrong_version", c.wrong_version),
-            ("invalid", c.invalid),
-            ("spoofed", c.spoofed),
-            ("wrong_key", c.wrong_key),
-        ];
-        for (cause, n) in bus_drops.into_iter().filter(|&(_, n)| n > 0) {
+        for (cause, n) in bus.counters().by_cause().into_iter().filter(|&(_, n)| n > 0) {
             *self.report.drops.entry(cause.to_string()).or_default() += n;
         }
         self.report.dropped_messages = self.report.drops.values().sum();
