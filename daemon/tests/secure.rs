@@ -94,9 +94,10 @@ fn an_honest_robot_is_heard_over_mutual_tls() {
     let f = setup("honest");
     let robot = f.robot(1);
     f.heard(&robot, &hello(1));
-    robot.send(Route::Uplink(1), &tile_of(1)).unwrap();
-    let e = f.uplinks.recv_timeout(WAIT).unwrap();
-    assert!(matches!(e.message, Message::MapTile(_)) && e.robot == 1);
+    // A publisher on a new key may drop its first put until Zenoh's interest
+    // round trip completes (seen once in CI), so the tile is resent until heard.
+    let got = f.heard(&robot, &tile_of(1));
+    assert!(got.iter().all(|e| e.robot == 1), "{got:?}");
 }
 
 #[test]
