@@ -10,7 +10,7 @@ doors), 10-200 nodes. Every instance is an open path from node 1, written as
 an ATSP whose edges back into node 1 cost 0, solved by `p2x tsp --open-from 1`
 and by elkai on the same integer matrix.
 
-usage: python3 bench/tsp_vs_lkh.py [--p2x target/release/p2x] [--sizes 10,20,50,100,200] [--reps 3]
+usage: python3 bench/tsp_vs_lkh.py [--p2x target/release/p2x] [--sizes 10,20,50,100,200] [--reps 3] [--kinds euclid,asym,rooms]
 """
 import argparse, math, os, random, subprocess, tempfile, time
 
@@ -90,9 +90,13 @@ def main():
     ap.add_argument("--p2x", default="target/release/p2x")
     ap.add_argument("--sizes", default="10,20,50,100,200")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--kinds", default="euclid,asym,rooms")
     args = ap.parse_args()
+    kinds = args.kinds.split(",")
     print(f"{'kind':<10} {'n':>4} {'p2x len':>10} {'lkh len':>10} {'gap %':>7} {'p2x ms':>9} {'lkh ms':>9}")
     for kind, gen in (("euclid", euclid), ("asym", asym), ("rooms", room_graph)):
+        if kind not in kinds:
+            continue
         for n in map(int, args.sizes.split(",")):
             rows = []
             for rep in range(args.reps):

@@ -78,6 +78,14 @@ impl BucketQueue {
         self.buckets[(dist % Self::RING) as usize].push(item);
         self.len += 1;
     }
+    /// Empty the queue and start again from distance 0.
+    fn clear(&mut self) {
+        for b in &mut self.buckets {
+            b.clear();
+        }
+        self.current = 0;
+        self.len = 0;
+    }
     /// Pop an item of the smallest pending distance, with that distance.
     fn pop(&mut self) -> Option<(u32, u32)> {
         if self.len == 0 {
@@ -202,18 +210,146 @@ pub fn pairwise_costs(grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
 /// [`pairwise_costs`] with every search ending at `max_cost`: a pair whose
 /// path is not settled by then gets an upper bound found on the way, or
 /// [`UNREACHABLE`] (it is either unreachable or costs more than `max_cost`).
+///
+/// The searches share their buffers (only the cells a search touched are
+/// reset, so a search costs the area it settles, not the map's size) and run
+/// on a copy of the free cells with a non-free border (no bounds check, no
+/// division per step); the costs are those of [`distance_field_within`],
+/// cell for cell.
 pub fn pairwise_costs_within(grid: &Grid, cells: &[CellPos], max_cost: u32) -> Vec<u32> {
     let n = cells.len();
-    let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
+    let padded = PaddedFree::new(grid);
+    let idx: Vec<usize> = cells.iter().map(|&p| padded.index(p)).collect();
+    let mut search = PaddedSearch::new(padded.free.len());
     let mut pair = vec![0u32; n * n];
     for i in 0..n.saturating_sub(1) {
-        let field = distance_field_within(grid, cells[i], &idx[i + 1..], max_cost);
+        search.run(&padded, idx[i], &idx[i + 1..], max_cost);
         for j in i + 1..n {
-            pair[i * n + j] = field.cost[idx[j]];
-            pair[j * n + i] = field.cost[idx[j]];
+            pair[i * n + j] = search.cost[idx[j]];
+            pair[j * n + i] = search.cost[idx[j]];
         }
     }
     pair
+}
+
+/// Lower the cost of cell `j` to `nd` if that is shorter, and queue it.
+#[inline(always)]
+fn relax(cost: &mut [u32], touched: &mut Vec<usize>, queue: &mut BucketQueue, j: usize, nd: u32) {
+    if nd < cost[j] {
+        if cost[j] == UNREACHABLE {
+            touched.push(j);
+        }
+        cost[j] = nd;
+        queue.push(nd, j as u32);
+    }
+}
+
+/// Which cells are free, with a one-cell non-free border around the grid.
+struct PaddedFree {
+    free: Vec<bool>,
+    width: usize,
+}
+
+impl PaddedFree {
+    fn new(grid: &Grid) -> Self {
+        let (w, h) = (grid.width() as usize, grid.height() as usize);
+        let width = w + 2;
+        let mut free = vec![false; width * (h + 2)];
+        for (r, row) in grid.cells().chunks_exact(w.max(1)).enumerate().take(h) {
+            let out = &mut free[(r + 1) * width + 1..(r + 1) * width + 1 + w];
+            for (o, &c) in out.iter_mut().zip(row) {
+                *o = c == Cell::Free;
+            }
+        }
+        Self { free, width }
+    }
+    fn index(&self, p: CellPos) -> usize {
+        (p.row as usize + 1) * self.width + p.col as usize + 1
+    }
+}
+
+/// Dijkstra buffers reused from one search to the next.
+struct PaddedSearch {
+    cost: Vec<u32>,
+    target: Vec<bool>,
+    touched: Vec<usize>,
+    queue: BucketQueue,
+}
+
+impl PaddedSearch {
+    fn new(len: usize) -> Self {
+        Self { cost: vec![UNREACHABLE; len], target: vec![false; len], touched: Vec::new(), queue: BucketQueue::new() }
+    }
+
+    /// [`distance_field_within`] from `source` on `pad` (padded indices),
+    /// into `self.cost`: the same steps in the same order, so the same costs.
+    fn run(&mut self, pad: &PaddedFree, source: usize, stop_after: &[usize], max_cost: u32) {
+        for &t in &self.touched {
+            self.cost[t] = UNREACHABLE;
+        }
+        self.touched.clear();
+        self.queue.clear();
+        if !pad.free[source] {
+            return;
+        }
+        let mut pending = 0usize;
+        for &t in stop_after {
+            if pad.free[t] && !self.target[t] {
+                self.target[t] = true;
+                pending += 1;
+            }
+        }
+        let (free, w) = (&pad.free, pad.width);
+        let (cost, touched, queue) = (&mut self.cost, &mut self.touched, &mut self.queue);
+        cost[source] = 0;
+        touched.push(source);
+        queue.push(0, source as u32);
+        while let Some((d, i)) = queue.pop() {
+            let i = i as usize;
+            if d > max_cost {
+                break;
+            }
+            if d > cost[i] {
+                continue;
+            }
+            if self.target[i] {
+                self.target[i] = false;
+                pending -= 1;
+                if pending == 0 {
+                    break;
+                }
+            }
+            let (up, down, left, right) = (free[i - w], free[i + w], free[i - 1], free[i + 1]);
+            if up {
+                relax(cost, touched, queue, i - w, d + COST_STRAIGHT);
+            }
+            if down {
+                relax(cost, touched, queue, i + w, d + COST_STRAIGHT);
+            }
+            if left {
+                relax(cost, touched, queue, i - 1, d + COST_STRAIGHT);
+            }
+            if right {
+                relax(cost, touched, queue, i + 1, d + COST_STRAIGHT);
+            }
+            if up && left && free[i - w - 1] {
+                relax(cost, touched, queue, i - w - 1, d + COST_DIAGONAL);
+            }
+            if up && right && free[i - w + 1] {
+                relax(cost, touched, queue, i - w + 1, d + COST_DIAGONAL);
+            }
+            if down && left && free[i + w - 1] {
+                relax(cost, touched, queue, i + w - 1, d + COST_DIAGONAL);
+            }
+            if down && right && free[i + w + 1] {
+                relax(cost, touched, queue, i + w + 1, d + COST_DIAGONAL);
+            }
+        }
+        // targets left unsettled (an early end) are cleared for the next search
+        for &t in stop_after {
+            self.target[t] = false;
+        }
+    }
 }
 
 /// Octile-distance lower bound between two cells, in cost units.
@@ -418,6 +554,31 @@ mod tests {
                     let len = path_length_m(&path, 0.2);
                     let want = cost_to_m(f.cost[i], 0.2);
                     proptest::prop_assert!((len - want).abs() < 1e-3 * (1.0 + want), "{} vs {}", len, want);
+                }
+            }
+        }
+
+        /// The padded, buffer-sharing pairwise searches give exactly what one
+        /// early-stopping `distance_field_within` per source gives, bounded
+        /// or not, with cells repeated, blocked or outside the free space.
+        #[test]
+        fn padded_pairwise_equals_one_field_per_source(
+            seed in 0u64..10_000, w in 1u32..20, h in 1u32..20, n in 0usize..9, bounded in proptest::bool::ANY,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let kinds = [Cell::Free, Cell::Free, Cell::Occupied, Cell::Unknown];
+            let cells: Vec<Cell> = (0..w * h).map(|_| kinds[rng.below(4) as usize]).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let pts: Vec<CellPos> =
+                (0..n).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let max_cost = if bounded { rng.below(6 * COST_STRAIGHT as u64) as u32 } else { u32::MAX };
+            let pair = pairwise_costs_within(&g, &pts, max_cost);
+            let idx: Vec<usize> = pts.iter().map(|&p| g.index(p)).collect();
+            for i in 0..n {
+                let f = distance_field_within(&g, pts[i], &idx[i + 1..], max_cost);
+                for j in i + 1..n {
+                    proptest::prop_assert_eq!(pair[i * n + j], f.cost[idx[j]], "pair {} {}", i, j);
+                    proptest::prop_assert_eq!(pair[j * n + i], f.cost[idx[j]]);
                 }
             }
         }

@@ -5,8 +5,10 @@
 //! - larger: nearest-neighbour construction, then iterated local search —
 //!   2-opt (with the exact cost of the reversed segment, so asymmetric costs
 //!   are handled) and Or-opt (moving segments of 1–7 nodes, kept or
-//!   reversed) over 10-nearest neighbour lists with don't-look bits, kicked
-//!   by local double-bridge moves; the best tour is kept.
+//!   reversed) and the orientation-preserving 3-opt segment swap ("or3opt",
+//!   segments of any length, exact on asymmetric costs) over 10-long
+//!   candidate lists (round-trip, out- and in-edges) with don't-look bits, kicked by local double-bridge
+//!   moves; the best tour is kept.
 //!
 //! An open path from `start` is a closed tour on the same costs with every
 //! edge back into `start` set to zero.
@@ -200,27 +202,45 @@ const EPS: f64 = 1e-9;
 /// Longest segment an Or-opt move relocates.
 const OR_OPT_MAX_LEN: usize = 7;
 
-/// For every node, its 10 nearest nodes by round-trip cost (all others when `n` ≤ 11).
-fn neighbour_lists(costs: &CostMatrix) -> Vec<Vec<usize>> {
-    let n = costs.len();
-    let k = (n - 1).min(10);
-    (0..n)
-        .map(|i| {
-            let mut others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
-            others
-                .sort_by(|&a, &b| (costs.get(i, a) + costs.get(a, i)).total_cmp(&(costs.get(i, b) + costs.get(b, i))));
-            others.truncate(k);
-            others
-        })
-        .collect()
+/// Candidate lists of every node, 10 long (all others when `n` ≤ 11).
+struct Neighbours {
+    /// Nearest by round-trip cost, for moves that reverse or relocate.
+    both: Vec<Vec<usize>>,
+    /// Cheapest edges out of the node (`i → j`).
+    out: Vec<Vec<usize>>,
+    /// Cheapest edges into the node (`j → i`).
+    into: Vec<Vec<usize>>,
 }
+
+fn neighbour_lists(costs: &CostMatrix) -> Neighbours {
+    let n = costs.len();
+    let k = (n - 1).min(NEIGHBOURS);
+    let lists = |key: &dyn Fn(usize, usize) -> f64| -> Vec<Vec<usize>> {
+        (0..n)
+            .map(|i| {
+                let mut others: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+                others.sort_by(|&a, &b| key(i, a).total_cmp(&key(i, b)));
+                others.truncate(k);
+                others
+            })
+            .collect()
+    };
+    Neighbours {
+        both: lists(&|i, j| costs.get(i, j) + costs.get(j, i)),
+        out: lists(&|i, j| costs.get(i, j)),
+        into: lists(&|i, j| costs.get(j, i)),
+    }
+}
+
+/// Length of every candidate list.
+const NEIGHBOURS: usize = 10;
 
 /// 2-opt (with the exact cost of the reversed segment) and Or-opt (segments of
 /// 1–[`OR_OPT_MAX_LEN`] nodes moved next to a neighbour, either direction) over
 /// neighbour lists, first improvement, until no move improves. Don't-look
 /// bits: only nodes in `active`, and the ends of every edge a move changes,
 /// are examined.
-fn local_search(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, active: &[usize]) {
+fn local_search(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, active: &[usize]) {
     let n = tour.len();
     let mut fwd = vec![0.0; n + 1];
     let mut bwd = vec![0.0; n + 1];
@@ -245,8 +265,9 @@ fn local_search(costs: &CostMatrix, near: &[Vec<usize>], tour: &mut Vec<usize>, 
             }
             dirty = false;
         }
-        let touched =
-            two_opt_at(costs, near, tour, &pos, &fwd, &bwd, pos[a]).or_else(|| or_opt_at(costs, near, tour, &pos, a));
+        let touched = two_opt_at(costs, &near.both, tour, &pos, &fwd, &bwd, pos[a])
+            .or_else(|| or_opt_at(costs, near, tour, &pos, a))
+            .or_else(|| segment_swap_at(costs, near, tour, &pos, a));
         if let Some(nodes) = touched {
             dirty = true;
             for v in nodes.into_iter().chain([a]) {
@@ -311,7 +332,7 @@ fn two_opt_at(
 /// An improving Or-opt move of a segment that starts or ends at node `a`.
 fn or_opt_at(
     costs: &CostMatrix,
-    near: &[Vec<usize>],
+    near: &Neighbours,
     tour: &mut Vec<usize>,
     pos: &[usize],
     a: usize,
@@ -330,9 +351,12 @@ fn or_opt_at(
             let inner_fwd: f64 = seg.windows(2).map(|w| costs.get(w[0], w[1])).sum();
             let inner_bwd: f64 = seg.windows(2).map(|w| costs.get(w[1], w[0])).sum();
             let removed = costs.get(p, first) + costs.get(last, q) - costs.get(p, q) + inner_fwd;
-            // candidate edges (x at m, y at m+1) next to a neighbour of either end
-            for &c in near[first].iter().chain(&near[last]) {
-                for m in [pos[c], (pos[c] + n - 1) % n] {
+            // candidate edges (x at m, y at m+1): x a cheap way into either
+            // end, or y a cheap way out of either end
+            let before = near.into[first].iter().chain(&near.into[last]).map(|&x| pos[x]);
+            let after = near.out[last].iter().chain(&near.out[first]).map(|&y| (pos[y] + n - 1) % n);
+            {
+                for m in before.chain(after) {
                     // the edge must lie outside the segment and not be (p, first) or (last, q)
                     let outside = if m + 1 >= s && m < s + len { false } else { (m + 1) % n != s };
                     if !outside {
@@ -358,6 +382,58 @@ fn or_opt_at(
                         return Some(vec![p, first, last, q, x, y]);
                     }
                 }
+            }
+        }
+    }
+    None
+}
+
+/// An improving orientation-preserving 3-opt move ("or3opt") at node `a`:
+/// `a b…d c…e f` becomes `a c…e b…d f`, the two segments swapped with no
+/// reversal, so it is exact on asymmetric costs and, unlike Or-opt, moves
+/// segments of any length. New edges `a→c` (`c` a neighbour of `a`) and
+/// `e→b` (`e` a neighbour of `b`); the ends of the changed edges when applied.
+fn segment_swap_at(
+    costs: &CostMatrix,
+    near: &Neighbours,
+    tour: &mut Vec<usize>,
+    pos: &[usize],
+    a: usize,
+) -> Option<Vec<usize>> {
+    let n = tour.len();
+    if n < 4 {
+        return None;
+    }
+    let i = pos[a];
+    let rel = |v: usize| (pos[v] + n - i) % n;
+    let at = |r: usize| tour[(i + r) % n];
+    let b = at(1);
+    let ab = costs.get(a, b);
+    for &c in &near.out[a] {
+        let rc = rel(c);
+        if rc < 2 {
+            continue;
+        }
+        let d = at(rc - 1);
+        let base = ab + costs.get(d, c) - costs.get(a, c);
+        if base <= EPS {
+            continue;
+        }
+        for &e in &near.into[b] {
+            let re = rel(e);
+            if re < rc {
+                continue;
+            }
+            let f = at((re + 1) % n);
+            let gain = base + costs.get(e, f) - costs.get(e, b) - costs.get(d, f);
+            if gain > EPS {
+                let mut out = Vec::with_capacity(n);
+                out.push(a);
+                out.extend((rc..=re).map(at));
+                out.extend((1..rc).map(at));
+                out.extend((re + 1..n).map(at));
+                *tour = out;
+                return Some(vec![a, b, c, d, e, f]);
             }
         }
     }
@@ -403,7 +479,7 @@ fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize>
         // accept improvements and, rarely, a slightly worse tour (0.5 %) to
         // leave a basin; the best tour is kept apart
         let worse_ok = rng.below(20) == 0 && cost < current_cost * 1.005;
-        if cost < current_cost - EPS || worse_ok {
+        if cost <= current_cost + EPS || worse_ok {
             current = cand;
             current_cost = cost;
             if cost < best_cost - EPS {
@@ -487,6 +563,48 @@ mod tests {
             assert!(heur.cost <= exact.cost * 1.02, "{} vs {}", heur.cost, exact.cost);
             assert!(heur.cost >= exact.cost - 1e-6);
         }
+    }
+
+    #[test]
+    fn local_search_keeps_a_permutation_and_never_lengthens_on_asymmetric_costs() {
+        for seed in 0..20 {
+            let n = 20 + (seed as usize % 5) * 15;
+            let m = random_matrix(n, 77 + seed, false);
+            let near = neighbour_lists(&m);
+            let mut rng = SplitMix64::new(seed);
+            let mut tour: Vec<usize> = (0..n).collect();
+            for i in (1..n).rev() {
+                tour.swap(i, rng.below(i as u64 + 1) as usize);
+            }
+            let before = m.tour_cost(&tour);
+            let everyone: Vec<usize> = (0..n).collect();
+            local_search(&m, &near, &mut tour, &everyone);
+            assert!(m.tour_cost(&tour) <= before + 1e-9);
+            let mut sorted = tour.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, everyone);
+            // a local optimum: no segment swap improves it any more
+            let mut pos = vec![0; n];
+            for (k, &v) in tour.iter().enumerate() {
+                pos[v] = k;
+            }
+            for a in 0..n {
+                assert!(segment_swap_at(&m, &near, &mut tour.clone(), &pos, a).is_none(), "seed {seed} node {a}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_one_way_ring_is_found_without_reversing() {
+        // one-way ring 0→1→…→7→0 costs 1 per edge, everything else 100; the
+        // tour 0 4 5 6 1 2 3 7 needs segments moved, never reversed
+        let n = 8;
+        let m = CostMatrix::from_fn(n, |i, j| if j == (i + 1) % n { 1.0 } else { 100.0 });
+        let mut tour = vec![0, 4, 5, 6, 1, 2, 3, 7];
+        let near = neighbour_lists(&m);
+        let everyone: Vec<usize> = (0..n).collect();
+        local_search(&m, &near, &mut tour, &everyone);
+        assert_eq!(m.tour_cost(&tour), 8.0, "{tour:?}");
     }
 
     #[test]

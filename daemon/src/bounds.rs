@@ -62,6 +62,11 @@ pub fn metres(text: &str) -> Result<f64, String> {
     within(text, 0.0, MAX_METRES, "m")
 }
 
+/// A floor area in m², from a room to a square kilometre and a bit.
+pub fn area_m2(text: &str) -> Result<f64, String> {
+    within(text, 32.0, 2e6, "m²")
+}
+
 /// A grid resolution in metres per cell.
 pub fn resolution_m(text: &str) -> Result<f64, String> {
     let (lo, hi) = p2x_protocol::validate::RESOLUTION_RANGE_M;

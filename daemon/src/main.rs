@@ -2,6 +2,7 @@
 
 mod agent_cmd;
 mod bench_cmd;
+mod bench_cycle_cmd;
 mod bounds;
 mod certs_cmd;
 mod chaos_cmd;
@@ -70,6 +71,8 @@ enum Command {
     Fuzz(fuzz_cmd::FuzzArgs),
     /// Fleet gain: makespan of 1, 2, 4… robots on the largest scenes of a manifest.
     FleetBench(fleet_cmd::FleetBenchArgs),
+    /// The coordinator's planning cycle without the network: stage times (p50, p99) over a scripted mission.
+    BenchCycle(bench_cycle_cmd::BenchCycleArgs),
 }
 
 /// The mission settings both commands share, with their arguments checked.
@@ -91,6 +94,7 @@ fn main() -> Result<()> {
         Command::SegmentEval(args) => segment_cmd::run(args),
         Command::Tsp(args) => tsp_cmd::run(args),
         Command::FleetBench(args) => fleet_cmd::run(args),
+        Command::BenchCycle(args) => bench_cycle_cmd::run(args),
         Command::Fuzz(args) => fuzz_cmd::run(args),
         Command::Certs(args) => certs_cmd::run(args),
         Command::Chaos(args) => chaos_cmd::run(args),

@@ -242,3 +242,31 @@ fn bench_transport_writes_one_json_record_per_transport_and_size() {
         assert!(row["transport"].is_string() && row["size_bytes"].as_u64().is_some(), "{row}");
     }
 }
+
+#[test]
+fn bench_cycle_times_every_stage_of_a_scripted_mission() {
+    let dir = temp("cycle");
+    let json = dir.join("c.json");
+    let out = p2x()
+        .args(["bench-cycle", "--area-m2", "600", "--robots", "2", "--cycles", "400", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let stages: Vec<&str> = r["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
+    assert_eq!(stages, ["merge", "frontiers", "segmentation", "room-graph", "room-order", "goal-check", "choices"]);
+    for s in r["stages"].as_array().unwrap().iter().chain([&r["cycle"]]) {
+        let (p50, p99, max) =
+            (s["p50_ms"].as_f64().unwrap(), s["p99_ms"].as_f64().unwrap(), s["max_ms"].as_f64().unwrap());
+        assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{s}");
+    }
+    assert!(r["cycle"]["max_ms"].as_f64().unwrap() > 0.0);
+    assert_eq!(r["explored"], true, "a small floor is explored within 400 cycles: {r}");
+    assert!(r["decisions"].as_u64().unwrap() >= 2 && r["tiles_merged"].as_u64().unwrap() > 0, "{r}");
+    assert!(r["known_m2"].as_f64().unwrap() > 300.0, "{r}");
+    // a bad floor is refused with the argument named
+    let bad = p2x().args(["bench-cycle", "--area-m2", "-5"]).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--area-m2"));
+}

@@ -1,0 +1,322 @@
+//! `p2x bench-cycle`: the coordinator's planning cycle without the network,
+//! timed stage by stage over a scripted mission on a generated floor.
+//!
+//! Robots keep their own grids from the simulated LiDAR, as agents do; every
+//! cycle they move `--steps-per-cycle` cells along their routes, and the
+//! tiles they changed are packed, unpacked and merged as the coordinator
+//! merges them. Then the cycle runs on the merged map, each stage timed:
+//! `merge`, `frontiers` (cells and clusters), `segmentation`, `room-graph`,
+//! `room-order` (the open room tour from every robot's room on that graph),
+//! `goal-check` (goals another robot has cleared) and `choices` (every robot
+//! without a goal planned with `fleet::plan_robot` and its strategy, the
+//! strategy's own prediction included, claims as the coordinator sets them).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
+use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
+use p2x_core::frontier::{cluster_frontiers, frontier_cells_with, is_frontier_with};
+use p2x_core::rooms::{room_of, RoomGraph};
+use p2x_core::segment::{segment_rooms, SegmentParams};
+use p2x_core::strategy::{BlacklistDisc, Strategy};
+use p2x_core::tsp::SolverOptions;
+use p2x_core::{Cell, CellPos, Grid};
+use p2x_protocol::msg::{unpack_cells, TILE_CELLS};
+use p2x_sim::bench::{random_start, StrategyKind, StrategyOptions};
+use p2x_sim::fleet::spread_starts;
+use p2x_sim::generate::{generate_building, BuildingParams};
+use p2x_sim::lidar::{Lidar, LidarConfig};
+use p2x_sim::mission::blank_like;
+use p2x_sim::World;
+use serde::Serialize;
+
+use crate::progress::ProgressBar;
+
+/// Arguments of `p2x bench-cycle`.
+#[derive(Debug, clap::Args)]
+pub struct BenchCycleArgs {
+    /// Generated floor of this area (m², twice as wide as deep), unless `--building` names a preset.
+    #[arg(long, value_parser = crate::bounds::area_m2, default_value_t = 5000.0)]
+    pub area_m2: f64,
+    /// A building preset instead (small-office, office, large-office, campus).
+    #[arg(long)]
+    pub building: Option<String>,
+    /// Robots, released on neighbouring cells of a seeded start.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub robots: u32,
+    /// Strategy of every robot.
+    #[arg(long, default_value = "tsp")]
+    pub strategy: String,
+    /// Cycles to run (fewer when the floor is explored first).
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub cycles: u32,
+    /// Cells each robot moves between two cycles.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub steps_per_cycle: u32,
+    /// Seed of the floor, its clutter, the start and the strategies.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Grid resolution (m/cell).
+    #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
+    pub resolution: f64,
+    /// Write the stage statistics to this JSON file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// The model of the predictive strategies.
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
+}
+
+/// Goals that cannot be resolved are blacklisted with this radius (m), as the coordinator's default.
+const BLACKLIST_RADIUS_M: f64 = 0.6;
+
+/// The cycle's stages, in order.
+const STAGES: [&str; 7] = ["merge", "frontiers", "segmentation", "room-graph", "room-order", "goal-check", "choices"];
+
+#[derive(Debug, Serialize)]
+struct StageStats {
+    stage: String,
+    p50_ms: f64,
+    p99_ms: f64,
+    max_ms: f64,
+    mean_ms: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct CycleReport {
+    floor: String,
+    width_cells: u32,
+    height_cells: u32,
+    resolution_m: f64,
+    area_m2: f64,
+    robots: u32,
+    strategy: String,
+    cycles: usize,
+    decisions: usize,
+    tiles_merged: usize,
+    explored: bool,
+    known_m2: f64,
+    stages: Vec<StageStats>,
+    cycle: StageStats,
+}
+
+struct Robot {
+    local: Grid,
+    at: CellPos,
+    goal: Option<CellPos>,
+    route: std::collections::VecDeque<CellPos>,
+    done: bool,
+    dirty: std::collections::BTreeSet<(u32, u32)>,
+    decisions: u64,
+    strategy: Box<dyn Strategy>,
+}
+
+fn floor(args: &BenchCycleArgs) -> Result<World> {
+    let (name, mut params) = match &args.building {
+        Some(b) => (
+            b.clone(),
+            BuildingParams::preset(b).with_context(|| {
+                format!("unknown building preset `{b}` (small-office, office, large-office, campus)")
+            })?,
+        ),
+        None => {
+            let depth = (args.area_m2 / 2.0).sqrt();
+            (format!("{:.0}m2", args.area_m2), BuildingParams::sized(2.0 * depth, depth))
+        }
+    };
+    params.resolution_m = args.resolution;
+    Ok(World::from_grid(format!("{name}-seed{}", args.seed), generate_building(&params, args.seed)))
+}
+
+fn stats(stage: &str, samples: &[f64]) -> StageStats {
+    let mut v = samples.to_vec();
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+    let mean = if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+    StageStats { stage: stage.into(), p50_ms: at(0.5), p99_ms: at(0.99), max_ms: at(1.0), mean_ms: mean }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Run the scripted mission and report the stage times.
+pub fn run(args: &BenchCycleArgs) -> Result<()> {
+    let kind = StrategyKind::parse(&args.strategy)?;
+    if kind == StrategyKind::Oracle {
+        bail!("the oracle is evaluation-only and has no fleet mode");
+    }
+    let options =
+        StrategyOptions { lambda: 0.08, predictor: if kind.needs_model() { Some(args.model.source()?) } else { None } };
+    let world = floor(args)?;
+    let truth = &world.grid;
+    let res = truth.resolution_m();
+    let start = random_start(&world, args.seed).context("the floor has no free cell")?;
+    let starts = spread_starts(truth, start, args.robots as usize);
+    if starts.len() < args.robots as usize {
+        bail!("only {} free cells around the start for {} robots", starts.len(), args.robots);
+    }
+    eprintln!(
+        "bench-cycle: {} ({}×{} cells, {:.0} m² free), {} robots, strategy {}",
+        world.name,
+        truth.width(),
+        truth.height(),
+        truth.count(Cell::Free) as f64 * res * res,
+        args.robots,
+        kind.label()
+    );
+    let lidar = Lidar::new(LidarConfig::default(), res);
+    let scan_radius = (LidarConfig::default().range_m / res).ceil() as u32 + 1;
+    let frame = frame_of(truth);
+    let mut robots = Vec::new();
+    for &at in &starts {
+        let strategy = kind.make(&options, Some(truth))?.context("strategy has no fleet mode")?;
+        let mut local = blank_like(truth);
+        lidar.scan(truth, &mut local, at);
+        let dirty = tiles_around(&frame, at.row, at.col, scan_radius).collect();
+        let route = Default::default();
+        robots.push(Robot { local, at, goal: None, route, done: false, dirty, decisions: 0, strategy });
+    }
+    let mut merged = blank_like(truth);
+    let plan = PlanParams::default();
+    let seg_params = SegmentParams::default();
+    let solver = SolverOptions::default();
+    let mut blacklist: Vec<BlacklistDisc> = Vec::new();
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); STAGES.len()];
+    let mut totals = Vec::new();
+    let (mut decisions, mut tiles_merged, mut explored) = (0usize, 0usize, false);
+    let progress = ProgressBar::new("cycles", args.cycles as usize);
+    for cycle in 0..args.cycles {
+        // the robots move and scan (the agents' work, not timed)
+        for r in &mut robots {
+            for _ in 0..args.steps_per_cycle {
+                let Some(next) = r.route.pop_front() else { break };
+                r.at = next;
+                lidar.scan(truth, &mut r.local, next);
+                r.dirty.extend(tiles_around(&frame, next.row, next.col, scan_radius));
+            }
+        }
+        let packed: Vec<Vec<(u32, u32, Vec<u8>)>> = robots
+            .iter_mut()
+            .map(|r| {
+                std::mem::take(&mut r.dirty).into_iter().map(|(tx, ty)| (tx, ty, pack_tile(&r.local, tx, ty))).collect()
+            })
+            .collect();
+        let cycle_t0 = Instant::now();
+        let mut lap = Instant::now();
+        let mut stage = 0;
+        let mut mark = |stage: &mut usize, lap: &mut Instant| {
+            times[*stage].push(ms(*lap));
+            *stage += 1;
+            *lap = Instant::now();
+        };
+        // merge, as the coordinator merges a tile
+        for (tx, ty, bytes) in packed.iter().flatten() {
+            let (w, h) = frame.tile_size(*tx, *ty);
+            let states = unpack_cells(bytes, (w * h) as usize).context("a tile packed here did not unpack")?;
+            let cells: Vec<Cell> = states.into_iter().map(from_wire).collect();
+            p2x_core::merge::merge_block(&mut merged, ty * TILE_CELLS, tx * TILE_CELLS, w, h, &cells);
+            tiles_merged += 1;
+        }
+        mark(&mut stage, &mut lap);
+        let ignore = plan.frontier.ignore_wall_holes;
+        let frontier = frontier_cells_with(&merged, ignore);
+        let _clusters = cluster_frontiers(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells);
+        mark(&mut stage, &mut lap);
+        let seg = segment_rooms(&merged, &seg_params);
+        mark(&mut stage, &mut lap);
+        let graph = RoomGraph::build(&merged, &seg, &frontier);
+        mark(&mut stage, &mut lap);
+        for r in &robots {
+            if let Some(room) = room_of(&seg, &merged, r.at) {
+                std::hint::black_box(graph.visit_order(room, &solver));
+            }
+        }
+        mark(&mut stage, &mut lap);
+        let mut changed = false;
+        for r in &mut robots {
+            let Some(goal) = r.goal else { continue };
+            let seen = !is_frontier_with(&merged, goal, ignore);
+            if seen || r.route.is_empty() {
+                if !seen {
+                    // standing on a goal that stays a frontier: never again
+                    blacklist.push(BlacklistDisc { centre: goal, radius_cells: BLACKLIST_RADIUS_M / res });
+                }
+                r.goal = None;
+                r.route.clear();
+                changed = true;
+            }
+        }
+        mark(&mut stage, &mut lap);
+        for k in 0..robots.len() {
+            if robots[k].goal.is_some() || (robots[k].done && !changed) || merged.get(robots[k].at) != Some(Cell::Free)
+            {
+                continue;
+            }
+            let claimed: Vec<CellPos> =
+                robots.iter().enumerate().filter(|&(j, _)| j != k).filter_map(|(_, r)| r.goal).collect();
+            let r = &mut robots[k];
+            loop {
+                let seed = p2x_core::rng::mix_seed(&[args.seed ^ ((k as u64) << 32), r.decisions]);
+                r.decisions += 1;
+                decisions += 1;
+                match plan_robot(&merged, r.at, &claimed, &blacklist, r.strategy.as_mut(), &plan, seed) {
+                    PlanOutcome::Goal(choice) => {
+                        r.goal = Some(choice.target);
+                        r.route = choice.route.into_iter().skip(1).collect();
+                        r.done = false;
+                    }
+                    PlanOutcome::NoPath(t) => {
+                        blacklist.push(BlacklistDisc { centre: t, radius_cells: BLACKLIST_RADIUS_M / res });
+                        continue;
+                    }
+                    PlanOutcome::Done => r.done = true,
+                }
+                break;
+            }
+        }
+        mark(&mut stage, &mut lap);
+        totals.push(ms(cycle_t0));
+        progress.inc(&format!("cycle {} ms", totals.last().map_or(0, |t| t.round() as u64)));
+        if robots.iter().all(|r| r.goal.is_none() && r.done) {
+            explored = true;
+            eprintln!("the floor is explored after {} cycles", cycle + 1);
+            break;
+        }
+    }
+    let report = CycleReport {
+        floor: world.name.clone(),
+        width_cells: truth.width(),
+        height_cells: truth.height(),
+        resolution_m: res,
+        area_m2: truth.width() as f64 * truth.height() as f64 * res * res,
+        robots: args.robots,
+        strategy: kind.label().into(),
+        cycles: totals.len(),
+        decisions,
+        tiles_merged,
+        explored,
+        known_m2: (merged.len() - merged.count(Cell::Unknown)) as f64 * res * res,
+        stages: STAGES.iter().zip(&times).map(|(s, t)| stats(s, t)).collect(),
+        cycle: stats("cycle", &totals),
+    };
+    println!("{:<14} {:>9} {:>9} {:>9} {:>9}", "stage", "p50 ms", "p99 ms", "max ms", "mean ms");
+    for s in report.stages.iter().chain([&report.cycle]) {
+        println!("{:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2}", s.stage, s.p50_ms, s.p99_ms, s.max_ms, s.mean_ms);
+    }
+    println!(
+        "{} cycles, {} decisions, {} tiles merged, {:.0} m² known{}",
+        report.cycles,
+        report.decisions,
+        report.tiles_merged,
+        report.known_m2,
+        if explored { ", explored" } else { "" }
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
