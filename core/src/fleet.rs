@@ -9,6 +9,7 @@
 //! When every frontier is claimed the robot plans without claims (it helps
 //! rather than idles). Unresolvable goals are blacklisted with a radius.
 
+use crate::frontier::frontier_cells_with;
 use crate::grid::{Cell, CellPos, Grid};
 use crate::strategy::{BlacklistDisc, Candidates, FrontierParams, Strategy};
 
@@ -67,6 +68,25 @@ pub fn plan_robot(
     params: &PlanParams,
     seed: u64,
 ) -> PlanOutcome {
+    plan_robot_with_frontier(map, None, robot, claimed, blacklist, strategy, params, seed)
+}
+
+/// [`plan_robot`] with the map's frontier cells already known (`frontier`:
+/// ascending, as `frontier_cells_with(map, params.frontier.ignore_wall_holes)`,
+/// e.g. from a [`crate::frontier::FrontierSet`] kept with the map), so no
+/// decision scans the whole map. They are recomputed where obstacles are
+/// grown for planning (`robot_radius_m` > 0), whose frontier differs.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_robot_with_frontier(
+    map: &Grid,
+    frontier: Option<&[usize]>,
+    robot: CellPos,
+    claimed: &[CellPos],
+    blacklist: &[BlacklistDisc],
+    strategy: &mut dyn Strategy,
+    params: &PlanParams,
+    seed: u64,
+) -> PlanOutcome {
     let res = map.resolution_m();
     let inflated = (params.robot_radius_m > 0.0).then(|| {
         let mut m = map.inflated(params.robot_radius_m);
@@ -79,10 +99,14 @@ pub fn plan_robot(
         .copied()
         .chain(claimed.iter().map(|&c| BlacklistDisc { centre: c, radius_cells: params.claim_radius_m / res }))
         .collect();
+    let frontier = match frontier.filter(|_| inflated.is_none()) {
+        Some(cells) => cells.to_vec(),
+        None => frontier_cells_with(plan_map, params.frontier.ignore_wall_holes),
+    };
     let mut shares_claim = false;
-    let mut cand = Candidates::prepare(plan_map, robot, &claims, &params.frontier, seed);
+    let mut cand = Candidates::prepare_from(plan_map, frontier.clone(), robot, &claims, &params.frontier, seed);
     if cand.clusters.is_empty() && !claimed.is_empty() {
-        cand = Candidates::prepare(plan_map, robot, blacklist, &params.frontier, seed);
+        cand = Candidates::prepare_from(plan_map, frontier, robot, blacklist, &params.frontier, seed);
         shares_claim = true;
     }
     let Some(k) = strategy.choose(&cand) else {
@@ -142,6 +166,19 @@ mod tests {
         let at = CellPos::new(1, 10);
         let out = plan_robot(&map, at, &[CellPos::new(1, 1)], &[], &mut Nearest, &params, 1);
         assert!(matches!(out, PlanOutcome::Goal(g) if g.shares_claim));
+    }
+
+    #[test]
+    fn a_known_frontier_gives_the_same_decision() {
+        let map = corridor();
+        let at = CellPos::new(1, 10);
+        let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
+        for (claims, radius) in [(vec![], 0.0), (vec![CellPos::new(1, 1)], 0.0), (vec![], 0.3)] {
+            let params = PlanParams { claim_radius_m: 2.0, robot_radius_m: radius, ..Default::default() };
+            let plain = plan_robot(&map, at, &claims, &[], &mut Nearest, &params, 1);
+            let known = plan_robot_with_frontier(&map, Some(&frontier), at, &claims, &[], &mut Nearest, &params, 1);
+            assert_eq!(plain, known);
+        }
     }
 
     #[test]

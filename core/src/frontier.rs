@@ -81,6 +81,126 @@ pub fn frontier_cells_with(grid: &Grid, ignore_unobservable: bool) -> Vec<usize>
     out
 }
 
+/// How far (cells, Chebyshev) a cell's change reaches into the frontier
+/// status of others: a neighbour, and a wall hole's two cells beyond it.
+const FRONTIER_REACH: u32 = 3;
+
+/// The frontier cells of a grid kept up to date block by block: after cells
+/// of a rectangle change, only the cells within [`FRONTIER_REACH`] of it are
+/// looked at again. Always equal to [`frontier_cells_with`] of the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierSet {
+    /// One bit per cell, row-major.
+    bits: Vec<u64>,
+    len: usize,
+    width: u32,
+    height: u32,
+    ignore_unobservable: bool,
+}
+
+impl FrontierSet {
+    /// The frontier of `grid`, by one full pass.
+    pub fn new(grid: &Grid, ignore_unobservable: bool) -> Self {
+        let mut set = Self {
+            bits: vec![0; grid.len().div_ceil(64)],
+            len: 0,
+            width: grid.width(),
+            height: grid.height(),
+            ignore_unobservable,
+        };
+        for i in frontier_cells_with(grid, ignore_unobservable) {
+            set.put(i, true);
+        }
+        set
+    }
+
+    fn put(&mut self, i: usize, on: bool) {
+        let (word, bit) = (i / 64, 1u64 << (i % 64));
+        let was = self.bits[word] & bit != 0;
+        if was != on {
+            self.bits[word] ^= bit;
+            if on {
+                self.len += 1;
+            } else {
+                self.len -= 1;
+            }
+        }
+    }
+
+    /// Cells of `grid` in the block of `height` × `width` cells from
+    /// (`row0`, `col0`) have changed: bring the set up to date. A grid of
+    /// another size is taken in full.
+    pub fn update(&mut self, grid: &Grid, row0: u32, col0: u32, width: u32, height: u32) {
+        if grid.width() != self.width || grid.height() != self.height {
+            *self = Self::new(grid, self.ignore_unobservable);
+            return;
+        }
+        if width == 0 || height == 0 || row0 >= self.height || col0 >= self.width {
+            return;
+        }
+        let (w, h) = (self.width as usize, self.height as usize);
+        let r0 = row0.saturating_sub(FRONTIER_REACH) as usize;
+        let c0 = col0.saturating_sub(FRONTIER_REACH) as usize;
+        let r1 = (row0.saturating_add(height).saturating_add(FRONTIER_REACH) as usize).min(h);
+        let c1 = (col0.saturating_add(width).saturating_add(FRONTIER_REACH) as usize).min(w);
+        let cells = grid.cells();
+        for r in r0..r1 {
+            for c in c0..c1 {
+                let i = r * w + c;
+                let frontier = cells[i] == Cell::Free && {
+                    let interior = r > 0 && c > 0 && r + 1 < h && c + 1 < w;
+                    if interior && !self.ignore_unobservable {
+                        [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
+                            .iter()
+                            .any(|&j| cells[j] == Cell::Unknown)
+                    } else {
+                        is_frontier_with(grid, CellPos::new(r as u32, c as u32), self.ignore_unobservable)
+                    }
+                };
+                self.put(i, frontier);
+            }
+        }
+    }
+
+    /// [`FrontierSet::update`] for several changed blocks `(row0, col0,
+    /// width, height)`; when they cover more than half the grid, one full
+    /// pass is cheaper and is taken instead (the result is the same).
+    pub fn update_blocks(&mut self, grid: &Grid, blocks: &[(u32, u32, u32, u32)]) {
+        let reach = 2 * FRONTIER_REACH as u64;
+        let area: u64 = blocks.iter().map(|&(_, _, w, h)| (u64::from(w) + reach) * (u64::from(h) + reach)).sum();
+        if area > grid.len() as u64 / 2 {
+            *self = Self::new(grid, self.ignore_unobservable);
+            return;
+        }
+        for &(row0, col0, width, height) in blocks {
+            self.update(grid, row0, col0, width, height);
+        }
+    }
+
+    /// The frontier cells, as linear indices in ascending order.
+    pub fn cells(&self) -> Vec<usize> {
+        let mut out = Vec::with_capacity(self.len);
+        for (k, &word) in self.bits.iter().enumerate() {
+            let mut rest = word;
+            while rest != 0 {
+                out.push(k * 64 + rest.trailing_zeros() as usize);
+                rest &= rest - 1;
+            }
+        }
+        out
+    }
+
+    /// Number of frontier cells.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no cell is a frontier.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
 /// A connected group of frontier cells.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrontierCluster {
@@ -112,19 +232,20 @@ pub fn cluster_frontiers(
     max_extent_cells: u32,
 ) -> Vec<FrontierCluster> {
     let w = grid.width() as usize;
-    let mut is_f = vec![false; grid.len()];
-    for &i in frontier {
-        is_f[i] = true;
-    }
-    let mut seen = vec![false; grid.len()];
+    // membership and visits by frontier position: memory in the frontier's
+    // size, not the map's (a 1 km² map has 25 M cells and a few thousand
+    // frontier cells)
+    let slot: std::collections::HashMap<usize, usize> = frontier.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+    let mut seen = vec![false; frontier.len()];
     let link = link_cells.max(1) as i64;
     let mut clusters = Vec::new();
     let mut stack = Vec::new();
     for &seed in frontier {
-        if seen[seed] {
+        let Some(&k) = slot.get(&seed) else { continue };
+        if seen[k] {
             continue;
         }
-        seen[seed] = true;
+        seen[k] = true;
         stack.push(seed);
         let mut members = Vec::new();
         while let Some(i) = stack.pop() {
@@ -135,9 +256,11 @@ pub fn cluster_frontiers(
                     let (rr, cc) = (p.row as i64 + dr, p.col as i64 + dc);
                     if (dr, dc) != (0, 0) && grid.contains(rr, cc) {
                         let j = rr as usize * w + cc as usize;
-                        if is_f[j] && !seen[j] {
-                            seen[j] = true;
-                            stack.push(j);
+                        if let Some(&k) = slot.get(&j) {
+                            if !seen[k] {
+                                seen[k] = true;
+                                stack.push(j);
+                            }
                         }
                     }
                 }
@@ -206,6 +329,45 @@ fn make_cluster(grid: &Grid, cells: Vec<usize>) -> FrontierCluster {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// After any sequence of block edits, the incrementally kept set is
+        /// the full recomputation, with and without unobservable neighbours.
+        #[test]
+        fn frontier_set_equals_full_recomputation_after_random_edits(
+            seed in 0u64..100_000, w in 1u32..24, h in 1u32..24, edits in 1usize..12, ignore in proptest::bool::ANY,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            // half the cases wall-heavy, so that wall holes (`##?##`) occur
+            let kinds = if seed % 2 == 0 {
+                [Cell::Unknown, Cell::Free, Cell::Free, Cell::Occupied]
+            } else {
+                [Cell::Unknown, Cell::Free, Cell::Occupied, Cell::Occupied]
+            };
+            let pick = |rng: &mut crate::rng::SplitMix64| kinds[rng.below(4) as usize];
+            let cells: Vec<Cell> = (0..w * h).map(|_| pick(&mut rng)).collect();
+            let mut g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let mut set = FrontierSet::new(&g, ignore);
+            for _ in 0..edits {
+                let (r0, c0) = (rng.below(h as u64) as u32, rng.below(w as u64) as u32);
+                let (bh, bw) = (1 + rng.below((h - r0) as u64) as u32, 1 + rng.below((w - c0) as u64) as u32);
+                for r in r0..r0 + bh {
+                    for c in c0..c0 + bw {
+                        if rng.below(3) > 0 {
+                            g.set(CellPos::new(r, c), pick(&mut rng));
+                        }
+                    }
+                }
+                if rng.below(2) == 0 {
+                    set.update(&g, r0, c0, bw, bh);
+                } else {
+                    set.update_blocks(&g, &[(r0, c0, bw, bh)]);
+                }
+                proptest::prop_assert_eq!(set.cells(), frontier_cells_with(&g, ignore));
+                proptest::prop_assert_eq!(set.len(), set.cells().len());
+            }
+        }
+    }
 
     #[test]
     fn frontier_cells_border_unknown() {

@@ -63,7 +63,21 @@ impl<'a> Candidates<'a> {
         params: &FrontierParams,
         seed: u64,
     ) -> Self {
-        let mut frontier = frontier_cells_with(map, params.ignore_wall_holes);
+        let frontier = frontier_cells_with(map, params.ignore_wall_holes);
+        Self::prepare_from(map, frontier, robot, blacklist, params, seed)
+    }
+
+    /// [`Candidates::prepare`] from the map's frontier cells, already known
+    /// (a [`crate::frontier::FrontierSet`] kept with the map): ascending
+    /// linear indices, equal to `frontier_cells_with(map, params.ignore_wall_holes)`.
+    pub fn prepare_from(
+        map: &'a Grid,
+        mut frontier: Vec<usize>,
+        robot: CellPos,
+        blacklist: &[BlacklistDisc],
+        params: &FrontierParams,
+        seed: u64,
+    ) -> Self {
         if !blacklist.is_empty() {
             frontier.retain(|&i| {
                 let p = map.pos(i);

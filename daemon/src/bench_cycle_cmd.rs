@@ -5,7 +5,8 @@
 //! cycle they move `--steps-per-cycle` cells along their routes, and the
 //! tiles they changed are packed, unpacked and merged as the coordinator
 //! merges them. Then the cycle runs on the merged map, each stage timed:
-//! `merge`, `frontiers` (cells and clusters), `segmentation`, `room-graph`,
+//! `merge`, `frontiers` (the frontier set updated from the merged tiles, and
+//! clusters), `segmentation`, `room-graph`,
 //! `room-order` (the open room tour from every robot's room on that graph),
 //! `goal-check` (goals another robot has cleared) and `choices` (every robot
 //! without a goal planned with `fleet::plan_robot` and its strategy, the
@@ -16,8 +17,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
-use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
-use p2x_core::frontier::{cluster_frontiers, frontier_cells_with, is_frontier_with};
+use p2x_core::fleet::{plan_robot_with_frontier, PlanOutcome, PlanParams};
+use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::rooms::{room_of, RoomGraph};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::{BlacklistDisc, Strategy};
@@ -181,6 +182,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     }
     let mut merged = blank_like(truth);
     let plan = PlanParams::default();
+    let ignore = plan.frontier.ignore_wall_holes;
+    let mut frontier_set = FrontierSet::new(&merged, ignore);
     let seg_params = SegmentParams::default();
     let solver = SolverOptions::default();
     let mut blacklist: Vec<BlacklistDisc> = Vec::new();
@@ -221,8 +224,16 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             tiles_merged += 1;
         }
         mark(&mut stage, &mut lap);
-        let ignore = plan.frontier.ignore_wall_holes;
-        let frontier = frontier_cells_with(&merged, ignore);
+        let blocks: Vec<(u32, u32, u32, u32)> = packed
+            .iter()
+            .flatten()
+            .map(|&(tx, ty, _)| {
+                let (w, h) = frame.tile_size(tx, ty);
+                (ty * TILE_CELLS, tx * TILE_CELLS, w, h)
+            })
+            .collect();
+        frontier_set.update_blocks(&merged, &blocks);
+        let frontier = frontier_set.cells();
         let _clusters = cluster_frontiers(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells);
         mark(&mut stage, &mut lap);
         let seg = segment_rooms(&merged, &seg_params);
@@ -262,7 +273,17 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
                 let seed = p2x_core::rng::mix_seed(&[args.seed ^ ((k as u64) << 32), r.decisions]);
                 r.decisions += 1;
                 decisions += 1;
-                match plan_robot(&merged, r.at, &claimed, &blacklist, r.strategy.as_mut(), &plan, seed) {
+                let outcome = plan_robot_with_frontier(
+                    &merged,
+                    Some(&frontier),
+                    r.at,
+                    &claimed,
+                    &blacklist,
+                    r.strategy.as_mut(),
+                    &plan,
+                    seed,
+                );
+                match outcome {
                     PlanOutcome::Goal(choice) => {
                         r.goal = Some(choice.target);
                         r.route = choice.route.into_iter().skip(1).collect();

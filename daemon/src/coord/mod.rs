@@ -31,8 +31,8 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use p2x_core::fleet::{plan_robot, PlanOutcome};
-use p2x_core::frontier::{cluster_frontiers, frontier_cells_with, is_frontier_with};
+use p2x_core::fleet::{plan_robot_with_frontier, PlanOutcome};
+use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
@@ -44,11 +44,33 @@ pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
 pub use run::run_coordinator;
 
+/// The merged map's frontier cells: the set brought up to date with the
+/// blocks merged since it was last used (built in full the first time).
+fn frontier_now(
+    set: &mut Option<FrontierSet>,
+    dirty: &mut Vec<(u32, u32, u32, u32)>,
+    merged: &Grid,
+    config: &CoordinatorConfig,
+) -> Vec<usize> {
+    let ignore = config.plan.frontier.ignore_wall_holes;
+    match set {
+        Some(s) => s.update_blocks(merged, dirty),
+        None => *set = Some(FrontierSet::new(merged, ignore)),
+    }
+    dirty.clear();
+    set.as_ref().map(FrontierSet::cells).unwrap_or_default()
+}
+
 /// The coordinator's state between events.
 pub struct Coordinator {
     config: CoordinatorConfig,
     instance: u64,
     merged: Option<Grid>,
+    /// The merged map's frontier cells, kept up to date tile by tile (built
+    /// on first use; `None` again whenever the map is replaced).
+    frontier: Option<FrontierSet>,
+    /// Blocks merged since the frontier set was last brought up to date.
+    frontier_dirty: Vec<(u32, u32, u32, u32)>,
     frame: Option<MapFrame>,
     robots: BTreeMap<RobotId, RobotEntry>,
     departed: Vec<RobotSummary>,
@@ -94,6 +116,8 @@ impl Coordinator {
             config,
             instance,
             merged: None,
+            frontier: None,
+            frontier_dirty: Vec::new(),
             frame: None,
             robots: BTreeMap::new(),
             departed: Vec::new(),
@@ -281,6 +305,7 @@ impl Coordinator {
         };
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
         p2x_core::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
+        self.frontier_dirty.push((t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h));
         self.report.tiles += 1;
         match r.sequence(t.seq, now) {
             registry::SeqEvent::InOrder => {}
@@ -345,6 +370,7 @@ impl Coordinator {
         }
         // 2. every robot without a goal is planned (robots that found nothing
         // last time only when something changed)
+        let frontier = frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config);
         let ids: Vec<RobotId> = self.robots.keys().copied().collect();
         for id in ids {
             let Some(r) = self.robots.get(&id) else { continue };
@@ -361,8 +387,17 @@ impl Coordinator {
                 let seed =
                     p2x_core::rng::mix_seed(&[self.config.seed ^ (u64::from(id.saturating_sub(1)) << 32), r.decisions]);
                 r.decisions += 1;
-                match plan_robot(merged, r.at, &claimed, &self.blacklist, r.strategy.as_mut(), &self.config.plan, seed)
-                {
+                let plan = &self.config.plan;
+                match plan_robot_with_frontier(
+                    merged,
+                    Some(&frontier),
+                    r.at,
+                    &claimed,
+                    &self.blacklist,
+                    r.strategy.as_mut(),
+                    plan,
+                    seed,
+                ) {
                     PlanOutcome::NoPath(t) => {
                         let res = merged.resolution_m();
                         self.blacklist
@@ -417,7 +452,8 @@ impl Coordinator {
         let Some(merged) = self.merged.as_ref() else { return vec![] };
         let mut stages = Vec::new();
         let t = Instant::now();
-        let frontier = frontier_cells_with(merged, self.config.plan.frontier.ignore_wall_holes);
+        let ignore = self.config.plan.frontier.ignore_wall_holes;
+        let frontier = frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config);
         let clusters = cluster_frontiers(
             merged,
             &frontier,
@@ -433,7 +469,6 @@ impl Coordinator {
         self.open_rooms = graph.graph.node_weights().filter(|r| r.has_frontier).count() as u32;
         self.rooms = Some(seg.room);
         let t = Instant::now();
-        let ignore = self.config.plan.frontier.ignore_wall_holes;
         for r in self.robots.values_mut() {
             let Some(g) = r.goal.as_mut() else { continue };
             if r.pending.is_none() && !g.cancelled && !is_frontier_with(merged, g.target, ignore) {
