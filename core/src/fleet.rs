@@ -11,6 +11,7 @@
 
 use crate::frontier::frontier_cells_with;
 use crate::grid::{Cell, CellPos, Grid};
+use crate::nav::PathCostCache;
 use crate::strategy::{BlacklistDisc, Candidates, FrontierParams, Strategy};
 
 /// Settings of a planning decision.
@@ -68,18 +69,30 @@ pub fn plan_robot(
     params: &PlanParams,
     seed: u64,
 ) -> PlanOutcome {
-    plan_robot_with_frontier(map, None, robot, claimed, blacklist, strategy, params, seed)
+    plan_robot_in(map, &PlanContext::default(), robot, claimed, blacklist, strategy, params, seed)
 }
 
-/// [`plan_robot`] with the map's frontier cells already known (`frontier`:
-/// ascending, as `frontier_cells_with(map, params.frontier.ignore_wall_holes)`,
-/// e.g. from a [`crate::frontier::FrontierSet`] kept with the map), so no
-/// decision scans the whole map. They are recomputed where obstacles are
-/// grown for planning (`robot_radius_m` > 0), whose frontier differs.
+/// What the decisions made on one map can share (a coordinator cycle).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct PlanContext<'a> {
+    /// The map's frontier cells, ascending, as `frontier_cells_with(map,
+    /// params.frontier.ignore_wall_holes)` (e.g. from a
+    /// [`crate::frontier::FrontierSet`] kept with the map), so no decision
+    /// scans the whole map.
+    pub frontier: Option<&'a [usize]>,
+    /// Path costs between frontier representatives that earlier decisions
+    /// on this map have found.
+    pub costs: Option<&'a PathCostCache>,
+}
+
+/// [`plan_robot`] with what other decisions on the same map have found
+/// (`ctx`): the decision is the same as without it. Where obstacles are
+/// grown for planning (`robot_radius_m` > 0) the map planned on is another
+/// one, and `ctx` is not used.
 #[allow(clippy::too_many_arguments)]
-pub fn plan_robot_with_frontier(
+pub fn plan_robot_in(
     map: &Grid,
-    frontier: Option<&[usize]>,
+    ctx: &PlanContext<'_>,
     robot: CellPos,
     claimed: &[CellPos],
     blacklist: &[BlacklistDisc],
@@ -99,7 +112,8 @@ pub fn plan_robot_with_frontier(
         .copied()
         .chain(claimed.iter().map(|&c| BlacklistDisc { centre: c, radius_cells: params.claim_radius_m / res }))
         .collect();
-    let frontier = match frontier.filter(|_| inflated.is_none()) {
+    let ctx = if inflated.is_none() { *ctx } else { PlanContext::default() };
+    let frontier = match ctx.frontier {
         Some(cells) => cells.to_vec(),
         None => frontier_cells_with(plan_map, params.frontier.ignore_wall_holes),
     };
@@ -109,6 +123,7 @@ pub fn plan_robot_with_frontier(
         cand = Candidates::prepare_from(plan_map, frontier, robot, blacklist, &params.frontier, seed);
         shares_claim = true;
     }
+    cand.shared_costs = ctx.costs;
     let Some(k) = strategy.choose(&cand) else {
         return PlanOutcome::Done;
     };
@@ -176,9 +191,41 @@ mod tests {
         for (claims, radius) in [(vec![], 0.0), (vec![CellPos::new(1, 1)], 0.0), (vec![], 0.3)] {
             let params = PlanParams { claim_radius_m: 2.0, robot_radius_m: radius, ..Default::default() };
             let plain = plan_robot(&map, at, &claims, &[], &mut Nearest, &params, 1);
-            let known = plan_robot_with_frontier(&map, Some(&frontier), at, &claims, &[], &mut Nearest, &params, 1);
+            let costs = PathCostCache::default();
+            let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
+            let known = plan_robot_in(&map, &ctx, at, &claims, &[], &mut Nearest, &params, 1);
             assert_eq!(plain, known);
         }
+    }
+
+    #[test]
+    fn robots_sharing_one_context_decide_as_alone() {
+        // many frontier clusters: rooms off a hall, unknown beyond the doors
+        let map = Grid::from_ascii(
+            "
+            ###??###??###??###??###??##
+            #.........................#
+            #.........................#
+            #.........................#
+            ###??###??###??###??###??##",
+            0.2,
+        )
+        .unwrap();
+        let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
+        let costs = PathCostCache::default();
+        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
+        let params = PlanParams { claim_radius_m: 0.5, ..Default::default() };
+        let mut goals: Vec<CellPos> = Vec::new();
+        for (k, at) in [CellPos::new(2, 2), CellPos::new(2, 12), CellPos::new(2, 24)].into_iter().enumerate() {
+            let mut tsp = crate::strategy::FrontierTsp::default();
+            let alone = plan_robot(&map, at, &goals, &[], &mut tsp.clone(), &params, k as u64);
+            let shared = plan_robot_in(&map, &ctx, at, &goals, &[], &mut tsp, &params, k as u64);
+            assert_eq!(alone, shared, "robot {k}");
+            if let PlanOutcome::Goal(g) = shared {
+                goals.push(g.target);
+            }
+        }
+        assert_eq!(goals.len(), 3);
     }
 
     #[test]

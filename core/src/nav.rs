@@ -232,6 +232,53 @@ pub fn pairwise_costs_within(grid: &Grid, cells: &[CellPos], max_cost: u32) -> V
     pair
 }
 
+/// Exact path costs between cells of one map, kept for every decision made
+/// on that map: the robots planned one after another in a coordinator cycle
+/// share their frontier representatives, so each pair is searched once.
+/// Path costs are symmetric, so a pair found from either end serves both.
+/// Keep one cache per map state: it does not notice a changed map.
+#[derive(Debug, Default)]
+pub struct PathCostCache {
+    pairs: std::cell::RefCell<std::collections::HashMap<(usize, usize), u32>>,
+}
+
+impl PathCostCache {
+    /// [`pairwise_costs`] of `cells` on `grid`, searching only the pairs not
+    /// yet known (the same values, cell for cell).
+    pub fn pairwise(&self, grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
+        let n = cells.len();
+        let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
+        let key = |a: usize, b: usize| (a.min(b), a.max(b));
+        let mut pairs = self.pairs.borrow_mut();
+        let mut searcher: Option<(PaddedFree, PaddedSearch)> = None;
+        for i in 0..n.saturating_sub(1) {
+            let missing: Vec<usize> = (i + 1..n).filter(|&j| !pairs.contains_key(&key(idx[i], idx[j]))).collect();
+            if missing.is_empty() {
+                continue;
+            }
+            let (padded, search) = searcher.get_or_insert_with(|| {
+                let padded = PaddedFree::new(grid);
+                let len = padded.free.len();
+                (padded, PaddedSearch::new(len))
+            });
+            let targets: Vec<usize> = missing.iter().map(|&j| padded.index(cells[j])).collect();
+            search.run(padded, padded.index(cells[i]), &targets, u32::MAX);
+            for (&j, &t) in missing.iter().zip(&targets) {
+                pairs.insert(key(idx[i], idx[j]), search.cost[t]);
+            }
+        }
+        let mut out = vec![0u32; n * n];
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = pairs.get(&key(idx[i], idx[j])).copied().unwrap_or(UNREACHABLE);
+                out[i * n + j] = d;
+                out[j * n + i] = d;
+            }
+        }
+        out
+    }
+}
+
 /// Lower the cost of cell `j` to `nd` if that is shorter, and queue it.
 #[inline(always)]
 fn relax(cost: &mut [u32], touched: &mut Vec<usize>, queue: &mut BucketQueue, j: usize, nd: u32) {
@@ -580,6 +627,29 @@ mod tests {
                     proptest::prop_assert_eq!(pair[i * n + j], f.cost[idx[j]], "pair {} {}", i, j);
                     proptest::prop_assert_eq!(pair[j * n + i], f.cost[idx[j]]);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_shared_cache_gives_the_pairwise_costs_of_every_subset() {
+        let mut rng = crate::rng::SplitMix64::new(3);
+        for round in 0..30 {
+            let (w, h) = (8 + round % 9, 6 + round % 7);
+            let cells: Vec<Cell> =
+                (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let pool: Vec<CellPos> =
+                (0..10).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let cache = PathCostCache::default();
+            for _ in 0..4 {
+                // overlapping subsets in any order, as robots' clusters are
+                let mut pick: Vec<CellPos> = pool.iter().copied().filter(|_| rng.below(3) > 0).collect();
+                pick.dedup();
+                if rng.below(2) == 0 {
+                    pick.reverse();
+                }
+                assert_eq!(cache.pairwise(&g, &pick), pairwise_costs(&g, &pick), "round {round}");
             }
         }
     }

@@ -3,7 +3,7 @@
 
 use crate::frontier::{cluster_frontiers, frontier_cells_with, FrontierCluster};
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, UNREACHABLE};
+use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, PathCostCache, UNREACHABLE};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// How frontier cells are grouped into goals.
@@ -52,6 +52,9 @@ pub struct Candidates<'a> {
     pub unreachable_clusters: usize,
     /// Seed for any randomness in this decision.
     pub seed: u64,
+    /// Path costs on `map` shared with the other decisions made on it (a
+    /// coordinator cycle), when the caller keeps them.
+    pub shared_costs: Option<&'a PathCostCache>,
 }
 
 impl<'a> Candidates<'a> {
@@ -107,7 +110,7 @@ impl<'a> Candidates<'a> {
             robot_cost.push(field.cost[rep]);
             clusters.push(c);
         }
-        Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed }
+        Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared_costs: None }
     }
 
     /// Path cost in metres from the robot to cluster `k`.
@@ -249,7 +252,10 @@ impl Default for FrontierTsp {
 pub fn cluster_cost_matrix(c: &Candidates<'_>) -> CostMatrix {
     let n = c.clusters.len();
     let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
-    let pair = pairwise_costs(c.map, &reps);
+    let pair = match c.shared_costs {
+        Some(cache) => cache.pairwise(c.map, &reps),
+        None => pairwise_costs(c.map, &reps),
+    };
     let big = 1e12;
     CostMatrix::from_fn(n + 1, |a, b| {
         let d = match (a, b) {

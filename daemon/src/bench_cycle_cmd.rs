@@ -17,8 +17,9 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
-use p2x_core::fleet::{plan_robot_with_frontier, PlanOutcome, PlanParams};
+use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
+use p2x_core::nav::PathCostCache;
 use p2x_core::rooms::{room_of, RoomGraph};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::{BlacklistDisc, Strategy};
@@ -261,6 +262,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             }
         }
         mark(&mut stage, &mut lap);
+        let costs = PathCostCache::default();
+        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
         for k in 0..robots.len() {
             if robots[k].goal.is_some() || (robots[k].done && !changed) || merged.get(robots[k].at) != Some(Cell::Free)
             {
@@ -273,16 +276,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
                 let seed = p2x_core::rng::mix_seed(&[args.seed ^ ((k as u64) << 32), r.decisions]);
                 r.decisions += 1;
                 decisions += 1;
-                let outcome = plan_robot_with_frontier(
-                    &merged,
-                    Some(&frontier),
-                    r.at,
-                    &claimed,
-                    &blacklist,
-                    r.strategy.as_mut(),
-                    &plan,
-                    seed,
-                );
+                let outcome =
+                    plan_robot_in(&merged, &ctx, r.at, &claimed, &blacklist, r.strategy.as_mut(), &plan, seed);
                 match outcome {
                     PlanOutcome::Goal(choice) => {
                         r.goal = Some(choice.target);

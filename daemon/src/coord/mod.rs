@@ -31,8 +31,9 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use p2x_core::fleet::{plan_robot_with_frontier, PlanOutcome};
+use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
+use p2x_core::nav::PathCostCache;
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
@@ -371,6 +372,10 @@ impl Coordinator {
         // 2. every robot without a goal is planned (robots that found nothing
         // last time only when something changed)
         let frontier = frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config);
+        // the map holds still for this pass: every robot planned in it shares
+        // the frontier and the path costs between its representatives
+        let costs = PathCostCache::default();
+        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
         let ids: Vec<RobotId> = self.robots.keys().copied().collect();
         for id in ids {
             let Some(r) = self.robots.get(&id) else { continue };
@@ -388,16 +393,7 @@ impl Coordinator {
                     p2x_core::rng::mix_seed(&[self.config.seed ^ (u64::from(id.saturating_sub(1)) << 32), r.decisions]);
                 r.decisions += 1;
                 let plan = &self.config.plan;
-                match plan_robot_with_frontier(
-                    merged,
-                    Some(&frontier),
-                    r.at,
-                    &claimed,
-                    &self.blacklist,
-                    r.strategy.as_mut(),
-                    plan,
-                    seed,
-                ) {
+                match plan_robot_in(merged, &ctx, r.at, &claimed, &self.blacklist, r.strategy.as_mut(), plan, seed) {
                     PlanOutcome::NoPath(t) => {
                         let res = merged.resolution_m();
                         self.blacklist
