@@ -11,7 +11,7 @@
 
 use crate::frontier::frontier_cells_with;
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::PathCostCache;
+use crate::paircost::PathCostCache;
 use crate::strategy::{BlacklistDisc, Candidates, FrontierParams, Strategy};
 
 /// Settings of a planning decision.

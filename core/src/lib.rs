@@ -11,6 +11,7 @@ pub mod nav;
 #[cfg(feature = "onnx")]
 pub mod onnx;
 pub mod p2;
+pub mod paircost;
 pub mod predict;
 pub mod predicted;
 pub mod raster;

@@ -62,7 +62,8 @@ fn for_each_step(cells: &[Cell], width: usize, height: usize, i: usize, mut f: i
 /// A monotone bucket queue (Dial's algorithm): step costs are at most
 /// [`COST_DIAGONAL`], so a ring of `COST_DIAGONAL + 1` buckets holds every
 /// pending distance. Push and pop are O(1).
-struct BucketQueue {
+#[derive(Debug)]
+pub(crate) struct BucketQueue {
     buckets: Vec<Vec<u32>>,
     current: u32,
     len: usize,
@@ -71,15 +72,15 @@ struct BucketQueue {
 impl BucketQueue {
     const RING: u32 = COST_DIAGONAL + 1;
 
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self { buckets: (0..Self::RING).map(|_| Vec::new()).collect(), current: 0, len: 0 }
     }
-    fn push(&mut self, dist: u32, item: u32) {
+    pub(crate) fn push(&mut self, dist: u32, item: u32) {
         self.buckets[(dist % Self::RING) as usize].push(item);
         self.len += 1;
     }
     /// Empty the queue and start again from distance 0.
-    fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         for b in &mut self.buckets {
             b.clear();
         }
@@ -87,7 +88,7 @@ impl BucketQueue {
         self.len = 0;
     }
     /// Pop an item of the smallest pending distance, with that distance.
-    fn pop(&mut self) -> Option<(u32, u32)> {
+    pub(crate) fn pop(&mut self) -> Option<(u32, u32)> {
         if self.len == 0 {
             return None;
         }
@@ -217,6 +218,7 @@ pub fn pairwise_costs(grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
 /// division per step); the costs are those of [`distance_field_within`],
 /// cell for cell.
 pub fn pairwise_costs_within(grid: &Grid, cells: &[CellPos], max_cost: u32) -> Vec<u32> {
+    use crate::paircost::{PaddedFree, PaddedSearch};
     let n = cells.len();
     let padded = PaddedFree::new(grid);
     let idx: Vec<usize> = cells.iter().map(|&p| padded.index(p)).collect();
@@ -230,173 +232,6 @@ pub fn pairwise_costs_within(grid: &Grid, cells: &[CellPos], max_cost: u32) -> V
         }
     }
     pair
-}
-
-/// Exact path costs between cells of one map, kept for every decision made
-/// on that map: the robots planned one after another in a coordinator cycle
-/// share their frontier representatives, so each pair is searched once.
-/// Path costs are symmetric, so a pair found from either end serves both.
-/// Keep one cache per map state: it does not notice a changed map.
-#[derive(Debug, Default)]
-pub struct PathCostCache {
-    pairs: std::cell::RefCell<std::collections::HashMap<(usize, usize), u32>>,
-}
-
-impl PathCostCache {
-    /// [`pairwise_costs`] of `cells` on `grid`, searching only the pairs not
-    /// yet known (the same values, cell for cell).
-    pub fn pairwise(&self, grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
-        let n = cells.len();
-        let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
-        let key = |a: usize, b: usize| (a.min(b), a.max(b));
-        let mut pairs = self.pairs.borrow_mut();
-        let mut searcher: Option<(PaddedFree, PaddedSearch)> = None;
-        for i in 0..n.saturating_sub(1) {
-            let missing: Vec<usize> = (i + 1..n).filter(|&j| !pairs.contains_key(&key(idx[i], idx[j]))).collect();
-            if missing.is_empty() {
-                continue;
-            }
-            let (padded, search) = searcher.get_or_insert_with(|| {
-                let padded = PaddedFree::new(grid);
-                let len = padded.free.len();
-                (padded, PaddedSearch::new(len))
-            });
-            let targets: Vec<usize> = missing.iter().map(|&j| padded.index(cells[j])).collect();
-            search.run(padded, padded.index(cells[i]), &targets, u32::MAX);
-            for (&j, &t) in missing.iter().zip(&targets) {
-                pairs.insert(key(idx[i], idx[j]), search.cost[t]);
-            }
-        }
-        let mut out = vec![0u32; n * n];
-        for i in 0..n {
-            for j in i + 1..n {
-                let d = pairs.get(&key(idx[i], idx[j])).copied().unwrap_or(UNREACHABLE);
-                out[i * n + j] = d;
-                out[j * n + i] = d;
-            }
-        }
-        out
-    }
-}
-
-/// Lower the cost of cell `j` to `nd` if that is shorter, and queue it.
-#[inline(always)]
-fn relax(cost: &mut [u32], touched: &mut Vec<usize>, queue: &mut BucketQueue, j: usize, nd: u32) {
-    if nd < cost[j] {
-        if cost[j] == UNREACHABLE {
-            touched.push(j);
-        }
-        cost[j] = nd;
-        queue.push(nd, j as u32);
-    }
-}
-
-/// Which cells are free, with a one-cell non-free border around the grid.
-struct PaddedFree {
-    free: Vec<bool>,
-    width: usize,
-}
-
-impl PaddedFree {
-    fn new(grid: &Grid) -> Self {
-        let (w, h) = (grid.width() as usize, grid.height() as usize);
-        let width = w + 2;
-        let mut free = vec![false; width * (h + 2)];
-        for (r, row) in grid.cells().chunks_exact(w.max(1)).enumerate().take(h) {
-            let out = &mut free[(r + 1) * width + 1..(r + 1) * width + 1 + w];
-            for (o, &c) in out.iter_mut().zip(row) {
-                *o = c == Cell::Free;
-            }
-        }
-        Self { free, width }
-    }
-    fn index(&self, p: CellPos) -> usize {
-        (p.row as usize + 1) * self.width + p.col as usize + 1
-    }
-}
-
-/// Dijkstra buffers reused from one search to the next.
-struct PaddedSearch {
-    cost: Vec<u32>,
-    target: Vec<bool>,
-    touched: Vec<usize>,
-    queue: BucketQueue,
-}
-
-impl PaddedSearch {
-    fn new(len: usize) -> Self {
-        Self { cost: vec![UNREACHABLE; len], target: vec![false; len], touched: Vec::new(), queue: BucketQueue::new() }
-    }
-
-    /// [`distance_field_within`] from `source` on `pad` (padded indices),
-    /// into `self.cost`: the same steps in the same order, so the same costs.
-    fn run(&mut self, pad: &PaddedFree, source: usize, stop_after: &[usize], max_cost: u32) {
-        for &t in &self.touched {
-            self.cost[t] = UNREACHABLE;
-        }
-        self.touched.clear();
-        self.queue.clear();
-        if !pad.free[source] {
-            return;
-        }
-        let mut pending = 0usize;
-        for &t in stop_after {
-            if pad.free[t] && !self.target[t] {
-                self.target[t] = true;
-                pending += 1;
-            }
-        }
-        let (free, w) = (&pad.free, pad.width);
-        let (cost, touched, queue) = (&mut self.cost, &mut self.touched, &mut self.queue);
-        cost[source] = 0;
-        touched.push(source);
-        queue.push(0, source as u32);
-        while let Some((d, i)) = queue.pop() {
-            let i = i as usize;
-            if d > max_cost {
-                break;
-            }
-            if d > cost[i] {
-                continue;
-            }
-            if self.target[i] {
-                self.target[i] = false;
-                pending -= 1;
-                if pending == 0 {
-                    break;
-                }
-            }
-            let (up, down, left, right) = (free[i - w], free[i + w], free[i - 1], free[i + 1]);
-            if up {
-                relax(cost, touched, queue, i - w, d + COST_STRAIGHT);
-            }
-            if down {
-                relax(cost, touched, queue, i + w, d + COST_STRAIGHT);
-            }
-            if left {
-                relax(cost, touched, queue, i - 1, d + COST_STRAIGHT);
-            }
-            if right {
-                relax(cost, touched, queue, i + 1, d + COST_STRAIGHT);
-            }
-            if up && left && free[i - w - 1] {
-                relax(cost, touched, queue, i - w - 1, d + COST_DIAGONAL);
-            }
-            if up && right && free[i - w + 1] {
-                relax(cost, touched, queue, i - w + 1, d + COST_DIAGONAL);
-            }
-            if down && left && free[i + w - 1] {
-                relax(cost, touched, queue, i + w - 1, d + COST_DIAGONAL);
-            }
-            if down && right && free[i + w + 1] {
-                relax(cost, touched, queue, i + w + 1, d + COST_DIAGONAL);
-            }
-        }
-        // targets left unsettled (an early end) are cleared for the next search
-        for &t in stop_after {
-            self.target[t] = false;
-        }
-    }
 }
 
 /// Octile-distance lower bound between two cells, in cost units.
@@ -627,29 +462,6 @@ mod tests {
                     proptest::prop_assert_eq!(pair[i * n + j], f.cost[idx[j]], "pair {} {}", i, j);
                     proptest::prop_assert_eq!(pair[j * n + i], f.cost[idx[j]]);
                 }
-            }
-        }
-    }
-
-    #[test]
-    fn a_shared_cache_gives_the_pairwise_costs_of_every_subset() {
-        let mut rng = crate::rng::SplitMix64::new(3);
-        for round in 0..30 {
-            let (w, h) = (8 + round % 9, 6 + round % 7);
-            let cells: Vec<Cell> =
-                (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
-            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
-            let pool: Vec<CellPos> =
-                (0..10).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
-            let cache = PathCostCache::default();
-            for _ in 0..4 {
-                // overlapping subsets in any order, as robots' clusters are
-                let mut pick: Vec<CellPos> = pool.iter().copied().filter(|_| rng.below(3) > 0).collect();
-                pick.dedup();
-                if rng.below(2) == 0 {
-                    pick.reverse();
-                }
-                assert_eq!(cache.pairwise(&g, &pick), pairwise_costs(&g, &pick), "round {round}");
             }
         }
     }

@@ -3,7 +3,8 @@
 
 use crate::frontier::{cluster_frontiers, frontier_cells_with, FrontierCluster};
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, PathCostCache, UNREACHABLE};
+use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, UNREACHABLE};
+use crate::paircost::PathCostCache;
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// How frontier cells are grouped into goals.
@@ -237,25 +238,40 @@ impl Strategy for Nbv {
 pub struct FrontierTsp {
     /// Solver settings (the seed is mixed with each decision's seed).
     pub solver: SolverOptions,
+    /// Path costs between representatives kept from the last decisions,
+    /// where a coordinator pass does not share its own.
+    costs: PathCostCache,
+}
+
+impl FrontierTsp {
+    /// The strategy with these solver settings.
+    pub fn with_solver(solver: SolverOptions) -> Self {
+        Self { solver, costs: PathCostCache::default() }
+    }
 }
 
 impl Default for FrontierTsp {
     /// A light search per decision (50 kicks + 1 per n²/100): the tour is
     /// replanned at every decision, so its tail need not be polished.
     fn default() -> Self {
-        Self { solver: SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() } }
+        Self::with_solver(SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() })
     }
 }
 
 /// Pairwise path costs between cluster representatives (symmetric), plus the
 /// robot as node 0. Unreachable pairs get a large finite cost.
 pub fn cluster_cost_matrix(c: &Candidates<'_>) -> CostMatrix {
-    let n = c.clusters.len();
     let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
     let pair = match c.shared_costs {
         Some(cache) => cache.pairwise(c.map, &reps),
         None => pairwise_costs(c.map, &reps),
     };
+    costs_with_robot(c, &pair)
+}
+
+/// [`cluster_cost_matrix`] from the representatives' pairwise costs `pair`.
+fn costs_with_robot(c: &Candidates<'_>, pair: &[u32]) -> CostMatrix {
+    let n = c.clusters.len();
     let big = 1e12;
     CostMatrix::from_fn(n + 1, |a, b| {
         let d = match (a, b) {
@@ -280,7 +296,14 @@ impl Strategy for FrontierTsp {
             0 => None,
             1 => Some(0),
             _ => {
-                let m = cluster_cost_matrix(c);
+                let m = match c.shared_costs {
+                    Some(_) => cluster_cost_matrix(c),
+                    None => {
+                        let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
+                        self.costs.refresh(c.map, Some(&reps));
+                        costs_with_robot(c, &self.costs.pairwise(c.map, &reps))
+                    }
+                };
                 let opts = SolverOptions { seed: self.solver.seed ^ c.seed, ..self.solver };
                 let s = solve_open_path(&m, 0, &opts);
                 s.order.get(1).map(|&k| k - 1)

@@ -116,7 +116,7 @@ impl Strategy for P2Tour {
             None => None,
         };
         // (the fallback's seed is the base seed: `FrontierTsp` mixes in the decision's again)
-        choice.or_else(|| FrontierTsp { solver }.choose(c))
+        choice.or_else(|| FrontierTsp::with_solver(solver).choose(c))
     }
 }
 

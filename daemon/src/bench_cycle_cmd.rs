@@ -10,7 +10,8 @@
 //! `room-order` (the open room tour from every robot's room on that graph),
 //! `goal-check` (goals another robot has cleared) and `choices` (every robot
 //! without a goal planned with `fleet::plan_robot` and its strategy, the
-//! strategy's own prediction included, claims as the coordinator sets them).
+//! strategy's own prediction included, claims as the coordinator sets them,
+//! sharing the frontier and the path-cost cache as the coordinator does).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -19,7 +20,7 @@ use anyhow::{bail, Context, Result};
 use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
-use p2x_core::nav::PathCostCache;
+use p2x_core::paircost::PathCostCache;
 use p2x_core::rooms::{room_of, RoomGraph};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::{BlacklistDisc, Strategy};
@@ -185,6 +186,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let plan = PlanParams::default();
     let ignore = plan.frontier.ignore_wall_holes;
     let mut frontier_set = FrontierSet::new(&merged, ignore);
+    let mut costs = PathCostCache::default();
     let seg_params = SegmentParams::default();
     let solver = SolverOptions::default();
     let mut blacklist: Vec<BlacklistDisc> = Vec::new();
@@ -262,7 +264,9 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             }
         }
         mark(&mut stage, &mut lap);
-        let costs = PathCostCache::default();
+        if robots.iter().any(|r| r.goal.is_none() && (!r.done || changed)) {
+            costs.refresh(&merged, None);
+        }
         let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
         for k in 0..robots.len() {
             if robots[k].goal.is_some() || (robots[k].done && !changed) || merged.get(robots[k].at) != Some(Cell::Free)

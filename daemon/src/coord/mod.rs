@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
-use p2x_core::nav::PathCostCache;
+use p2x_core::paircost::PathCostCache;
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
@@ -70,6 +70,8 @@ pub struct Coordinator {
     /// The merged map's frontier cells, kept up to date tile by tile (built
     /// on first use; `None` again whenever the map is replaced).
     frontier: Option<FrontierSet>,
+    /// Path costs between frontier representatives, refreshed at each pass.
+    costs: PathCostCache,
     /// Blocks merged since the frontier set was last brought up to date.
     frontier_dirty: Vec<(u32, u32, u32, u32)>,
     frame: Option<MapFrame>,
@@ -118,6 +120,7 @@ impl Coordinator {
             instance,
             merged: None,
             frontier: None,
+            costs: PathCostCache::default(),
             frontier_dirty: Vec::new(),
             frame: None,
             robots: BTreeMap::new(),
@@ -371,11 +374,19 @@ impl Coordinator {
         }
         // 2. every robot without a goal is planned (robots that found nothing
         // last time only when something changed)
-        let frontier = frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config);
         // the map holds still for this pass: every robot planned in it shares
-        // the frontier and the path costs between its representatives
-        let costs = PathCostCache::default();
-        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
+        // the frontier and the path costs between representatives (kept
+        // from pass to pass while they stay exact)
+        let changed = self.changed;
+        let needs_goal =
+            |r: &RobotEntry| r.goal.is_none() && r.pending.is_none() && r.has_map() && (!r.done || changed);
+        let frontier = if self.robots.values().any(needs_goal) {
+            self.costs.refresh(merged, None);
+            frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config)
+        } else {
+            Vec::new()
+        };
+        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&self.costs) };
         let ids: Vec<RobotId> = self.robots.keys().copied().collect();
         for id in ids {
             let Some(r) = self.robots.get(&id) else { continue };
