@@ -266,7 +266,7 @@ fn bench_cycle_times_every_stage_of_a_scripted_mission() {
     assert!(r["decisions"].as_u64().unwrap() >= 2 && r["tiles_merged"].as_u64().unwrap() > 0, "{r}");
     assert!(r["known_m2"].as_f64().unwrap() > 300.0, "{r}");
     // a bad floor is refused with the argument named
-    let bad = p2x().args(["bench-cycle", "--area-m2", "-5"]).output().unwrap();
+    let bad = p2x().args(["bench-cycle", "--area-m2=10"]).output().unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--area-m2"));
 }
