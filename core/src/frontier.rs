@@ -53,27 +53,35 @@ pub fn frontier_cells(grid: &Grid) -> Vec<usize> {
     frontier_cells_with(grid, false)
 }
 
+/// [`is_frontier_with`] at (`r`, `c`), with a fast path for interior cells
+/// when every unknown neighbour counts.
+#[inline]
+fn frontier_at(grid: &Grid, r: usize, c: usize, ignore_unobservable: bool) -> bool {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let i = r * w + c;
+    if cells[i] != Cell::Free {
+        return false;
+    }
+    let interior = r > 0 && c > 0 && r + 1 < h && c + 1 < w;
+    if interior && !ignore_unobservable {
+        [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
+            .iter()
+            .any(|&j| cells[j] == Cell::Unknown)
+    } else {
+        is_frontier_with(grid, CellPos::new(r as u32, c as u32), ignore_unobservable)
+    }
+}
+
 /// Every frontier cell by [`is_frontier_with`], as linear indices in ascending order.
 pub fn frontier_cells_with(grid: &Grid, ignore_unobservable: bool) -> Vec<usize> {
     let w = grid.width() as usize;
     let h = grid.height() as usize;
-    let cells = grid.cells();
     let mut out = Vec::new();
     for r in 0..h {
         for c in 0..w {
             let i = r * w + c;
-            if cells[i] != Cell::Free {
-                continue;
-            }
-            let interior = r > 0 && c > 0 && r + 1 < h && c + 1 < w;
-            let frontier = if interior && !ignore_unobservable {
-                [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
-                    .iter()
-                    .any(|&j| cells[j] == Cell::Unknown)
-            } else {
-                is_frontier_with(grid, CellPos::new(r as u32, c as u32), ignore_unobservable)
-            };
-            if frontier {
+            if frontier_at(grid, r, c, ignore_unobservable) {
                 out.push(i);
             }
         }
@@ -143,21 +151,10 @@ impl FrontierSet {
         let c0 = col0.saturating_sub(FRONTIER_REACH) as usize;
         let r1 = (row0.saturating_add(height).saturating_add(FRONTIER_REACH) as usize).min(h);
         let c1 = (col0.saturating_add(width).saturating_add(FRONTIER_REACH) as usize).min(w);
-        let cells = grid.cells();
         for r in r0..r1 {
             for c in c0..c1 {
                 let i = r * w + c;
-                let frontier = cells[i] == Cell::Free && {
-                    let interior = r > 0 && c > 0 && r + 1 < h && c + 1 < w;
-                    if interior && !self.ignore_unobservable {
-                        [i - w - 1, i - w, i - w + 1, i - 1, i + 1, i + w - 1, i + w, i + w + 1]
-                            .iter()
-                            .any(|&j| cells[j] == Cell::Unknown)
-                    } else {
-                        is_frontier_with(grid, CellPos::new(r as u32, c as u32), self.ignore_unobservable)
-                    }
-                };
-                self.put(i, frontier);
+                self.put(i, frontier_at(grid, r, c, self.ignore_unobservable));
             }
         }
     }
