@@ -9,10 +9,15 @@
 //! When every frontier is claimed the robot plans without claims (it helps
 //! rather than idles). Unresolvable goals are blacklisted with a radius.
 
-use crate::frontier::frontier_cells_with;
+use crate::allocate::{allocate_pass, RoomAllocation};
+use crate::frontier::{cluster_frontiers, frontier_cells_with};
 use crate::grid::{Cell, CellPos, Grid};
+use crate::p2::SharedRooms;
 use crate::paircost::PathCostCache;
-use crate::strategy::{BlacklistDisc, Candidates, FrontierParams, Strategy};
+use crate::predicted::Prediction;
+use crate::segment::{SegmentParams, NO_ROOM};
+use crate::strategy::{in_blacklist, BlacklistDisc, Candidates, FrontierParams, Strategy};
+use crate::tsp::SolverOptions;
 
 /// Settings of a planning decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,11 +28,15 @@ pub struct PlanParams {
     pub claim_radius_m: f64,
     /// Obstacles grown by this radius (m) for planning; 0 plans on the map itself.
     pub robot_radius_m: f64,
+    /// Divide the rooms with frontiers among the robots at every pass
+    /// ([`crate::allocate`]); each robot then picks among its own rooms'
+    /// frontiers first, claims the fallback.
+    pub allocate_rooms: bool,
 }
 
 impl Default for PlanParams {
     fn default() -> Self {
-        Self { frontier: FrontierParams::default(), claim_radius_m: 6.0, robot_radius_m: 0.0 }
+        Self { frontier: FrontierParams::default(), claim_radius_m: 6.0, robot_radius_m: 0.0, allocate_rooms: false }
     }
 }
 
@@ -83,6 +92,115 @@ pub struct PlanContext<'a> {
     /// Path costs between frontier representatives that earlier decisions
     /// on this map have found.
     pub costs: Option<&'a PathCostCache>,
+    /// The predicted map of this pass ([`SharedPass`]: one prediction
+    /// around every frontier cluster, for every robot); strategies that
+    /// plan on a prediction use it instead of predicting themselves.
+    pub predicted: Option<&'a Grid>,
+    /// The rooms of `predicted` (one segmentation and one room graph for
+    /// every robot), for `p2`.
+    pub rooms: Option<&'a SharedRooms>,
+    /// This robot's rooms from the pass's room allocation
+    /// ([`crate::allocate`]): frontiers in other robots' rooms are left out
+    /// of its candidates, and taken back, as claims are, when its own rooms
+    /// leave it nothing. Unlike the rest, it is one robot's.
+    pub allotted: Option<Allotment<'a>>,
+}
+
+/// One robot's share of a room allocation.
+#[derive(Debug, Clone, Copy)]
+pub struct Allotment<'a> {
+    /// Room of every cell of the map planned on (`NO_ROOM` outside rooms).
+    pub room_of_cell: &'a [u32],
+    /// The robot's rooms.
+    pub rooms: &'a [u32],
+}
+
+impl Allotment<'_> {
+    /// Whether the frontier cell `i` is the robot's: in one of its rooms,
+    /// or in no room at all.
+    pub fn allows(&self, i: usize) -> bool {
+        match self.room_of_cell.get(i) {
+            Some(&room) if room != NO_ROOM => self.rooms.contains(&room),
+            _ => true,
+        }
+    }
+}
+
+/// What a planning pass computes once for all its decisions: one
+/// prediction, rooms, and the room allocation.
+#[derive(Debug, Clone, Default)]
+pub struct SharedPass {
+    /// The predicted map; `None` without prediction, or when inference
+    /// failed (counted in `Prediction::failures`): the decisions then
+    /// predict for themselves.
+    pub predicted: Option<Grid>,
+    /// Rooms of the predicted map (when asked for), else of the map itself
+    /// once [`SharedPass::allocate`] has built them.
+    pub rooms: Option<SharedRooms>,
+    /// The rooms with frontiers divided among the robots.
+    pub allocation: Option<RoomAllocation>,
+}
+
+impl SharedPass {
+    /// The pass's frontier clusters on `map` (blacklisted cells left out, as
+    /// every decision leaves them out before its own claims), FPUNet's
+    /// windows around each merged into `map` (Algorithm 1), and with
+    /// `segment` the rooms of that prediction (the clusters' rooms open).
+    pub fn predict(
+        map: &Grid,
+        frontier: &[usize],
+        blacklist: &[BlacklistDisc],
+        params: &PlanParams,
+        prediction: &mut Prediction,
+        segment: Option<&SegmentParams>,
+    ) -> Self {
+        let open: Vec<usize> = frontier.iter().copied().filter(|&i| !in_blacklist(map.pos(i), blacklist)).collect();
+        let clusters = cluster_frontiers(map, &open, params.frontier.link_cells, params.frontier.max_extent_cells);
+        let reps: Vec<CellPos> = clusters.iter().map(|c| c.representative).collect();
+        let predicted = prediction.predict_around(map, &reps);
+        let rooms = segment.zip(predicted.as_ref()).map(|(segment, p)| {
+            let cells: Vec<usize> = clusters.iter().flat_map(|c| c.cells.iter().copied()).collect();
+            SharedRooms::build(p, segment, &cells)
+        });
+        Self { predicted, rooms, allocation: None }
+    }
+
+    /// Divide the rooms with frontiers (blacklisted cells left out) among
+    /// robots at `robots` ([`allocate_pass`]), on the pass's rooms, or on
+    /// the rooms of `map` (segmented with `segment`) when it has none.
+    pub fn allocate(
+        &mut self,
+        map: &Grid,
+        frontier: &[usize],
+        blacklist: &[BlacklistDisc],
+        segment: &SegmentParams,
+        robots: &[CellPos],
+        solver: &SolverOptions,
+    ) {
+        let rooms = self.rooms.get_or_insert_with(|| {
+            let open: Vec<usize> = frontier.iter().copied().filter(|&i| !in_blacklist(map.pos(i), blacklist)).collect();
+            SharedRooms::build(map, segment, &open)
+        });
+        self.allocation = Some(allocate_pass(map, rooms, robots, solver));
+    }
+
+    /// The context of the pass's decisions: the frontier, the path costs,
+    /// the prediction and its rooms.
+    pub fn context<'a>(&'a self, frontier: &'a [usize], costs: &'a PathCostCache) -> PlanContext<'a> {
+        PlanContext {
+            frontier: Some(frontier),
+            costs: Some(costs),
+            predicted: self.predicted.as_ref(),
+            rooms: self.rooms.as_ref().filter(|_| self.predicted.is_some()),
+            allotted: None,
+        }
+    }
+
+    /// Robot `k`'s share of the allocation (`k` as in [`SharedPass::allocate`]).
+    pub fn allotment(&self, k: usize) -> Option<Allotment<'_>> {
+        let (rooms, allocation) = (self.rooms.as_ref()?, self.allocation.as_ref()?);
+        Some(Allotment { room_of_cell: &rooms.seg.room, rooms: allocation.rooms.get(k)? })
+    }
 }
 
 /// [`plan_robot`] with what other decisions on the same map have found
@@ -112,18 +230,27 @@ pub fn plan_robot_in(
         .copied()
         .chain(claimed.iter().map(|&c| BlacklistDisc { centre: c, radius_cells: params.claim_radius_m / res }))
         .collect();
-    let ctx = if inflated.is_none() { *ctx } else { PlanContext::default() };
+    let ctx = if inflated.is_none() { *ctx } else { PlanContext { allotted: ctx.allotted, ..Default::default() } };
     let frontier = match ctx.frontier {
         Some(cells) => cells.to_vec(),
         None => frontier_cells_with(plan_map, params.frontier.ignore_wall_holes),
     };
     let mut shares_claim = false;
-    let mut cand = Candidates::prepare_from(plan_map, frontier.clone(), robot, &claims, &params.frontier, seed);
+    // its own rooms first, when it has some and they hold a candidate
+    let own = ctx.allotted.filter(|a| !a.rooms.is_empty()).and_then(|a| {
+        let cells: Vec<usize> = frontier.iter().copied().filter(|&i| a.allows(i)).collect();
+        let cand = Candidates::prepare_from(plan_map, cells, robot, &claims, &params.frontier, seed);
+        (!cand.clusters.is_empty()).then_some(cand)
+    });
+    let mut cand = match own {
+        Some(cand) => cand,
+        None => Candidates::prepare_from(plan_map, frontier.clone(), robot, &claims, &params.frontier, seed),
+    };
     if cand.clusters.is_empty() && !claimed.is_empty() {
         cand = Candidates::prepare_from(plan_map, frontier, robot, blacklist, &params.frontier, seed);
         shares_claim = true;
     }
-    cand.shared_costs = ctx.costs;
+    cand.shared = ctx;
     let Some(k) = strategy.choose(&cand) else {
         return PlanOutcome::Done;
     };
@@ -192,7 +319,7 @@ mod tests {
             let params = PlanParams { claim_radius_m: 2.0, robot_radius_m: radius, ..Default::default() };
             let plain = plan_robot(&map, at, &claims, &[], &mut Nearest, &params, 1);
             let costs = PathCostCache::default();
-            let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
+            let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs), ..Default::default() };
             let known = plan_robot_in(&map, &ctx, at, &claims, &[], &mut Nearest, &params, 1);
             assert_eq!(plain, known);
         }
@@ -213,7 +340,7 @@ mod tests {
         .unwrap();
         let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
         let costs = PathCostCache::default();
-        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
+        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs), ..Default::default() };
         let params = PlanParams { claim_radius_m: 0.5, ..Default::default() };
         let mut goals: Vec<CellPos> = Vec::new();
         for (k, at) in [CellPos::new(2, 2), CellPos::new(2, 12), CellPos::new(2, 24)].into_iter().enumerate() {
@@ -226,6 +353,89 @@ mod tests {
             }
         }
         assert_eq!(goals.len(), 3);
+    }
+
+    /// The three-room floor (truth) and a map of it with the robot's room
+    /// seen but for a pocket, and everything right of column 25 unknown.
+    fn half_seen() -> (Grid, Grid) {
+        let truth = crate::segment::tests::three_room_floor(|_, _| {});
+        let mut seen = truth.clone();
+        for i in 0..seen.len() {
+            let p = seen.pos(i);
+            if p.col > 25 || (p.row < 4 && (2..6).contains(&p.col)) {
+                seen.set(p, Cell::Unknown);
+            }
+        }
+        (truth, seen)
+    }
+
+    #[test]
+    fn one_shared_prediction_gives_each_robot_the_decision_it_takes_alone() {
+        use crate::p2::RoomGuidance;
+        use crate::predict::{GroundTruth, Predictor};
+        use crate::predicted::{Prebased, P2};
+        use crate::tour::P2Tour;
+        let (truth, map) = half_seen();
+        let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
+        let params = PlanParams::default();
+        let gt = || Box::new(GroundTruth::new(truth.clone(), 32)) as Box<dyn Predictor>;
+        let mut prediction = Prediction::new(gt());
+        let pass =
+            SharedPass::predict(&map, &frontier, &[], &params, &mut prediction, Some(&RoomGuidance::default().segment));
+        let predicted = pass.predicted.clone().unwrap();
+        assert!(predicted.count(Cell::Unknown) < map.count(Cell::Unknown), "the pass predicted nothing");
+        assert!(pass.rooms.as_ref().unwrap().seg.rooms >= 2);
+        let costs = PathCostCache::default();
+        let ctx = pass.context(&frontier, &costs);
+        for at in [CellPos::new(10, 5), CellPos::new(18, 22)] {
+            // nothing claimed and every frontier reachable: the robot alone
+            // predicts around the same clusters
+            let c = Candidates::prepare(&map, at, &[], &params.frontier, 3);
+            assert_eq!(*Prediction::new(gt()).predicted_map(&c), predicted, "at {at:?}");
+            let decide = |s: &mut dyn Strategy, shared: bool| match shared {
+                true => plan_robot_in(&map, &ctx, at, &[], &[], s, &params, 3),
+                false => plan_robot(&map, at, &[], &[], s, &params, 3),
+            };
+            let (mut alone, mut shared) =
+                (P2::new(RoomGuidance::default(), gt()), P2::new(RoomGuidance::default(), gt()));
+            assert_eq!(decide(&mut alone, false), decide(&mut shared, true), "p2 at {at:?}");
+            assert_eq!((alone.prediction.windows > 0, shared.prediction.windows), (true, 0));
+            let (mut alone, mut shared) = (Prebased::new(gt()), Prebased::new(gt()));
+            assert_eq!(decide(&mut alone, false), decide(&mut shared, true), "prebased at {at:?}");
+            assert_eq!(shared.prediction.windows, 0);
+            let (mut alone, mut shared) = (P2Tour::new(gt()), P2Tour::new(gt()));
+            assert_eq!(decide(&mut alone, false), decide(&mut shared, true), "p2-tour at {at:?}");
+            assert_eq!(shared.prediction.windows, 0);
+        }
+    }
+
+    #[test]
+    fn a_robot_takes_its_own_rooms_first_and_the_rest_when_they_are_done() {
+        use crate::rooms::room_of;
+        use crate::segment::segment_rooms;
+        // unknown pockets in the left and the right room
+        let map = crate::segment::tests::three_room_floor(|r, row| {
+            if r < 2 {
+                row[2..5].fill('?');
+                row[55..58].fill('?');
+            }
+        });
+        let seg = segment_rooms(&map, &SegmentParams::default());
+        let at = CellPos::new(10, 25); // in the middle room, nearer the left pocket
+        let (left, middle, right) = [3, 30, 56].map(|col| room_of(&seg, &map, CellPos::new(10, col)).unwrap()).into();
+        let params = PlanParams::default();
+        let goal_col = |rooms: &[u32]| {
+            let ctx =
+                PlanContext { allotted: Some(Allotment { room_of_cell: &seg.room, rooms }), ..Default::default() };
+            match plan_robot_in(&map, &ctx, at, &[], &[], &mut Nearest, &params, 1) {
+                PlanOutcome::Goal(g) => g.target.col,
+                other => panic!("{other:?}"),
+            }
+        };
+        assert!(goal_col(&[]) < 20, "no rooms: the nearest pocket");
+        assert!(goal_col(&[right]) > 40, "its own room, though farther");
+        assert!(goal_col(&[left, right]) < 20, "the nearest of its own");
+        assert!(goal_col(&[middle]) < 20, "nothing left in its own rooms: the nearest again");
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! Nothing here touches files, clocks, networks or threads: every input
 //! (maps, poses, seeds) is passed in, so results are reproducible.
 
+pub mod allocate;
 pub mod fleet;
 pub mod frontier;
 pub mod grid;

@@ -10,7 +10,7 @@
 
 use crate::grid::Grid;
 use crate::rooms::{room_of, RoomGraph};
-use crate::segment::{segment_rooms, SegmentParams, NO_ROOM};
+use crate::segment::{segment_rooms, SegmentParams, Segmentation, NO_ROOM};
 use crate::strategy::{Candidates, Nearest, Strategy};
 use crate::tsp::SolverOptions;
 
@@ -43,15 +43,42 @@ pub struct Guided {
     pub graph: RoomGraph,
 }
 
+/// Rooms of one map (the segmentation and the room graph), built once and
+/// shared by every decision of a pass that plans on that map.
+#[derive(Debug, Clone)]
+pub struct SharedRooms {
+    /// Room per cell.
+    pub seg: Segmentation,
+    /// The room graph, rooms with a cell of `frontier` marked.
+    pub graph: RoomGraph,
+}
+
+impl SharedRooms {
+    /// Segment `map` with `params` and build its room graph, the rooms
+    /// holding a cell of `frontier` (linear indices) marked as open.
+    pub fn build(map: &Grid, params: &SegmentParams, frontier: &[usize]) -> Self {
+        let seg = segment_rooms(map, params);
+        let graph = RoomGraph::build(map, &seg, frontier);
+        Self { seg, graph }
+    }
+}
+
 impl RoomGuidance {
     /// Frontier costs of the candidates `c`, with rooms taken from `map`
     /// (the observed map, or a predicted map of the same size and frame).
     pub fn costs(&self, c: &Candidates<'_>, map: &Grid) -> Guided {
-        let seg = segment_rooms(map, &self.segment);
         let frontier: Vec<usize> = c.clusters.iter().flat_map(|k| k.cells.iter().copied()).collect();
-        let graph = RoomGraph::build(map, &seg, &frontier);
-        let Some(start) = room_of(&seg, map, c.robot) else {
-            return Guided { costs: None, order: vec![], graph };
+        let rooms = SharedRooms::build(map, &self.segment, &frontier);
+        let (costs, order) = self.costs_in(c, map, &rooms);
+        Guided { costs, order, graph: rooms.graph }
+    }
+
+    /// Frontier costs of the candidates `c` with the rooms of `map` already
+    /// built (`rooms`), and the rooms with frontiers in visiting order.
+    pub fn costs_in(&self, c: &Candidates<'_>, map: &Grid, rooms: &SharedRooms) -> (Option<Vec<f64>>, Vec<u32>) {
+        let (seg, graph) = (&rooms.seg, &rooms.graph);
+        let Some(start) = room_of(seg, map, c.robot) else {
+            return (None, vec![]);
         };
         let order = graph.visit_order(start, &self.solver);
         let n = order.len();
@@ -69,13 +96,19 @@ impl RoomGuidance {
                 (self.lambda * u).exp() * c.robot_cost_m(k)
             })
             .collect();
-        Guided { costs: Some(costs), order, graph }
+        (Some(costs), order)
     }
 
     /// The candidate with the lowest cost `C(f)` with rooms taken from `map`,
     /// the nearest frontier when the robot stands in no room.
     pub fn choose(&self, c: &Candidates<'_>, map: &Grid) -> Option<usize> {
-        match self.costs(c, map).costs {
+        let frontier: Vec<usize> = c.clusters.iter().flat_map(|k| k.cells.iter().copied()).collect();
+        self.choose_in(c, map, &SharedRooms::build(map, &self.segment, &frontier))
+    }
+
+    /// [`RoomGuidance::choose`] with the rooms of `map` already built.
+    pub fn choose_in(&self, c: &Candidates<'_>, map: &Grid, rooms: &SharedRooms) -> Option<usize> {
+        match self.costs_in(c, map, rooms).0 {
             Some(costs) => (0..costs.len()).min_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b))),
             None => Nearest.choose(c),
         }

@@ -87,6 +87,41 @@ pub trait Predictor: Send {
     }
 }
 
+/// One predictor used through many handles, each call under a lock: one
+/// model session for a whole fleet instead of one per robot.
+#[derive(Clone)]
+pub struct SharedPredictor(std::sync::Arc<std::sync::Mutex<Box<dyn Predictor>>>);
+
+impl SharedPredictor {
+    /// Share `predictor`.
+    pub fn new(predictor: Box<dyn Predictor>) -> Self {
+        Self(std::sync::Arc::new(std::sync::Mutex::new(predictor)))
+    }
+
+    fn with<T>(&self, f: impl FnOnce(&mut dyn Predictor) -> T) -> Result<T, PredictError> {
+        let mut guard = self.0.lock().map_err(|_| PredictError::Inference("a shared predictor panicked".into()))?;
+        Ok(f(guard.as_mut()))
+    }
+}
+
+impl Predictor for SharedPredictor {
+    fn describe(&self) -> String {
+        self.with(|p| p.describe()).unwrap_or_else(|e| e.to_string())
+    }
+    fn window_cells(&self) -> u32 {
+        self.with(|p| p.window_cells()).unwrap_or(WINDOW_CELLS)
+    }
+    fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+        self.with(|p| p.predict(windows, n))?
+    }
+    fn predict_at(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Vec<u8>, PredictError> {
+        self.with(|p| p.predict_at(windows, centres))?
+    }
+    fn is_ground_truth(&self) -> bool {
+        self.with(|p| p.is_ground_truth()).unwrap_or(false)
+    }
+}
+
 /// The most optimistic predictor, for evaluation only: every window is the
 /// world's true floor plan (clutter included; anything not free reads as
 /// occupied, as the LiDAR sees it). With the same windows and the same

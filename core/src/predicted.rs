@@ -12,6 +12,7 @@
 //! map and counted in `failures`; a predictor that cannot be built at all
 //! never gets here (the caller refuses to start).
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 use crate::grid::{Cell, CellPos, Grid};
@@ -72,15 +73,27 @@ impl Prediction {
         self.predictor.is_ground_truth()
     }
 
-    /// The predicted global map around the candidates' frontier clusters
-    /// (the observed map itself when inference fails).
-    pub fn predicted_map(&mut self, c: &Candidates<'_>) -> Grid {
-        let size = self.predictor.window_cells();
+    /// The predicted global map around the candidates' frontier clusters:
+    /// the one the decision's pass shares when there is one
+    /// ([`crate::fleet::PlanContext::predicted`]), else predicted here (the
+    /// observed map itself when inference fails).
+    pub fn predicted_map<'c>(&mut self, c: &Candidates<'c>) -> Cow<'c, Grid> {
+        if let Some(shared) = c.shared.predicted {
+            return Cow::Borrowed(shared);
+        }
         let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
+        Cow::Owned(self.predict_around(c.map, &reps).unwrap_or_else(|| c.map.clone()))
+    }
+
+    /// The predicted global map of `map` around the frontier
+    /// representatives `reps` (Algorithm 1), or `None` when inference
+    /// fails (counted in `failures`; the cache is dropped).
+    pub fn predict_around(&mut self, map: &Grid, reps: &[CellPos]) -> Option<Grid> {
+        let size = self.predictor.window_cells();
         let spacing = (f64::from(size) * self.plan.spacing_of_window).round() as u32;
-        let centres = select_centres(&reps, spacing.max(1));
+        let centres = select_centres(reps, spacing.max(1));
         self.windows += centres.len() as u64;
-        let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(c.map, p, size)).collect();
+        let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
         let mut fresh: HashMap<CellPos, (Vec<u8>, Vec<u8>)> = HashMap::with_capacity(centres.len());
         let mut todo: Vec<usize> = Vec::new();
         for (k, (&p, input)) in centres.iter().zip(&inputs).enumerate() {
@@ -105,15 +118,15 @@ impl Prediction {
                 _ => {
                     self.failures += 1;
                     self.cache.clear();
-                    return c.map.clone();
+                    return None;
                 }
             }
         }
         let windows: Vec<(CellPos, &[u8])> =
             centres.iter().filter_map(|p| fresh.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
-        let out = merge_predictions(c.map, size, &windows);
+        let out = merge_predictions(map, size, &windows);
         self.cache = fresh;
-        out
+        Some(out)
     }
 }
 
@@ -139,6 +152,9 @@ impl Strategy for P2 {
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
         if c.clusters.is_empty() {
             return None;
+        }
+        if let (Some(predicted), Some(rooms)) = (c.shared.predicted, c.shared.rooms) {
+            return self.guidance.choose_in(c, predicted, rooms);
         }
         let predicted = self.prediction.predicted_map(c);
         self.guidance.choose(c, &predicted)

@@ -1,6 +1,7 @@
 //! Exploration strategies behind one trait. A strategy sees only the robot's
 //! own map, its pose and a seed (through [`Candidates`]), never ground truth.
 
+use crate::fleet::PlanContext;
 use crate::frontier::{cluster_frontiers, frontier_cells_with, FrontierCluster};
 use crate::grid::{Cell, CellPos, Grid};
 use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, UNREACHABLE};
@@ -36,6 +37,15 @@ pub struct BlacklistDisc {
     pub radius_cells: f64,
 }
 
+/// Whether `p` lies in a disc of `blacklist`.
+pub fn in_blacklist(p: CellPos, blacklist: &[BlacklistDisc]) -> bool {
+    blacklist.iter().any(|b| {
+        let dr = f64::from(p.row) - f64::from(b.centre.row);
+        let dc = f64::from(p.col) - f64::from(b.centre.col);
+        dr * dr + dc * dc <= b.radius_cells * b.radius_cells
+    })
+}
+
 /// Everything a strategy may look at for one decision.
 #[derive(Debug)]
 pub struct Candidates<'a> {
@@ -53,9 +63,9 @@ pub struct Candidates<'a> {
     pub unreachable_clusters: usize,
     /// Seed for any randomness in this decision.
     pub seed: u64,
-    /// Path costs on `map` shared with the other decisions made on it (a
-    /// coordinator cycle), when the caller keeps them.
-    pub shared_costs: Option<&'a PathCostCache>,
+    /// What the other decisions made on `map` share with this one (a
+    /// coordinator pass): frontier, path costs, prediction, rooms.
+    pub shared: PlanContext<'a>,
 }
 
 impl<'a> Candidates<'a> {
@@ -83,14 +93,7 @@ impl<'a> Candidates<'a> {
         seed: u64,
     ) -> Self {
         if !blacklist.is_empty() {
-            frontier.retain(|&i| {
-                let p = map.pos(i);
-                !blacklist.iter().any(|b| {
-                    let dr = p.row as f64 - b.centre.row as f64;
-                    let dc = p.col as f64 - b.centre.col as f64;
-                    dr * dr + dc * dc <= b.radius_cells * b.radius_cells
-                })
-            });
+            frontier.retain(|&i| !in_blacklist(map.pos(i), blacklist));
         }
         let all = cluster_frontiers(map, &frontier, params.link_cells, params.max_extent_cells);
         let field = distance_field(map, robot, &[]);
@@ -111,7 +114,7 @@ impl<'a> Candidates<'a> {
             robot_cost.push(field.cost[rep]);
             clusters.push(c);
         }
-        Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared_costs: None }
+        Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared: PlanContext::default() }
     }
 
     /// Path cost in metres from the robot to cluster `k`.
@@ -262,7 +265,7 @@ impl Default for FrontierTsp {
 /// robot as node 0. Unreachable pairs get a large finite cost.
 pub fn cluster_cost_matrix(c: &Candidates<'_>) -> CostMatrix {
     let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
-    let pair = match c.shared_costs {
+    let pair = match c.shared.costs {
         Some(cache) => cache.pairwise(c.map, &reps),
         None => pairwise_costs(c.map, &reps),
     };
@@ -296,7 +299,7 @@ impl Strategy for FrontierTsp {
             0 => None,
             1 => Some(0),
             _ => {
-                let m = match c.shared_costs {
+                let m = match c.shared.costs {
                     Some(_) => cluster_cost_matrix(c),
                     None => {
                         let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();

@@ -8,17 +8,21 @@
 //! `merge`, `frontiers` (the frontier set updated from the merged tiles, and
 //! clusters), `segmentation`, `room-graph`,
 //! `room-order` (the open room tour from every robot's room on that graph),
-//! `goal-check` (goals another robot has cleared) and `choices` (every robot
-//! without a goal planned with `fleet::plan_robot` and its strategy, the
-//! strategy's own prediction included, claims as the coordinator sets them,
-//! sharing the frontier and the path-cost cache as the coordinator does).
+//! `goal-check` (goals another robot has cleared), `prediction` (for the
+//! predictive strategies, the pass's one prediction on the fleet's one model
+//! session, and for `p2` the rooms of it, as the coordinator makes them),
+//! `allocation` (with `--room-allocation`, the open rooms divided among the
+//! robots) and `choices` (every robot without a goal planned with
+//! `fleet::plan_robot_in` and its strategy, claims as the coordinator sets
+//! them, sharing the frontier, the path-cost cache and the prediction as
+//! the coordinator does).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
-use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams};
+use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams, SharedPass};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
 use p2x_core::rooms::{room_of, RoomGraph};
@@ -58,6 +62,10 @@ pub struct BenchCycleArgs {
     /// Cells each robot moves between two cycles.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub steps_per_cycle: u32,
+    /// Divide the rooms with frontiers among the robots at every pass (the
+    /// `allocation` stage), as `p2x daemon --room-allocation` does.
+    #[arg(long)]
+    pub room_allocation: bool,
     /// Seed of the floor, its clutter, the start and the strategies.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
@@ -76,7 +84,17 @@ pub struct BenchCycleArgs {
 const BLACKLIST_RADIUS_M: f64 = 0.6;
 
 /// The cycle's stages, in order.
-const STAGES: [&str; 7] = ["merge", "frontiers", "segmentation", "room-graph", "room-order", "goal-check", "choices"];
+const STAGES: [&str; 9] = [
+    "merge",
+    "frontiers",
+    "segmentation",
+    "room-graph",
+    "room-order",
+    "goal-check",
+    "prediction",
+    "allocation",
+    "choices",
+];
 
 #[derive(Debug, Serialize)]
 struct StageStats {
@@ -101,6 +119,10 @@ struct CycleReport {
     tiles_merged: usize,
     explored: bool,
     known_m2: f64,
+    /// Prediction windows used (the predictive strategies), and how many of
+    /// them ran through the model (the others came from the cache).
+    prediction_windows: u64,
+    inferred_windows: u64,
     stages: Vec<StageStats>,
     cycle: StageStats,
 }
@@ -155,6 +177,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         StrategyOptions { lambda: 0.08, predictor: if kind.needs_model() { Some(args.model.source()?) } else { None } };
     let world = floor(args)?;
     let truth = &world.grid;
+    let (options, mut prediction) = options.for_fleet(Some(truth))?;
     let res = truth.resolution_m();
     let start = random_start(&world, args.seed).context("the floor has no free cell")?;
     let starts = spread_starts(truth, start, args.robots as usize);
@@ -183,11 +206,12 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         robots.push(Robot { local, at, goal: None, route, done: false, dirty, decisions: 0, strategy });
     }
     let mut merged = blank_like(truth);
-    let plan = PlanParams::default();
+    let plan = PlanParams { allocate_rooms: args.room_allocation, ..PlanParams::default() };
     let ignore = plan.frontier.ignore_wall_holes;
     let mut frontier_set = FrontierSet::new(&merged, ignore);
     let mut costs = PathCostCache::default();
     let seg_params = SegmentParams::default();
+    let guidance = options.guidance();
     let solver = SolverOptions::default();
     let mut blacklist: Vec<BlacklistDisc> = Vec::new();
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); STAGES.len()];
@@ -264,11 +288,26 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             }
         }
         mark(&mut stage, &mut lap);
-        if robots.iter().any(|r| r.goal.is_none() && (!r.done || changed)) {
+        let planning = robots.iter().any(|r| r.goal.is_none() && (!r.done || changed));
+        let mut pass = match prediction.as_mut().filter(|_| planning) {
+            Some(prediction) => {
+                let rooms = (kind == StrategyKind::P2).then_some(&guidance.segment);
+                SharedPass::predict(&merged, &frontier, &blacklist, &plan, prediction, rooms)
+            }
+            None => SharedPass::default(),
+        };
+        mark(&mut stage, &mut lap);
+        if planning && args.room_allocation {
+            let at: Vec<CellPos> = robots.iter().map(|r| r.goal.unwrap_or(r.at)).collect();
+            pass.allocate(&merged, &frontier, &blacklist, &guidance.segment, &at, &solver);
+        }
+        mark(&mut stage, &mut lap);
+        if planning {
             costs.refresh(&merged, None);
         }
-        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs) };
+        let shared = pass.context(&frontier, &costs);
         for k in 0..robots.len() {
+            let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             if robots[k].goal.is_some() || (robots[k].done && !changed) || merged.get(robots[k].at) != Some(Cell::Free)
             {
                 continue;
@@ -319,6 +358,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         tiles_merged,
         explored,
         known_m2: (merged.len() - merged.count(Cell::Unknown)) as f64 * res * res,
+        prediction_windows: prediction.as_ref().map_or(0, |p| p.windows),
+        inferred_windows: prediction.as_ref().map_or(0, |p| p.inferred),
         stages: STAGES.iter().zip(&times).map(|(s, t)| stats(s, t)).collect(),
         cycle: stats("cycle", &totals),
     };
@@ -334,6 +375,9 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         report.known_m2,
         if explored { ", explored" } else { "" }
     );
+    if prediction.is_some() {
+        println!("{} prediction windows, {} through the model", report.prediction_windows, report.inferred_windows);
+    }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;

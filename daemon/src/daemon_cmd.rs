@@ -31,6 +31,11 @@ pub struct DaemonArgs {
     /// Frontiers within this distance (m) of another robot's goal are left to it.
     #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
     pub claim_radius: f64,
+    /// Divide the rooms with frontiers among the robots at every planning
+    /// pass (min-makespan tours over the room graph); each robot picks among
+    /// its own rooms' frontiers first, claims the fallback.
+    #[arg(long)]
+    pub room_allocation: bool,
     /// A robot silent this long (s) has left.
     #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 3.0)]
     pub silence_timeout: f64,
@@ -106,7 +111,11 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     let config = CoordinatorConfig {
         strategy,
         options,
-        plan: PlanParams { claim_radius_m: args.claim_radius, ..PlanParams::default() },
+        plan: PlanParams {
+            claim_radius_m: args.claim_radius,
+            allocate_rooms: args.room_allocation,
+            ..PlanParams::default()
+        },
         seed: args.plan_seed,
         silence_timeout_s: args.silence_timeout,
         exit_when_finished: !args.keep_running,

@@ -37,6 +37,11 @@ pub struct ExploreArgs {
     /// Frontiers within this distance (m) of another robot's goal are left to it.
     #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
     pub claim_radius: f64,
+    /// Divide the rooms with frontiers among the robots at every planning
+    /// pass (min-makespan tours over the room graph); each robot picks among
+    /// its own rooms' frontiers first, claims the fallback.
+    #[arg(long)]
+    pub room_allocation: bool,
     /// Start of the first robot as ROW,COL in the world's own pixels (default:
     /// seeded random); the others start on the nearest free cells.
     #[arg(long, conflicts_with = "start_cell")]
@@ -223,6 +228,9 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         "--expect-robots".into(),
         args.robots.to_string(),
     ]);
+    if args.room_allocation {
+        daemon_args.push("--room-allocation".into());
+    }
     daemon_args.extend(args.world.to_args());
     daemon_args.extend(args.model.to_args());
     let shutdown = crate::shell_args::shutdown_on_signals()?;

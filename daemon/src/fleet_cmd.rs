@@ -9,7 +9,7 @@ use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
 use p2x_sim::bench::{parse_manifest, prepare_scene, StrategyKind, StrategyOptions};
-use p2x_sim::fleet::{run_fleet, spread_starts};
+use p2x_sim::fleet::{run_fleet, spread_starts, FleetRules};
 use serde::Serialize;
 
 use crate::progress::{fmt_duration, ProgressBar};
@@ -32,6 +32,11 @@ pub struct FleetBenchArgs {
     /// Frontiers within this distance (m) of another robot's goal are left to it.
     #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
     pub claim_radius: f64,
+    /// Divide the rooms with frontiers among the robots at every planning
+    /// pass (min-makespan tours over the room graph); each robot picks among
+    /// its own rooms' frontiers first, claims the fallback.
+    #[arg(long)]
+    pub room_allocation: bool,
     /// Grid resolution (m/cell).
     #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
     pub resolution: f64,
@@ -100,7 +105,8 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                     let mut strategies: Vec<_> = (0..starts.len())
                         .filter_map(|_| kind.make(&options, Some(&scene.world.grid)).ok().flatten())
                         .collect();
-                    let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, args.claim_radius);
+                    let rules = FleetRules { claim_radius_m: args.claim_radius, allocate_rooms: args.room_allocation };
+                    let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, &rules);
                     bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
                     let run = FleetRun {
                         scene: scene.world.name.clone(),

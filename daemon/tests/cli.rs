@@ -259,7 +259,20 @@ fn bench_cycle_times_every_stage_of_a_scripted_mission() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let stages: Vec<&str> = r["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
-    assert_eq!(stages, ["merge", "frontiers", "segmentation", "room-graph", "room-order", "goal-check", "choices"]);
+    assert_eq!(
+        stages,
+        [
+            "merge",
+            "frontiers",
+            "segmentation",
+            "room-graph",
+            "room-order",
+            "goal-check",
+            "prediction",
+            "allocation",
+            "choices"
+        ]
+    );
     for s in r["stages"].as_array().unwrap().iter().chain([&r["cycle"]]) {
         let (p50, p99, max) =
             (s["p50_ms"].as_f64().unwrap(), s["p99_ms"].as_f64().unwrap(), s["max_ms"].as_f64().unwrap());
@@ -269,6 +282,17 @@ fn bench_cycle_times_every_stage_of_a_scripted_mission() {
     assert_eq!(r["explored"], true, "a small floor is explored within 400 cycles: {r}");
     assert!(r["decisions"].as_u64().unwrap() >= 2 && r["tiles_merged"].as_u64().unwrap() > 0, "{r}");
     assert!(r["known_m2"].as_f64().unwrap() > 300.0, "{r}");
+    // with the rooms divided among the robots it is explored too, and the
+    // allocation stage does work
+    let out = p2x()
+        .args(["bench-cycle", "--area-m2", "600", "--robots", "2", "--cycles", "400", "--room-allocation", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(r["explored"], true, "{r}");
+    assert!(r["stages"][7]["max_ms"].as_f64().unwrap() > 0.0, "{r}");
     // a bad floor is refused with the argument named
     let bad = p2x().args(["bench-cycle", "--area-m2=10"]).output().unwrap();
     assert!(!bad.status.success());

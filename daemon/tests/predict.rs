@@ -168,12 +168,24 @@ fn predict_draws_observed_predicted_and_rooms() {
 #[test]
 fn the_main_job_runs_p2_across_processes() {
     let dir = temp("explore");
-    let png = dir.join("run.png");
-    let out =
-        p2x().args(["explore", "--building", "small-office", "--strategy", "p2", "--out"]).arg(&png).output().unwrap();
+    let (png, json) = (dir.join("run.png"), dir.join("summary.json"));
+    let out = p2x()
+        .args(["explore", "--building", "small-office", "--strategy", "p2", "--robots", "2", "--out"])
+        .arg(&png)
+        .arg("--summary-json")
+        .arg(&json)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", text(&out));
     assert!(text(&out).contains("FPUNet: builtin model/fpunet.onnx on"), "{}", text(&out));
     assert!(text(&out).contains("coverage         100.00 %"), "{}", text(&out));
+    // one prediction per planning pass for both robots, on one session
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let passes = s["pass_prediction_ms"].as_array().unwrap().len();
+    assert!(passes >= 1 && passes <= s["decision_ms"].as_array().unwrap().len(), "{s}");
+    let (windows, inferred) =
+        (s["prediction_windows"][0].as_u64().unwrap(), s["prediction_windows"][1].as_u64().unwrap());
+    assert!(windows >= passes as u64 && inferred >= 1 && inferred <= windows, "{s}");
 }
 
 #[test]

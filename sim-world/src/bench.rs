@@ -7,8 +7,8 @@ use std::sync::Mutex;
 
 use p2x_core::nav::free_components;
 use p2x_core::p2::{P2Observed, RoomGuidance};
-use p2x_core::predict::{GroundTruth, PredictError, Predictor, WINDOW_CELLS};
-use p2x_core::predicted::{Prebased, P2};
+use p2x_core::predict::{GroundTruth, PredictError, Predictor, SharedPredictor, WINDOW_CELLS};
+use p2x_core::predicted::{Prebased, Prediction, P2};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
 use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
 use p2x_core::tour::P2Tour;
@@ -95,6 +95,35 @@ pub struct StrategyOptions {
 impl Default for StrategyOptions {
     fn default() -> Self {
         Self { lambda: 0.08, predictor: None }
+    }
+}
+
+impl StrategyOptions {
+    /// The room guidance of `p2-observed` and `p2`.
+    pub fn guidance(&self) -> RoomGuidance {
+        RoomGuidance { lambda: self.lambda, ..Default::default() }
+    }
+
+    /// For a fleet planned in shared passes: these options with one model
+    /// session that every strategy made from them uses (instead of one per
+    /// robot), and the pass's own prediction on that session. `None` for the
+    /// prediction without a predictor; the ground truth reads `truth`.
+    pub fn for_fleet(&self, truth: Option<&Grid>) -> Result<(Self, Option<Prediction>), BenchError> {
+        const WHO: &str = "fleet prediction";
+        match &self.predictor {
+            None => Ok((self.clone(), None)),
+            Some(PredictorSource::GroundTruth) => {
+                let truth = truth.ok_or(BenchError::NoGroundTruth(WHO))?;
+                Ok((self.clone(), Some(Prediction::new(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS))))))
+            }
+            Some(PredictorSource::Model(factory)) => {
+                let session = SharedPredictor::new(factory().map_err(|e| BenchError::Predictor(WHO, e))?);
+                let handle = session.clone();
+                let factory: PredictorFactory = std::sync::Arc::new(move || Ok(Box::new(handle.clone())));
+                let options = Self { predictor: Some(PredictorSource::Model(factory)), ..self.clone() };
+                Ok((options, Some(Prediction::new(Box::new(session)))))
+            }
+        }
     }
 }
 
@@ -337,7 +366,7 @@ impl StrategyKind {
         options: &StrategyOptions,
         truth: Option<&Grid>,
     ) -> Result<Option<Box<dyn Strategy>>, BenchError> {
-        let guidance = RoomGuidance { lambda: options.lambda, ..Default::default() };
+        let guidance = options.guidance();
         let predictor = || -> Result<Box<dyn Predictor>, BenchError> {
             let name = self.label();
             match options.predictor.as_ref().ok_or(BenchError::NeedsModel(name))? {

@@ -6,10 +6,12 @@
 
 use std::collections::VecDeque;
 
-use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
-use p2x_core::frontier::is_frontier_with;
+use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::frontier::{frontier_cells_with, is_frontier_with};
 use p2x_core::nav::{path_length_m, reachable_mask};
+use p2x_core::segment::SegmentParams;
 use p2x_core::strategy::{BlacklistDisc, Strategy};
+use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 
 use crate::lidar::Lidar;
@@ -61,6 +63,22 @@ pub fn spread_starts(truth: &Grid, start: CellPos, n: usize) -> Vec<CellPos> {
     out
 }
 
+/// How a fleet divides the work.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FleetRules {
+    /// Frontiers this close (m) to another robot's goal are left to it.
+    pub claim_radius_m: f64,
+    /// Divide the rooms with frontiers among the robots at every pass.
+    pub allocate_rooms: bool,
+}
+
+impl FleetRules {
+    /// Claims of `claim_radius_m` only.
+    pub fn claims(claim_radius_m: f64) -> Self {
+        Self { claim_radius_m, allocate_rooms: false }
+    }
+}
+
 struct Robot {
     at: CellPos,
     path: Vec<CellPos>,
@@ -76,11 +94,15 @@ pub fn run_fleet(
     starts: &[CellPos],
     strategies: &mut [Box<dyn Strategy>],
     config: &MissionConfig,
-    claim_radius_m: f64,
+    rules: &FleetRules,
 ) -> FleetResult {
     let res = truth.resolution_m();
     let lidar = Lidar::new(config.lidar, res);
-    let params = PlanParams { claim_radius_m, ..config.plan_params() };
+    let params = PlanParams {
+        claim_radius_m: rules.claim_radius_m,
+        allocate_rooms: rules.allocate_rooms,
+        ..config.plan_params()
+    };
     let mut observed = blank_like(truth);
     let reachable = reachable_mask(truth, starts[0]);
     let step_cap = ((truth.count(Cell::Free) as f64 * config.step_cap_per_free_cell) as usize).max(10_000);
@@ -99,17 +121,29 @@ pub fn run_fleet(
         if ticks > step_cap {
             break Outcome::StepCap;
         }
+        let needs = |r: &Robot| r.goal.is_none() && (!r.done || changed);
+        let mut pass = SharedPass::default();
+        if params.allocate_rooms && robots.iter().any(needs) {
+            // the open rooms of the shared map divided among every robot,
+            // each tour starting where the robot will be: its goal, if busy
+            let frontier = frontier_cells_with(&observed, params.frontier.ignore_wall_holes);
+            let at: Vec<CellPos> = robots.iter().map(|r| r.goal.unwrap_or(r.at)).collect();
+            let segment = SegmentParams::default();
+            pass.allocate(&observed, &frontier, &blacklist, &segment, &at, &SolverOptions::default());
+        }
         for k in 0..robots.len() {
-            if robots[k].goal.is_some() || (robots[k].done && !changed) {
+            if !needs(&robots[k]) {
                 continue;
             }
+            let ctx = PlanContext { allotted: pass.allotment(k), ..Default::default() };
             let claimed: Vec<CellPos> =
                 robots.iter().enumerate().filter(|&(j, _)| j != k).filter_map(|(_, r)| r.goal).collect();
             loop {
                 let r = &mut robots[k];
                 let seed = p2x_core::rng::mix_seed(&[config.seed ^ ((k as u64) << 32), r.decisions]);
                 r.decisions += 1;
-                match plan_robot(&observed, r.at, &claimed, &blacklist, strategies[k].as_mut(), &params, seed) {
+                match plan_robot_in(&observed, &ctx, r.at, &claimed, &blacklist, strategies[k].as_mut(), &params, seed)
+                {
                     PlanOutcome::Goal(choice) => {
                         r.goal = Some(choice.target);
                         r.route = choice.route.into_iter().skip(1).collect();
@@ -194,19 +228,24 @@ mod tests {
         let truth = wings();
         let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
         let start = CellPos::new(8, 40);
-        let one = run_fleet(&truth, &[start], &mut [Box::new(Nearest) as Box<dyn Strategy>], &cfg, 2.0);
+        let one =
+            run_fleet(&truth, &[start], &mut [Box::new(Nearest) as Box<dyn Strategy>], &cfg, &FleetRules::claims(2.0));
         let starts = spread_starts(&truth, start, 2);
         assert_eq!(starts.len(), 2);
-        let mut two_strategies: Vec<Box<dyn Strategy>> = vec![Box::new(Nearest), Box::new(Nearest)];
-        let two = run_fleet(&truth, &starts, &mut two_strategies, &cfg, 2.0);
-        for r in [&one, &two] {
-            assert_eq!(r.outcome, Outcome::Complete);
-            assert!(r.coverage > 0.999, "coverage {}", r.coverage);
+        assert_eq!(one.outcome, Outcome::Complete);
+        // by claims alone, and with the rooms divided between them
+        for rules in [FleetRules::claims(2.0), FleetRules { claim_radius_m: 2.0, allocate_rooms: true }] {
+            let mut two_strategies: Vec<Box<dyn Strategy>> = vec![Box::new(Nearest), Box::new(Nearest)];
+            let two = run_fleet(&truth, &starts, &mut two_strategies, &cfg, &rules);
+            for r in [&one, &two] {
+                assert!(r.coverage > 0.999, "coverage {} ({rules:?})", r.coverage);
+            }
+            assert_eq!(two.outcome, Outcome::Complete);
+            assert!(two.makespan_m < 0.75 * one.makespan_m, "{} vs {} ({rules:?})", two.makespan_m, one.makespan_m);
+            // the robots went to different wings
+            let side = |p: &Vec<CellPos>| p.iter().map(|c| c.col as i64 - 40).sum::<i64>().signum();
+            assert_ne!(side(&two.paths[0]), side(&two.paths[1]), "{rules:?}");
         }
-        assert!(two.makespan_m < 0.75 * one.makespan_m, "{} vs {}", two.makespan_m, one.makespan_m);
-        // the robots went to different wings
-        let side = |p: &Vec<CellPos>| p.iter().map(|c| c.col as i64 - 40).sum::<i64>().signum();
-        assert_ne!(side(&two.paths[0]), side(&two.paths[1]));
     }
 
     #[test]
@@ -215,8 +254,13 @@ mod tests {
         let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
         let start = CellPos::new(8, 40);
         let solo = crate::mission::run_mission(&truth, start, &mut FrontierTsp::default(), &cfg, &mut |_| {});
-        let fleet =
-            run_fleet(&truth, &[start], &mut [Box::new(FrontierTsp::default()) as Box<dyn Strategy>], &cfg, 2.0);
+        let fleet = run_fleet(
+            &truth,
+            &[start],
+            &mut [Box::new(FrontierTsp::default()) as Box<dyn Strategy>],
+            &cfg,
+            &FleetRules::claims(2.0),
+        );
         assert!((fleet.makespan_m - solo.path_length_m).abs() < 1e-9, "{} vs {}", fleet.makespan_m, solo.path_length_m);
     }
 }

@@ -12,9 +12,14 @@
 //! - Planning: a robot that reports its goal done (feedback) is planned as
 //!   soon as the merged map holds every tile it sent before the feedback;
 //!   a timer cycle (frontiers, segmentation, goal checks) also replans
-//!   robots whose goal another robot has cleared. Each robot is planned
-//!   from its own pose with [`p2x_core::fleet::plan_robot`], the other
-//!   robots' goals claimed.
+//!   robots whose goal another robot has cleared. A planning pass computes
+//!   once what every robot planned in it shares: the frontier, the path-cost
+//!   cache and, for the predictive strategies, one prediction of the merged
+//!   map around every frontier cluster on the fleet's one model session
+//!   (and for `p2` one segmentation and room graph of it). Each robot is
+//!   then planned from its own pose with [`p2x_core::fleet::plan_robot_in`],
+//!   the other robots' goals claimed; its goal carries the room its choice
+//!   used.
 //! - Hostile input: the bus has already dropped what does not decode, breaks
 //!   a bound or names another robot than its key; the coordinator drops (and
 //!   counts per cause in `drops`) messages of unregistered robots, cells
@@ -31,15 +36,18 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome};
+use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
+use p2x_core::predicted::Prediction;
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
+use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::{Bus, Route};
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
+use p2x_sim::bench::StrategyKind;
 
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
@@ -93,6 +101,10 @@ pub struct Coordinator {
     rooms: Option<Vec<u32>>,
     /// Rate limit of the drop log lines.
     log: LogLimit,
+    /// The fleet's one model session (every robot's strategy uses it too),
+    /// set up at the first hello; `None` for strategies without prediction.
+    prediction: Option<Prediction>,
+    fleet_ready: bool,
 }
 
 /// Tile sequence numbers (and reported map sequence numbers) further than
@@ -137,12 +149,16 @@ impl Coordinator {
             refused: BTreeMap::new(),
             rooms: None,
             log: LogLimit::default(),
+            prediction: None,
+            fleet_ready: false,
             report: CoordinatorReport {
                 finished: false,
                 robots: vec![],
                 cycles: 0,
                 cycle_ms: vec![],
                 decision_ms: vec![],
+                pass_prediction_ms: vec![],
+                prediction_windows: (0, 0),
                 goal_latency_ms: vec![],
                 tiles: 0,
                 lost_tiles: 0,
@@ -258,6 +274,7 @@ impl Coordinator {
             self.changed = true;
         }
         if fresh {
+            self.share_model()?;
             let strategy =
                 self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
             let mut entry = RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now);
@@ -349,6 +366,18 @@ impl Coordinator {
         }
     }
 
+    /// Set up the fleet's one model session once, before the first strategy
+    /// is made: every robot's strategy and the pass's prediction share it.
+    pub(crate) fn share_model(&mut self) -> Result<()> {
+        if !self.fleet_ready && self.config.strategy.needs_model() {
+            let (options, prediction) = self.config.options.for_fleet(None)?;
+            self.config.options = options;
+            self.prediction = prediction;
+        }
+        self.fleet_ready = true;
+        Ok(())
+    }
+
     /// Plan every robot that needs a goal and may have one.
     pub(crate) fn assign(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
         let Some(merged) = self.merged.as_ref() else { return Ok(()) };
@@ -380,15 +409,38 @@ impl Coordinator {
         let changed = self.changed;
         let needs_goal =
             |r: &RobotEntry| r.goal.is_none() && r.pending.is_none() && r.has_map() && (!r.done || changed);
-        let frontier = if self.robots.values().any(needs_goal) {
+        let planning = self.robots.values().any(needs_goal);
+        let frontier = if planning {
             self.costs.refresh(merged, None);
             frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config)
         } else {
             Vec::new()
         };
-        let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&self.costs) };
+        // one prediction (and for p2 one segmentation of it) for every robot
+        let t0 = Instant::now();
+        let mut pass = match self.prediction.as_mut().filter(|_| planning) {
+            Some(prediction) => {
+                let guidance = self.config.options.guidance();
+                let rooms = (self.config.strategy == StrategyKind::P2).then_some(&guidance.segment);
+                let pass =
+                    SharedPass::predict(merged, &frontier, &self.blacklist, &self.config.plan, prediction, rooms);
+                self.report.pass_prediction_ms.push(ms(t0.elapsed()));
+                self.report.prediction_windows = (prediction.windows, prediction.inferred);
+                pass
+            }
+            None => SharedPass::default(),
+        };
         let ids: Vec<RobotId> = self.robots.keys().copied().collect();
-        for id in ids {
+        if planning && self.config.plan.allocate_rooms {
+            // the open rooms divided among every robot, each tour starting
+            // where the robot will be: its goal, if it has one
+            let at: Vec<CellPos> = self.robots.values().map(|r| r.goal.as_ref().map_or(r.at, |g| g.target)).collect();
+            let segment = self.config.options.guidance().segment;
+            pass.allocate(merged, &frontier, &self.blacklist, &segment, &at, &SolverOptions::default());
+        }
+        let shared = pass.context(&frontier, &self.costs);
+        for (k, id) in ids.into_iter().enumerate() {
+            let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             let Some(r) = self.robots.get(&id) else { continue };
             let on_map = merged.get(r.at) == Some(Cell::Free);
             let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed);
@@ -419,12 +471,12 @@ impl Coordinator {
                 PlanOutcome::Goal(choice) => {
                     let plan_id = self.next_plan_id;
                     self.next_plan_id += 1;
+                    // the room the choice used: on the prediction for p2
+                    let rooms = pass.rooms.as_ref().map(|r| &r.seg.room).or(self.rooms.as_ref());
                     let goal = Goal {
                         plan_id,
                         target: Some(wire(choice.target)),
-                        room: self
-                            .rooms
-                            .as_ref()
+                        room: rooms
                             .and_then(|r| r.get(merged.index(choice.target)).copied())
                             .filter(|&l| l != p2x_core::segment::NO_ROOM),
                         alternatives: choice

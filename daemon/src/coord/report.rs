@@ -99,6 +99,12 @@ pub struct CoordinatorReport {
     pub decision_ms: Vec<f64>,
     /// Goal latency: feedback received → new goal sent (ms).
     pub goal_latency_ms: Vec<f64>,
+    /// The predictive strategies: the one prediction (and, for `p2`, room
+    /// segmentation of it) of each planning pass, shared by its robots (ms).
+    pub pass_prediction_ms: Vec<f64>,
+    /// Prediction windows used, and how many of them ran through the model
+    /// (the others came from the cache).
+    pub prediction_windows: (u64, u64),
     /// Map tiles merged.
     pub tiles: u64,
     /// Tiles never received: skipped in a sequence gap and not sent again by

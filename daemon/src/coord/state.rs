@@ -112,6 +112,7 @@ impl Coordinator {
         let cells = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
         let mut merged = Grid::from_cells(f.width, f.height, f.resolution_m, cells)?;
         merged.set_origin_m((f.origin_x_m, f.origin_y_m));
+        self.share_model()?;
         for saved in &snap.robots {
             let strategy =
                 self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
