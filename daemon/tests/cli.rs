@@ -77,9 +77,9 @@ fn explore_secure_runs_the_fleet_over_mutual_tls() {
     assert!(stdout.contains("outcome          Complete") && stdout.contains("over zenoh"), "{stdout}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     // the one drop allowed: a robot's last message arriving after its
-    // liveliness token has gone at the end (seen once in CI)
+    // liveliness token has gone at the end (seen once in CI), counted apart
     let drops = s["drops"].as_object().unwrap();
-    assert!(drops.keys().all(|cause| cause == "unregistered"), "{s}");
+    assert!(drops.keys().all(|cause| cause == "after_leaving"), "{s}");
     assert!(s["dropped_messages"].as_u64().unwrap() <= 2, "{s}");
     assert_eq!(s["lost_tiles"], 0, "{s}");
 }

@@ -157,3 +157,22 @@ fn forged_sequence_numbers_count_nothing_lost() {
         assert_eq!(report.drops.get("out_of_frame"), Some(&1), "{:?}", report.drops);
     });
 }
+
+#[test]
+fn late_messages_of_a_robot_that_left_are_counted_apart() {
+    within(Duration::from_secs(60), || {
+        let fleet = Fleet::start();
+        fleet.register(1);
+        let bus = &fleet.bus;
+        bus.send(Route::Uplink(1), &Envelope::new(1, Message::Bye)).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        // what it sent before its bye, arriving after it; and a robot that never came
+        bus.send(Route::Uplink(1), &Envelope::new(1, all_occupied_tile(1))).unwrap();
+        bus.send(Route::Uplink(2), &Envelope::new(2, all_occupied_tile(1))).unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        let report = fleet.stop();
+        assert_eq!(report.drops.get("after_leaving"), Some(&1), "{:?}", report.drops);
+        assert_eq!(report.drops.get("unregistered"), Some(&1), "{:?}", report.drops);
+        assert_eq!(report.merged.unwrap().count(p2x_core::Cell::Occupied), 0);
+    });
+}

@@ -180,13 +180,25 @@ impl Coordinator {
         self.log.warn(cause, line);
     }
 
+    /// Drop a message (`what`) of a robot that is not registered: counted as
+    /// `after_leaving` when the robot has left (a message it sent before its
+    /// bye, or before its liveliness token went, arriving late), else as
+    /// `unregistered`.
+    fn drop_unregistered(&mut self, id: RobotId, what: &str) {
+        if self.departed.iter().any(|d| d.robot == id) {
+            self.drop_message("after_leaving", || format!("dropped a {what} of robot {id}: it has left"));
+        } else {
+            self.drop_message("unregistered", || format!("dropped a {what} of robot {id}: it has not said hello"));
+        }
+    }
+
     /// Whether a message of robot `id` that puts it on `at` and says its map
     /// reached `map_seq` may be acted on: the robot is registered, the cell
     /// is in the frame and the sequence number in the window. Otherwise the
     /// message is dropped and counted.
     fn plausible(&mut self, id: RobotId, at: WireCell, map_seq: u64) -> bool {
         let Some(r) = self.robots.get(&id) else {
-            self.drop_message("unregistered", || format!("dropped a message of robot {id}: it has not said hello"));
+            self.drop_unregistered(id, "message");
             return false;
         };
         let top = r.highest_seq();
@@ -307,7 +319,7 @@ impl Coordinator {
     fn tile(&mut self, id: RobotId, t: MapTile, now: Instant) {
         let (Some(frame), Some(merged)) = (self.frame, self.merged.as_mut()) else { return };
         let Some(r) = self.robots.get_mut(&id) else {
-            self.drop_message("unregistered", || format!("dropped a tile of robot {id}: it has not said hello"));
+            self.drop_unregistered(id, "tile");
             return;
         };
         let top = r.highest_seq();

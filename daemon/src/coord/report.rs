@@ -119,7 +119,8 @@ pub struct CoordinatorReport {
     pub dropped_messages: u64,
     /// Messages dropped per cause: the bus's (malformed, oversize,
     /// wrong_version, invalid, spoofed, wrong_key) and the coordinator's
-    /// (out_of_frame, seq_window, bad_tile, unregistered, frame_mismatch).
+    /// (out_of_frame, seq_window, bad_tile, unregistered, after_leaving: a
+    /// late message of a robot that has left, frame_mismatch).
     pub drops: BTreeMap<String, u64>,
     /// Why robots left, and how often (`said bye`, `silent`, `liveliness token gone`).
     pub left_reasons: BTreeMap<String, u64>,
