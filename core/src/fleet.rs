@@ -8,6 +8,11 @@
 //! over different parts of the building instead of chasing one frontier.
 //! When every frontier is claimed the robot plans without claims (it helps
 //! rather than idles). Unresolvable goals are blacklisted with a radius.
+//!
+//! A planning pass (a coordinator cycle) computes once what its decisions
+//! share ([`SharedPass`], handed over as a [`PlanContext`]): the frontier,
+//! path costs, one prediction and its rooms and, optionally, a division of
+//! the open rooms among the robots ([`Allotment`]).
 
 use crate::allocate::{allocate_pass, RoomAllocation};
 use crate::frontier::{cluster_frontiers, frontier_cells_with};

@@ -27,6 +27,7 @@
 //!   of a wrong size. A hello from a robot with a goal (it restarted) cancels
 //!   the goal.
 
+mod pass;
 mod registry;
 mod report;
 mod run;
@@ -48,27 +49,11 @@ use p2x_protocol::bus::{Bus, Route};
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
 use p2x_sim::bench::StrategyKind;
+use pass::frontier_now;
 
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
 pub use run::run_coordinator;
-
-/// The merged map's frontier cells: the set brought up to date with the
-/// blocks merged since it was last used (built in full the first time).
-fn frontier_now(
-    set: &mut Option<FrontierSet>,
-    dirty: &mut Vec<(u32, u32, u32, u32)>,
-    merged: &Grid,
-    config: &CoordinatorConfig,
-) -> Vec<usize> {
-    let ignore = config.plan.frontier.ignore_wall_holes;
-    match set {
-        Some(s) => s.update_blocks(merged, dirty),
-        None => *set = Some(FrontierSet::new(merged, ignore)),
-    }
-    dirty.clear();
-    set.as_ref().map(FrontierSet::cells).unwrap_or_default()
-}
 
 /// The coordinator's state between events.
 pub struct Coordinator {
@@ -104,6 +89,7 @@ pub struct Coordinator {
     /// The fleet's one model session (every robot's strategy uses it too),
     /// set up at the first hello; `None` for strategies without prediction.
     prediction: Option<Prediction>,
+    /// Whether `share_model` has run.
     fleet_ready: bool,
 }
 
@@ -376,18 +362,6 @@ impl Coordinator {
             self.departed.push(summary);
             self.changed = true;
         }
-    }
-
-    /// Set up the fleet's one model session once, before the first strategy
-    /// is made: every robot's strategy and the pass's prediction share it.
-    pub(crate) fn share_model(&mut self) -> Result<()> {
-        if !self.fleet_ready && self.config.strategy.needs_model() {
-            let (options, prediction) = self.config.options.for_fleet(None)?;
-            self.config.options = options;
-            self.prediction = prediction;
-        }
-        self.fleet_ready = true;
-        Ok(())
     }
 
     /// Plan every robot that needs a goal and may have one.
