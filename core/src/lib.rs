@@ -17,6 +17,7 @@ pub mod predict;
 pub mod predicted;
 pub mod raster;
 pub mod rays;
+pub mod registry;
 pub mod rng;
 pub mod rooms;
 pub mod scan;

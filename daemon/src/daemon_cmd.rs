@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use p2x_core::fleet::PlanParams;
+use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::Cell;
-use p2x_sim::bench::{StrategyKind, StrategyOptions};
 use p2x_sim::render::render_fleet;
 use serde::Serialize;
 

@@ -10,7 +10,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use p2x_sim::bench::{random_start, StrategyKind};
+use p2x_core::registry::StrategyKind;
+use p2x_sim::bench::random_start;
 use p2x_sim::fleet::spread_starts;
 
 use crate::shell_args::{parse_cell, parse_start, TransportArgs, WorldArgs};

@@ -8,7 +8,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
-use p2x_sim::bench::{parse_manifest, prepare_scene, StrategyKind, StrategyOptions};
+use p2x_core::registry::{StrategyKind, StrategyOptions};
+use p2x_sim::bench::{parse_manifest, prepare_scene};
 use p2x_sim::fleet::{run_fleet, spread_starts, FleetRules};
 use serde::Serialize;
 

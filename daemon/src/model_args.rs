@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use p2x_core::onnx::{init_backend, Backend, BackendRequest, OnnxPredictor};
 use p2x_core::predict::{Predictor, WINDOW_CELLS};
-use p2x_sim::bench::{PredictorFactory, PredictorSource};
+use p2x_core::registry::{PredictorFactory, PredictorSource};
 
 /// The committed FPUNet model (`model/fpunet.onnx`), built into the binary
 /// so the main job runs anywhere.

@@ -6,13 +6,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use p2x_core::nav::free_components;
-use p2x_core::p2::{P2Observed, RoomGuidance};
-use p2x_core::predict::{GroundTruth, PredictError, Predictor, SharedPredictor, WINDOW_CELLS};
-use p2x_core::predicted::{Prebased, Prediction, P2};
+use p2x_core::registry::{PredictorSource, RegistryError, StrategyKind, StrategyOptions};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
-use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
-use p2x_core::tour::P2Tour;
-use p2x_core::{Cell, CellPos, Grid};
+use p2x_core::{Cell, CellPos};
 use serde::Serialize;
 use thiserror::Error;
 
@@ -50,93 +46,9 @@ pub enum BenchError {
         /// What is wrong.
         reason: String,
     },
-    /// A strategy name that does not exist.
-    #[error("unknown strategy `{0}` (known: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour, oracle)")]
-    UnknownStrategy(String),
-    /// A strategy that needs the floor-plan predictor was asked for without one.
-    #[error("strategy `{0}` needs the FPUNet model (--model); it does not run without prediction")]
-    NeedsModel(&'static str),
-    /// The predictor could not be built.
-    #[error("strategy `{0}`: {1}")]
-    Predictor(&'static str, PredictError),
-    /// The ground-truth predictor was asked for where no ground truth exists.
-    #[error("strategy `{0}`: the ground-truth predictor is evaluation only and needs a simulated world (p2x bench)")]
-    NoGroundTruth(&'static str),
-}
-
-/// Builds a fresh predictor for every `p2` / `prebased` strategy instance.
-pub type PredictorFactory = std::sync::Arc<dyn Fn() -> Result<Box<dyn Predictor>, PredictError> + Send + Sync>;
-
-/// Where the predictive strategies get their predictions.
-#[derive(Clone)]
-pub enum PredictorSource {
-    /// A model (FPUNet): a fresh session per strategy instance.
-    Model(PredictorFactory),
-    /// The world's true floor plan in every window: evaluation only.
-    GroundTruth,
-}
-
-impl PredictorSource {
-    /// Whether this is the ground truth (labelled in every output).
-    pub fn is_ground_truth(&self) -> bool {
-        matches!(self, Self::GroundTruth)
-    }
-}
-
-/// What strategies are built with.
-#[derive(Clone)]
-pub struct StrategyOptions {
-    /// Room-order weight λ of `p2-observed` and `p2` (paper: 0.08).
-    pub lambda: f64,
-    /// The floor-plan predictor of `p2`, `prebased` and `p2-tour`.
-    pub predictor: Option<PredictorSource>,
-}
-
-impl Default for StrategyOptions {
-    fn default() -> Self {
-        Self { lambda: 0.08, predictor: None }
-    }
-}
-
-impl StrategyOptions {
-    /// The room guidance of `p2-observed` and `p2`.
-    pub fn guidance(&self) -> RoomGuidance {
-        RoomGuidance { lambda: self.lambda, ..Default::default() }
-    }
-
-    /// For a fleet planned in shared passes: these options with one model
-    /// session that every strategy made from them uses (instead of one per
-    /// robot), and the pass's own prediction on that session. `None` for the
-    /// prediction without a predictor; the ground truth reads `truth`.
-    pub fn for_fleet(&self, truth: Option<&Grid>) -> Result<(Self, Option<Prediction>), BenchError> {
-        const WHO: &str = "fleet prediction";
-        match &self.predictor {
-            None => Ok((self.clone(), None)),
-            Some(PredictorSource::GroundTruth) => {
-                let truth = truth.ok_or(BenchError::NoGroundTruth(WHO))?;
-                Ok((self.clone(), Some(Prediction::new(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS))))))
-            }
-            Some(PredictorSource::Model(factory)) => {
-                let session = SharedPredictor::new(factory().map_err(|e| BenchError::Predictor(WHO, e))?);
-                let handle = session.clone();
-                let factory: PredictorFactory = std::sync::Arc::new(move || Ok(Box::new(handle.clone())));
-                let options = Self { predictor: Some(PredictorSource::Model(factory)), ..self.clone() };
-                Ok((options, Some(Prediction::new(Box::new(session)))))
-            }
-        }
-    }
-}
-
-impl std::fmt::Debug for StrategyOptions {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("StrategyOptions")
-            .field("lambda", &self.lambda)
-            .field(
-                "predictor",
-                &self.predictor.as_ref().map(|p| if p.is_ground_truth() { "ground truth" } else { "model" }),
-            )
-            .finish()
-    }
+    /// A strategy cannot be named or built.
+    #[error(transparent)]
+    Strategy(#[from] RegistryError),
 }
 
 /// One manifest line.
@@ -296,98 +208,6 @@ fn snap_to_free(world: &World, cell: CellPos, radius_m: f64) -> Option<CellPos> 
         }
     }
     best.map(|(_, p)| p)
-}
-
-/// A strategy the benchmark can run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StrategyKind {
-    /// Nearest frontier.
-    Nearest,
-    /// Next best view.
-    Nbv,
-    /// Frontier TSP.
-    Tsp,
-    /// Room guidance on the observed map (P² Explore without prediction).
-    P2Observed,
-    /// P² Explore: room guidance on the FPUNet-predicted map.
-    P2,
-    /// NBV with the information gain counted on the predicted map.
-    Prebased,
-    /// Viewpoint cover of the predicted map, toured (the predictive planner).
-    P2Tour,
-    /// Ground-truth oracle (evaluation only).
-    Oracle,
-}
-
-impl StrategyKind {
-    /// Parse a comma-separated list of names.
-    pub fn parse_list(text: &str) -> Result<Vec<Self>, BenchError> {
-        text.split(',').map(str::trim).filter(|s| !s.is_empty()).map(Self::parse).collect()
-    }
-    /// Parse one name.
-    pub fn parse(name: &str) -> Result<Self, BenchError> {
-        match name {
-            "nearest" => Ok(Self::Nearest),
-            "nbv" => Ok(Self::Nbv),
-            "tsp" => Ok(Self::Tsp),
-            "p2-observed" => Ok(Self::P2Observed),
-            "p2" => Ok(Self::P2),
-            "prebased" => Ok(Self::Prebased),
-            "p2-tour" => Ok(Self::P2Tour),
-            "oracle" => Ok(Self::Oracle),
-            other => Err(BenchError::UnknownStrategy(other.into())),
-        }
-    }
-    /// Name as in reports; the oracle is marked as evaluation only.
-    pub fn label(self) -> &'static str {
-        match self {
-            Self::Nearest => "nearest",
-            Self::Nbv => "nbv",
-            Self::Tsp => "tsp",
-            Self::P2Observed => "p2-observed",
-            Self::P2 => "p2",
-            Self::Prebased => "prebased",
-            Self::P2Tour => "p2-tour",
-            Self::Oracle => "oracle (eval only)",
-        }
-    }
-    /// Whether the strategy plans on the predicted map.
-    pub fn needs_model(self) -> bool {
-        matches!(self, Self::P2 | Self::Prebased | Self::P2Tour)
-    }
-
-    /// A fresh strategy object (`None` for the oracle, which is not one).
-    /// Predictive strategies fail without a predictor or when it cannot be
-    /// built: they never run without prediction. `truth` is the simulated
-    /// world, which only the ground-truth predictor reads.
-    pub fn make(
-        self,
-        options: &StrategyOptions,
-        truth: Option<&Grid>,
-    ) -> Result<Option<Box<dyn Strategy>>, BenchError> {
-        let guidance = options.guidance();
-        let predictor = || -> Result<Box<dyn Predictor>, BenchError> {
-            let name = self.label();
-            match options.predictor.as_ref().ok_or(BenchError::NeedsModel(name))? {
-                PredictorSource::Model(factory) => factory().map_err(|e| BenchError::Predictor(name, e)),
-                PredictorSource::GroundTruth => {
-                    let truth = truth.ok_or(BenchError::NoGroundTruth(name))?;
-                    Ok(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)))
-                }
-            }
-        };
-        Ok(match self {
-            Self::Nearest => Some(Box::new(Nearest)),
-            Self::Nbv => Some(Box::new(Nbv::default())),
-            Self::Tsp => Some(Box::new(FrontierTsp::default())),
-            Self::P2Observed => Some(Box::new(P2Observed { guidance })),
-            Self::P2 => Some(Box::new(P2::new(guidance, predictor()?))),
-            Self::Prebased => Some(Box::new(Prebased::new(predictor()?))),
-            Self::P2Tour => Some(Box::new(P2Tour::new(predictor()?))),
-            Self::Oracle => None,
-        })
-    }
 }
 
 /// Run one strategy on one scene.

@@ -41,6 +41,7 @@ use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
 use p2x_core::predicted::Prediction;
+use p2x_core::registry::StrategyKind;
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::tsp::SolverOptions;
@@ -48,7 +49,6 @@ use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::{Bus, Route};
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
-use p2x_sim::bench::StrategyKind;
 use pass::frontier_now;
 
 pub use registry::RobotEntry;

@@ -3,9 +3,9 @@
 use std::collections::BTreeMap;
 
 use p2x_core::fleet::PlanParams;
+use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_core::{CellPos, Grid};
 use p2x_protocol::msg::RobotId;
-use p2x_sim::bench::{StrategyKind, StrategyOptions};
 use serde::Serialize;
 
 /// Coordinator settings.
