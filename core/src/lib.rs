@@ -9,8 +9,6 @@ pub mod frontier;
 pub mod grid;
 pub mod merge;
 pub mod nav;
-#[cfg(feature = "onnx")]
-pub mod onnx;
 pub mod p2;
 pub mod paircost;
 pub mod predict;

@@ -3,7 +3,7 @@
 //! Windows are `size`×`size` cells centred on a frontier, one byte per cell:
 //! 0 = unknown (also outside the map: windows are padded with unknown, here
 //! and in the training set alike), 1 = free, 2 = occupied. A [`Predictor`]
-//! (FPUNet through ONNX, see `onnx` behind the feature of that name) maps a
+//! (FPUNet through ONNX in the `p2x-onnx` crate) maps a
 //! batch of windows to predicted codes; [`merge_predictions`] writes them
 //! into the global map, filling only cells that are unknown in the observed
 //! map (Algorithm 1): an observation is never overwritten.

@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
-use p2x_core::onnx::{init_backend, Backend, BackendRequest, OnnxPredictor};
 use p2x_core::predict::{Predictor, WINDOW_CELLS};
 use p2x_core::registry::{PredictorFactory, PredictorSource};
+use p2x_onnx::{init_backend, onnxruntime_candidates, Backend, BackendRequest, OnnxPredictor};
 
 /// The committed FPUNet model (`model/fpunet.onnx`), built into the binary
 /// so the main job runs anywhere.
@@ -40,42 +40,6 @@ pub struct ModelArgs {
     pub inference_threads: usize,
 }
 
-/// Where ONNX Runtime may be, in the order tried.
-pub fn onnxruntime_candidates(explicit: Option<&PathBuf>) -> Vec<PathBuf> {
-    let mut v = Vec::new();
-    if let Some(p) = explicit {
-        v.push(p.clone());
-        return v;
-    }
-    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
-        v.push(PathBuf::from(p));
-    }
-    if let Some(dir) = python_onnxruntime_dir() {
-        if let Ok(entries) = std::fs::read_dir(dir.join("capi")) {
-            let mut libs: Vec<PathBuf> = entries
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("libonnxruntime.so")))
-                .collect();
-            libs.sort();
-            v.extend(libs);
-        }
-    }
-    v.push(PathBuf::from("libonnxruntime.so"));
-    v
-}
-
-/// The installed `onnxruntime` Python package's folder, asked of python3.
-fn python_onnxruntime_dir() -> Option<PathBuf> {
-    let python = std::env::var_os("P2X_PYTHON").unwrap_or_else(|| "python3".into());
-    let out = std::process::Command::new(python)
-        .args(["-c", "import os, onnxruntime; print(os.path.dirname(onnxruntime.__file__))"])
-        .stderr(std::process::Stdio::null())
-        .output()
-        .ok()?;
-    let text = String::from_utf8(out.stdout).ok()?;
-    out.status.success().then(|| PathBuf::from(text.trim()))
-}
-
 impl ModelArgs {
     /// The same settings as command-line arguments, for a child process.
     pub fn to_args(&self) -> Vec<String> {
@@ -101,7 +65,7 @@ impl ModelArgs {
             "tract" => BackendRequest::Tract,
             other => bail!("unknown --backend `{other}` (auto, onnxruntime, tract)"),
         };
-        let first = p2x_core::onnx::backend().is_none();
+        let first = p2x_onnx::backend().is_none();
         let b = init_backend(&request)?;
         if first {
             if *b == Backend::Tract && self.backend == "auto" {

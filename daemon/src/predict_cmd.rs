@@ -108,7 +108,7 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
         bar.inc("");
     }
     let wall_s = t0.elapsed().as_secs_f64();
-    let backend = p2x_core::onnx::backend().map(ToString::to_string).unwrap_or_default();
+    let backend = p2x_onnx::backend().map(ToString::to_string).unwrap_or_default();
     let doc = serde_json::json!({
         "dataset": args.dataset.display().to_string(),
         "split": args.split,
@@ -262,7 +262,7 @@ pub fn bench(args: &BenchPredictArgs) -> Result<()> {
     if pool.len() < cells {
         bail!("no windows to time");
     }
-    let backend = p2x_core::onnx::backend().map(ToString::to_string).unwrap_or_default();
+    let backend = p2x_onnx::backend().map(ToString::to_string).unwrap_or_default();
     println!("inference on {backend}, {} intra-op threads, {size}×{size} windows", args.model.inference_threads);
     for &b in &batches {
         let input: Vec<u8> = pool.chunks(cells).cycle().take(b).flatten().copied().collect();

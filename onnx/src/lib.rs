@@ -1,4 +1,6 @@
-//! FPUNet inference through `ort` (feature `onnx`).
+//! FPUNet inference through `ort`: the workspace's only `unsafe`, its
+//! process-wide inference backend, and where ONNX Runtime is looked for.
+//! `p2x-core` stays pure; this crate implements its `Predictor`.
 //!
 //! Two backends, chosen once per process in [`init_backend`], the only place
 //! that hands `ort` its API table: ONNX Runtime loaded at run time from a
@@ -17,7 +19,7 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::session::Session;
 use ort::value::Tensor;
 
-use crate::predict::{PredictError, Predictor};
+use p2x_core::predict::{PredictError, Predictor};
 
 /// Which inference backend a process asks for.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -247,6 +249,42 @@ impl Predictor for OnnxPredictor {
         let logits = self.logits(windows, n)?;
         Ok(argmax_codes(&logits, n, cells))
     }
+}
+
+/// Where ONNX Runtime may be, in the order tried.
+pub fn onnxruntime_candidates(explicit: Option<&PathBuf>) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    if let Some(p) = explicit {
+        v.push(p.clone());
+        return v;
+    }
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").filter(|p| !p.is_empty()) {
+        v.push(PathBuf::from(p));
+    }
+    if let Some(dir) = python_onnxruntime_dir() {
+        if let Ok(entries) = std::fs::read_dir(dir.join("capi")) {
+            let mut libs: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("libonnxruntime.so")))
+                .collect();
+            libs.sort();
+            v.extend(libs);
+        }
+    }
+    v.push(PathBuf::from("libonnxruntime.so"));
+    v
+}
+
+/// The installed `onnxruntime` Python package's folder, asked of python3.
+fn python_onnxruntime_dir() -> Option<PathBuf> {
+    let python = std::env::var_os("P2X_PYTHON").unwrap_or_else(|| "python3".into());
+    let out = std::process::Command::new(python)
+        .args(["-c", "import os, onnxruntime; print(os.path.dirname(onnxruntime.__file__))"])
+        .stderr(std::process::Stdio::null())
+        .output()
+        .ok()?;
+    let text = String::from_utf8(out.stdout).ok()?;
+    out.status.success().then(|| PathBuf::from(text.trim()))
 }
 
 #[cfg(test)]
