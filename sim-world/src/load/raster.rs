@@ -15,7 +15,8 @@ pub struct GrayImage {
     pub height: u32,
     /// Row-major gray values.
     pub pixels: Vec<u8>,
-    /// The source had colour or alpha channels.
+    /// The pixels carry colour (channels that differ) or transparency; a
+    /// palette or RGB image of opaque greys does not.
     pub was_colour: bool,
 }
 
@@ -31,11 +32,15 @@ pub fn decode_png(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
     let (w, h) = (info.width, info.height);
     let channels = info.color_type.samples();
     let mut pixels = Vec::with_capacity(w as usize * h as usize);
+    // colour or alpha in the pixels themselves: a palette image whose
+    // entries are all grey and opaque (expanded to RGB here) is grey
+    let mut colour = false;
     for row in buf.chunks(info.line_size).take(h as usize) {
         for px in row.chunks(channels).take(w as usize) {
             let gray = match channels {
                 1 => px[0],
                 2 => {
+                    colour |= px[1] != 255;
                     if px[1] == 0 {
                         0
                     } else {
@@ -44,6 +49,7 @@ pub fn decode_png(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
                 }
                 _ => {
                     let alpha = if channels == 4 { px[3] } else { 255 };
+                    colour |= alpha != 255 || px[0] != px[1] || px[1] != px[2];
                     if alpha == 0 {
                         0
                     } else {
@@ -60,7 +66,7 @@ pub fn decode_png(path: &Path, bytes: &[u8]) -> Result<GrayImage, LoadError> {
             reason: "image data shorter than its header says".into(),
         });
     }
-    Ok(GrayImage { width: w, height: h, pixels, was_colour: channels > 1 })
+    Ok(GrayImage { width: w, height: h, pixels, was_colour: colour })
 }
 
 /// Largest PGM accepted, in pixels (a header may claim anything).
@@ -300,5 +306,32 @@ mod tests {
         assert_eq!((f(254), f(0), f(205)), (Cell::Free, Cell::Occupied, Cell::Unknown));
         assert!(parse_ros_yaml(p, "resolution: 0.05\n").is_err());
         assert!(parse_ros_yaml(p, "image: a.pgm\nresolution: abc\n").is_err());
+    }
+
+    /// A 3×1 palette PNG whose entries are `palette` (RGB), pixels 0, 1, 2.
+    fn palette_png(palette: &[u8]) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut enc = png::Encoder::new(&mut out, 3, 1);
+        enc.set_color(png::ColorType::Indexed);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_palette(palette.to_vec());
+        let mut w = enc.write_header().unwrap();
+        w.write_image_data(&[0, 1, 2]).unwrap();
+        w.finish().unwrap();
+        out
+    }
+
+    #[test]
+    fn a_palette_of_greys_reads_as_a_grey_p2explore_map() {
+        let p = Path::new("scene.png");
+        // the P² Explore levels 0 / 102 / 255 stored as a palette image
+        let img = decode_png(p, &palette_png(&[0, 0, 0, 102, 102, 102, 255, 255, 255])).unwrap();
+        assert_eq!(img.pixels, vec![0, 102, 255]);
+        assert!(!img.was_colour && looks_like_p2explore(&img));
+        let cells: Vec<Cell> = img.pixels.iter().map(|&v| classify_p2(v)).collect();
+        assert_eq!(cells, vec![Cell::Occupied, Cell::Unknown, Cell::Free]);
+        // a palette with a real colour is colour
+        let red = decode_png(p, &palette_png(&[0, 0, 0, 200, 10, 10, 255, 255, 255])).unwrap();
+        assert!(red.was_colour && !looks_like_p2explore(&red));
     }
 }
