@@ -189,12 +189,12 @@ impl SharedPass {
         self.allocation = Some(allocate_pass(map, rooms, robots, solver));
     }
 
-    /// The context of the pass's decisions: the frontier, the path costs,
-    /// the prediction and its rooms.
-    pub fn context<'a>(&'a self, frontier: &'a [usize], costs: &'a PathCostCache) -> PlanContext<'a> {
+    /// The context of the pass's decisions: the frontier, the path costs
+    /// (when the caller keeps them), the prediction and its rooms.
+    pub fn context<'a>(&'a self, frontier: &'a [usize], costs: Option<&'a PathCostCache>) -> PlanContext<'a> {
         PlanContext {
             frontier: Some(frontier),
-            costs: Some(costs),
+            costs,
             predicted: self.predicted.as_ref(),
             rooms: self.rooms.as_ref().filter(|_| self.predicted.is_some()),
             allotted: None,
@@ -391,7 +391,7 @@ mod tests {
         assert!(predicted.count(Cell::Unknown) < map.count(Cell::Unknown), "the pass predicted nothing");
         assert!(pass.rooms.as_ref().unwrap().seg.rooms >= 2);
         let costs = PathCostCache::default();
-        let ctx = pass.context(&frontier, &costs);
+        let ctx = pass.context(&frontier, Some(&costs));
         for at in [CellPos::new(10, 5), CellPos::new(18, 22)] {
             // nothing claimed and every frontier reachable: the robot alone
             // predicts around the same clusters

@@ -306,7 +306,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         if planning {
             costs.refresh(&merged, None);
         }
-        let shared = pass.context(&frontier, &costs);
+        let shared = pass.context(&frontier, Some(&costs));
         for k in 0..robots.len() {
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             if robots[k].goal.is_some() || (robots[k].done && !changed) || merged.get(robots[k].at) != Some(Cell::Free)

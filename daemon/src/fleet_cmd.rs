@@ -10,7 +10,7 @@ use std::sync::Mutex;
 use anyhow::{bail, Context, Result};
 use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_sim::bench::{parse_manifest, prepare_scene};
-use p2x_sim::fleet::{run_fleet, spread_starts, FleetRules};
+use p2x_sim::fleet::{run_fleet, spread_starts, FleetPrediction, FleetRules};
 use serde::Serialize;
 
 use crate::progress::{fmt_duration, ProgressBar};
@@ -27,7 +27,8 @@ pub struct FleetBenchArgs {
     /// Comma-separated fleet sizes; the first is the baseline.
     #[arg(long, default_value = "1,2,4")]
     pub robots: String,
-    /// Strategy of every robot (nearest, nbv, tsp, p2-observed).
+    /// Strategy of every robot (nearest, nbv, tsp, p2-observed, and on one
+    /// prediction per planning pass p2, prebased, p2-tour).
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
@@ -50,6 +51,8 @@ pub struct FleetBenchArgs {
     /// Write every run to this JSON file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: crate::model_args::ModelArgs,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -77,8 +80,8 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
-    let options = StrategyOptions::default();
-    kind.make(&options, None)?; // p2 and prebased need a model: refuse before running
+    let predictor = if kind.needs_model() { Some(args.model.source()?) } else { None };
+    let options = StrategyOptions { predictor, ..StrategyOptions::default() };
     let rows = parse_manifest(&args.manifest)?;
     let loading = ProgressBar::new("loading", rows.len());
     let mut scenes = Vec::new();
@@ -90,6 +93,9 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     }
     scenes.sort_by(|a, b| b.reachable_m2.total_cmp(&a.reachable_m2));
     scenes.truncate(args.largest);
+    let Some(first) = scenes.first() else { bail!("{}: no scene", args.manifest.display()) };
+    options.for_fleet(Some(&first.world.grid))?; // a model that fails fails here, before anything runs
+    let rooms = (kind == StrategyKind::P2).then(|| options.guidance().segment);
     let config = crate::mission_config(args.seed, 0.0)?;
     let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| sizes.iter().map(move |&n| (s, n))).collect();
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -103,11 +109,14 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                 while let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
+                    // one model session per fleet, one prediction per pass
+                    let Ok((fleet, mut prediction)) = options.for_fleet(Some(&scene.world.grid)) else { continue };
                     let mut strategies: Vec<_> = (0..starts.len())
-                        .filter_map(|_| kind.make(&options, Some(&scene.world.grid)).ok().flatten())
+                        .filter_map(|_| kind.make(&fleet, Some(&scene.world.grid)).ok().flatten())
                         .collect();
                     let rules = FleetRules { claim_radius_m: args.claim_radius, allocate_rooms: args.room_allocation };
-                    let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, &rules);
+                    let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, rooms });
+                    let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, &rules, shared);
                     bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
                     let run = FleetRun {
                         scene: scene.world.name.clone(),
@@ -132,7 +141,10 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         "\n{} runs on {} scenes ({} strategy, claim radius {} m), {} threads, wall time {}",
         runs.len(),
         scenes.len(),
-        kind.label(),
+        match options.predictor.as_ref().is_some_and(|p| p.is_ground_truth()) {
+            true => format!("{} [ground truth, eval only]", kind.label()),
+            false => kind.label().to_string(),
+        },
         args.claim_radius,
         threads,
         fmt_duration(started.elapsed().as_secs_f64())

@@ -217,3 +217,25 @@ fn p2_tour_explores_a_dev_scene_on_both_backends_and_on_the_ground_truth() {
     assert!(!out.status.success());
     assert!(text(&out).contains("evaluation only"), "{}", text(&out));
 }
+
+#[test]
+fn fleet_bench_runs_predictive_fleets_on_one_prediction_per_pass() {
+    let dir = temp("fleet");
+    let manifest = dev_scene_manifest(&dir);
+    let json = dir.join("fleet.json");
+    for (model, mark) in [("ground-truth", true), ("builtin", false)] {
+        let out = p2x()
+            .args(["fleet-bench", "--manifest"])
+            .arg(&manifest)
+            .args(["--robots", "1,2", "--strategy", "p2", "--model", model, "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", text(&out));
+        assert_eq!(text(&out).contains("[ground truth, eval only]"), mark, "{}", text(&out));
+        let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let runs = runs.as_array().unwrap();
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        assert!(runs.iter().all(|r| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95), "{runs:?}");
+    }
+}

@@ -9,6 +9,7 @@ use std::collections::VecDeque;
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams, SharedPass};
 use p2x_core::frontier::{frontier_cells_with, is_frontier_with};
 use p2x_core::nav::{path_length_m, reachable_mask};
+use p2x_core::predicted::Prediction;
 use p2x_core::segment::SegmentParams;
 use p2x_core::strategy::{BlacklistDisc, Strategy};
 use p2x_core::tsp::SolverOptions;
@@ -79,6 +80,15 @@ impl FleetRules {
     }
 }
 
+/// The fleet's one prediction per planning pass, for predictive strategies
+/// (made with [`p2x_core::registry::StrategyOptions::for_fleet`]).
+pub struct FleetPrediction<'a> {
+    /// The pass's predictor (the fleet's one model session).
+    pub prediction: &'a mut Prediction,
+    /// Segment the prediction into rooms with these (for `p2`).
+    pub rooms: Option<SegmentParams>,
+}
+
 struct Robot {
     at: CellPos,
     path: Vec<CellPos>,
@@ -95,6 +105,7 @@ pub fn run_fleet(
     strategies: &mut [Box<dyn Strategy>],
     config: &MissionConfig,
     rules: &FleetRules,
+    mut shared: Option<FleetPrediction<'_>>,
 ) -> FleetResult {
     let res = truth.resolution_m();
     let lidar = Lidar::new(config.lidar, res);
@@ -122,20 +133,28 @@ pub fn run_fleet(
             break Outcome::StepCap;
         }
         let needs = |r: &Robot| r.goal.is_none() && (!r.done || changed);
-        let mut pass = SharedPass::default();
-        if params.allocate_rooms && robots.iter().any(needs) {
+        let planning = robots.iter().any(needs);
+        let pass_work = planning && (params.allocate_rooms || shared.is_some());
+        let frontier =
+            if pass_work { frontier_cells_with(&observed, params.frontier.ignore_wall_holes) } else { Vec::new() };
+        let mut pass = match shared.as_mut().filter(|_| pass_work) {
+            // one prediction of the shared map for every robot planned now
+            Some(s) => SharedPass::predict(&observed, &frontier, &blacklist, &params, s.prediction, s.rooms.as_ref()),
+            None => SharedPass::default(),
+        };
+        if pass_work && params.allocate_rooms {
             // the open rooms of the shared map divided among every robot,
             // each tour starting where the robot will be: its goal, if busy
-            let frontier = frontier_cells_with(&observed, params.frontier.ignore_wall_holes);
             let at: Vec<CellPos> = robots.iter().map(|r| r.goal.unwrap_or(r.at)).collect();
             let segment = SegmentParams::default();
             pass.allocate(&observed, &frontier, &blacklist, &segment, &at, &SolverOptions::default());
         }
+        let base = if pass_work { pass.context(&frontier, None) } else { PlanContext::default() };
         for k in 0..robots.len() {
             if !needs(&robots[k]) {
                 continue;
             }
-            let ctx = PlanContext { allotted: pass.allotment(k), ..Default::default() };
+            let ctx = PlanContext { allotted: pass.allotment(k), ..base };
             let claimed: Vec<CellPos> =
                 robots.iter().enumerate().filter(|&(j, _)| j != k).filter_map(|(_, r)| r.goal).collect();
             loop {
@@ -228,15 +247,21 @@ mod tests {
         let truth = wings();
         let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
         let start = CellPos::new(8, 40);
-        let one =
-            run_fleet(&truth, &[start], &mut [Box::new(Nearest) as Box<dyn Strategy>], &cfg, &FleetRules::claims(2.0));
+        let one = run_fleet(
+            &truth,
+            &[start],
+            &mut [Box::new(Nearest) as Box<dyn Strategy>],
+            &cfg,
+            &FleetRules::claims(2.0),
+            None,
+        );
         let starts = spread_starts(&truth, start, 2);
         assert_eq!(starts.len(), 2);
         assert_eq!(one.outcome, Outcome::Complete);
         // by claims alone, and with the rooms divided between them
         for rules in [FleetRules::claims(2.0), FleetRules { claim_radius_m: 2.0, allocate_rooms: true }] {
             let mut two_strategies: Vec<Box<dyn Strategy>> = vec![Box::new(Nearest), Box::new(Nearest)];
-            let two = run_fleet(&truth, &starts, &mut two_strategies, &cfg, &rules);
+            let two = run_fleet(&truth, &starts, &mut two_strategies, &cfg, &rules, None);
             for r in [&one, &two] {
                 assert!(r.coverage > 0.999, "coverage {} ({rules:?})", r.coverage);
             }
@@ -260,7 +285,26 @@ mod tests {
             &mut [Box::new(FrontierTsp::default()) as Box<dyn Strategy>],
             &cfg,
             &FleetRules::claims(2.0),
+            None,
         );
         assert!((fleet.makespan_m - solo.path_length_m).abs() < 1e-9, "{} vs {}", fleet.makespan_m, solo.path_length_m);
+    }
+
+    #[test]
+    fn a_p2_fleet_plans_on_one_prediction_per_pass() {
+        use p2x_core::registry::{PredictorSource, StrategyKind, StrategyOptions};
+        let truth = wings();
+        let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
+        let starts = spread_starts(&truth, CellPos::new(8, 40), 2);
+        let options = StrategyOptions { predictor: Some(PredictorSource::GroundTruth), ..Default::default() };
+        let (fleet, prediction) = options.for_fleet(Some(&truth)).unwrap();
+        let mut prediction = prediction.unwrap();
+        let mut strategies: Vec<Box<dyn Strategy>> =
+            (0..2).map(|_| StrategyKind::P2.make(&fleet, Some(&truth)).unwrap().unwrap()).collect();
+        let shared = FleetPrediction { prediction: &mut prediction, rooms: Some(SegmentParams::default()) };
+        let r = run_fleet(&truth, &starts, &mut strategies, &cfg, &FleetRules::claims(2.0), Some(shared));
+        assert_eq!(r.outcome, Outcome::Complete);
+        assert!(r.coverage > 0.999, "coverage {}", r.coverage);
+        assert!(prediction.windows > 0 && prediction.failures == 0, "{} windows", prediction.windows);
     }
 }

@@ -424,7 +424,7 @@ impl Coordinator {
             let segment = self.config.options.guidance().segment;
             pass.allocate(merged, &frontier, &self.blacklist, &segment, &at, &SolverOptions::default());
         }
-        let shared = pass.context(&frontier, &self.costs);
+        let shared = pass.context(&frontier, Some(&self.costs));
         for (k, id) in ids.into_iter().enumerate() {
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             let Some(r) = self.robots.get(&id) else { continue };
