@@ -85,7 +85,7 @@ fn the_model_gives_the_same_argmax_under_both_backends() {
     assert!(out.status.success(), "{}", text(&out));
     assert!(text(&out).contains("tract"), "the backend is logged: {}", text(&out));
     let (out, ort) = eval(&dir, "onnxruntime", &[]);
-    assert!(out.status.success(), "ONNX Runtime must be installed (pip install onnxruntime==1.31.1): {}", text(&out));
+    assert!(out.status.success(), "ONNX Runtime must be installed (scripts/test.sh installs it): {}", text(&out));
     let (tract, ort) = (tract.unwrap(), ort.unwrap());
     assert!(ort["backend"].as_str().unwrap().contains("ONNX Runtime"), "{ort}");
     assert_eq!(tract["windows"], 6);

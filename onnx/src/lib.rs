@@ -136,7 +136,7 @@ pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, Predic
         }
         None => {
             return Err(PredictError::Backend(format!(
-                "ONNX Runtime did not load ({}); install it with `python3 -m pip install onnxruntime==1.31.1` or set ORT_DYLIB_PATH",
+                "ONNX Runtime did not load ({}); install it (`python3 -m venv .venv && .venv/bin/pip install onnxruntime==1.31.1`, then P2X_PYTHON=.venv/bin/python) or set ORT_DYLIB_PATH",
                 tried.join("; ")
             )))
         }

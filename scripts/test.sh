@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The test command: ONNX Runtime from PyPI into a virtual environment of its
+# own (so it works where the system Python refuses a global `pip install`,
+# PEP 668), then every test, with p2x finding ONNX Runtime through that
+# environment's Python. Extra arguments go to `cargo test`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${P2X_VENV:-.venv}
+if [ ! -x "$VENV/bin/python" ]; then
+    python3 -m venv "$VENV" || { echo "python3 -m venv failed: install the venv module (Debian: apt install python3-venv)" >&2; exit 1; }
+fi
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check onnxruntime==1.31.1
+P2X_PYTHON="$(realpath "$VENV/bin/python")"
+export P2X_PYTHON
+exec cargo test --workspace --release --locked "$@"
