@@ -67,8 +67,7 @@ impl RoomGuidance {
     /// Frontier costs of the candidates `c`, with rooms taken from `map`
     /// (the observed map, or a predicted map of the same size and frame).
     pub fn costs(&self, c: &Candidates<'_>, map: &Grid) -> Guided {
-        let frontier: Vec<usize> = c.clusters.iter().flat_map(|k| k.cells.iter().copied()).collect();
-        let rooms = SharedRooms::build(map, &self.segment, &frontier);
+        let rooms = self.rooms(c, map);
         let (costs, order) = self.costs_in(c, map, &rooms);
         Guided { costs, order, graph: rooms.graph }
     }
@@ -102,8 +101,13 @@ impl RoomGuidance {
     /// The candidate with the lowest cost `C(f)` with rooms taken from `map`,
     /// the nearest frontier when the robot stands in no room.
     pub fn choose(&self, c: &Candidates<'_>, map: &Grid) -> Option<usize> {
+        self.choose_in(c, map, &self.rooms(c, map))
+    }
+
+    /// The rooms of `map`, those holding a candidate's frontier open.
+    fn rooms(&self, c: &Candidates<'_>, map: &Grid) -> SharedRooms {
         let frontier: Vec<usize> = c.clusters.iter().flat_map(|k| k.cells.iter().copied()).collect();
-        self.choose_in(c, map, &SharedRooms::build(map, &self.segment, &frontier))
+        SharedRooms::build(map, &self.segment, &frontier)
     }
 
     /// [`RoomGuidance::choose`] with the rooms of `map` already built.

@@ -10,6 +10,7 @@ use crate::grid::Grid;
 use crate::p2::{P2Observed, RoomGuidance};
 use crate::predict::{GroundTruth, PredictError, Predictor, SharedPredictor, WINDOW_CELLS};
 use crate::predicted::{Prebased, Prediction, P2};
+use crate::segment::SegmentParams;
 use crate::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
 use crate::tour::P2Tour;
 
@@ -70,6 +71,18 @@ impl StrategyOptions {
         RoomGuidance { lambda: self.lambda, ..Default::default() }
     }
 
+    /// A predictor from this source, for `who` (named in errors); the
+    /// ground truth reads `truth`.
+    fn predictor(&self, who: &'static str, truth: Option<&Grid>) -> Result<Box<dyn Predictor>, RegistryError> {
+        match self.predictor.as_ref().ok_or(RegistryError::NeedsModel(who))? {
+            PredictorSource::Model(factory) => factory().map_err(|e| RegistryError::Predictor(who, e)),
+            PredictorSource::GroundTruth => {
+                let truth = truth.ok_or(RegistryError::NoGroundTruth(who))?;
+                Ok(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)))
+            }
+        }
+    }
+
     /// For a fleet planned in shared passes: these options with one model
     /// session that every strategy made from them uses (instead of one per
     /// robot), and the pass's own prediction on that session. `None` for the
@@ -79,11 +92,10 @@ impl StrategyOptions {
         match &self.predictor {
             None => Ok((self.clone(), None)),
             Some(PredictorSource::GroundTruth) => {
-                let truth = truth.ok_or(RegistryError::NoGroundTruth(WHO))?;
-                Ok((self.clone(), Some(Prediction::new(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS))))))
+                Ok((self.clone(), Some(Prediction::new(self.predictor(WHO, truth)?))))
             }
-            Some(PredictorSource::Model(factory)) => {
-                let session = SharedPredictor::new(factory().map_err(|e| RegistryError::Predictor(WHO, e))?);
+            Some(PredictorSource::Model(_)) => {
+                let session = SharedPredictor::new(self.predictor(WHO, truth)?);
                 let handle = session.clone();
                 let factory: PredictorFactory = Arc::new(move || Ok(Box::new(handle.clone())));
                 let options = Self { predictor: Some(PredictorSource::Model(factory)), ..self.clone() };
@@ -164,6 +176,12 @@ impl StrategyKind {
         matches!(self, Self::P2 | Self::Prebased | Self::P2Tour)
     }
 
+    /// How a planning pass segments its shared prediction into rooms for
+    /// this strategy: `p2`'s room guidance only (the others use no rooms).
+    pub fn pass_rooms(self, options: &StrategyOptions) -> Option<SegmentParams> {
+        (self == Self::P2).then(|| options.guidance().segment)
+    }
+
     /// A fresh strategy object (`None` for the oracle, which is not one).
     /// Predictive strategies fail without a predictor or when it cannot be
     /// built: they never run without prediction. `truth` is the simulated
@@ -174,16 +192,7 @@ impl StrategyKind {
         truth: Option<&Grid>,
     ) -> Result<Option<Box<dyn Strategy>>, RegistryError> {
         let guidance = options.guidance();
-        let predictor = || -> Result<Box<dyn Predictor>, RegistryError> {
-            let name = self.label();
-            match options.predictor.as_ref().ok_or(RegistryError::NeedsModel(name))? {
-                PredictorSource::Model(factory) => factory().map_err(|e| RegistryError::Predictor(name, e)),
-                PredictorSource::GroundTruth => {
-                    let truth = truth.ok_or(RegistryError::NoGroundTruth(name))?;
-                    Ok(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)))
-                }
-            }
-        };
+        let predictor = || options.predictor(self.label(), truth);
         Ok(match self {
             Self::Nearest => Some(Box::new(Nearest)),
             Self::Nbv => Some(Box::new(Nbv::default())),

@@ -292,8 +292,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         let planning = robots.iter().any(|r| r.goal.is_none() && (!r.done || changed));
         let mut pass = match prediction.as_mut().filter(|_| planning) {
             Some(prediction) => {
-                let rooms = (kind == StrategyKind::P2).then_some(&guidance.segment);
-                SharedPass::predict(&merged, &frontier, &blacklist, &plan, prediction, rooms)
+                let rooms = kind.pass_rooms(&options);
+                SharedPass::predict(&merged, &frontier, &blacklist, &plan, prediction, rooms.as_ref())
             }
             None => SharedPass::default(),
         };

@@ -95,7 +95,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     scenes.truncate(args.largest);
     let Some(first) = scenes.first() else { bail!("{}: no scene", args.manifest.display()) };
     options.for_fleet(Some(&first.world.grid))?; // a model that fails fails here, before anything runs
-    let rooms = (kind == StrategyKind::P2).then(|| options.guidance().segment);
+    let rooms = kind.pass_rooms(&options);
     let config = crate::mission_config(args.seed, 0.0)?;
     let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| sizes.iter().map(move |&n| (s, n))).collect();
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

@@ -41,7 +41,6 @@ use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
 use p2x_core::predicted::Prediction;
-use p2x_core::registry::StrategyKind;
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::tsp::SolverOptions;
@@ -406,10 +405,9 @@ impl Coordinator {
         let t0 = Instant::now();
         let mut pass = match self.prediction.as_mut().filter(|_| planning) {
             Some(prediction) => {
-                let guidance = self.config.options.guidance();
-                let rooms = (self.config.strategy == StrategyKind::P2).then_some(&guidance.segment);
-                let pass =
-                    SharedPass::predict(merged, &frontier, &self.blacklist, &self.config.plan, prediction, rooms);
+                let rooms = self.config.strategy.pass_rooms(&self.config.options);
+                let (blacklist, plan) = (&self.blacklist, &self.config.plan);
+                let pass = SharedPass::predict(merged, &frontier, blacklist, plan, prediction, rooms.as_ref());
                 self.report.pass_prediction_ms.push(ms(t0.elapsed()));
                 self.report.prediction_windows = (prediction.windows, prediction.inferred);
                 pass
