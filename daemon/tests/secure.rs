@@ -120,7 +120,17 @@ fn a_header_naming_another_robot_on_its_own_key_is_dropped() {
     let f = setup("header");
     let mallory = f.robot(2);
     f.heard(&mallory, &hello(2));
-    mallory.put_raw(&robot_key(&f.fleet, 2, "bye"), encode(&Envelope::new(1, Message::Bye)).unwrap()).unwrap();
+    // A first put on a new key can be lost before Zenoh's interest round trip
+    // (seen once in CI): garbage on that key until the coordinator counts it
+    // opens the route, then the spoof goes exactly once.
+    let key = robot_key(&f.fleet, 2, "bye");
+    let t0 = Instant::now();
+    while f.coordinator.counters().malformed == 0 {
+        assert!(t0.elapsed() < WAIT, "the coordinator never heard robot 2's bye key");
+        mallory.put_raw(&key, b"not a p2x message".to_vec()).unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    mallory.put_raw(&key, encode(&Envelope::new(1, Message::Bye)).unwrap()).unwrap();
     let got = f.heard(&mallory, &hello(2));
     assert!(got.is_empty(), "{got:?}");
     assert_eq!(f.coordinator.counters().spoofed, 1);
