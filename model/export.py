@@ -11,6 +11,7 @@ predicted code (0 unknown, 1 free, 2 occupied).
 from __future__ import annotations
 
 import argparse
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +22,13 @@ import nets
 OPSET = 17
 
 
-def export_onnx(model: torch.nn.Module, path: Path, size: int = 128) -> None:
-    """Write `model` (eval mode) to one self-contained ONNX file."""
+def export_onnx(model: torch.nn.Module, path: Path, size: int = 128, fuse: bool = True) -> None:
+    """Write `model` (eval mode) to one self-contained ONNX file; with
+    `fuse`, FPUNet's anisotropic blocks in their fused form (same outputs,
+    fewer operations: `nets.fuse_for_inference`)."""
     model.eval()
+    if fuse:
+        model = nets.fuse_for_inference(copy.deepcopy(model)).eval()
     dummy = torch.zeros(1, 3, size, size)
     torch.onnx.export(
         model,

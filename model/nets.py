@@ -50,6 +50,50 @@ class AnisotropicConv(nn.Module):
         return self.act(self.norm(x + mix))
 
 
+class FusedAnisotropicConv(nn.Module):
+    """The same function as an `AnisotropicConv`, in fewer operations for
+    inference: the three 1×k kernels zero-padded to 1×7 and stacked into one
+    convolution, the k×1 ones likewise, and the softmax mixture as one
+    multiply and one sum over a branch axis (two convolutions, one Mul and
+    one ReduceSum in ONNX instead of six, six and five)."""
+
+    def __init__(self, a: AnisotropicConv):
+        super().__init__()
+        c, kmax, nk = a.norm.num_features, max(KERNELS), len(KERNELS)
+        self.channels = c
+        self.h = nn.Conv2d(c, c * nk, (1, kmax), padding=(0, kmax // 2), bias=False)
+        self.v = nn.Conv2d(c, c * nk, (kmax, 1), padding=(kmax // 2, 0), bias=False)
+        self.gate = nn.Conv2d(c, 2 * nk, 1)
+        # branch order here: all 1×k, then all k×1
+        order = [2 * j for j in range(nk)] + [2 * j + 1 for j in range(nk)]
+        with torch.no_grad():
+            self.h.weight.zero_()
+            self.v.weight.zero_()
+            for j, k in enumerate(KERNELS):
+                off = (kmax - k) // 2
+                self.h.weight[j * c : (j + 1) * c, :, :, off : off + k] = a.branches[2 * j].weight
+                self.v.weight[j * c : (j + 1) * c, :, off : off + k, :] = a.branches[2 * j + 1].weight
+            self.gate.weight.copy_(a.gate.weight[order])
+            self.gate.bias.copy_(a.gate.bias[order])
+        self.norm, self.act = a.norm, a.act
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        w = softmax_channels(self.gate(x))
+        n, _, hh, ww = x.shape
+        branches = torch.cat([self.h(x), self.v(x)], dim=1).reshape(n, w.shape[1], self.channels, hh, ww)
+        mix = (branches * w.unsqueeze(2)).sum(dim=1)
+        return self.act(self.norm(x + mix))
+
+
+def fuse_for_inference(model: nn.Module) -> nn.Module:
+    """Replace every anisotropic block by its fused form, in place (same
+    outputs to float rounding; for export, not for training)."""
+    for m in model.modules():
+        if isinstance(m, FpBlock) and isinstance(m.aniso, AnisotropicConv):
+            m.aniso = FusedAnisotropicConv(m.aniso)
+    return model
+
+
 def conv_bn_relu(cin: int, cout: int) -> nn.Sequential:
     """3×3 convolution, batch norm, ReLU."""
     return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))

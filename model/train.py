@@ -1,20 +1,27 @@
 """Train FPUNet or the UNet baseline on a `p2x dataset` directory.
 
     python model/train.py --data DIR --arch fpunet --width 8 --epochs 6 --out model/runs/fpunet
+    python model/train.py ... --minutes 90 --resume      # a time budget; continue a stopped run
 
-Weighted cross-entropy (unknown 0.2, free 0.2, occupied 0.6), Adam at lr
-2e-4 with cosine annealing per step, random 90° rotations and flips, deep
-supervision (the mean loss over FPUNet's heads). After every epoch the
-validation split is scored (wall F1 over the cells unknown in the input) and
-the best checkpoint kept. At the end the best checkpoint is scored on the
-test split, exported to ONNX and checked against ONNX Runtime; everything
-measured goes to `metrics.json` in `--out`.
+Weighted cross-entropy (unknown 0.2, free 0.2, occupied 0.6), with each cell
+that is unknown in the input weighted `--unknown-weight` times more (Algorithm
+1 copies the observed cells anyway, so those are the cells that matter).
+Adam at lr 2e-4 with cosine annealing (over the steps of `--epochs`, or over
+the wall time of `--minutes`), random 90° rotations and flips, deep
+supervision (the mean loss over FPUNet's heads). The validation split is
+scored (wall F1 over the cells unknown in the input) after every epoch and
+every `--val-minutes`, and the best model kept. A checkpoint (model,
+optimiser, schedule, data order and RNG) is written atomically every
+`--checkpoint-minutes`; `--resume` continues from it. At the end the best
+model is scored on the test split, exported to ONNX and checked against ONNX
+Runtime; everything measured goes to `metrics.json` in `--out`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -79,20 +86,42 @@ def score(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor) -> dict:
     return counts.report()
 
 
+def weighted_loss(outs: list[torch.Tensor], x: torch.Tensor, y: torch.Tensor, class_w: torch.Tensor, unknown_w: float) -> torch.Tensor:
+    """Mean over FPUNet's heads of the class- and cell-weighted cross-entropy:
+    a cell unknown in the input `x` weighs `unknown_w` times more."""
+    target = y.long()
+    cell_w = torch.where(x == 0, unknown_w, 1.0) * class_w[target]
+    norm = cell_w.sum().clamp_min(1e-9)
+    return sum((F.cross_entropy(o, target, reduction="none") * cell_w).sum() / norm for o in outs) / len(outs)
+
+
+def save_atomic(state: dict, path: Path) -> None:
+    """torch.save to a temporary file, then rename (a kill never leaves half a file)."""
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True, help="a `p2x dataset` directory")
     ap.add_argument("--arch", choices=["fpunet", "unet"], default="fpunet")
     ap.add_argument("--width", type=int, default=8, help="channels of the first level")
-    ap.add_argument("--epochs", type=int, default=6)
+    ap.add_argument("--epochs", type=int, default=6, help="epochs (with --minutes: at most this many)")
+    ap.add_argument("--minutes", type=float, default=0, help="train for this wall time (0 = by --epochs)")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--lr", type=float, default=2e-4)
+    ap.add_argument("--unknown-weight", type=float, default=4.0, help="loss weight of cells unknown in the input, relative to observed cells")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--max-train", type=int, default=0, help="use at most this many training windows (0 = all)")
     ap.add_argument("--crop", type=int, default=64, help="train on random crops of this size (128 = whole windows)")
     ap.add_argument("--val-limit", type=int, default=512, help="validate on this many fixed windows (0 = all)")
-    ap.add_argument("--out", type=Path, required=True, help="directory for best.pt, the .onnx file and metrics.json")
+    ap.add_argument("--val-minutes", type=float, default=15, help="also validate this often within an epoch")
+    ap.add_argument("--checkpoint-minutes", type=float, default=3, help="write checkpoint.pt this often")
+    ap.add_argument("--resume", action="store_true", help="continue from checkpoint.pt in --out")
+    ap.add_argument("--max-steps", type=int, default=0, help="stop after this many steps in this run, checkpointed (0 = no limit): train in pieces")
+    ap.add_argument("--out", type=Path, required=True, help="directory for best.pt, checkpoint.pt, the .onnx file and metrics.json")
     args = ap.parse_args()
 
     torch.manual_seed(args.seed)
@@ -103,7 +132,7 @@ def main() -> None:
     val_x, val_y = load_split(args.data, "val")
     test_x, test_y = load_split(args.data, "test")
     if args.max_train and len(train_x) > args.max_train:
-        keep = torch.randperm(len(train_x), generator=gen)[: args.max_train]
+        keep = torch.randperm(len(train_x), generator=torch.Generator().manual_seed(args.seed))[: args.max_train]
         train_x, train_y = train_x[keep], train_y[keep]
     if args.val_limit and len(val_x) > args.val_limit:
         keep = torch.randperm(len(val_x), generator=torch.Generator().manual_seed(args.seed))[: args.val_limit]
@@ -115,69 +144,123 @@ def main() -> None:
     print(f"train {len(train_x)}, val {len(val_x)}, test {len(test_x)} windows", flush=True)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     steps_per_epoch = (len(train_x) + args.batch - 1) // args.batch
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=args.epochs * steps_per_epoch)
-    weights = torch.tensor(CLASS_WEIGHTS)
+    total_steps = args.epochs * steps_per_epoch
+    class_w = torch.tensor(CLASS_WEIGHTS)
+    ckpt_path = args.out / "checkpoint.pt"
 
-    best_f1, best_epoch, history = -1.0, -1, []
-    t0 = time.time()
-    for epoch in range(args.epochs):
+    # the whole training state; a checkpoint is this dict
+    st = {"epoch": 0, "step": 0, "done_steps": 0, "train_s": 0.0, "best_f1": -1.0, "best_at": None,
+          "history": [], "order": None, "loss_sum": 0.0, "seen": 0, "resumed": 0}
+    if args.resume and ckpt_path.exists():
+        ck = torch.load(ckpt_path, weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        gen.set_state(ck["gen"])
+        st = ck["state"]
+        st["resumed"] += 1
+        print(f"resumed at epoch {st['epoch'] + 1} step {st['step']} after {st['train_s'] / 60:.1f} min", flush=True)
+    elif args.resume:
+        print(f"no {ckpt_path}: starting afresh", flush=True)
+
+    def lr_now() -> float:
+        frac = st["train_s"] / (args.minutes * 60) if args.minutes else st["done_steps"] / max(total_steps, 1)
+        return args.lr * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0)))
+
+    def checkpoint() -> None:
+        save_atomic({"model": model.state_dict(), "opt": opt.state_dict(), "gen": gen.get_state(), "state": st, "args": vars(args)}, ckpt_path)
+
+    def validate(tag: str) -> None:
+        val = score(model, val_x, val_y)
+        f1 = val["unknown_cells"]["f1"]
+        st["history"].append({"epoch": st["epoch"] + 1, "step": st["step"], "at": tag, "train_loss": st["loss_sum"] / max(st["seen"], 1), "val": val, "elapsed_s": st["train_s"]})
+        print(f"{tag}: val wall F1 {f1:.4f} on unknown cells, {val['whole_window']['f1']:.4f} on windows", flush=True)
+        if f1 > st["best_f1"]:
+            st["best_f1"], st["best_at"] = f1, len(st["history"]) - 1
+            save_atomic(model.state_dict(), args.out / "best.pt")
+
+    steps_at_start = st["done_steps"]
+
+    def out_of_time() -> bool:
+        if args.max_steps and st["done_steps"] - steps_at_start >= args.max_steps:
+            return True
+        return bool(args.minutes) and st["train_s"] >= args.minutes * 60
+
+    last_ckpt = last_val = st["train_s"]
+    while st["epoch"] < args.epochs and not out_of_time():
+        if st["order"] is None:
+            st["order"] = torch.randperm(len(train_x), generator=gen)
+            st["loss_sum"], st["seen"] = 0.0, 0
         model.train()
-        order = torch.randperm(len(train_x), generator=gen)
-        total, seen, te = 0.0, 0, time.time()
-        for step in range(steps_per_epoch):
-            idx = order[step * args.batch : (step + 1) * args.batch]
+        while st["step"] < steps_per_epoch and not out_of_time():
+            t_step = time.time()
+            idx = st["order"][st["step"] * args.batch : (st["step"] + 1) * args.batch]
             x, y = augment(train_x[idx], train_y[idx], gen, args.crop)
-            outs = model(one_hot(x))
-            loss = sum(F.cross_entropy(o, y.long(), weight=weights) for o in outs) / len(outs)
+            for g in opt.param_groups:
+                g["lr"] = lr_now()
+            loss = weighted_loss(model(one_hot(x)), x, y, class_w, args.unknown_weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
-            sched.step()
-            total += loss.item() * len(idx)
-            seen += len(idx)
-            if step % 50 == 0 or step == steps_per_epoch - 1:
-                rate = seen / (time.time() - te)
-                left = (steps_per_epoch - step - 1) * args.batch / rate
-                print(f"epoch {epoch + 1}/{args.epochs} step {step + 1}/{steps_per_epoch} loss {total / seen:.4f} {rate:.1f} windows/s, {left / 60:.1f} min left in epoch", flush=True)
-        val = score(model, val_x, val_y)
-        f1 = val["unknown_cells"]["f1"]
-        history.append({"epoch": epoch + 1, "train_loss": total / seen, "val": val, "elapsed_s": time.time() - t0})
-        print(f"epoch {epoch + 1}: val wall F1 {f1:.4f} on unknown cells, {val['whole_window']['f1']:.4f} on windows", flush=True)
-        if f1 > best_f1:
-            best_f1, best_epoch = f1, epoch + 1
-            torch.save(model.state_dict(), args.out / "best.pt")
-    train_s = time.time() - t0
+            st["loss_sum"] += loss.item() * len(idx)
+            st["seen"] += len(idx)
+            st["step"] += 1
+            st["done_steps"] += 1
+            st["train_s"] += time.time() - t_step
+            if st["step"] % 100 == 0:
+                left = f"{(args.minutes * 60 - st['train_s']) / 60:.1f} min left" if args.minutes else f"step {st['done_steps']}/{total_steps}"
+                print(f"epoch {st['epoch'] + 1} step {st['step']}/{steps_per_epoch} loss {st['loss_sum'] / st['seen']:.4f} lr {lr_now():.2e}, {left}", flush=True)
+            if st["train_s"] - last_val >= args.val_minutes * 60 and st["step"] < steps_per_epoch:
+                validate(f"epoch {st['epoch'] + 1} step {st['step']}")
+                model.train()
+                last_val = st["train_s"]
+            if st["train_s"] - last_ckpt >= args.checkpoint_minutes * 60:
+                checkpoint()
+                last_ckpt = st["train_s"]
+        validate(f"epoch {st['epoch'] + 1}" + (" (time up)" if st["step"] < steps_per_epoch else ""))
+        last_val = st["train_s"]
+        if st["step"] >= steps_per_epoch:
+            st["epoch"] += 1
+            st["step"], st["order"] = 0, None
+        checkpoint()
+    if args.max_steps and st["epoch"] < args.epochs and not (args.minutes and st["train_s"] >= args.minutes * 60):
+        print(f"stopped after {args.max_steps} steps at epoch {st['epoch'] + 1} step {st['step']}; continue with --resume", flush=True)
+        return
 
     model.load_state_dict(torch.load(args.out / "best.pt"))
     test = score(model, test_x, test_y)
     onnx_path = args.out / f"{args.arch}.onnx"
-    export_onnx(model, onnx_path)
+    export_onnx(model, onnx_path, size=int(test_x.shape[-1]))
     agreement = check_onnx(model, onnx_path, one_hot(test_x[:32]))
+    best = st["history"][st["best_at"]]
     metrics = {
         "arch": args.arch,
         "width": args.width,
         "parameters": params,
         "macs": macs,
         "epochs": args.epochs,
-        "best_epoch": best_epoch,
+        "minutes": args.minutes,
+        "best": {k: best[k] for k in ("epoch", "step", "at", "elapsed_s")},
         "batch": args.batch,
         "crop": args.crop,
+        "unknown_weight": args.unknown_weight,
         "val_windows": len(val_x),
         "lr": args.lr,
         "seed": args.seed,
         "threads": args.threads,
         "train_windows": len(train_x),
-        "train_wall_s": train_s,
-        "val": history[best_epoch - 1]["val"],
+        "train_steps": st["done_steps"],
+        "train_wall_s": st["train_s"],
+        "resumed": st["resumed"],
+        "val": best["val"],
         "test": test,
         "onnx": onnx_path.name,
         "onnx_bytes": onnx_path.stat().st_size,
         "onnx_argmax_agreement": agreement,
-        "history": history,
+        "history": st["history"],
     }
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    t = test["unknown_cells"]
-    print(f"test wall P {t['precision']:.3f} R {t['recall']:.3f} F1 {t['f1']:.3f} (unknown cells); best epoch {best_epoch}; {train_s / 60:.1f} min", flush=True)
+    t, w = test["unknown_cells"], test["whole_window"]
+    print(f"test wall P {t['precision']:.3f} R {t['recall']:.3f} F1 {t['f1']:.3f} (unknown cells), F1 {w['f1']:.3f} (whole window); best at {best['at']}; {st['train_s'] / 60:.1f} min", flush=True)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,12 @@ pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../model/fpunet.onnx");
 /// Name of the built-in model in logs and on the command line.
 pub const BUILTIN_NAME: &str = "builtin";
 
+/// The committed model quantised to int8 (`model/quantize.py`).
+pub const BUILTIN_INT8_MODEL: &[u8] = include_bytes!("../../model/fpunet.int8.onnx");
+
+/// `--model` value of the int8 built-in model.
+pub const BUILTIN_INT8_NAME: &str = "builtin-int8";
+
 /// `--model` value of the ground-truth predictor (evaluation only).
 pub const GROUND_TRUTH_NAME: &str = "ground-truth";
 
@@ -23,7 +29,8 @@ pub const GROUND_TRUTH_NAME: &str = "ground-truth";
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelArgs {
     /// FPUNet ONNX model (N×3×128×128 one-hot in, logits out); `builtin` is
-    /// the committed model/fpunet.onnx; `ground-truth` fills every window
+    /// the committed model/fpunet.onnx, `builtin-int8` its int8
+    /// quantisation (model/fpunet.int8.onnx); `ground-truth` fills every window
     /// with the simulated world's true cells (evaluation only, `bench`).
     #[arg(long, default_value = BUILTIN_NAME)]
     pub model: String,
@@ -81,6 +88,9 @@ impl ModelArgs {
     fn model_bytes(&self) -> Result<(Arc<Vec<u8>>, String)> {
         if self.model == BUILTIN_NAME {
             return Ok((Arc::new(BUILTIN_MODEL.to_vec()), "builtin model/fpunet.onnx".into()));
+        }
+        if self.model == BUILTIN_INT8_NAME {
+            return Ok((Arc::new(BUILTIN_INT8_MODEL.to_vec()), "builtin-int8 model/fpunet.int8.onnx".into()));
         }
         let bytes = std::fs::read(&self.model).with_context(|| format!("reading the model {}", self.model))?;
         Ok((Arc::new(bytes), self.model.clone()))

@@ -225,6 +225,44 @@ fn dataset_writes_windows_split_by_scene() {
     assert!(total >= 4 * 2, "every run gave windows, got {total}");
 }
 
+/// `p2x dataset` over every source format (P² Explore PNGs, R2V text, IPA
+/// PNGs, HouseExpo JSON, the generator) and two recording strategies: every
+/// source and strategy gives windows, `test` holds only `p2explore_kth`
+/// scenes and `test_extra` the others'.
+#[test]
+fn dataset_covers_every_source_and_strategy() {
+    let dir = temp("dataset-all");
+    let data = repo().join("../shared/data");
+    let out = p2x()
+        .args(["dataset", "--data", data.to_str().unwrap(), "--limit", "7", "--generated", "7", "--per-run", "2"])
+        .args(["--clutter-draws", "0", "--strategies", "nbv,nearest", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let meta = |part: &str| std::fs::read_to_string(dir.join(format!("{part}_meta.tsv"))).unwrap();
+    let column = |text: &str, k: usize| -> std::collections::BTreeSet<String> {
+        text.lines().skip(1).map(|l| l.split('\t').nth(k).unwrap().to_string()).collect()
+    };
+    let train = meta("train");
+    let sources: Vec<String> = column(&train, 0).into_iter().collect();
+    assert_eq!(sources, ["generated", "houseexpo", "ipa", "kth", "r2v"], "{train}");
+    assert_eq!(column(&train, 3).into_iter().collect::<Vec<_>>(), ["nbv", "nearest"]);
+    assert_eq!(column(&meta("test"), 0).into_iter().collect::<Vec<_>>(), ["kth"]);
+    let extra = column(&meta("test_extra"), 0);
+    assert!(!extra.is_empty() && !extra.contains("kth"), "{extra:?}");
+    // no scene in two parts
+    let split: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("split.json")).unwrap()).unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    for part in ["train", "val", "test"] {
+        for s in split[part].as_array().unwrap() {
+            assert!(seen.insert(s.as_str().unwrap().to_string()), "{s} in two parts");
+        }
+    }
+    assert_eq!(seen.len(), 7 * 4 + 5, "7 scenes of each source, HouseExpo has 5");
+}
+
 #[test]
 fn bench_transport_writes_one_json_record_per_transport_and_size() {
     let dir = temp("transport");

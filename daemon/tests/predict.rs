@@ -95,6 +95,39 @@ fn the_model_gives_the_same_argmax_under_both_backends() {
     assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
 }
 
+/// The committed int8 model (`model/quantize.py`) predicts as the float
+/// model it was made from: its argmax agrees on ≥ 99 % of the cells of a
+/// fixed set of windows, and on ≥ 97 % of the cells unknown in the input
+/// (measured: see model/README.md).
+#[test]
+fn the_int8_model_agrees_with_the_float_model() {
+    let libraries = p2x_onnx::onnxruntime_candidates(None);
+    p2x_onnx::init_backend(&p2x_onnx::BackendRequest::OnnxRuntime(libraries))
+        .expect("ONNX Runtime must be installed (scripts/test.sh installs it)");
+    let dir = temp("int8");
+    tiny_dataset(&dir);
+    let x = p2x_sim::dataset::read_npy(&dir.join("test_x.npy")).unwrap();
+    let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model");
+    let mut codes = Vec::new();
+    for file in ["fpunet.onnx", "fpunet.int8.onnx"] {
+        let mut net = p2x_onnx::OnnxPredictor::from_file(&model.join(file), 128, 1).unwrap();
+        let logits = net.logits(&x.data, x.n).unwrap();
+        codes.push(p2x_onnx::argmax_codes(&logits, x.n, 128 * 128));
+    }
+    let agree = |keep: &dyn Fn(usize) -> bool| {
+        let cells: Vec<usize> = (0..x.data.len()).filter(|&i| keep(i)).collect();
+        cells.iter().filter(|&&i| codes[0][i] == codes[1][i]).count() as f64 / cells.len() as f64
+    };
+    let (all, unknown) = (agree(&|_| true), agree(&|i| x.data[i] == 0));
+    assert!(
+        all >= 0.99 && unknown >= 0.97,
+        "int8 agrees with float on {all:.4} of cells, {unknown:.4} of unknown ones"
+    );
+    // and it really is the smaller model: at most two thirds of the float file
+    let bytes = |f: &str| std::fs::metadata(model.join(f)).unwrap().len();
+    assert!(bytes("fpunet.int8.onnx") * 3 < bytes("fpunet.onnx") * 2, "int8 file is not smaller");
+}
+
 #[test]
 fn missing_or_corrupt_models_are_refused_with_the_reason() {
     let dir = temp("bad");

@@ -14,10 +14,10 @@ use p2x_core::{CellPos, Grid};
 
 pub use p2x_core::predict::{cell_code, window};
 
-/// NBV that records, at every decision, the window of the robot's map and
-/// of the floor plan around the chosen frontier.
+/// A strategy (NBV unless told) that records, at every decision, the window
+/// of the robot's map and of the floor plan around the chosen frontier.
 pub struct WindowRecorder<'a> {
-    inner: Nbv,
+    inner: Box<dyn Strategy>,
     floor_plan: &'a Grid,
     size: u32,
     /// (input, label, centre) per decision.
@@ -27,13 +27,19 @@ pub struct WindowRecorder<'a> {
 impl<'a> WindowRecorder<'a> {
     /// A recorder labelling with `floor_plan` (same frame as the explored scene).
     pub fn new(floor_plan: &'a Grid, size: u32) -> Self {
-        Self { inner: Nbv::default(), floor_plan, size, samples: Vec::new() }
+        Self::with_strategy(floor_plan, size, Box::new(Nbv::default()))
+    }
+
+    /// A recorder following `inner`'s choices, so the windows are the partial
+    /// maps that planner makes.
+    pub fn with_strategy(floor_plan: &'a Grid, size: u32, inner: Box<dyn Strategy>) -> Self {
+        Self { inner, floor_plan, size, samples: Vec::new() }
     }
 }
 
 impl Strategy for WindowRecorder<'_> {
     fn name(&self) -> &'static str {
-        "nbv-recorder"
+        "window-recorder"
     }
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
         let k = self.inner.choose(c)?;

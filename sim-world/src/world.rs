@@ -143,6 +143,25 @@ pub fn resample(grid: &Grid, target_res_m: f64) -> Grid {
     out
 }
 
+/// Occupied cells with no free 8-neighbour become unknown (outside the
+/// building): walls keep the cells that face a room, the rest of a solid
+/// exterior reads as outside, as in P² Explore's maps.
+pub fn exterior_to_unknown(grid: &mut Grid) {
+    let (w, h) = (grid.width() as i64, grid.height() as i64);
+    let snapshot = grid.clone();
+    for r in 0..h {
+        for c in 0..w {
+            if snapshot.get_signed(r, c) != Cell::Occupied {
+                continue;
+            }
+            let near_free = (-1..=1).any(|dr| (-1..=1).any(|dc| snapshot.get_signed(r + dr, c + dc) == Cell::Free));
+            if !near_free {
+                grid.cells_mut()[(r * w + c) as usize] = Cell::Unknown;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

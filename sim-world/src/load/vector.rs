@@ -8,7 +8,7 @@ use p2x_core::{Cell, Grid};
 use serde::Deserialize;
 
 use super::LoadError;
-use crate::world::{pad_unknown, resample, World, WorldFormat};
+use crate::world::{exterior_to_unknown, pad_unknown, resample, World, WorldFormat};
 
 /// Fine canvas cells per target cell side.
 const FINE: f64 = 4.0;
@@ -119,23 +119,6 @@ impl Canvas {
             .map_err(|e| e.to_string())?;
         g.set_origin_m(self.origin_m);
         Ok(resample(&g, target_res_m))
-    }
-}
-
-/// Occupied cells with no free 8-neighbour become unknown (outside the building).
-fn exterior_to_unknown(grid: &mut Grid) {
-    let (w, h) = (grid.width() as i64, grid.height() as i64);
-    let snapshot = grid.clone();
-    for r in 0..h {
-        for c in 0..w {
-            if snapshot.get_signed(r, c) != Cell::Occupied {
-                continue;
-            }
-            let near_free = (-1..=1).any(|dr| (-1..=1).any(|dc| snapshot.get_signed(r + dr, c + dc) == Cell::Free));
-            if !near_free {
-                grid.cells_mut()[(r * w + c) as usize] = Cell::Unknown;
-            }
-        }
     }
 }
 

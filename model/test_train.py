@@ -1,0 +1,68 @@
+"""A resumed training continues exactly where it stopped (a tiny run).
+
+    ../p2x-venv/bin/python model/test_train.py
+
+Trains a width-2 FPUNet on 24 synthetic 32×32 windows for 2 epochs twice:
+once straight through, once stopped after 5 steps (`--max-steps`) and
+continued with `--resume`. The final weights must be identical, and the
+resumed run must count every step once. Needs PyTorch (the training venv).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+HERE = Path(__file__).resolve().parent
+
+
+def synthetic(data: Path, n: int, split: str, rng: np.random.Generator) -> None:
+    """Rooms of free cells with walls; the input hides a random half."""
+    y = np.ones((n, 32, 32), dtype=np.uint8)
+    y[:, :, 0] = y[:, :, -1] = y[:, 0, :] = y[:, -1, :] = 2
+    for k in range(n):
+        y[k, :, rng.integers(8, 24)] = 2
+    x = y.copy()
+    for k in range(n):
+        x[k, :, rng.integers(4, 28) :] = 0
+    np.save(data / f"{split}_x.npy", x)
+    np.save(data / f"{split}_y.npy", y)
+
+
+def train(data: Path, out: Path, *extra: str) -> str:
+    cmd = [sys.executable, str(HERE / "train.py"), "--data", str(data), "--out", str(out), "--arch", "fpunet",
+           "--width", "2", "--epochs", "2", "--batch", "4", "--crop", "32", "--threads", "1", "--val-limit", "0", *extra]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        data = root / "data"
+        data.mkdir()
+        rng = np.random.default_rng(3)
+        for split, n in (("train", 24), ("val", 8), ("test", 8)):
+            synthetic(data, n, split, rng)
+        train(data, root / "straight")
+        first = train(data, root / "pieces", "--max-steps", "5")
+        assert "continue with --resume" in first, first
+        second = train(data, root / "pieces", "--resume")
+        assert "resumed at epoch 1 step 5" in second, second
+        a = torch.load(root / "straight" / "checkpoint.pt", weights_only=False)
+        b = torch.load(root / "pieces" / "checkpoint.pt", weights_only=False)
+        assert a["state"]["done_steps"] == b["state"]["done_steps"] == 12, (a["state"]["done_steps"], b["state"]["done_steps"])
+        assert b["state"]["resumed"] == 1
+        for name, tensor in a["model"].items():
+            assert torch.equal(tensor, b["model"][name]), f"{name} differs after resuming"
+        print("ok: the resumed run ends with the same weights as the straight one (12 steps, 1 resume)")
+
+
+if __name__ == "__main__":
+    main()
