@@ -21,7 +21,7 @@ from metrics import WallCounts
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True)
-    ap.add_argument("--split", default="test", choices=["train", "val", "test"])
+    ap.add_argument("--split", default="test", choices=["train", "val", "test", "test_extra"])
     ap.add_argument("--model", type=Path, help="ONNX file")
     ap.add_argument("--checkpoint", type=Path, help="PyTorch state dict (with --arch, --width)")
     ap.add_argument("--arch", default="fpunet")

@@ -12,7 +12,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-../p2x-venv}
 DATA=$(realpath -m "${DATA:-model/runs/data}")
-MINUTES=${MINUTES:-85}
+MINUTES=${MINUTES:-55}
 WIDTHS=${WIDTHS:-"8 12"}
 KEEP=${KEEP:-8}
 RESUME=()
@@ -25,7 +25,7 @@ mkdir -p runs
 export OMP_NUM_THREADS=1
 for w in $WIDTHS; do
     "$VENV/bin/python" train.py --data "$DATA" --arch fpunet --width "$w" --minutes "$MINUTES" --epochs 50 \
-        --crop 64 --threads 1 --out "runs/fpunet-w$w" "${RESUME[@]}" >> "runs/fpunet-w$w.log" 2>&1 &
+        --crop 64 --lr 1e-3 --threads 1 --out "runs/fpunet-w$w" "${RESUME[@]}" >> "runs/fpunet-w$w.log" 2>&1 &
 done
 wait
 for w in $WIDTHS; do tail -n 1 "runs/fpunet-w$w.log"; done

@@ -10,6 +10,7 @@ if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV" || { echo "python3 -m venv failed: install the venv module (Debian: apt install python3-venv)" >&2; exit 1; }
 fi
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check onnxruntime==1.31.1
-P2X_PYTHON="$(realpath "$VENV/bin/python")"
+# the venv's own python (not resolved: its symlink target is the base interpreter)
+P2X_PYTHON="$(cd "$VENV/bin" && pwd)/python"
 export P2X_PYTHON
 exec cargo test --workspace --release --locked "$@"

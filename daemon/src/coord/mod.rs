@@ -200,7 +200,8 @@ impl Coordinator {
         true
     }
 
-    pub(crate) fn handle(&mut self, bus: &dyn Bus, e: Envelope, now: Instant) -> Result<()> {
+    /// Handle one validated message from a robot at time `now`.
+    pub fn handle(&mut self, bus: &dyn Bus, e: Envelope, now: Instant) -> Result<()> {
         let id = e.robot;
         self.report.messages += 1;
         if let Some(r) = self.robots.get_mut(&id) {
@@ -335,7 +336,7 @@ impl Coordinator {
     /// Ask every robot whose tiles have been missing for over a second to
     /// send its whole map again (checked on every loop, not only when a
     /// tile arrives: a robot waiting for its first goal sends no more).
-    pub(crate) fn resync_stale(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
+    pub fn resync_stale(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
         for (&id, r) in &mut self.robots {
             let since = r.contiguous_seq();
             if let Some(lost) = r.stale_gap(now) {
@@ -364,7 +365,7 @@ impl Coordinator {
     }
 
     /// Plan every robot that needs a goal and may have one.
-    pub(crate) fn assign(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
+    pub fn assign(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
         let Some(merged) = self.merged.as_ref() else { return Ok(()) };
         let waiting = self.joined < self.config.expect_robots;
         if waiting && now - self.started < Duration::from_secs(10) {
@@ -491,7 +492,7 @@ impl Coordinator {
     }
 
     /// The timer cycle: frontiers, rooms, goals another robot has cleared.
-    pub(crate) fn cycle(&mut self, bus: &dyn Bus) -> Vec<StageTime> {
+    pub fn cycle(&mut self, bus: &dyn Bus) -> Vec<StageTime> {
         let Some(merged) = self.merged.as_ref() else { return vec![] };
         let mut stages = Vec::new();
         let t = Instant::now();

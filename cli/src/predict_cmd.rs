@@ -23,7 +23,7 @@ pub struct PredictEvalArgs {
     /// A `p2x dataset` folder.
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Split to score: train, val or test.
+    /// Split to score: train, val, test (`p2explore_kth`) or test_extra (the other sources).
     #[arg(long, default_value = "test")]
     pub split: String,
     #[command(flatten)]
@@ -74,8 +74,8 @@ fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
 /// Run `p2x predict-eval`.
 pub fn eval(args: &PredictEvalArgs) -> Result<()> {
     crate::shell_args::init_logging();
-    if !matches!(args.split.as_str(), "train" | "val" | "test") {
-        bail!("--split must be train, val or test, got `{}`", args.split);
+    if !matches!(args.split.as_str(), "train" | "val" | "test" | "test_extra") {
+        bail!("--split must be train, val, test or test_extra, got `{}`", args.split);
     }
     let x = read_npy(&args.dataset.join(format!("{}_x.npy", args.split))).map_err(anyhow::Error::msg)?;
     let y = read_npy(&args.dataset.join(format!("{}_y.npy", args.split))).map_err(anyhow::Error::msg)?;

@@ -12,8 +12,8 @@ use p2x_core::Cell;
 use p2x_sim::render::render_fleet;
 use serde::Serialize;
 
-use crate::coord::{run_coordinator, CoordinatorConfig, CoordinatorReport};
 use crate::shell_args::{TransportArgs, WorldArgs};
+use p2x_daemon::coord::{run_coordinator, CoordinatorConfig, CoordinatorReport};
 
 /// Arguments of `p2x daemon`.
 #[derive(Debug, clap::Args)]

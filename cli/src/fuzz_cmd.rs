@@ -21,7 +21,7 @@ use p2x_protocol::fuzz::{envelope, mutate, FuzzRng};
 use p2x_protocol::msg::*;
 use serde::Serialize;
 
-use crate::coord::{Coordinator, CoordinatorConfig};
+use p2x_daemon::coord::{Coordinator, CoordinatorConfig};
 
 /// Arguments of `p2x fuzz`.
 #[derive(Debug, clap::Args)]

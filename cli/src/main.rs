@@ -6,7 +6,6 @@ mod bench_cycle_cmd;
 mod bounds;
 mod certs_cmd;
 mod chaos_cmd;
-mod coord;
 mod daemon_cmd;
 mod dataset_cmd;
 mod explore_cmd;

@@ -101,6 +101,8 @@ struct Proc {
     args: Vec<String>,
     child: Option<Child>,
     log: PathBuf,
+    /// How the last run ended (exit code or signal), for the crash report.
+    last_exit: Option<std::process::ExitStatus>,
 }
 
 impl Proc {
@@ -132,6 +134,7 @@ impl Proc {
     fn exited(&mut self) -> Option<bool> {
         let status = self.child.as_mut()?.try_wait().ok()??;
         self.child = None;
+        self.last_exit = Some(status);
         Some(status.success())
     }
 }
@@ -340,7 +343,8 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
     daemon_args.extend(["--evaluate", "--progress-every", "0", "--silence-timeout"].map(String::from));
     daemon_args.extend([silence_s.to_string(), "--max-runtime".into(), args.duration.to_string()]);
     daemon_args.extend(["--summary-json".into(), summary.display().to_string()]);
-    let mut daemon = Proc { name: "daemon".into(), args: daemon_args, child: None, log: dir.join("daemon.log") };
+    let mut daemon =
+        Proc { name: "daemon".into(), args: daemon_args, child: None, last_exit: None, log: dir.join("daemon.log") };
     let mut agents: Vec<Proc> = (0..args.robots as usize)
         .map(|k| {
             let id = k as u32 + 1;
@@ -353,7 +357,13 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
             let s = starts[k.min(starts.len().saturating_sub(1))];
             a.extend(["--id".into(), id.to_string(), "--start-cell".into(), format!("{},{}", s.row, s.col)]);
             a.extend(["--step-hz".into(), args.step_hz.to_string()]);
-            Proc { name: format!("agent {id}"), args: a, child: None, log: dir.join(format!("agent{id}.log")) }
+            Proc {
+                name: format!("agent {id}"),
+                args: a,
+                child: None,
+                last_exit: None,
+                log: dir.join(format!("agent{id}.log")),
+            }
         })
         .collect();
     let t0 = Instant::now();
@@ -428,7 +438,8 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
             for a in &mut agents {
                 if a.exited() == Some(false) {
                     crashes += 1;
-                    eprintln!("chaos: {} died without being killed (log {})", a.name, a.log.display());
+                    let how = a.last_exit.map(|s| s.to_string()).unwrap_or_default();
+                    eprintln!("chaos: {} died without being killed ({how}; log {})", a.name, a.log.display());
                 }
             }
             std::thread::sleep(Duration::from_millis(20));
