@@ -5,8 +5,6 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use p2x_core::fleet::PlanParams;
-use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::Cell;
 use p2x_sim::render::render_fleet;
@@ -20,22 +18,8 @@ use p2x_daemon::coord::{run_coordinator, CoordinatorConfig, CoordinatorReport};
 pub struct DaemonArgs {
     #[command(flatten)]
     pub transport: TransportArgs,
-    /// Strategy of every robot: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour.
-    #[arg(long, default_value = "tsp")]
-    pub strategy: String,
-    /// Room-order weight λ of p2-observed and p2.
-    #[arg(long, value_parser = crate::bounds::weight, default_value_t = 0.08)]
-    pub lambda: f64,
     #[command(flatten)]
-    pub model: crate::model_args::ModelArgs,
-    /// Frontiers within this distance (m) of another robot's goal are left to it.
-    #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
-    pub claim_radius: f64,
-    /// Divide the rooms with frontiers among the robots at every planning
-    /// pass (min-makespan tours over the room graph); each robot picks among
-    /// its own rooms' frontiers first, claims the fallback.
-    #[arg(long)]
-    pub room_allocation: bool,
+    pub planning: crate::planning_args::PlanningArgs,
     /// A robot silent this long (s) has left.
     #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 3.0)]
     pub silence_timeout: f64,
@@ -96,26 +80,16 @@ pub struct Summary<'a> {
 /// Run the coordinator.
 pub fn run(args: &DaemonArgs) -> Result<()> {
     crate::shell_args::init_logging();
-    let strategy = StrategyKind::parse(&args.strategy)?;
-    if strategy == StrategyKind::Oracle {
-        anyhow::bail!("the oracle sees ground truth and cannot coordinate a fleet");
-    }
+    let strategy = args.planning.fleet_strategy()?;
     let truth = if args.evaluate { Some(args.world.load()?) } else { None };
-    let options = StrategyOptions {
-        lambda: args.lambda,
-        predictor: if strategy.needs_model() { Some(args.model.source()?) } else { None },
-    };
+    let options = args.planning.options()?;
     strategy.make(&options, None)?; // a predictor that cannot run here fails before anything starts
     let bus = args.transport.open()?;
     tracing::info!("coordinator on {} (fleet `{}`), strategy {}", bus.name(), args.transport.fleet, strategy.label());
     let config = CoordinatorConfig {
         strategy,
         options,
-        plan: PlanParams {
-            claim_radius_m: args.claim_radius,
-            allocate_rooms: args.room_allocation,
-            ..PlanParams::default()
-        },
+        plan: args.planning.plan(),
         seed: args.plan_seed,
         silence_timeout_s: args.silence_timeout,
         exit_when_finished: !args.keep_running,

@@ -10,7 +10,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use p2x_core::registry::StrategyKind;
 use p2x_sim::bench::random_start;
 use p2x_sim::fleet::spread_starts;
 
@@ -27,22 +26,8 @@ pub struct ExploreArgs {
     /// iceoryx2 (shared memory, default on one host) or zenoh (loopback TCP).
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
-    /// Strategy: nearest, nbv, tsp, p2-observed, p2, prebased, p2-tour.
-    #[arg(long, default_value = "tsp")]
-    pub strategy: String,
-    /// Room-order weight λ of p2-observed and p2 (paper: 0.08).
-    #[arg(long, value_parser = crate::bounds::weight, default_value_t = 0.08)]
-    pub lambda: f64,
     #[command(flatten)]
-    pub model: crate::model_args::ModelArgs,
-    /// Frontiers within this distance (m) of another robot's goal are left to it.
-    #[arg(long, value_parser = crate::bounds::metres, default_value_t = 6.0)]
-    pub claim_radius: f64,
-    /// Divide the rooms with frontiers among the robots at every planning
-    /// pass (min-makespan tours over the room graph); each robot picks among
-    /// its own rooms' frontiers first, claims the fallback.
-    #[arg(long)]
-    pub room_allocation: bool,
+    pub planning: crate::planning_args::PlanningArgs,
     /// Start of the first robot as ROW,COL in the world's own pixels (default:
     /// seeded random); the others start on the nearest free cells.
     #[arg(long, conflicts_with = "start_cell")]
@@ -139,10 +124,7 @@ impl Drop for Children {
 
 /// Run the exploration.
 pub fn run(args: &ExploreArgs) -> Result<()> {
-    let kind = StrategyKind::parse(&args.strategy)?;
-    if kind == StrategyKind::Oracle {
-        bail!("the oracle is evaluation-only: use `p2x bench --strategy oracle`");
-    }
+    let kind = args.planning.fleet_strategy()?;
     if args.robots == 0 || args.robots > 64 {
         bail!("--robots must be between 1 and 64, got {}", args.robots);
     }
@@ -211,12 +193,6 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         None => {}
     }
     daemon_args.extend([
-        "--strategy".into(),
-        args.strategy.clone(),
-        "--lambda".into(),
-        args.lambda.to_string(),
-        "--claim-radius".into(),
-        args.claim_radius.to_string(),
         "--evaluate".into(),
         "--out".into(),
         args.out.display().to_string(),
@@ -229,11 +205,8 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         "--expect-robots".into(),
         args.robots.to_string(),
     ]);
-    if args.room_allocation {
-        daemon_args.push("--room-allocation".into());
-    }
+    daemon_args.extend(args.planning.to_args());
     daemon_args.extend(args.world.to_args());
-    daemon_args.extend(args.model.to_args());
     let shutdown = crate::shell_args::shutdown_on_signals()?;
     let t0 = Instant::now();
     let mut children = Children(Vec::new());

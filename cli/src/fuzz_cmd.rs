@@ -21,7 +21,7 @@ use p2x_protocol::fuzz::{envelope, mutate, FuzzRng};
 use p2x_protocol::msg::*;
 use serde::Serialize;
 
-use p2x_daemon::coord::{Coordinator, CoordinatorConfig};
+use p2x_daemon::coord::{Coordinator, CoordinatorConfig, Event};
 
 /// Arguments of `p2x fuzz`.
 #[derive(Debug, clap::Args)]
@@ -84,14 +84,14 @@ pub fn run(args: &FuzzArgs) -> Result<()> {
     let truth = world()?;
     let mut report = FuzzReport::default();
     let mut rng = FuzzRng::new(args.seed);
-    let sink = MemoryBus::new();
     let counters = Counters::default();
-    let cfg = CoordinatorConfig { silence_timeout_s: 1e6, ..CoordinatorConfig::default() };
-    let mut coordinator = Coordinator::new(cfg, 1);
+    // every tick plans (a cycle per tick), silence never ends a robot
+    let cfg = CoordinatorConfig { silence_timeout_s: 1e6, cycle_every_s: 0.0, ..CoordinatorConfig::default() };
     let t0 = Instant::now();
+    let mut coordinator = Coordinator::new(cfg, 1, t0);
     for id in 0..ROBOTS {
         let hello = Hello { name: format!("fuzz{id}"), frame: frame(), at: WireCell { row: 2, col: 2 } };
-        coordinator.handle(&sink, Envelope::new(id, Message::Hello(hello)), t0)?;
+        coordinator.step(Event::Message(Envelope::new(id, Message::Hello(hello))), t0)?;
     }
     let agent_bus = MemoryBus::new();
     let stop = AtomicBool::new(false);
@@ -111,11 +111,9 @@ pub fn run(args: &FuzzArgs) -> Result<()> {
             let now = t0 + Duration::from_micros(i * 50); // a fake clock: 20 000 messages a second
             let outcome = catch_unwind(AssertUnwindSafe(|| {
                 let accepted = counters.accept(&bytes, Origin { robot: Some(key), kind: None });
-                let handled = accepted.map(|e| coordinator.handle(&sink, e, now).is_ok());
+                let handled = accepted.map(|e| coordinator.step(Event::Message(e), now).is_ok());
                 if i % 1000 == 999 {
-                    let _ = coordinator.resync_stale(&sink, now);
-                    coordinator.cycle(&sink);
-                    let _ = coordinator.assign(&sink, now);
+                    let _ = coordinator.step(Event::Tick, now);
                 }
                 handled
             }));

@@ -13,6 +13,7 @@ mod fleet_cmd;
 mod fuzz_cmd;
 mod loadtest_cmd;
 mod model_args;
+mod planning_args;
 mod predict_cmd;
 mod progress;
 mod router_cmd;
@@ -21,8 +22,10 @@ mod shell_args;
 mod transport_bench_cmd;
 mod tsp_cmd;
 
+use std::fmt::Write as _;
+
 use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// p2x — multi-robot exploration with floor-plan prediction.
 #[derive(Debug, Parser)]
@@ -52,7 +55,7 @@ enum Command {
     Loadtest(loadtest_cmd::LoadtestArgs),
     /// Transport benchmark: a 1 MiB map message between two processes over iceoryx2, Zenoh and raw Zenoh.
     BenchTransport(transport_bench_cmd::TransportBenchArgs),
-    /// FPUNet training set: NBV windows of partial maps and floor plans from p2explore_kth.
+    /// FPUNet training set: windows of partial maps and their floor plans from every source, along several strategies' routes.
     Dataset(dataset_cmd::DatasetArgs),
     /// Wall prediction scores (paper Table I) of an FPUNet model on a `p2x dataset` split.
     PredictEval(predict_cmd::PredictEvalArgs),
@@ -74,6 +77,32 @@ enum Command {
     BenchCycle(bench_cycle_cmd::BenchCycleArgs),
 }
 
+/// The commands as `p2x --help` lists them, by what they are for (their
+/// names stay flat: scripts call `p2x daemon`, not `p2x fleet daemon`).
+const GROUPS: &[(&str, &[&str])] = &[
+    ("Fleet", &["explore", "daemon", "agent", "router", "certs"]),
+    ("Evaluation", &["bench", "fleet-bench", "predict-eval", "predict", "dataset", "segment", "segment-eval", "tsp"]),
+    ("Performance and robustness", &["bench-cycle", "bench-predict", "bench-transport", "loadtest", "chaos", "fuzz"]),
+];
+
+/// The command line, its help listing the commands by group.
+fn command() -> clap::Command {
+    let cmd = Cli::command();
+    let mut groups = String::new();
+    for (title, names) in GROUPS {
+        let _ = writeln!(groups, "{title}:");
+        for name in *names {
+            let about =
+                cmd.find_subcommand(name).and_then(|c| c.get_about()).map(|a| a.to_string()).unwrap_or_default();
+            let _ = writeln!(groups, "  {name:<16} {about}");
+        }
+        groups.push('\n');
+    }
+    cmd.help_template(format!(
+        "{{about-with-newline}}\n{{usage-heading}} {{usage}}\n\n{groups}Options:\n{{options}}\n\nSee `p2x COMMAND --help` for a command's arguments."
+    ))
+}
+
 /// The mission settings both commands share, with their arguments checked.
 fn mission_config(seed: u64, robot_radius_m: f64) -> Result<p2x_sim::mission::MissionConfig> {
     if !(robot_radius_m.is_finite() && robot_radius_m >= 0.0) {
@@ -83,7 +112,7 @@ fn mission_config(seed: u64, robot_radius_m: f64) -> Result<p2x_sim::mission::Mi
 }
 
 fn main() -> Result<()> {
-    let cli = Cli::parse();
+    let cli = Cli::from_arg_matches(&command().get_matches()).unwrap_or_else(|e| e.exit());
     match &cli.command {
         Command::Explore(args) => explore_cmd::run(args),
         Command::Daemon(args) => daemon_cmd::run(args),
@@ -104,5 +133,22 @@ fn main() -> Result<()> {
         Command::PredictEval(args) => predict_cmd::eval(args),
         Command::Predict(args) => predict_cmd::predict(args),
         Command::BenchPredict(args) => predict_cmd::bench(args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_command_is_listed_in_exactly_one_group() {
+        let listed: Vec<&str> = GROUPS.iter().flat_map(|(_, names)| names.iter().copied()).collect();
+        let commands: Vec<String> = Cli::command().get_subcommands().map(|c| c.get_name().to_string()).collect();
+        for c in &commands {
+            assert_eq!(listed.iter().filter(|&&n| n == c).count(), 1, "`{c}` is not listed once in GROUPS");
+        }
+        assert_eq!(listed.len(), commands.len(), "GROUPS names a command that does not exist: {listed:?}");
+        let help = command().render_help().to_string();
+        assert!(help.contains("Evaluation:\n  bench ") && help.contains("  daemon "), "{help}");
     }
 }

@@ -158,6 +158,13 @@ impl StrategyKind {
             other => Err(RegistryError::UnknownStrategy(other.into())),
         }
     }
+    /// The name [`StrategyKind::parse`] reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Oracle => "oracle",
+            other => other.label(),
+        }
+    }
     /// Name as in reports; the oracle is marked as evaluation only.
     pub fn label(self) -> &'static str {
         match self {

@@ -17,3 +17,60 @@ pub fn temp_dir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("create temp dir");
     dir
 }
+
+/// The `p2x` binary of this build, for the multi-process tests: next to
+/// the test executable's `deps/` folder (where `cargo test --workspace`
+/// puts it, `p2x-cli` having tests of its own), or `$P2X_BIN`.
+///
+/// Panics with how to build it when it is missing.
+pub fn p2x_bin() -> PathBuf {
+    if let Some(bin) = std::env::var_os("P2X_BIN") {
+        return PathBuf::from(bin);
+    }
+    let exe = std::env::current_exe().unwrap_or_default();
+    let profile_dir = exe.parent().and_then(|deps| deps.parent()).map(PathBuf::from).unwrap_or_default();
+    let bin = profile_dir.join(format!("p2x{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        bin.is_file(),
+        "{} is missing: run the tests with `cargo test --workspace` (it builds the p2x binary), or set P2X_BIN",
+        bin.display()
+    );
+    bin
+}
+
+/// A `p2x` command.
+pub fn p2x() -> std::process::Command {
+    std::process::Command::new(p2x_bin())
+}
+
+/// A dev scene of `p2explore_kth/cluttered` by name (read in place).
+pub fn kth_scene(name: &str) -> PathBuf {
+    let path = shared_data().join(format!("p2explore_kth/cluttered/{name}.png"));
+    #[allow(clippy::expect_used)]
+    path.canonicalize().expect("the dev scenes live in ../shared/data")
+}
+
+/// Child processes killed when the test ends, however it ends.
+pub struct Procs(pub Vec<std::process::Child>);
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Wait for `child` to exit; panics after `limit`.
+pub fn wait(child: &mut std::process::Child, limit: std::time::Duration) -> std::process::ExitStatus {
+    let t0 = std::time::Instant::now();
+    loop {
+        #[allow(clippy::expect_used)]
+        if let Some(s) = child.try_wait().expect("waiting for a child process") {
+            return s;
+        }
+        assert!(t0.elapsed() < limit, "process {} still running after {limit:?}", child.id());
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}

@@ -32,6 +32,7 @@ mod registry;
 mod report;
 mod run;
 mod state;
+mod step;
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -46,6 +47,7 @@ use p2x_core::strategy::BlacklistDisc;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::{Bus, Route};
+
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
 use pass::frontier_now;
@@ -53,6 +55,10 @@ use pass::frontier_now;
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
 pub use run::run_coordinator;
+pub use step::{Event, Outputs};
+
+/// Messages a step sends, in order, with their routes.
+type Outbox = Vec<(Route, Envelope)>;
 
 /// The coordinator's state between events.
 pub struct Coordinator {
@@ -90,6 +96,8 @@ pub struct Coordinator {
     prediction: Option<Prediction>,
     /// Whether `share_model` has run.
     fleet_ready: bool,
+    /// When the timers of [`Coordinator::step`] last fired.
+    timers: step::Timers,
 }
 
 /// Tile sequence numbers (and reported map sequence numbers) further than
@@ -110,8 +118,9 @@ fn ms(d: Duration) -> f64 {
 }
 
 impl Coordinator {
-    /// A coordinator with no robots yet; `instance` tells restarts apart.
-    pub fn new(config: CoordinatorConfig, instance: u64) -> Self {
+    /// A coordinator with no robots yet, started at `now`; `instance` tells
+    /// restarts apart.
+    pub fn new(config: CoordinatorConfig, instance: u64, now: Instant) -> Self {
         Self {
             config,
             instance,
@@ -129,7 +138,8 @@ impl Coordinator {
             last_frontiers: 0,
             open_rooms: 0,
             last_stages: Vec::new(),
-            started: Instant::now(),
+            started: now,
+            timers: step::Timers::new(now),
             joined: 0,
             refused: BTreeMap::new(),
             rooms: None,
@@ -201,14 +211,14 @@ impl Coordinator {
     }
 
     /// Handle one validated message from a robot at time `now`.
-    pub fn handle(&mut self, bus: &dyn Bus, e: Envelope, now: Instant) -> Result<()> {
+    fn handle(&mut self, out: &mut Outbox, e: Envelope, now: Instant) -> Result<()> {
         let id = e.robot;
         self.report.messages += 1;
         if let Some(r) = self.robots.get_mut(&id) {
             r.last_heard = now;
         }
         match e.message {
-            Message::Hello(h) => self.hello(bus, id, h, now)?,
+            Message::Hello(h) => self.hello(out, id, h, now)?,
             Message::MapTile(t) => self.tile(id, t, now),
             Message::Pose(p) => {
                 if !self.plausible(id, p.at, p.map_seq) {
@@ -231,13 +241,13 @@ impl Coordinator {
                     }
                 }
             }
-            Message::Bye => self.leave(id, "said bye"),
+            Message::Bye => self.leave(id, "said bye", now),
             _ => {}
         }
         Ok(())
     }
 
-    fn hello(&mut self, bus: &dyn Bus, id: RobotId, h: Hello, now: Instant) -> Result<()> {
+    fn hello(&mut self, out: &mut Outbox, id: RobotId, h: Hello, now: Instant) -> Result<()> {
         let frame = *self.frame.get_or_insert(h.frame);
         if frame != h.frame {
             let reason = format!(
@@ -245,7 +255,7 @@ impl Coordinator {
                 h.frame.width, h.frame.height, h.frame.resolution_m, frame.width, frame.height, frame.resolution_m
             );
             self.drop_message("frame_mismatch", || format!("refused robot {id}: {reason}"));
-            bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
+            out.push((Route::Downlink(id), Envelope::new(id, Message::Refused(Refused { reason }))));
             return Ok(());
         }
         if h.at.row >= frame.height || h.at.col >= frame.width {
@@ -290,14 +300,14 @@ impl Coordinator {
             self.changed = true;
         }
         let Some(r) = self.robots.get_mut(&id) else { return Ok(()) };
-        bus.send(Route::Downlink(id), &Envelope::new(id, Message::Welcome(Welcome { coordinator: self.instance })))?;
+        out.push((Route::Downlink(id), Envelope::new(id, Message::Welcome(Welcome { coordinator: self.instance }))));
         if r.resync_sent.is_none_or(|t| now - t > Duration::from_secs(1)) {
             r.resync_sent = Some(now);
             r.reset_sequence();
             r.resync_requested();
             // what it sent after the last tile in order (everything, for a new robot)
             let since = r.contiguous_seq();
-            bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncSince(since)))?;
+            out.push((Route::Downlink(id), Envelope::new(id, Message::ResyncSince(since))));
         }
         Ok(())
     }
@@ -336,20 +346,19 @@ impl Coordinator {
     /// Ask every robot whose tiles have been missing for over a second to
     /// send its whole map again (checked on every loop, not only when a
     /// tile arrives: a robot waiting for its first goal sends no more).
-    pub fn resync_stale(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
+    fn resync_stale(&mut self, out: &mut Outbox, now: Instant) {
         for (&id, r) in &mut self.robots {
             let since = r.contiguous_seq();
             if let Some(lost) = r.stale_gap(now) {
                 r.resync_requested();
                 tracing::warn!("robot {id}: {lost} tiles missing for over a second; asking for those since {since}");
                 r.resync_sent = Some(now);
-                bus.send(Route::Downlink(id), &Envelope::new(id, Message::ResyncSince(since)))?;
+                out.push((Route::Downlink(id), Envelope::new(id, Message::ResyncSince(since))));
             }
         }
-        Ok(())
     }
 
-    fn leave(&mut self, id: RobotId, why: &str) {
+    fn leave(&mut self, id: RobotId, why: &str, now: Instant) {
         if let Some(r) = self.robots.remove(&id) {
             *self.report.left_reasons.entry(why.to_string()).or_default() += 1;
             if self.finished {
@@ -358,18 +367,19 @@ impl Coordinator {
                 tracing::warn!("robot {id} left ({why}); its claim is released");
             }
             let mut summary = r.summary(true);
-            summary.left_at_s = Some(self.started.elapsed().as_secs_f64());
+            summary.left_at_s = Some((now - self.started).as_secs_f64());
             self.departed.push(summary);
             self.changed = true;
         }
     }
 
     /// Plan every robot that needs a goal and may have one.
-    pub fn assign(&mut self, bus: &dyn Bus, now: Instant) -> Result<()> {
-        let Some(merged) = self.merged.as_ref() else { return Ok(()) };
+    fn assign(&mut self, out: &mut Outbox, now: Instant) {
+        let t_pass = Instant::now();
+        let Some(merged) = self.merged.as_ref() else { return };
         let waiting = self.joined < self.config.expect_robots;
         if waiting && now - self.started < Duration::from_secs(10) {
-            return Ok(());
+            return;
         }
         // 1. feedback whose tiles are all merged ends the robot's goal
         let res = merged.resolution_m();
@@ -472,10 +482,11 @@ impl Coordinator {
                         route: choice.route.iter().map(|&p| wire(p)).collect(),
                         expiry_ms: 120_000,
                     };
-                    bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(goal)))?;
+                    out.push((Route::Downlink(id), Envelope::new(id, Message::Goal(goal))));
                     r.assign(plan_id, choice.target);
                     if let Some(&at) = latency_from.get(&id) {
-                        self.report.goal_latency_ms.push(ms(now.elapsed() + (now - at)));
+                        // the time since the feedback, planning included
+                        self.report.goal_latency_ms.push(ms((now - at) + t_pass.elapsed()));
                     }
                 }
                 PlanOutcome::Done | PlanOutcome::NoPath(_) => r.done = true,
@@ -488,11 +499,10 @@ impl Coordinator {
             self.finished = true;
             tracing::info!("exploration finished: no reachable frontier left");
         }
-        Ok(())
     }
 
     /// The timer cycle: frontiers, rooms, goals another robot has cleared.
-    pub fn cycle(&mut self, bus: &dyn Bus) -> Vec<StageTime> {
+    fn cycle(&mut self, out: &mut Outbox) -> Vec<StageTime> {
         let Some(merged) = self.merged.as_ref() else { return vec![] };
         let mut stages = Vec::new();
         let t = Instant::now();
@@ -518,7 +528,7 @@ impl Coordinator {
             if r.pending.is_none() && !g.cancelled && !is_frontier_with(merged, g.target, ignore) {
                 // another robot saw it: stop the robot, plan again from where it reports standing
                 g.cancelled = true;
-                let _ = bus.send(Route::Downlink(r.id), &Envelope::new(r.id, Message::CancelGoal(g.plan_id)));
+                out.push((Route::Downlink(r.id), Envelope::new(r.id, Message::CancelGoal(g.plan_id))));
             }
         }
         stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
@@ -580,5 +590,7 @@ fn outcome_name(o: &PlanOutcome) -> String {
 
 #[cfg(test)]
 mod hostile_tests;
+#[cfg(test)]
+mod step_tests;
 #[cfg(test)]
 mod tests;

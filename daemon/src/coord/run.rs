@@ -8,7 +8,7 @@ use p2x_protocol::bus::{Bus, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
 
-use super::{ms, Coordinator, CoordinatorConfig, CoordinatorReport};
+use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, Outputs};
 
 /// Run the coordinator on `bus` until exploration is finished (when so
 /// configured), `shutdown` is set, or the runtime limit passes;
@@ -23,47 +23,60 @@ pub fn run_coordinator(
     let inbox = bus.listen(Listen::Uplinks)?;
     let presence = bus.presence()?;
     let t0 = Instant::now();
-    let cycle_every = duration_s(config.cycle_every_s);
     let status_every = duration_s(config.status_every_s);
-    let silence = duration_s(config.silence_timeout_s);
-    let max_runtime = config.max_runtime_s;
-    let exit_when_finished = config.exit_when_finished;
     let state_dir = config.state_dir.clone();
-    let mut c = Coordinator::new(config, instance);
+    let mut c = Coordinator::new(config, instance, t0);
     if let Some(dir) = &state_dir {
         c.load_state(dir, t0)?;
     }
     let beat = Heartbeat::default();
     let done = AtomicBool::new(false);
+    let mut shell = Shell { bus, beat: &beat, on_status, state_dir: state_dir.as_deref() };
     std::thread::scope(|s| {
         s.spawn(|| beat.run(bus, status_every, &done));
-        let r = drive(
-            bus,
-            &mut c,
-            &inbox,
-            presence.as_ref(),
-            &beat,
-            shutdown,
-            on_status,
-            t0,
-            cycle_every,
-            status_every,
-            silence,
-            max_runtime,
-            exit_when_finished,
-        );
+        let r = drive(&mut shell, &mut c, &inbox, presence.as_ref(), shutdown);
         done.store(true, Ordering::Relaxed);
         r
     })?;
     // what already arrived is merged and counted, not dropped with the process
     let now = Instant::now();
     while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
-        c.handle(bus, e, now)?;
+        let out = c.step(Event::Message(e), now)?;
+        shell.carry_out(&c, out)?;
     }
+    let out = c.step(Event::Shutdown, Instant::now())?;
+    shell.carry_out(&c, out)?;
     if let Some(dir) = &state_dir {
         c.save_state(dir).with_context(|| format!("saving the state to {}", dir.display()))?;
     }
     Ok(c.finish_report(t0.elapsed(), bus))
+}
+
+/// What the run loop does with a step's [`Outputs`].
+struct Shell<'a> {
+    bus: &'a dyn Bus,
+    beat: &'a Heartbeat,
+    on_status: &'a mut dyn FnMut(&CoordinatorStatus),
+    state_dir: Option<&'a std::path::Path>,
+}
+
+impl Shell<'_> {
+    /// Send the messages, show the status and write the snapshot; whether to stop.
+    fn carry_out(&mut self, c: &Coordinator, out: Outputs) -> Result<bool> {
+        for (route, e) in &out.send {
+            self.bus.send(*route, e)?;
+        }
+        if let Some(s) = &out.status {
+            (self.on_status)(s);
+            self.beat.published(s);
+        }
+        if let Some(dir) = self.state_dir.filter(|_| out.save_state) {
+            if let Err(e) = c.save_state(dir) {
+                tracing::warn!("could not save the state: {e:#}");
+            }
+        }
+        Ok(out.stop)
+    }
 }
 
 /// The last status published, sent again by a thread of its own whenever
@@ -99,124 +112,41 @@ impl Heartbeat {
     }
 }
 
-/// The loop: events, timers, status, until the end.
-#[allow(clippy::too_many_arguments)]
+/// The loop: bus events and ticks into the state machine, its outputs
+/// out, until it says stop or `shutdown` is set.
 fn drive(
-    bus: &dyn Bus,
+    shell: &mut Shell,
     c: &mut Coordinator,
     inbox: &p2x_protocol::bus::Inbox,
     presence: Option<&std::sync::mpsc::Receiver<Presence>>,
-    beat: &Heartbeat,
     shutdown: &AtomicBool,
-    on_status: &mut dyn FnMut(&CoordinatorStatus),
-    t0: Instant,
-    cycle_every: Duration,
-    status_every: Duration,
-    silence: Duration,
-    max_runtime: f64,
-    exit_when_finished: bool,
 ) -> Result<()> {
-    let instance = c.instance;
-    let (mut last_cycle, mut last_status, mut last_save) = (t0, t0, t0);
-    let save_every = duration_s(c.config.snapshot_every_s);
-    let mut cycle_ms = 0.0;
-    let mut finished_at: Option<Instant> = None;
+    let bus = shell.bus;
     while !shutdown.load(Ordering::Relaxed) {
-        let now = Instant::now();
-        if max_runtime > 0.0 && now - t0 > duration_s(max_runtime) {
-            break;
-        }
+        let mut events = Vec::new();
         match inbox.recv_timeout(Duration::from_millis(5)) {
             Ok(e) => {
-                let now = Instant::now();
-                c.handle(bus, e, now)?;
-                while let Ok(e) = inbox.try_recv() {
-                    c.handle(bus, e, now)?;
-                }
+                events.push(Event::Message(e));
+                events.extend(std::iter::from_fn(|| inbox.try_recv().ok()).map(Event::Message));
             }
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => anyhow::bail!("the {} bus closed", bus.name()),
         }
-        let now = Instant::now();
-        for (id, version) in bus.take_version_mismatches() {
-            if c.refused.get(&id).is_none_or(|t| now - *t > Duration::from_secs(1)) {
-                c.refused.insert(id, now);
-                let reason = format!(
-                    "robot {id} speaks protocol version {version}, this coordinator speaks {}",
-                    p2x_protocol::PROTOCOL_VERSION
-                );
-                tracing::error!("refused: {reason}");
-                bus.send(Route::Downlink(id), &Envelope::new(id, Message::Refused(Refused { reason })))?;
-            }
-        }
+        events.extend(bus.take_version_mismatches().into_iter().map(|(id, v)| Event::VersionMismatch(id, v)));
         if let Some(p) = presence {
-            while let Ok(ev) = p.try_recv() {
-                if let Presence::Left(id) = ev {
-                    c.leave(id, "liveliness token gone");
-                }
+            events.extend(std::iter::from_fn(|| p.try_recv().ok()).filter_map(|ev| match ev {
+                Presence::Left(id) => Some(Event::Left(id)),
+                _ => None,
+            }));
+        }
+        events.push(Event::Tick);
+        let now = Instant::now();
+        for event in events {
+            let out = c.step(event, now)?;
+            if shell.carry_out(c, out)? {
+                return Ok(());
             }
         }
-        let silent: Vec<RobotId> = c.robots.values().filter(|r| now - r.last_heard > silence).map(|r| r.id).collect();
-        for id in silent {
-            c.leave(id, "silent");
-        }
-        c.resync_stale(bus, now)?;
-        if now - last_cycle >= cycle_every {
-            last_cycle = now;
-            let t = Instant::now();
-            c.last_stages = c.cycle(bus);
-            let ta = Instant::now();
-            c.assign(bus, now)?;
-            c.last_stages.push(StageTime { stage: "assignment".into(), ms: ms(ta.elapsed()) });
-            cycle_ms = ms(t.elapsed());
-            c.report.cycles += 1;
-            c.report.cycle_ms.push(cycle_ms);
-        } else {
-            c.assign(bus, now)?;
-        }
-        if c.finished && finished_at.is_none() {
-            finished_at = Some(now);
-        }
-        if let Some(dir) = c.config.state_dir.as_ref().filter(|_| now - last_save >= save_every) {
-            last_save = now;
-            if let Err(e) = c.save_state(dir) {
-                c.log.warn("state", || format!("could not save the state: {e:#}"));
-            }
-        }
-        if now - last_status >= status_every || finished_at == Some(now) {
-            last_status = now;
-            let s = c.status(cycle_ms);
-            on_status(&s);
-            beat.published(&s);
-            bus.send(Route::Status, &Envelope::new(0, Message::Status(s)))?;
-            if c.finished {
-                // the end, repeated until every robot has said bye
-                for id in c.robots.keys().copied().collect::<Vec<_>>() {
-                    let done = Goal {
-                        plan_id: 0,
-                        target: None,
-                        room: None,
-                        alternatives: vec![],
-                        route: vec![],
-                        expiry_ms: 0,
-                    };
-                    bus.send(Route::Downlink(id), &Envelope::new(id, Message::Goal(done)))?;
-                }
-            }
-        }
-        // linger until every robot said bye (at most 3 s)
-        let lingered = finished_at.map(|t| now - t);
-        if exit_when_finished
-            && lingered
-                .is_some_and(|d| (c.robots.is_empty() && d > Duration::from_millis(200)) || d > Duration::from_secs(3))
-        {
-            break;
-        }
-    }
-    if !c.finished {
-        // a signal or the runtime limit: the robots go on alone and join the next coordinator
-        tracing::warn!("coordinator stopping before exploration finished; telling the robots");
-        let _ = bus.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: instance })));
     }
     Ok(())
 }

@@ -4,21 +4,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use p2x_tests::{p2x, wait, Procs};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use p2x_core::{Cell, Grid};
 
-fn p2x() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_p2x"))
-}
-
 fn scene_named(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join(format!("../../shared/data/p2explore_kth/cluttered/{name}.png"))
-        .canonicalize()
-        .expect("the dev scenes live in ../shared/data")
+    p2x_tests::kth_scene(name)
 }
 
 fn temp(name: &str) -> PathBuf {
@@ -30,29 +24,6 @@ fn temp(name: &str) -> PathBuf {
 /// A small dev scene (fast), and a medium one for the kill test.
 fn scene() -> PathBuf {
     scene_named("0510030939_A_40_1_103")
-}
-
-/// Children killed when the test ends, however it ends.
-struct Procs(Vec<Child>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        assert!(t0.elapsed() < limit, "process {} still running after {limit:?}", child.id());
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// Read an ASCII map written by `--map-out`.

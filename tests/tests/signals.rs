@@ -5,41 +5,15 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use p2x_tests::{p2x, wait, Procs};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
-
-fn p2x() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_p2x"))
-}
+use std::process::{Child, Stdio};
+use std::time::Duration;
 
 fn temp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("p2x-signals-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-/// Children killed when the test ends, however it ends.
-struct Procs(Vec<Child>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        assert!(t0.elapsed() < limit, "process {} still running after {limit:?}", child.id());
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 fn terminate(child: &Child) {

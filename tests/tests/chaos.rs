@@ -10,11 +10,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::process::Command;
-
 fn chaos(extra: &[&str]) -> serde_json::Value {
     let json = std::env::temp_dir().join(format!("p2x-chaos-{}-{}.json", std::process::id(), extra.len()));
-    let out = Command::new(env!("CARGO_BIN_EXE_p2x"))
+    let out = p2x_tests::p2x()
         .args(["chaos", "--robots", "3", "--seed", "2", "--json"])
         .arg(&json)
         .args(extra)

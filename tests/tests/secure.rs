@@ -7,7 +7,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::PathBuf;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use p2x_protocol::bus::zenoh::{free_loopback_port, ZenohBus, ZenohMode};
@@ -39,7 +38,7 @@ fn setup(tag: &str) -> Fleet {
     let port = free_loopback_port().unwrap();
     let fleet = format!("sec{tag}{}", std::process::id());
     let dir = std::env::temp_dir().join(format!("p2x-secure-{tag}-{}", std::process::id()));
-    let out = Command::new(env!("CARGO_BIN_EXE_p2x"))
+    let out = p2x_tests::p2x()
         .args(["certs", "--fleet", &fleet, "--robots", "2", "--endpoint", &format!("tls/127.0.0.1:{port}"), "--out"])
         .arg(&dir)
         .output()
@@ -200,7 +199,7 @@ fn a_standalone_router_confines_robots_the_same_way() {
     drop(f.uplinks);
     drop(f.coordinator); // free the port for the router
     std::thread::sleep(Duration::from_millis(300));
-    let mut router = Command::new(env!("CARGO_BIN_EXE_p2x"))
+    let mut router = p2x_tests::p2x()
         .args(["router", "--zenoh-config"])
         .arg(f.dir.join("router.json5"))
         .stdout(std::process::Stdio::null())

@@ -8,9 +8,10 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use p2x_tests::wait;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn ip(args: &[&str]) -> bool {
     Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
@@ -40,24 +41,14 @@ impl Drop for Net {
 
 fn spawn_in(ns: &str, args: &[String], log: &PathBuf) -> Child {
     Command::new("ip")
-        .args(["netns", "exec", ns, env!("CARGO_BIN_EXE_p2x")])
+        .args(["netns", "exec", ns])
+        .arg(p2x_tests::p2x_bin())
         .args(args)
         .env("RUST_LOG", "warn,p2x_agent=info")
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(log).unwrap())
         .spawn()
         .unwrap()
-}
-
-fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let t0 = Instant::now();
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        assert!(t0.elapsed() < limit, "process still running after {limit:?}");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 #[test]

@@ -1,0 +1,207 @@
+//! The agent's state machine on a fake clock: every test steps
+//! [`Agent::step`] with made-up times and reads the messages it would send.
+//! Nothing sleeps and no bus is involved.
+
+use std::time::{Duration, Instant};
+
+use p2x_core::{CellPos, Grid};
+use p2x_protocol::msg::*;
+
+use super::*;
+use crate::runner::AgentConfig;
+
+/// Two corridors joined at the right: from the top-left the lower one is
+/// partly hidden.
+fn world() -> Grid {
+    Grid::from_ascii(
+        "##############
+         #............#
+         #............#
+         ##########...#
+         #............#
+         #............#
+         ##############"
+            .lines()
+            .map(str::trim)
+            .collect::<Vec<_>>()
+            .join("\n")
+            .as_str(),
+        0.2,
+    )
+    .unwrap()
+}
+
+struct Clocked<'a> {
+    agent: Agent<'a>,
+    t0: Instant,
+    now: Instant,
+}
+
+impl<'a> Clocked<'a> {
+    fn new(truth: &'a Grid, config: AgentConfig) -> Self {
+        let t0 = Instant::now();
+        Self { agent: Agent::simulated(&config, truth, CellPos::new(1, 1), t0).unwrap(), t0, now: t0 }
+    }
+    fn at(&mut self, s: f64) -> &mut Self {
+        self.now = self.t0 + Duration::from_secs_f64(s);
+        self
+    }
+    fn step(&mut self, e: AgentEvent) -> Result<Vec<Message>, AgentError> {
+        Ok(self.agent.step(e, self.now)?.send.into_iter().map(|e| e.message).collect())
+    }
+    fn tick(&mut self) -> Vec<Message> {
+        self.step(AgentEvent::Tick).unwrap()
+    }
+    fn down(&mut self, m: Message) -> Result<Vec<Message>, AgentError> {
+        self.step(AgentEvent::Downlink(Envelope::new(1, m)))
+    }
+    fn welcome(&mut self) {
+        self.down(Message::Welcome(Welcome { coordinator: 7 })).unwrap();
+    }
+}
+
+fn hellos(sent: &[Message]) -> usize {
+    sent.iter().filter(|m| matches!(m, Message::Hello(_))).count()
+}
+
+fn tile_seqs(sent: &[Message]) -> Vec<u64> {
+    sent.iter().filter_map(|m| if let Message::MapTile(t) = m { Some(t.seq) } else { None }).collect()
+}
+
+fn poses(sent: &[Message]) -> Vec<&Pose> {
+    sent.iter().filter_map(|m| if let Message::Pose(p) = m { Some(p) } else { None }).collect()
+}
+
+#[test]
+fn hello_repeats_until_a_welcome_then_tiles_and_the_pose_flow() {
+    let truth = world();
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    assert_eq!(hellos(&k.tick()), 1);
+    assert_eq!(hellos(&k.at(0.1).tick()), 0, "hello every 0.25 s, not every tick");
+    let again = k.at(0.3).tick();
+    assert_eq!(hellos(&again), 1);
+    assert!(tile_seqs(&again).is_empty(), "no tiles before a coordinator has registered the robot");
+    k.welcome();
+    let sent = k.at(0.5).tick();
+    assert_eq!(hellos(&sent), 0);
+    let seqs = tile_seqs(&sent);
+    assert_eq!(seqs, (1..=seqs.len() as u64).collect::<Vec<_>>(), "tiles numbered in order from 1");
+    let pose = poses(&sent)[0];
+    assert_eq!((pose.map_seq, pose.at, pose.mode), (seqs.len() as u64, WireCell { row: 1, col: 1 }, RobotMode::Idle));
+    // the coordinator lost them: only what it may not have is sent again
+    k.down(Message::ResyncSince(0)).unwrap();
+    let again = tile_seqs(&k.at(0.7).tick());
+    assert_eq!(again.len(), seqs.len());
+    assert!(again[0] > *seqs.last().unwrap(), "new sequence numbers");
+}
+
+#[test]
+fn a_goal_is_walked_and_its_feedback_names_the_last_tile_sent() {
+    let truth = world();
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    k.welcome();
+    k.at(0.1).tick();
+    // a goal in the lower corridor, with no route: A* on the robot's own map
+    let goal = Goal {
+        plan_id: 5,
+        target: Some(WireCell { row: 4, col: 11 }),
+        room: None,
+        alternatives: vec![],
+        route: vec![],
+        expiry_ms: 0,
+    };
+    k.down(Message::Goal(goal)).unwrap();
+    let mut last_tile = 0;
+    for n in 0..40 {
+        let sent = k.at(0.2 + 0.01 * f64::from(n)).tick();
+        last_tile = tile_seqs(&sent).last().copied().unwrap_or(last_tile);
+        if let Some(Message::Feedback(f)) = sent.iter().find(|m| matches!(m, Message::Feedback(_))) {
+            assert_eq!(f.plan_id, 5);
+            assert!(matches!(f.status, GoalStatus::Reached | GoalStatus::Cleared), "{:?}", f.status);
+            assert_eq!(f.map_seq, last_tile, "the feedback names the last tile sent before it");
+            assert!(!k.agent.is_following());
+            return;
+        }
+    }
+    panic!("no feedback after 40 moves");
+}
+
+#[test]
+fn a_silent_coordinator_leaves_the_robot_alone_and_a_welcome_takes_it_back() {
+    let truth = world();
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    k.welcome();
+    // a short goal in sight: cleared at the first move
+    let goal = Goal {
+        plan_id: 1,
+        target: Some(WireCell { row: 2, col: 3 }),
+        room: None,
+        alternatives: vec![],
+        route: vec![],
+        expiry_ms: 0,
+    };
+    k.at(0.1).down(Message::Goal(goal)).unwrap();
+    assert!(k.at(0.2).tick().iter().any(|m| matches!(m, Message::Feedback(_))));
+    k.at(3.0).tick();
+    assert!(!k.agent.is_following(), "waiting for the coordinator's next goal");
+    k.at(3.2).tick(); // 3 s of silence
+    assert!(k.agent.is_following(), "exploring alone: the lower corridor is not all seen");
+    let sent = k.at(3.3).tick();
+    assert_eq!(hellos(&sent), 1, "and saying hello again");
+    k.at(3.4).welcome();
+    assert!(!k.agent.is_following(), "the coordinator's again: the solo goal is dropped");
+}
+
+#[test]
+fn refusals_versions_and_silence_end_an_unregistered_agent_only() {
+    let truth = world();
+    let refused = Message::Refused(Refused { reason: "frame".into() });
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    assert!(matches!(k.down(refused.clone()), Err(AgentError::Refused { id: 1, .. })));
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    assert!(matches!(k.step(AgentEvent::VersionMismatch(99)), Err(AgentError::Version(99, _))));
+    // registered: a refusal or another version on its key is a peer's, not the coordinator's
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    k.welcome();
+    assert!(k.down(refused).is_ok());
+    assert!(k.step(AgentEvent::VersionMismatch(99)).is_ok());
+    // nobody ever answers: it gives up after give_up_after_s
+    let mut k = Clocked::new(&truth, AgentConfig { give_up_after_s: 30.0, ..AgentConfig::default() });
+    k.at(29.0).tick();
+    assert!(matches!(k.at(30.5).step(AgentEvent::Tick), Err(AgentError::NoCoordinator(1))));
+}
+
+#[test]
+fn the_end_is_a_final_pose_and_a_bye_after_every_tile() {
+    let truth = world();
+    let mut k = Clocked::new(&truth, AgentConfig::default());
+    k.welcome();
+    k.down(Message::Goal(Goal {
+        plan_id: 0,
+        target: None,
+        room: None,
+        alternatives: vec![],
+        route: vec![],
+        expiry_ms: 0,
+    }))
+    .unwrap();
+    assert!(k.agent.is_done());
+    let (last, report) = k.agent.finish();
+    let last: Vec<Message> = last.into_iter().map(|e| e.message).collect();
+    let n = last.len();
+    assert!(
+        matches!(&last[n - 2], Message::Pose(p) if p.mode == RobotMode::Finished && p.map_seq == report.tiles_sent)
+    );
+    assert!(matches!(last[n - 1], Message::Bye));
+    assert_eq!(tile_seqs(&last).len() as u64, report.tiles_sent, "tiles never published go out at the end");
+    assert!(report.finished);
+}
+
+#[test]
+fn routes_from_the_wire_are_followed_only_inside_the_map_one_step_at_a_time() {
+    let map = Grid::from_ascii("#####\n#...#\n#####", 0.2).unwrap();
+    let c = CellPos::new;
+    assert!(is_path_in(&map, &[c(1, 1), c(1, 2), c(1, 3)]));
+    assert!(!is_path_in(&map, &[c(1, 1), c(1, 3)]), "a jump");
+    assert!(!is_path_in(&map, &[c(1, 1), c(u32::MAX, u32::MAX)]), "outside the map");
+}

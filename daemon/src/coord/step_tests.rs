@@ -1,0 +1,217 @@
+//! The coordinator's state machine on a fake clock: every test steps
+//! [`Coordinator::step`] with made-up times and reads what it would send.
+//! Nothing sleeps and no bus is involved.
+
+use std::time::{Duration, Instant};
+
+use p2x_agent::tiles::{frame_of, pack_tile};
+use p2x_core::Grid;
+use p2x_protocol::bus::Route;
+use p2x_protocol::msg::*;
+
+use super::*;
+
+/// A coordinator and a fake clock.
+struct Clocked {
+    c: Coordinator,
+    t0: Instant,
+    now: Instant,
+}
+
+impl Clocked {
+    fn new(config: CoordinatorConfig) -> Self {
+        let t0 = Instant::now();
+        Self { c: Coordinator::new(config, 42, t0), t0, now: t0 }
+    }
+    /// Move the clock to `s` seconds after the start.
+    fn at(&mut self, s: f64) -> &mut Self {
+        self.now = self.t0 + Duration::from_secs_f64(s);
+        self
+    }
+    fn step(&mut self, e: Event) -> Outputs {
+        self.c.step(e, self.now).unwrap()
+    }
+    fn send(&mut self, id: RobotId, m: Message) -> Outputs {
+        self.step(Event::Message(Envelope::new(id, m)))
+    }
+    fn tick(&mut self) -> Outputs {
+        self.step(Event::Tick)
+    }
+    /// Robot `id` joins at `at` with `map` (its first tile and a pose that
+    /// reports it).
+    fn join(&mut self, id: RobotId, map: &Grid, at: WireCell) -> Outputs {
+        let mut out = self.send(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame_of(map), at }));
+        out.send.extend(self.send(id, tile(map, 1)).send);
+        out.send.extend(self.send(id, pose(at, 1)).send);
+        out
+    }
+}
+
+/// What `out` sends to robot `id`.
+fn to(out: &Outputs, id: RobotId) -> Vec<&Message> {
+    out.send.iter().filter(|(r, _)| *r == Route::Downlink(id)).map(|(_, e)| &e.message).collect()
+}
+
+/// The goal with a target that `out` sends to robot `id`, if any.
+fn goal(out: &Outputs, id: RobotId) -> Option<Goal> {
+    to(out, id).into_iter().find_map(|m| match m {
+        Message::Goal(g) if g.target.is_some() => Some(g.clone()),
+        _ => None,
+    })
+}
+
+fn tile(map: &Grid, seq: u64) -> Message {
+    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: pack_tile(map, 0, 0) })
+}
+
+fn pose(at: WireCell, map_seq: u64) -> Message {
+    Message::Pose(Pose { seq: map_seq, at, yaw_rad: 0.0, path_m: 0.0, mode: RobotMode::Idle, map_seq })
+}
+
+fn reached(plan_id: u64, at: WireCell, map_seq: u64) -> Message {
+    Message::Feedback(Feedback { plan_id, status: GoalStatus::Reached, at, still_frontier: false, map_seq })
+}
+
+const fn cell_at(row: u32, col: u32) -> WireCell {
+    WireCell { row, col }
+}
+
+/// A corridor 40 cells long, each end unknown unless said known (then walled).
+fn corridor(left_known: bool, right_known: bool) -> Grid {
+    let end = |known: bool| if known { "#...." } else { "?????" };
+    let wall = "#".repeat(40);
+    let inner = format!("{}{}{}", end(left_known), ".".repeat(30), end(right_known).chars().rev().collect::<String>());
+    let rows: Vec<String> = std::iter::once(wall.clone()).chain(std::iter::repeat_n(inner, 5)).chain([wall]).collect();
+    Grid::from_ascii(&rows.join("\n"), 0.2).unwrap()
+}
+
+fn config() -> CoordinatorConfig {
+    CoordinatorConfig { cycle_every_s: 0.5, ..CoordinatorConfig::default() }
+}
+
+#[test]
+fn a_robot_that_joins_is_welcomed_and_asked_for_its_whole_map() {
+    let mut k = Clocked::new(config());
+    let out = k.send(
+        1,
+        Message::Hello(Hello { name: "a".into(), frame: frame_of(&corridor(false, false)), at: cell_at(3, 18) }),
+    );
+    let sent = to(&out, 1);
+    assert!(matches!(sent[0], Message::Welcome(Welcome { coordinator: 42 })), "{sent:?}");
+    assert!(matches!(sent[1], Message::ResyncSince(0)), "{sent:?}");
+    // a hello repeated at once is welcomed, not asked again
+    let again = k.at(0.1).send(
+        1,
+        Message::Hello(Hello { name: "a".into(), frame: frame_of(&corridor(false, false)), at: cell_at(3, 18) }),
+    );
+    assert_eq!(to(&again, 1).len(), 1);
+    assert_eq!(k.c.robots.len(), 1);
+}
+
+#[test]
+fn another_protocol_version_is_refused_with_the_reason_at_most_once_a_second() {
+    let mut k = Clocked::new(config());
+    let refusals = |out: &Outputs| to(out, 9).into_iter().filter(|m| matches!(m, Message::Refused(_))).count();
+    let first = k.step(Event::VersionMismatch(9, p2x_protocol::PROTOCOL_VERSION + 1));
+    match to(&first, 9)[..] {
+        [Message::Refused(r)] => assert!(r.reason.contains("protocol version"), "{}", r.reason),
+        ref other => panic!("{other:?}"),
+    }
+    assert_eq!(refusals(&k.at(0.5).step(Event::VersionMismatch(9, p2x_protocol::PROTOCOL_VERSION + 1))), 0);
+    assert_eq!(refusals(&k.at(1.6).step(Event::VersionMismatch(9, p2x_protocol::PROTOCOL_VERSION + 1))), 1);
+    assert!(k.c.robots.is_empty(), "a refused robot is not registered");
+}
+
+#[test]
+fn a_tile_gap_that_stays_open_for_a_second_asks_for_a_resync() {
+    let map = corridor(false, false);
+    let mut k = Clocked::new(config());
+    k.join(1, &map, cell_at(3, 18));
+    k.at(0.2).send(1, tile(&map, 3)); // 2 is lost
+    let resyncs = |out: &Outputs| {
+        to(out, 1)
+            .into_iter()
+            .filter_map(|m| if let Message::ResyncSince(s) = m { Some(*s) } else { None })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(resyncs(&k.at(0.9).tick()), Vec::<u64>::new(), "asked before the gap was a second old");
+    assert_eq!(resyncs(&k.at(1.3).tick()), vec![1], "everything after the last tile in order");
+    assert_eq!(resyncs(&k.at(1.4).tick()), Vec::<u64>::new(), "asked twice");
+    let r = &k.c.robots[&1];
+    assert_eq!((r.unrecovered(), r.contiguous_seq()), (1, 3));
+    // the tile sent again closes it: recovered, not lost
+    k.at(1.5).send(1, tile(&map, 4));
+    k.send(1, pose(cell_at(3, 18), 4));
+    assert_eq!((k.c.robots[&1].unrecovered(), k.c.robots[&1].recovered()), (0, 1));
+}
+
+#[test]
+fn a_goal_ends_with_feedback_and_the_last_one_with_the_end() {
+    let mut k = Clocked::new(config());
+    k.join(1, &corridor(true, false), cell_at(3, 18));
+    let out = k.at(0.5).tick();
+    let g = goal(&out, 1).expect("a goal at the first cycle");
+    assert!(g.target.is_some_and(|t| t.col >= 30), "the only frontier is on the right: {g:?}");
+    assert!(out.status.is_some(), "a status every 0.5 s");
+    // under way: nothing new
+    assert!(goal(&k.at(0.7).tick(), 1).is_none());
+    // reached, with the rest of the corridor seen: the end
+    let at = g.target.unwrap();
+    k.at(2.0).send(1, tile(&corridor(true, true), 2));
+    k.send(1, reached(g.plan_id, at, 2));
+    let out = k.at(2.1).tick();
+    assert!(goal(&out, 1).is_none());
+    let status = out.status.as_ref().expect("the end is published at once");
+    assert!(status.finished && k.c.finished);
+    assert!(
+        to(&out, 1).iter().any(|m| matches!(m, Message::Goal(Goal { plan_id: 0, target: None, .. }))),
+        "told it is over"
+    );
+    assert!(!out.stop, "it waits for the robot's bye");
+    k.at(2.2).send(1, Message::Bye);
+    assert!(k.at(2.5).tick().stop, "every robot has said bye");
+}
+
+#[test]
+fn a_robot_that_leaves_hands_back_its_side_and_a_silent_one_is_dropped() {
+    let cfg =
+        CoordinatorConfig { plan: p2x_core::fleet::PlanParams { allocate_rooms: true, ..config().plan }, ..config() };
+    let mut k = Clocked::new(cfg);
+    let map = corridor(false, false);
+    k.join(1, &map, cell_at(3, 18));
+    k.join(2, &map, cell_at(3, 21));
+    let out = k.at(0.5).tick();
+    let (g1, g2) = (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"));
+    let left = |g: &Goal| g.target.is_some_and(|t| t.col < 20);
+    assert_ne!(left(&g1), left(&g2), "the two robots go to different ends: {g1:?} {g2:?}");
+    k.at(1.0).send(2, Message::Bye);
+    assert_eq!(k.c.report.left_reasons.get("said bye"), Some(&1));
+    // robot 1 clears its end; the other end, robot 2's, is now its own
+    let seen = if left(&g1) { corridor(true, false) } else { corridor(false, true) };
+    k.at(2.0).send(1, tile(&seen, 2));
+    let out = {
+        k.send(1, reached(g1.plan_id, g1.target.unwrap(), 2));
+        k.at(2.1).tick()
+    };
+    let next = goal(&out, 1).expect("robot 1 planned again");
+    assert_ne!(left(&next), left(&g1), "robot 1 takes over the end robot 2 left: {next:?}");
+    // robot 1 then goes quiet: after the silence timeout it is dropped
+    let out = k.at(2.1 + 3.5).tick();
+    assert!(k.c.robots.is_empty());
+    assert_eq!(k.c.report.left_reasons.get("silent"), Some(&1));
+    assert!(out.status.is_some_and(|s| s.robots.is_empty()));
+}
+
+#[test]
+fn a_shutdown_before_the_end_tells_the_robots_and_the_runtime_limit_stops() {
+    let mut k = Clocked::new(CoordinatorConfig { max_runtime_s: 10.0, ..config() });
+    k.join(1, &corridor(false, false), cell_at(3, 18));
+    assert!(!k.at(9.0).tick().stop);
+    assert!(k.at(10.5).tick().stop, "past the runtime limit");
+    let out = k.step(Event::Shutdown);
+    assert!(out.stop);
+    assert!(out
+        .send
+        .iter()
+        .any(|(r, e)| *r == Route::Status && matches!(e.message, Message::Stopping(Stopping { coordinator: 42 }))));
+}
