@@ -101,16 +101,24 @@ fn a_goal_is_walked_and_its_feedback_names_the_last_tile_sent() {
     let mut k = Clocked::new(&truth, AgentConfig::default());
     k.welcome();
     k.at(0.1).tick();
-    // a goal in the lower corridor, with no route: A* on the robot's own map
+    // a frontier cell of the robot's own map it can reach (A* on its map: no route given)
+    let map = &k.agent.map;
+    let target = (0..map.height())
+        .flat_map(|r| (0..map.width()).map(move |c| CellPos::new(r, c)))
+        .filter(|&c| p2x_core::frontier::is_frontier_with(map, c, false))
+        .filter(|&c| p2x_core::nav::astar(map, CellPos::new(1, 1), c).is_some())
+        .max_by_key(|c| c.row * 100 + c.col)
+        .expect("the lower corridor is partly hidden: a frontier");
     let goal = Goal {
         plan_id: 5,
-        target: Some(WireCell { row: 4, col: 11 }),
+        target: Some(WireCell { row: target.row, col: target.col }),
         room: None,
         alternatives: vec![],
         route: vec![],
         expiry_ms: 0,
     };
-    k.down(Message::Goal(goal)).unwrap();
+    assert!(k.down(Message::Goal(goal)).unwrap().is_empty(), "reachable: no feedback yet");
+    assert!(k.agent.is_following());
     let mut last_tile = 0;
     for n in 0..40 {
         let sent = k.at(0.2 + 0.01 * f64::from(n)).tick();
@@ -120,6 +128,7 @@ fn a_goal_is_walked_and_its_feedback_names_the_last_tile_sent() {
             assert!(matches!(f.status, GoalStatus::Reached | GoalStatus::Cleared), "{:?}", f.status);
             assert_eq!(f.map_seq, last_tile, "the feedback names the last tile sent before it");
             assert!(!k.agent.is_following());
+            assert!(k.agent.path.len() > 2, "it walked: {:?}", k.agent.path);
             return;
         }
     }

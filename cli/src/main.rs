@@ -29,7 +29,7 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// p2x — multi-robot exploration with floor-plan prediction.
 #[derive(Debug, Parser)]
-#[command(name = "p2x", version, about)]
+#[command(name = "p2x", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
