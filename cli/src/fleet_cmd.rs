@@ -1,14 +1,21 @@
 //! `p2x fleet-bench`: the fleet gain. The largest scenes of a manifest are
 //! explored by 1, 2, 4… robots released together at the scene's start (on
-//! neighbouring cells), each planned as the coordinator plans it; the
-//! makespan (longest robot path) of N robots is compared with one robot's.
+//! neighbouring cells); the makespan (longest robot path) of N robots is
+//! compared with one robot's. By default the in-process loop runs it (one
+//! shared map, the coordinator's decision rule, no messages); with
+//! `--engine coordinator` the daemon's own coordinator and agents do
+//! (`p2x_daemon::lockstep`: their state machines on a fake clock, messages
+//! in memory, each robot with its own map).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
+use p2x_core::fleet::PlanParams;
 use p2x_core::registry::{StrategyKind, StrategyOptions};
+use p2x_daemon::coord::CoordinatorConfig;
+use p2x_daemon::lockstep::{run_lockstep, Lockstep};
 use p2x_sim::bench::{parse_manifest, prepare_scene};
 use p2x_sim::fleet::{run_fleet, spread_starts, FleetPrediction, FleetRules};
 use serde::Serialize;
@@ -53,6 +60,19 @@ pub struct FleetBenchArgs {
     pub json: Option<PathBuf>,
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
+    /// in-process (one shared map, no messages: idealised) or coordinator
+    /// (the daemon's coordinator and agents, stepped on a fake clock).
+    #[arg(long, value_enum, default_value_t = Engine::InProcess)]
+    pub engine: Engine,
+}
+
+/// What runs a fleet mission.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Engine {
+    /// The daemon's coordinator and agents, stepped on a fake clock.
+    Coordinator,
+    /// One shared map and the coordinator's decision rule, no messages.
+    InProcess,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -95,7 +115,11 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     scenes.truncate(args.largest);
     let Some(first) = scenes.first() else { bail!("{}: no scene", args.manifest.display()) };
     options.for_fleet(Some(&first.world.grid))?; // a model that fails fails here, before anything runs
-    let rooms = kind.pass_rooms(&options);
+    if args.engine == Engine::Coordinator && options.predictor.as_ref().is_some_and(|p| p.is_ground_truth()) {
+        bail!(
+            "--model ground-truth reads the simulated world, which the coordinator never sees: use --engine in-process"
+        );
+    }
     let config = crate::mission_config(args.seed, 0.0)?;
     let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| sizes.iter().map(move |&n| (s, n))).collect();
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -109,14 +133,17 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                 while let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
-                    // one model session per fleet, one prediction per pass
-                    let Ok((fleet, mut prediction)) = options.for_fleet(Some(&scene.world.grid)) else { continue };
-                    let mut strategies: Vec<_> = (0..starts.len())
-                        .filter_map(|_| kind.make(&fleet, Some(&scene.world.grid)).ok().flatten())
-                        .collect();
-                    let rules = FleetRules { claim_radius_m: args.claim_radius, allocate_rooms: args.room_allocation };
-                    let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, rooms });
-                    let r = run_fleet(&scene.world.grid, &starts, &mut strategies, &config, &rules, shared);
+                    let r = match args.engine {
+                        Engine::Coordinator => by_coordinator(args, kind, &options, &scene.world.grid, &starts),
+                        Engine::InProcess => in_process(args, kind, &options, &scene.world.grid, &starts, &config),
+                    };
+                    let r = match r {
+                        Ok(r) => r,
+                        Err(e) => {
+                            bar.inc(&format!("{} x{n}: failed: {e:#}", scene.world.name));
+                            continue;
+                        }
+                    };
                     bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
                     let run = FleetRun {
                         scene: scene.world.name.clone(),
@@ -124,7 +151,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                         makespan_m: r.makespan_m,
                         total_m: r.path_m.iter().sum(),
                         coverage: r.coverage,
-                        complete: r.outcome == p2x_sim::mission::Outcome::Complete,
+                        complete: r.complete,
                     };
                     if let Ok(mut o) = out.lock() {
                         o.push((si, run));
@@ -138,7 +165,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     let runs: Vec<FleetRun> = runs.into_iter().map(|(_, r)| r).collect();
     print!("{}", table(&runs, &sizes));
     println!(
-        "\n{} runs on {} scenes ({} strategy, claim radius {} m), {} threads, wall time {}",
+        "\n{} runs on {} scenes ({} strategy, claim radius {} m, {} engine), {} threads, wall time {}",
         runs.len(),
         scenes.len(),
         match options.predictor.as_ref().is_some_and(|p| p.is_ground_truth()) {
@@ -146,6 +173,10 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
             false => kind.label().to_string(),
         },
         args.claim_radius,
+        match args.engine {
+            Engine::Coordinator => "coordinator",
+            Engine::InProcess => "in-process",
+        },
         threads,
         fmt_duration(started.elapsed().as_secs_f64())
     );
@@ -158,6 +189,64 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         bail!("some fleet runs hit the step cap");
     }
     Ok(())
+}
+
+/// What the table needs of a fleet mission.
+struct Mission {
+    makespan_m: f64,
+    path_m: Vec<f64>,
+    coverage: f64,
+    complete: bool,
+}
+
+/// A mission through the daemon's coordinator and agents on a fake clock.
+fn by_coordinator(
+    args: &FleetBenchArgs,
+    kind: StrategyKind,
+    options: &StrategyOptions,
+    truth: &p2x_core::Grid,
+    starts: &[p2x_core::CellPos],
+) -> Result<Mission> {
+    let config = CoordinatorConfig {
+        strategy: kind,
+        options: options.clone(),
+        plan: PlanParams {
+            claim_radius_m: args.claim_radius,
+            allocate_rooms: args.room_allocation,
+            ..PlanParams::default()
+        },
+        seed: args.seed,
+        ..CoordinatorConfig::default()
+    };
+    // every robot moves a cell a tick; the cap is generous (a fleet that
+    // stalls ends there, counted as incomplete)
+    let max_time_s = (truth.count(p2x_core::Cell::Free) as f64 * 20.0).max(600.0) * TICK_S;
+    let r = run_lockstep(truth, starts, config, Lockstep { tick_s: TICK_S, max_time_s })?;
+    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete: r.finished })
+}
+
+/// Fake time per move of the lockstep missions (s): 0.2 m cells at 4 m/s.
+const TICK_S: f64 = 0.05;
+
+/// A mission of the older in-process loop.
+fn in_process(
+    args: &FleetBenchArgs,
+    kind: StrategyKind,
+    options: &StrategyOptions,
+    truth: &p2x_core::Grid,
+    starts: &[p2x_core::CellPos],
+    config: &p2x_sim::mission::MissionConfig,
+) -> Result<Mission> {
+    // one model session per fleet, one prediction per pass
+    let (fleet, mut prediction) = options.for_fleet(Some(truth))?;
+    let mut strategies: Vec<_> =
+        (0..starts.len()).filter_map(|_| kind.make(&fleet, Some(truth)).ok().flatten()).collect();
+    let rules = FleetRules { claim_radius_m: args.claim_radius, allocate_rooms: args.room_allocation };
+    let rooms = kind.pass_rooms(options);
+    let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, rooms });
+    let r = run_fleet(truth, starts, &mut strategies, config, &rules, shared);
+    let complete = r.outcome == p2x_sim::mission::Outcome::Complete;
+    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete })
 }
 
 /// Per-scene makespans and the gain of each fleet size over the first.

@@ -272,3 +272,31 @@ fn fleet_bench_runs_predictive_fleets_on_one_prediction_per_pass() {
         assert!(runs.iter().all(|r| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95), "{runs:?}");
     }
 }
+
+#[test]
+fn fleet_bench_runs_the_daemons_coordinator_and_agents_on_a_fake_clock() {
+    let dir = temp("fleet-coordinator");
+    let manifest = dev_scene_manifest(&dir);
+    let json = dir.join("fleet.json");
+    let out = p2x()
+        .args(["fleet-bench", "--manifest"])
+        .arg(&manifest)
+        .args(["--robots", "1,2", "--engine", "coordinator", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(text(&out).contains("coordinator engine"), "{}", text(&out));
+    let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = runs.as_array().unwrap();
+    assert_eq!(runs.len(), 2, "{runs:?}");
+    assert!(runs.iter().all(|r| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95), "{runs:?}");
+    // the coordinator never sees the world the ground-truth predictor reads
+    let out = p2x()
+        .args(["fleet-bench", "--manifest"])
+        .arg(&manifest)
+        .args(["--engine", "coordinator", "--strategy", "p2", "--model", "ground-truth"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success() && text(&out).contains("--engine in-process"), "{}", text(&out));
+}

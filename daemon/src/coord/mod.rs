@@ -1,5 +1,5 @@
 //! The coordinator daemon: robot registry, merged global grid, planning
-//! cycle and fleet assignment, over any [`Bus`].
+//! cycle and fleet assignment, over any [`p2x_protocol::bus::Bus`].
 //!
 //! - Registry: a robot joins with `Hello` (a frame or version mismatch is
 //!   refused with the reason) and leaves with `Bye`, when its liveliness
@@ -46,7 +46,7 @@ use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
-use p2x_protocol::bus::{Bus, Route};
+use p2x_protocol::bus::Route;
 
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
@@ -560,14 +560,22 @@ impl Coordinator {
         }
     }
 
-    fn finish_report(mut self, wall: Duration, bus: &dyn Bus) -> CoordinatorReport {
+    /// The final report of a run without a bus (the in-memory lockstep
+    /// mission): wall time 0, no bus drop counters.
+    pub fn into_report(self) -> CoordinatorReport {
+        self.finish_report(Duration::ZERO, &[])
+    }
+
+    /// The final report, the bus's drop counters (`bus_drops`) added to the
+    /// coordinator's own.
+    fn finish_report(mut self, wall: Duration, bus_drops: &[(String, u64)]) -> CoordinatorReport {
         let mut robots: Vec<RobotSummary> = self.robots.values().map(|r| r.summary(false)).collect();
         robots.append(&mut self.departed);
         robots.sort_by_key(|r| r.robot);
         self.report.lost_tiles = robots.iter().map(|r| r.lost_tiles).sum();
         self.report.resynced_tiles = robots.iter().map(|r| r.resynced_tiles).sum();
-        for (cause, n) in bus.counters().by_cause().into_iter().filter(|&(_, n)| n > 0) {
-            *self.report.drops.entry(cause.to_string()).or_default() += n;
+        for (cause, n) in bus_drops.iter().filter(|&(_, n)| *n > 0) {
+            *self.report.drops.entry(cause.clone()).or_default() += n;
         }
         self.report.dropped_messages = self.report.drops.values().sum();
         CoordinatorReport {

@@ -49,7 +49,9 @@ pub fn run_coordinator(
     if let Some(dir) = &state_dir {
         c.save_state(dir).with_context(|| format!("saving the state to {}", dir.display()))?;
     }
-    Ok(c.finish_report(t0.elapsed(), bus))
+    let bus_drops: Vec<(String, u64)> =
+        bus.counters().by_cause().into_iter().map(|(cause, n)| (cause.to_string(), n)).collect();
+    Ok(c.finish_report(t0.elapsed(), &bus_drops))
 }
 
 /// What the run loop does with a step's [`Outputs`].

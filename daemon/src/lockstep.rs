@@ -1,0 +1,172 @@
+//! A whole fleet mission in one thread on a fake clock: the coordinator's
+//! state machine ([`Coordinator::step`]) and one simulated agent's
+//! ([`Agent::step`]) per robot, their messages handed over in memory. The
+//! decisions are the daemon's own (same code, same timers), without the
+//! transport and without waiting: `p2x fleet-bench` measures the fleet gain
+//! with it, and the run is deterministic.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Result};
+use p2x_agent::{Agent, AgentConfig, AgentEvent};
+use p2x_core::nav::reachable_mask;
+use p2x_core::{CellPos, Grid};
+use p2x_protocol::bus::Route;
+use p2x_protocol::msg::Envelope;
+use p2x_sim::mission::coverage;
+
+use crate::coord::{Coordinator, CoordinatorConfig, Event, Outputs};
+
+/// How the fake clock runs.
+#[derive(Debug, Clone, Copy)]
+pub struct Lockstep {
+    /// Fake time per tick (s); every robot moves one cell a tick.
+    pub tick_s: f64,
+    /// Give up after this much fake time (s).
+    pub max_time_s: f64,
+}
+
+/// What a lockstep mission did.
+#[derive(Debug, Clone)]
+pub struct LockstepResult {
+    /// The coordinator declared exploration finished.
+    pub finished: bool,
+    /// Each robot's path (m).
+    pub path_m: Vec<f64>,
+    /// The longest path (m).
+    pub makespan_m: f64,
+    /// Observed share of the reachable free ground truth (merged map).
+    pub coverage: f64,
+    /// Coordinator decisions.
+    pub decisions: usize,
+    /// Fake time at the end (s).
+    pub mission_s: f64,
+}
+
+/// Run robots from `starts` on `truth` under a coordinator with `config`
+/// (its `expect_robots` is set to the fleet size, so the first plan sees
+/// every robot).
+pub fn run_lockstep(
+    truth: &Grid,
+    starts: &[CellPos],
+    config: CoordinatorConfig,
+    clock: Lockstep,
+) -> Result<LockstepResult> {
+    if starts.is_empty() || !(clock.tick_s > 0.0 && clock.tick_s.is_finite()) {
+        bail!("a lockstep mission needs robots and a positive tick");
+    }
+    let t0 = Instant::now(); // the fake clock's origin; never read again
+    let tick = Duration::from_secs_f64(clock.tick_s);
+    let mut c = Coordinator::new(CoordinatorConfig { expect_robots: starts.len(), ..config }, 1, t0);
+    let mut agents: Vec<Option<Agent>> = Vec::new();
+    for (k, &start) in starts.iter().enumerate() {
+        let id = k as u32 + 1;
+        let cfg = AgentConfig {
+            id,
+            name: format!("robot{id}"),
+            step_hz: 1.0 / clock.tick_s,
+            publish_hz: (1.0 / clock.tick_s).min(10.0),
+            give_up_after_s: 0.0,
+            ..AgentConfig::default()
+        };
+        agents.push(Some(Agent::simulated(&cfg, truth, start, t0)?));
+    }
+    let mut inbox: Vec<Vec<AgentEvent>> = starts.iter().map(|_| Vec::new()).collect();
+    let mut paths = vec![0.0; starts.len()];
+    let mut uplink: Vec<Envelope> = Vec::new();
+    let mut now = t0;
+    let mut stopped = false;
+    while !stopped && agents.iter().any(Option::is_some) && now - t0 < Duration::from_secs_f64(clock.max_time_s) {
+        now += tick;
+        for (k, slot) in agents.iter_mut().enumerate() {
+            let Some(agent) = slot.as_mut() else { continue };
+            for e in std::mem::take(&mut inbox[k]).into_iter().chain([AgentEvent::Tick]) {
+                uplink.extend(agent.step(e, now)?.send);
+            }
+            if agent.is_done() {
+                if let Some(agent) = slot.take() {
+                    let (last, report) = agent.finish();
+                    uplink.extend(last);
+                    paths[k] = report.path_m;
+                }
+            }
+        }
+        for e in std::mem::take(&mut uplink) {
+            deliver(c.step(Event::Message(e), now)?, &mut inbox);
+        }
+        let out = c.step(Event::Tick, now)?;
+        stopped = out.stop;
+        deliver(out, &mut inbox);
+    }
+    for (k, slot) in agents.iter_mut().enumerate() {
+        if let Some(agent) = slot.take() {
+            paths[k] = agent.finish().1.path_m;
+        }
+    }
+    let report = c.into_report();
+    let reachable = reachable_mask(truth, starts[0]);
+    let seen = report.merged.as_ref().map_or(0.0, |m| coverage(truth, m, &reachable));
+    Ok(LockstepResult {
+        finished: report.finished,
+        makespan_m: paths.iter().copied().fold(0.0, f64::max),
+        path_m: paths,
+        coverage: seen,
+        decisions: report.decision_ms.len(),
+        mission_s: (now - t0).as_secs_f64(),
+    })
+}
+
+/// Hand the coordinator's messages to the agents: a downlink to its robot,
+/// the status to every robot.
+fn deliver(out: Outputs, inbox: &mut [Vec<AgentEvent>]) {
+    for (route, e) in out.send {
+        match route {
+            Route::Downlink(id) => {
+                if let Some(q) = inbox.get_mut((id as usize).wrapping_sub(1)) {
+                    q.push(AgentEvent::Downlink(e));
+                }
+            }
+            Route::Status => inbox.iter_mut().for_each(|q| q.push(AgentEvent::Status(e.clone()))),
+            _ => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_rooms() -> Grid {
+        Grid::from_ascii(
+            "##############################
+             #............#...............#
+             #............#...............#
+             #............................#
+             #............#...............#
+             ######.#######...............#
+             #............#######.#########
+             #............................#
+             ##############################"
+                .lines()
+                .map(str::trim)
+                .collect::<Vec<_>>()
+                .join("\n")
+                .as_str(),
+            0.2,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_lockstep_fleet_explores_everything_and_is_deterministic() {
+        let truth = two_rooms();
+        let starts = [CellPos::new(2, 2), CellPos::new(3, 2)];
+        let clock = Lockstep { tick_s: 0.05, max_time_s: 600.0 };
+        let a = run_lockstep(&truth, &starts, CoordinatorConfig::default(), clock).unwrap();
+        assert!(a.finished, "{a:?}");
+        assert!(a.coverage > 0.999, "{a:?}");
+        assert!(a.decisions >= 2 && a.path_m.iter().all(|&p| p > 0.0), "both robots worked: {a:?}");
+        let b = run_lockstep(&truth, &starts, CoordinatorConfig::default(), clock).unwrap();
+        assert_eq!(format!("{:?}", a.path_m), format!("{:?}", b.path_m), "the fake clock makes it repeatable");
+    }
+}
