@@ -47,7 +47,6 @@ use p2x_core::strategy::BlacklistDisc;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::Route;
-
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
 use pass::frontier_now;
@@ -533,58 +532,6 @@ impl Coordinator {
         }
         stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
         stages
-    }
-
-    fn status(&self, cycle_ms: f64) -> CoordinatorStatus {
-        let merged = self.merged.as_ref();
-        CoordinatorStatus {
-            coordinator: self.instance,
-            cycles: self.report.cycles,
-            cycle_ms,
-            stages: self.last_stages.clone(),
-            robots: self
-                .robots
-                .values()
-                .map(|r| RobotStatus {
-                    robot: r.id,
-                    at: wire(r.at),
-                    path_m: r.path_m,
-                    goal: r.goal.as_ref().map(|g| wire(g.target)),
-                })
-                .collect(),
-            known_cells: merged.map_or(0, |g| (g.len() - g.count(Cell::Unknown)) as u64),
-            free_cells: merged.map_or(0, |g| g.count(Cell::Free) as u64),
-            frontiers: self.last_frontiers,
-            open_rooms: self.open_rooms,
-            finished: self.finished,
-        }
-    }
-
-    /// The final report of a run without a bus (the in-memory lockstep
-    /// mission): wall time 0, no bus drop counters.
-    pub fn into_report(self) -> CoordinatorReport {
-        self.finish_report(Duration::ZERO, &[])
-    }
-
-    /// The final report, the bus's drop counters (`bus_drops`) added to the
-    /// coordinator's own.
-    fn finish_report(mut self, wall: Duration, bus_drops: &[(String, u64)]) -> CoordinatorReport {
-        let mut robots: Vec<RobotSummary> = self.robots.values().map(|r| r.summary(false)).collect();
-        robots.append(&mut self.departed);
-        robots.sort_by_key(|r| r.robot);
-        self.report.lost_tiles = robots.iter().map(|r| r.lost_tiles).sum();
-        self.report.resynced_tiles = robots.iter().map(|r| r.resynced_tiles).sum();
-        for (cause, n) in bus_drops.iter().filter(|&(_, n)| *n > 0) {
-            *self.report.drops.entry(cause.clone()).or_default() += n;
-        }
-        self.report.dropped_messages = self.report.drops.values().sum();
-        CoordinatorReport {
-            finished: self.finished,
-            robots,
-            wall_s: wall.as_secs_f64(),
-            merged: self.merged,
-            ..self.report
-        }
     }
 }
 
