@@ -20,12 +20,7 @@ fn world() -> Grid {
          ##########...#
          #............#
          #............#
-         ##############"
-            .lines()
-            .map(str::trim)
-            .collect::<Vec<_>>()
-            .join("\n")
-            .as_str(),
+         ##############",
         0.2,
     )
     .unwrap()
@@ -185,15 +180,7 @@ fn the_end_is_a_final_pose_and_a_bye_after_every_tile() {
     let truth = world();
     let mut k = Clocked::new(&truth, AgentConfig::default());
     k.welcome();
-    k.down(Message::Goal(Goal {
-        plan_id: 0,
-        target: None,
-        room: None,
-        alternatives: vec![],
-        route: vec![],
-        expiry_ms: 0,
-    }))
-    .unwrap();
+    k.down(Message::Goal(Goal::end())).unwrap();
     assert!(k.agent.is_done());
     let (last, report) = k.agent.finish();
     let last: Vec<Message> = last.into_iter().map(|e| e.message).collect();

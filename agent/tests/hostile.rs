@@ -57,7 +57,7 @@ fn welcome(bus: &MemoryBus) {
 }
 
 fn finish(bus: &MemoryBus) {
-    let done = Goal { plan_id: 0, target: None, room: None, alternatives: vec![], route: vec![], expiry_ms: 0 };
+    let done = Goal::end();
     bus.send(Route::Downlink(1), &Envelope::new(1, Message::Goal(done))).unwrap();
 }
 

@@ -136,30 +136,9 @@ fn deliver(out: Outputs, inbox: &mut [Vec<AgentEvent>]) {
 mod tests {
     use super::*;
 
-    fn two_rooms() -> Grid {
-        Grid::from_ascii(
-            "##############################
-             #............#...............#
-             #............#...............#
-             #............................#
-             #............#...............#
-             ######.#######...............#
-             #............#######.#########
-             #............................#
-             ##############################"
-                .lines()
-                .map(str::trim)
-                .collect::<Vec<_>>()
-                .join("\n")
-                .as_str(),
-            0.2,
-        )
-        .unwrap()
-    }
-
     #[test]
     fn a_lockstep_fleet_explores_everything_and_is_deterministic() {
-        let truth = two_rooms();
+        let truth = crate::coord::tests::two_rooms();
         let starts = [CellPos::new(2, 2), CellPos::new(3, 2)];
         let clock = Lockstep { tick_s: 0.05, max_time_s: 600.0 };
         let a = run_lockstep(&truth, &starts, CoordinatorConfig::default(), clock).unwrap();

@@ -203,6 +203,13 @@ pub struct Goal {
     pub expiry_ms: u32,
 }
 
+impl Goal {
+    /// The goal that ends the mission: no target (exploration is finished).
+    pub fn end() -> Self {
+        Self { plan_id: 0, target: None, room: None, alternatives: vec![], route: vec![], expiry_ms: 0 }
+    }
+}
+
 /// How a goal ended, or how it is going.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum GoalStatus {

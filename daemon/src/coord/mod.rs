@@ -548,4 +548,4 @@ mod hostile_tests;
 #[cfg(test)]
 mod step_tests;
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

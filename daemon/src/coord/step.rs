@@ -143,15 +143,7 @@ impl Coordinator {
             if self.finished {
                 // the end, repeated until every robot has said bye
                 for &id in self.robots.keys() {
-                    let done = Goal {
-                        plan_id: 0,
-                        target: None,
-                        room: None,
-                        alternatives: vec![],
-                        route: vec![],
-                        expiry_ms: 0,
-                    };
-                    out.send.push((Route::Downlink(id), Envelope::new(id, Message::Goal(done))));
+                    out.send.push((Route::Downlink(id), Envelope::new(id, Message::Goal(Goal::end()))));
                 }
             }
         }

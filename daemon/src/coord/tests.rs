@@ -86,20 +86,7 @@ fn two_in_process_agents_explore_over_the_memory_bus() {
 }
 
 fn two_in_process_agents_explore_over_the_memory_bus_body() {
-    let truth = Grid::from_ascii(
-        "
-        ##############################
-        #............#...............#
-        #............#...............#
-        #............................#
-        #............#...............#
-        ######.#######...............#
-        #............#######.#########
-        #............................#
-        ##############################",
-        0.2,
-    )
-    .unwrap();
+    let truth = two_rooms();
     let bus = MemoryBus::new();
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let coordinator = {
@@ -319,4 +306,22 @@ fn a_rejoining_robot_continues_its_path_and_counters() {
     assert_eq!(lived.path_m, 14.0);
     // the old trail, the hello cell, the new pose
     assert_eq!(lived.summary(false).trail.len(), 4, "the trail goes on");
+}
+
+/// Two rooms joined by a corridor, doors on both sides (also the lockstep test's floor).
+pub(crate) fn two_rooms() -> Grid {
+    Grid::from_ascii(
+        "
+    ##############################
+    #............#...............#
+    #............#...............#
+    #............................#
+    #............#...............#
+    ######.#######...............#
+    #............#######.#########
+    #............................#
+    ##############################",
+        0.2,
+    )
+    .unwrap()
 }
