@@ -1,4 +1,5 @@
-//! The agent loop. Single-threaded and event-driven: it drains its inboxes
+//! The agent loop, a tokio task: one `select!` over its inboxes (downlink,
+//! status, sensor) and a pause timer wakes it, and it drains the inboxes
 //! into the agent's state machine ([`crate::machine::Agent`]), which moves
 //! one cell per step (paced by `step_hz`), scans after every move, flushes
 //! changed tiles (and its pose) at `publish_hz` and always before feedback,
@@ -9,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use p2x_core::fleet::PlanParams;
 use p2x_core::{CellPos, Grid};
-use p2x_protocol::bus::{Bus, BusError, Listen, Route};
+use p2x_protocol::bus::{Bus, BusError, Inbox, Listen, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
 use p2x_sim::lidar::LidarConfig;
@@ -82,6 +83,9 @@ pub enum AgentError {
     /// The bus failed.
     #[error(transparent)]
     Bus(#[from] BusError),
+    /// The agent's tokio runtime could not start.
+    #[error("starting the agent's tokio runtime: {0}")]
+    Runtime(std::io::Error),
 }
 
 /// What the agent did.
@@ -137,8 +141,40 @@ pub fn run_agent(
 
 /// Run an agent with the given sensing until the coordinator declares
 /// exploration finished or `shutdown` is set: the bus into
-/// [`Agent::step`], its messages out.
+/// [`Agent::step`], its messages out. Builds its own tokio runtime (one
+/// worker); call it from outside any runtime.
 pub fn run_with(
+    bus: &dyn Bus,
+    config: &AgentConfig,
+    sensing: Sensing<'_>,
+    shutdown: &AtomicBool,
+) -> Result<AgentReport, AgentError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("p2x-agent")
+        .enable_time()
+        .build()
+        .map_err(AgentError::Runtime)?;
+    runtime.block_on(run_async(bus, config, sensing, shutdown))
+}
+
+/// What woke the loop.
+enum Woke {
+    Status(Envelope),
+    Downlink(Envelope),
+    Scan(Envelope),
+    Timer,
+}
+
+/// The next message of an inbox the agent may not have, or never.
+async fn next_of(inbox: Option<&Inbox>) -> Option<Envelope> {
+    match inbox {
+        Some(i) => i.next().await,
+        None => std::future::pending().await,
+    }
+}
+
+async fn run_async(
     bus: &dyn Bus,
     config: &AgentConfig,
     sensing: Sensing<'_>,
@@ -156,24 +192,31 @@ pub fn run_with(
         Sensing::Simulated { truth, start } => Agent::simulated(config, truth, start, Instant::now())?,
         Sensing::Bridge { frame } => {
             let mut map = blank_like(frame);
-            let at = first_scan(scans.as_ref(), &mut map, config, shutdown)?;
+            let at = first_scan(scans.as_ref(), &mut map, config, shutdown).await?;
             Agent::bridged(config, map, at, Instant::now())
         }
     };
     let send = |messages: &[Envelope]| messages.iter().try_for_each(|e| bus.send(Route::Uplink(id), e));
+    let mut woke = Woke::Timer;
     while !shutdown.load(Ordering::Relaxed) && !agent.is_done() {
+        let (mut first_status, mut first_downlink, mut first_scan) = (None, None, None);
+        match woke {
+            Woke::Status(e) => first_status = Some(e),
+            Woke::Downlink(e) => first_downlink = Some(e),
+            Woke::Scan(e) => first_scan = Some(e),
+            Woke::Timer => {}
+        }
         let mut events: Vec<AgentEvent> =
-            std::iter::from_fn(|| status.try_recv().ok()).map(AgentEvent::Status).collect();
-        events.extend(std::iter::from_fn(|| downlink.try_recv().ok()).map(AgentEvent::Downlink));
+            first_status.into_iter().chain(status.drain()).map(AgentEvent::Status).collect();
+        events.extend(first_downlink.into_iter().chain(downlink.drain()).map(AgentEvent::Downlink));
         if let Some(&(_, v)) = bus.take_version_mismatches().first() {
             events.push(AgentEvent::VersionMismatch(v));
         }
-        if let Some(inbox) = &scans {
-            events.extend(std::iter::from_fn(|| inbox.try_recv().ok()).filter_map(|e| match e.message {
-                Message::Scan(scan) => Some(AgentEvent::Scan(scan)),
-                _ => None,
-            }));
-        }
+        let scanned = first_scan.into_iter().chain(scans.iter().flat_map(|i| i.drain()));
+        events.extend(scanned.filter_map(|e| match e.message {
+            Message::Scan(scan) => Some(AgentEvent::Scan(scan)),
+            _ => None,
+        }));
         events.push(AgentEvent::Tick);
         let now = Instant::now();
         let mut moved = false;
@@ -182,9 +225,19 @@ pub fn run_with(
             moved |= out.moved;
             send(&out.send)?;
         }
-        if !moved {
-            std::thread::sleep(Duration::from_micros(if agent.is_following() { 200 } else { 2000 }));
+        if moved {
+            woke = Woke::Timer;
+            tokio::task::yield_now().await;
+            continue;
         }
+        // tokio's timers tick in milliseconds: 1 ms while a route is walked
+        let pause = Duration::from_millis(if agent.is_following() { 1 } else { 2 });
+        woke = tokio::select! {
+            Some(e) = status.next() => Woke::Status(e),
+            Some(e) = downlink.next() => Woke::Downlink(e),
+            Some(e) = next_of(scans.as_ref()) => Woke::Scan(e),
+            () = tokio::time::sleep(pause) => Woke::Timer,
+        };
     }
     let (last, report) = agent.finish();
     let bye = last.len().saturating_sub(1);
@@ -194,8 +247,8 @@ pub fn run_with(
 }
 
 /// Wait for the bridge's first scan (the robot's start).
-fn first_scan(
-    inbox: Option<&p2x_protocol::bus::Inbox>,
+async fn first_scan(
+    inbox: Option<&Inbox>,
     map: &mut Grid,
     config: &AgentConfig,
     shutdown: &AtomicBool,
@@ -205,7 +258,8 @@ fn first_scan(
         if config.give_up_after_s > 0.0 && t0.elapsed() > duration_s(config.give_up_after_s) {
             break;
         }
-        let Some(Ok(e)) = inbox.map(|i| i.recv_timeout(Duration::from_millis(50))) else { continue };
+        let next = tokio::time::timeout(Duration::from_millis(50), next_of(inbox)).await;
+        let Ok(Some(e)) = next else { continue };
         if let Message::Scan(scan) = e.message {
             if let Some(cell) = integrate(map, &scan) {
                 return Ok(cell);

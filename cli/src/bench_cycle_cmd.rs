@@ -49,8 +49,12 @@ pub struct BenchCycleArgs {
     #[arg(long, value_parser = crate::bounds::area_m2, default_value_t = 5000.0)]
     pub area_m2: f64,
     /// A building preset instead (small-office, office, large-office, campus).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "world")]
     pub building: Option<String>,
+    /// Run on this floor plan file instead (any supported format), e.g. the
+    /// largest dev scene.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
     /// Robots, released on neighbouring cells of a seeded start.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=256))]
     pub robots: u32,
@@ -140,6 +144,10 @@ struct Robot {
 }
 
 fn floor(args: &BenchCycleArgs) -> Result<World> {
+    if let Some(path) = &args.world {
+        return p2x_sim::load::load_world(path, args.resolution, None)
+            .with_context(|| format!("loading the floor plan {}", path.display()));
+    }
     let (name, mut params) = match &args.building {
         Some(b) => (
             b.clone(),

@@ -184,5 +184,6 @@ fn error_kind(e: &p2x_agent::AgentError) -> &'static str {
         Version(..) => "another version before registration",
         BadStart(..) => "bad start",
         Bus(_) => "bus",
+        Runtime(_) => "runtime",
     }
 }

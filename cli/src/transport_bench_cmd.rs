@@ -53,7 +53,7 @@ const WAIT: Duration = Duration::from_secs(20);
 enum Link {
     Bus {
         bus: Box<dyn Bus>,
-        inbox: std::sync::mpsc::Receiver<Envelope>,
+        inbox: p2x_protocol::bus::Inbox,
         me: u32,
     },
     Raw {

@@ -140,7 +140,7 @@ fn three_agents_over_zenoh_explore_a_dev_scene() {
     assert_eq!(run.summary["finished"], true);
     assert!(run.summary["coverage"].as_f64().unwrap() >= 0.99, "{}", run.summary["coverage"]);
     assert_eq!(run.summary["lost_tiles"], 0);
-    assert_eq!(run.summary["dropped_messages"], 0);
+    assert_eq!(run.summary["dropped_messages"], 0, "{}", run.summary["drops"]);
     assert_eq!(run.merged, join(&run.agent_maps), "the merged map is what the agents observed");
     let robots = run.summary["robots"].as_array().unwrap();
     assert_eq!(robots.len(), 3);

@@ -86,6 +86,9 @@ pub struct Coordinator {
     joined: usize,
     /// Robots refused for another protocol version, and when.
     refused: BTreeMap<RobotId, Instant>,
+    /// Robots whose liveliness token went, and when: they leave after
+    /// [`step::TOKEN_GRACE`] unless their bye comes first.
+    token_gone: BTreeMap<RobotId, Instant>,
     /// Room per cell from the last cycle's segmentation of the merged map.
     rooms: Option<Vec<u32>>,
     /// Rate limit of the drop log lines.
@@ -141,6 +144,7 @@ impl Coordinator {
             timers: step::Timers::new(now),
             joined: 0,
             refused: BTreeMap::new(),
+            token_gone: BTreeMap::new(),
             rooms: None,
             log: LogLimit::default(),
             prediction: None,
@@ -247,6 +251,8 @@ impl Coordinator {
     }
 
     fn hello(&mut self, out: &mut Outbox, id: RobotId, h: Hello, now: Instant) -> Result<()> {
+        // a robot saying hello again is alive, whatever its old token said
+        self.token_gone.remove(&id);
         let frame = *self.frame.get_or_insert(h.frame);
         if frame != h.frame {
             let reason = format!(

@@ -1,19 +1,41 @@
-//! The coordinator's run loop: events from the bus, timers, status and the end.
+//! The coordinator's run loop, a tokio task: one `select!` over the bus,
+//! presence, a 5 ms timer and shutdown feeds [`Coordinator::step`], which
+//! runs on a blocking worker (`spawn_blocking`: a planning cycle may take
+//! seconds), while a heartbeat task beside it keeps the status going out.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use p2x_protocol::bus::{Bus, Listen, Presence, Route};
+use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
 
 use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, Outputs};
 
+/// How long the loop waits for a message before it ticks the state machine.
+const TICK: Duration = Duration::from_millis(5);
+
 /// Run the coordinator on `bus` until exploration is finished (when so
 /// configured), `shutdown` is set, or the runtime limit passes;
-/// `on_status` sees every status published.
+/// `on_status` sees every status published. Builds its own tokio runtime
+/// (two workers); call it from outside any runtime.
 pub fn run_coordinator(
+    bus: &dyn Bus,
+    config: CoordinatorConfig,
+    shutdown: &AtomicBool,
+    on_status: &mut dyn FnMut(&CoordinatorStatus),
+) -> Result<CoordinatorReport> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("p2x-coordinator")
+        .enable_time()
+        .build()
+        .context("starting the coordinator's tokio runtime")?;
+    runtime.block_on(run_async(bus, config, shutdown, on_status))
+}
+
+async fn run_async(
     bus: &dyn Bus,
     config: CoordinatorConfig,
     shutdown: &AtomicBool,
@@ -30,28 +52,29 @@ pub fn run_coordinator(
         c.load_state(dir, t0)?;
     }
     let beat = Heartbeat::default();
-    let done = AtomicBool::new(false);
     let mut shell = Shell { bus, beat: &beat, on_status, state_dir: state_dir.as_deref() };
-    std::thread::scope(|s| {
-        s.spawn(|| beat.run(bus, status_every, &done));
-        let r = drive(&mut shell, &mut c, &inbox, presence.as_ref(), shutdown);
-        done.store(true, Ordering::Relaxed);
-        r
-    })?;
+    let c = tokio::select! {
+        r = drive(&mut shell, c, &inbox, presence.as_ref(), shutdown) => r?,
+        () = beat.run(bus, status_every) => unreachable!("the heartbeat never ends"),
+    };
     // what already arrived is merged and counted, not dropped with the process
-    let now = Instant::now();
-    while let Ok(e) = inbox.recv_timeout(Duration::from_millis(50)) {
-        let out = c.step(Event::Message(e), now)?;
-        shell.carry_out(&c, out)?;
+    let mut events: Vec<Event> = Vec::new();
+    while let Ok(Some(e)) = tokio::time::timeout(Duration::from_millis(50), inbox.next()).await {
+        events.push(Event::Message(e));
     }
-    let out = c.step(Event::Shutdown, Instant::now())?;
-    shell.carry_out(&c, out)?;
+    events.push(Event::Shutdown);
+    let (c, outs) = step_blocking(c, events, Instant::now()).await?;
+    for out in outs {
+        shell.carry_out(&c, out?)?;
+    }
     if let Some(dir) = &state_dir {
-        c.save_state(dir).with_context(|| format!("saving the state to {}", dir.display()))?;
+        let saved = c.save_state(dir);
+        saved.with_context(|| format!("saving the state to {}", dir.display()))?;
     }
     let bus_drops: Vec<(String, u64)> =
         bus.counters().by_cause().into_iter().map(|(cause, n)| (cause.to_string(), n)).collect();
-    Ok(c.finish_report(t0.elapsed(), &bus_drops))
+    let report = c.finish_report(t0.elapsed(), &bus_drops);
+    Ok(report)
 }
 
 /// What the run loop does with a step's [`Outputs`].
@@ -81,10 +104,10 @@ impl Shell<'_> {
     }
 }
 
-/// The last status published, sent again by a thread of its own whenever
+/// The last status published, sent again by a task of its own whenever
 /// the loop has been silent for longer than the status period (a planning
-/// cycle on a huge map): robots keep hearing the coordinator and stay
-/// registered, and liveness never waits for planning.
+/// cycle on a huge map, running on a blocking worker): robots keep hearing
+/// the coordinator and stay registered, and liveness never waits for planning.
 #[derive(Default)]
 struct Heartbeat {
     last: std::sync::Mutex<Option<(Instant, CoordinatorStatus)>>,
@@ -96,10 +119,13 @@ impl Heartbeat {
             *last = Some((Instant::now(), s.clone()));
         }
     }
-    fn run(&self, bus: &dyn Bus, every: Duration, done: &AtomicBool) {
+    /// Forever: every quarter period, resend the last status if it is stale.
+    async fn run(&self, bus: &dyn Bus, every: Duration) {
         let every = every.max(Duration::from_millis(50));
-        while !done.load(Ordering::Relaxed) {
-            std::thread::sleep(every / 4);
+        let mut timer = tokio::time::interval(every / 4);
+        timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            timer.tick().await;
             let due = self.last.lock().ok().and_then(|mut last| match last.as_mut() {
                 Some((at, s)) if at.elapsed() > every + every / 2 => {
                     *at = Instant::now();
@@ -114,43 +140,85 @@ impl Heartbeat {
     }
 }
 
-/// The loop: bus events and ticks into the state machine, its outputs
-/// out, until it says stop or `shutdown` is set.
-fn drive(
-    shell: &mut Shell,
-    c: &mut Coordinator,
-    inbox: &p2x_protocol::bus::Inbox,
-    presence: Option<&std::sync::mpsc::Receiver<Presence>>,
-    shutdown: &AtomicBool,
-) -> Result<()> {
-    let bus = shell.bus;
+/// Resolves once `shutdown` is set (a signal handler's flag), looking every 10 ms.
+async fn stop_requested(shutdown: &AtomicBool) {
     while !shutdown.load(Ordering::Relaxed) {
-        let mut events = Vec::new();
-        match inbox.recv_timeout(Duration::from_millis(5)) {
-            Ok(e) => {
-                events.push(Event::Message(e));
-                events.extend(std::iter::from_fn(|| inbox.try_recv().ok()).map(Event::Message));
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// The next presence event, or never where the bus has none.
+async fn next_presence(presence: Option<&Inbox<Presence>>) -> Option<Presence> {
+    match presence {
+        Some(p) => p.next().await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Step `events` in order on a blocking worker, stopping after the first
+/// that says stop; the coordinator comes back with the outputs.
+async fn step_blocking(
+    mut c: Coordinator,
+    events: Vec<Event>,
+    now: Instant,
+) -> Result<(Coordinator, Vec<Result<Outputs>>)> {
+    let worker = tokio::task::spawn_blocking(move || {
+        let mut outs = Vec::with_capacity(events.len());
+        for event in events {
+            let out = c.step(event, now);
+            let stop = out.as_ref().map_or(true, |o| o.stop);
+            outs.push(out);
+            if stop {
+                break;
             }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => anyhow::bail!("the {} bus closed", bus.name()),
         }
+        (c, outs)
+    });
+    worker.await.context("the planning worker panicked")
+}
+
+/// The loop: bus events and ticks into the state machine, its outputs
+/// out, until it says stop or `shutdown` is set; gives the coordinator back.
+async fn drive(
+    shell: &mut Shell<'_>,
+    mut c: Coordinator,
+    inbox: &Inbox,
+    presence: Option<&Inbox<Presence>>,
+    shutdown: &AtomicBool,
+) -> Result<Coordinator> {
+    let bus = shell.bus;
+    loop {
+        let mut events = Vec::new();
+        let mut left = None;
+        tokio::select! {
+            biased;
+            () = stop_requested(shutdown) => return Ok(c),
+            e = inbox.next() => match e {
+                Some(e) => events.push(Event::Message(e)),
+                None => anyhow::bail!("the {} bus closed", bus.name()),
+            },
+            Some(Presence::Left(id)) = next_presence(presence) => left = Some(Event::Left(id)),
+            () = tokio::time::sleep(TICK) => {}
+        }
+        // a robot's last messages before its departure: messages come first
+        events.extend(inbox.drain().map(Event::Message));
         events.extend(bus.take_version_mismatches().into_iter().map(|(id, v)| Event::VersionMismatch(id, v)));
+        events.extend(left);
         if let Some(p) = presence {
-            events.extend(std::iter::from_fn(|| p.try_recv().ok()).filter_map(|ev| match ev {
+            events.extend(p.drain().filter_map(|ev| match ev {
                 Presence::Left(id) => Some(Event::Left(id)),
-                _ => None,
+                Presence::Joined(_) => None,
             }));
         }
         events.push(Event::Tick);
-        let now = Instant::now();
-        for event in events {
-            let out = c.step(event, now)?;
-            if shell.carry_out(c, out)? {
-                return Ok(());
+        let (back, outs) = step_blocking(c, events, Instant::now()).await?;
+        c = back;
+        for out in outs {
+            if shell.carry_out(&c, out?)? {
+                return Ok(c);
             }
         }
     }
-    Ok(())
 }
 
 fn now_ns() -> u64 {
@@ -166,7 +234,7 @@ mod tests {
     fn the_heartbeat_speaks_while_the_loop_is_busy_and_only_then() {
         let bus = MemoryBus::new();
         let heard = bus.listen(Listen::Status).unwrap();
-        let (beat, done) = (Heartbeat::default(), AtomicBool::new(false));
+        let beat = Heartbeat::default();
         let every = Duration::from_millis(100);
         let s = CoordinatorStatus {
             coordinator: 3,
@@ -180,17 +248,22 @@ mod tests {
             open_rooms: 0,
             finished: false,
         };
-        std::thread::scope(|sc| {
-            sc.spawn(|| beat.run(&bus, every, &done));
-            // the loop publishes on time: the heartbeat stays quiet
-            for _ in 0..6 {
-                beat.published(&s);
-                std::thread::sleep(every / 2);
+        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_time().build().unwrap();
+        runtime.block_on(async {
+            let the_loop = async {
+                // the loop publishes on time: the heartbeat stays quiet
+                for _ in 0..6 {
+                    beat.published(&s);
+                    tokio::time::sleep(every / 2).await;
+                }
+                assert!(heard.try_recv().is_err(), "the heartbeat spoke over a live loop");
+                // a second-long planning step on the blocking worker: statuses keep coming
+                tokio::task::spawn_blocking(|| std::thread::sleep(Duration::from_secs(1))).await.unwrap();
+            };
+            tokio::select! {
+                () = the_loop => {}
+                () = beat.run(&bus, every) => unreachable!(),
             }
-            assert!(heard.try_recv().is_err(), "the heartbeat spoke over a live loop");
-            // the loop blocks for a second (a long planning cycle): statuses keep coming
-            std::thread::sleep(Duration::from_secs(1));
-            done.store(true, Ordering::Relaxed);
         });
         let beats = std::iter::from_fn(|| heard.try_recv().ok()).count();
         assert!((4..=8).contains(&beats), "{beats} heartbeats in a 1 s stall at a 100 ms period");

@@ -62,6 +62,10 @@ impl Timers {
     }
 }
 
+/// A robot whose liveliness token went leaves this long after: Zenoh may
+/// deliver the token's end before the robot's last tiles and its bye,
+/// which are then still merged (and the bye gives the reason).
+pub(super) const TOKEN_GRACE: Duration = Duration::from_millis(300);
 /// A refused robot is told again at most this often.
 const REFUSE_EVERY: Duration = Duration::from_secs(1);
 /// After the end, how long robots that have said bye get to go quiet, and
@@ -77,7 +81,9 @@ impl Coordinator {
         let mut out = Outputs::default();
         match event {
             Event::Message(e) => self.handle(&mut out.send, e, now)?,
-            Event::Left(id) => self.leave(id, "liveliness token gone", now),
+            Event::Left(id) => {
+                self.token_gone.entry(id).or_insert(now);
+            }
             Event::VersionMismatch(id, version) => self.refuse_version(&mut out.send, id, version, now),
             Event::Tick => self.tick(&mut out, now),
             Event::Shutdown => {
@@ -112,6 +118,12 @@ impl Coordinator {
             self.robots.values().filter(|r| now - r.last_heard > silence).map(|r| r.id).collect();
         for id in silent {
             self.leave(id, "silent", now);
+        }
+        let gone: Vec<RobotId> =
+            self.token_gone.iter().filter(|(_, at)| now - **at >= TOKEN_GRACE).map(|(id, _)| *id).collect();
+        for id in gone {
+            self.token_gone.remove(&id);
+            self.leave(id, "liveliness token gone", now);
         }
         self.resync_stale(&mut out.send, now);
         if now - self.timers.last_cycle >= duration_s(self.config.cycle_every_s) {

@@ -9,6 +9,7 @@ use p2x_core::Grid;
 use p2x_protocol::bus::Route;
 use p2x_protocol::msg::*;
 
+use super::step::TOKEN_GRACE;
 use super::*;
 
 /// A coordinator and a fake clock.
@@ -214,4 +215,27 @@ fn a_shutdown_before_the_end_tells_the_robots_and_the_runtime_limit_stops() {
         .send
         .iter()
         .any(|(r, e)| *r == Route::Status && matches!(e.message, Message::Stopping(Stopping { coordinator: 42 }))));
+}
+
+#[test]
+fn a_robot_whose_token_goes_before_its_last_messages_still_says_bye_and_a_dead_one_leaves() {
+    let mut k = Clocked::new(config());
+    let map = corridor(false, false);
+    k.join(1, &map, cell_at(3, 18));
+    k.join(2, &map, cell_at(3, 21));
+    k.at(0.5).tick();
+    // robot 1's token ends before its last tile and bye arrive
+    k.at(1.0).step(Event::Left(1));
+    k.tick();
+    k.at(1.1).send(1, tile(&corridor(true, false), 2));
+    k.send(1, Message::Bye);
+    assert_eq!(k.c.report.left_reasons.get("said bye"), Some(&1));
+    assert!(k.c.report.drops.is_empty(), "its last messages were merged: {:?}", k.c.report.drops);
+    // robot 2's token ends and nothing follows: it leaves after the grace
+    k.at(2.0).step(Event::Left(2));
+    k.at(2.0 + TOKEN_GRACE.as_secs_f64() / 2.0).tick();
+    assert!(k.c.robots.contains_key(&2), "gone before the grace");
+    k.at(2.0 + TOKEN_GRACE.as_secs_f64()).tick();
+    assert!(k.c.robots.is_empty());
+    assert_eq!(k.c.report.left_reasons.get("liveliness token gone"), Some(&1));
 }

@@ -9,7 +9,6 @@
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -17,7 +16,7 @@ use iceoryx2::node::NodeState;
 use iceoryx2::prelude::*;
 use iceoryx2::service::ipc_threadsafe;
 
-use super::{Bus, BusError, Inbox, Listen, Presence, PresenceToken, Route, SharedCounters};
+use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
 use crate::codec::{self, CounterSnapshot};
 use crate::msg::{Envelope, RobotId};
 
@@ -184,7 +183,7 @@ impl Bus for IceoryxBus {
         let service = self.service(route)?;
         let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
         let listener = self.event(route)?.listener_builder().create().map_err(fail)?;
-        let (tx, rx) = channel();
+        let (tx, rx) = inbox();
         let counters = self.counters.clone();
         let stop = self.stop.clone();
         std::thread::Builder::new()
@@ -196,7 +195,7 @@ impl Bus for IceoryxBus {
     fn announce(&self, _id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError> {
         Ok(None)
     }
-    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError> {
+    fn presence(&self) -> Result<Option<Inbox<Presence>>, BusError> {
         Ok(None)
     }
     fn counters(&self) -> CounterSnapshot {
@@ -214,7 +213,7 @@ impl Bus for IceoryxBus {
 fn receive(
     subscriber: iceoryx2::port::subscriber::Subscriber<Service, [u8], ()>,
     listener: iceoryx2::port::listener::Listener<Service>,
-    tx: Sender<Envelope>,
+    tx: InboxSender,
     counters: SharedCounters,
     stop: Arc<AtomicBool>,
     what: Listen,

@@ -1,17 +1,16 @@
 //! In-memory bus for unit tests: messages go through the codec like on the
 //! wire, then to every listener of a matching route in the same process.
 
-use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 
-use super::{Bus, BusError, Inbox, Listen, Presence, PresenceToken, Route, SharedCounters};
+use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
 use crate::codec::{self, CounterSnapshot};
 use crate::msg::{Envelope, RobotId};
 
 #[derive(Default)]
 struct Hub {
-    listeners: Vec<(Listen, Sender<Envelope>)>,
-    presence: Vec<Sender<Presence>>,
+    listeners: Vec<(Listen, InboxSender)>,
+    presence: Vec<InboxSender<Presence>>,
 }
 
 /// An in-process bus; clones share the same hub (like peers on one network).
@@ -68,7 +67,7 @@ impl Bus for MemoryBus {
         Ok(())
     }
     fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
-        let (tx, rx) = channel();
+        let (tx, rx) = inbox();
         self.hub.lock().map_err(|e| BusError::transport("memory", e))?.listeners.push((what, tx));
         Ok(rx)
     }
@@ -76,8 +75,8 @@ impl Bus for MemoryBus {
         Self::broadcast(&self.hub, Presence::Joined(id));
         Ok(Some(Box::new(MemoryToken { hub: self.hub.clone(), id })))
     }
-    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError> {
-        let (tx, rx) = channel();
+    fn presence(&self) -> Result<Option<Inbox<Presence>>, BusError> {
+        let (tx, rx) = inbox();
         self.hub.lock().map_err(|e| BusError::transport("memory", e))?.presence.push(tx);
         Ok(Some(rx))
     }

@@ -8,13 +8,13 @@
 //! Every backend encodes through [`crate::codec`] and decodes with the
 //! receiving side's [`Counters`], so bad bytes are dropped and counted.
 
-use std::sync::mpsc::Receiver;
 use std::sync::Arc;
 
 use crate::codec::{CounterSnapshot, Counters};
 use crate::msg::{Envelope, RobotId};
 
 pub mod iceoryx;
+pub mod inbox;
 pub mod memory;
 pub mod zenoh;
 
@@ -101,8 +101,7 @@ impl BusError {
 pub trait PresenceToken: Send {}
 impl<T: Send> PresenceToken for T {}
 
-/// Messages heard on one [`Listen`], decoded and in order of arrival.
-pub type Inbox = Receiver<Envelope>;
+pub use inbox::{inbox, Inbox, InboxSender};
 
 /// A message bus between robots and the coordinator.
 pub trait Bus: Send + Sync {
@@ -119,7 +118,7 @@ pub trait Bus: Send + Sync {
     /// silence timeouts alone).
     fn announce(&self, id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError>;
     /// Presence events, or `None` where the backend has none.
-    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError>;
+    fn presence(&self) -> Result<Option<Inbox<Presence>>, BusError>;
     /// What this side has received so far.
     fn counters(&self) -> CounterSnapshot;
     /// (robot, version) of messages dropped since the last call because the

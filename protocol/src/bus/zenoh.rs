@@ -4,7 +4,6 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::mpsc::{channel, Receiver};
 use std::sync::Mutex;
 
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -12,7 +11,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
-use super::{Bus, BusError, Inbox, Listen, Presence, PresenceToken, Route, SharedCounters};
+use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
 use crate::codec::{self, CounterSnapshot};
 use crate::keys;
 use crate::msg::{Envelope, RobotId};
@@ -73,7 +72,7 @@ impl ZenohBus {
         })
     }
 
-    fn subscribe(&self, key: &str, tx: std::sync::mpsc::Sender<Envelope>) -> Result<(), BusError> {
+    fn subscribe(&self, key: &str, tx: InboxSender) -> Result<(), BusError> {
         let counters = self.counters.clone();
         let fleet = self.fleet.clone();
         let sub = self
@@ -136,7 +135,7 @@ impl Bus for ZenohBus {
         publisher.put(bytes).wait().map_err(|e| BusError::transport(BACKEND, e))
     }
     fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
-        let (tx, rx) = channel();
+        let (tx, rx) = inbox();
         for key in keys::listen_keys(&self.fleet, what) {
             self.subscribe(&key, tx.clone())?;
         }
@@ -151,8 +150,8 @@ impl Bus for ZenohBus {
             .map_err(|e| BusError::transport(BACKEND, e))?;
         Ok(Some(Box::new(token)))
     }
-    fn presence(&self) -> Result<Option<Receiver<Presence>>, BusError> {
-        let (tx, rx) = channel();
+    fn presence(&self) -> Result<Option<Inbox<Presence>>, BusError> {
+        let (tx, rx) = inbox();
         let prefix = keys::alive_prefix(&self.fleet);
         let sub = self
             .session
