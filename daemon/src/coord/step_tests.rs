@@ -239,3 +239,60 @@ fn a_robot_whose_token_goes_before_its_last_messages_still_says_bye_and_a_dead_o
     assert!(k.c.robots.is_empty());
     assert_eq!(k.c.report.left_reasons.get("liveliness token gone"), Some(&1));
 }
+
+/// The committed FPUNet on this process's backend, counting the batches and
+/// windows that go through it.
+struct Counted {
+    model: p2x_onnx::OnnxPredictor,
+    batches: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    windows: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl p2x_core::predict::Predictor for Counted {
+    fn describe(&self) -> String {
+        self.model.describe()
+    }
+    fn window_cells(&self) -> u32 {
+        self.model.window_cells()
+    }
+    fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, p2x_core::predict::PredictError> {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.batches.fetch_add(1, Relaxed);
+        self.windows.fetch_add(n, Relaxed);
+        self.model.predict(windows, n)
+    }
+}
+
+#[test]
+fn a_pass_predicts_once_whatever_the_number_of_robots() {
+    use p2x_core::registry::{PredictorFactory, PredictorSource, StrategyKind, StrategyOptions};
+    use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+    use std::sync::Arc;
+    let candidates = p2x_onnx::onnxruntime_candidates(None);
+    p2x_onnx::init_backend(&p2x_onnx::BackendRequest::Auto(candidates)).unwrap();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../model/fpunet.onnx");
+    let mut seen = Vec::new();
+    for robots in [1u32, 3] {
+        let (batches, windows) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+        let (b, w, path) = (batches.clone(), windows.clone(), path.clone());
+        let factory: PredictorFactory = Arc::new(move || {
+            let model = p2x_onnx::OnnxPredictor::from_file(&path, 128, 1)?;
+            Ok(Box::new(Counted { model, batches: b.clone(), windows: w.clone() }))
+        });
+        let options = StrategyOptions { predictor: Some(PredictorSource::Model(factory)), ..Default::default() };
+        let mut k = Clocked::new(CoordinatorConfig { strategy: StrategyKind::P2, options, ..config() });
+        let map = corridor(false, false);
+        for id in 1..=robots {
+            k.join(id, &map, cell_at(3, 18 + id));
+        }
+        let out = k.at(0.5).tick();
+        for id in 1..=robots {
+            assert!(goal(&out, id).is_some(), "robot {id} of {robots} planned");
+        }
+        assert_eq!(k.c.report.decision_ms.len(), robots as usize);
+        assert_eq!(k.c.report.pass_prediction_ms.len(), 1, "one prediction for the pass");
+        assert_eq!(batches.load(Relaxed), 1, "one batch through the model for {robots} robots");
+        seen.push(windows.load(Relaxed));
+    }
+    assert!(seen[0] > 0 && seen[0] == seen[1], "windows for 1 and 3 robots: {seen:?}");
+}
