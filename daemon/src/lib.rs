@@ -6,4 +6,5 @@
 //! binary (`cli/`) wires it to the command line.
 
 pub mod coord;
+pub mod error;
 pub mod lockstep;

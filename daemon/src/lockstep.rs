@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Result};
+use crate::error::{CoordError, Result};
 use p2x_agent::{Agent, AgentConfig, AgentEvent};
 use p2x_core::nav::reachable_mask;
 use p2x_core::{CellPos, Grid};
@@ -53,7 +53,7 @@ pub fn run_lockstep(
     clock: Lockstep,
 ) -> Result<LockstepResult> {
     if starts.is_empty() || !(clock.tick_s > 0.0 && clock.tick_s.is_finite()) {
-        bail!("a lockstep mission needs robots and a positive tick");
+        return Err(CoordError::EmptyLockstep);
     }
     let t0 = Instant::now(); // the fake clock's origin; never read again
     let tick = Duration::from_secs_f64(clock.tick_s);

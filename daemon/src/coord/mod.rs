@@ -37,7 +37,7 @@ mod step;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use crate::error::Result;
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
@@ -288,8 +288,7 @@ impl Coordinator {
         }
         if fresh {
             self.share_model()?;
-            let strategy =
-                self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
+            let strategy = self.fleet_strategy()?;
             let mut entry = RobotEntry::new(id, h.name.clone(), cell(h.at), strategy, now);
             match self.departed.iter().position(|d| d.robot == id) {
                 Some(k) => {

@@ -1,7 +1,7 @@
 //! What a planning pass shares: the merged map's frontier kept up to date,
 //! and the fleet's one model session.
 
-use anyhow::Result;
+use crate::error::{CoordError, Result};
 use p2x_core::frontier::FrontierSet;
 use p2x_core::Grid;
 
@@ -35,5 +35,10 @@ impl Coordinator {
         }
         self.fleet_ready = true;
         Ok(())
+    }
+    /// A fresh strategy instance for one robot.
+    pub(crate) fn fleet_strategy(&self) -> Result<Box<dyn p2x_core::strategy::Strategy>> {
+        let kind = self.config.strategy;
+        kind.make(&self.config.options, None)?.ok_or(CoordError::NoFleetMode(kind.name()))
     }
 }

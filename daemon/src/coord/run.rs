@@ -6,7 +6,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use crate::error::{CoordError, Result};
 use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
@@ -31,7 +31,7 @@ pub fn run_coordinator(
         .thread_name("p2x-coordinator")
         .enable_time()
         .build()
-        .context("starting the coordinator's tokio runtime")?;
+        .map_err(CoordError::Runtime)?;
     runtime.block_on(run_async(bus, config, shutdown, on_status))
 }
 
@@ -68,8 +68,7 @@ async fn run_async(
         shell.carry_out(&c, out?)?;
     }
     if let Some(dir) = &state_dir {
-        let saved = c.save_state(dir);
-        saved.with_context(|| format!("saving the state to {}", dir.display()))?;
+        c.save_state(dir)?;
     }
     let bus_drops: Vec<(String, u64)> =
         bus.counters().by_cause().into_iter().map(|(cause, n)| (cause.to_string(), n)).collect();
@@ -174,7 +173,7 @@ async fn step_blocking(
         }
         (c, outs)
     });
-    worker.await.context("the planning worker panicked")
+    Ok(worker.await?)
 }
 
 /// The loop: bus events and ticks into the state machine, its outputs
@@ -195,7 +194,7 @@ async fn drive(
             () = stop_requested(shutdown) => return Ok(c),
             e = inbox.next() => match e {
                 Some(e) => events.push(Event::Message(e)),
-                None => anyhow::bail!("the {} bus closed", bus.name()),
+                None => return Err(CoordError::BusClosed(bus.name())),
             },
             Some(Presence::Left(id)) = next_presence(presence) => left = Some(Event::Left(id)),
             () = tokio::time::sleep(TICK) => {}

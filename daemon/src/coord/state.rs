@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use crate::error::{CoordError, Result};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::{CellPos, Grid};
 use p2x_protocol::msg::{pack_cells, unpack_cells, MapFrame};
@@ -82,12 +82,12 @@ impl Coordinator {
             joined: self.joined,
             tiles: self.report.tiles,
         };
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let bytes = postcard::to_allocvec(&snap).context("encoding the state")?;
+        std::fs::create_dir_all(dir).map_err(CoordError::io("creating", dir))?;
+        let bytes = postcard::to_allocvec(&snap).map_err(CoordError::Encode)?;
         let path = snapshot_path(dir);
         let tmp = path.with_extension("state.tmp");
-        std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path).with_context(|| format!("renaming {} into place", tmp.display()))?;
+        std::fs::write(&tmp, bytes).map_err(CoordError::io("writing", &tmp))?;
+        std::fs::rename(&tmp, &path).map_err(CoordError::io("renaming into place", &tmp))?;
         Ok(())
     }
 
@@ -97,25 +97,25 @@ impl Coordinator {
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
-            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+            Err(e) => return Err(CoordError::io("reading", &path)(e)),
         };
         let snap: Snapshot = postcard::from_bytes(&bytes)
-            .with_context(|| format!("{} is not a p2x coordinator state", path.display()))?;
+            .map_err(|e| CoordError::bad_state(&path, format!("not a p2x coordinator state ({e})")))?;
         if snap.version != SNAPSHOT_VERSION {
-            bail!("{}: state version {} (this build reads {SNAPSHOT_VERSION})", path.display(), snap.version);
+            let reason = format!("state version {} (this build reads {SNAPSHOT_VERSION})", snap.version);
+            return Err(CoordError::bad_state(&path, reason));
         }
-        p2x_protocol::validate::check_frame(&snap.frame).with_context(|| format!("{}", path.display()))?;
+        p2x_protocol::validate::check_frame(&snap.frame).map_err(|e| CoordError::bad_state(&path, e))?;
         let f = snap.frame;
         let n = f.width as usize * f.height as usize;
-        let states =
-            unpack_cells(&snap.cells, n).with_context(|| format!("{}: map of a wrong size", path.display()))?;
+        let states = unpack_cells(&snap.cells, n).ok_or_else(|| CoordError::bad_state(&path, "map of a wrong size"))?;
         let cells = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
-        let mut merged = Grid::from_cells(f.width, f.height, f.resolution_m, cells)?;
+        let mut merged =
+            Grid::from_cells(f.width, f.height, f.resolution_m, cells).map_err(|e| CoordError::bad_state(&path, e))?;
         merged.set_origin_m((f.origin_x_m, f.origin_y_m));
         self.share_model()?;
         for saved in &snap.robots {
-            let strategy =
-                self.config.strategy.make(&self.config.options, None)?.context("strategy has no fleet mode")?;
+            let strategy = self.fleet_strategy()?;
             self.robots.insert(saved.id, RobotEntry::restored(saved, strategy, now));
         }
         self.departed = snap

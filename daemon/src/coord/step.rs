@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::Result;
+use crate::error::Result;
 use p2x_protocol::bus::Route;
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
