@@ -72,8 +72,7 @@ async fn run_async(
     }
     let bus_drops: Vec<(String, u64)> =
         bus.counters().by_cause().into_iter().map(|(cause, n)| (cause.to_string(), n)).collect();
-    let report = c.finish_report(t0.elapsed(), &bus_drops);
-    Ok(report)
+    Ok(c.finish_report(t0.elapsed(), &bus_drops))
 }
 
 /// What the run loop does with a step's [`Outputs`].
