@@ -278,19 +278,23 @@ fn fleet_bench_runs_the_daemons_coordinator_and_agents_on_a_fake_clock() {
     let dir = temp("fleet-coordinator");
     let manifest = dev_scene_manifest(&dir);
     let json = dir.join("fleet.json");
-    let out = p2x()
-        .args(["fleet-bench", "--manifest"])
-        .arg(&manifest)
-        .args(["--robots", "1,2", "--engine", "coordinator", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", text(&out));
-    assert!(text(&out).contains("coordinator engine"), "{}", text(&out));
-    let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let runs = runs.as_array().unwrap();
-    assert_eq!(runs.len(), 2, "{runs:?}");
-    assert!(runs.iter().all(|r| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95), "{runs:?}");
+    // every fleet strategy, the predictive ones on the committed FPUNet
+    for strategy in ["tsp", "nearest", "p2", "prebased", "p2-tour"] {
+        let out = p2x()
+            .args(["fleet-bench", "--manifest"])
+            .arg(&manifest)
+            .args(["--robots", "1,2", "--engine", "coordinator", "--strategy", strategy, "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{strategy}: {}", text(&out));
+        assert!(text(&out).contains("coordinator engine"), "{}", text(&out));
+        let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let runs = runs.as_array().unwrap();
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        let done = |r: &serde_json::Value| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95;
+        assert!(runs.iter().all(done), "{strategy}: {runs:?}");
+    }
     // the coordinator never sees the world the ground-truth predictor reads
     let out = p2x()
         .args(["fleet-bench", "--manifest"])
