@@ -93,7 +93,10 @@ fn two_in_process_agents_explore_over_the_memory_bus_body() {
         let bus = bus.clone();
         let stop = stop.clone();
         std::thread::spawn(move || {
-            let cfg = CoordinatorConfig { expect_robots: 2, ..config() };
+            // claims of 1 m on this 6 m floor: the first pass has a goal for
+            // each robot, however fast the first one then walks
+            let plan = p2x_core::fleet::PlanParams { claim_radius_m: 1.0, ..config().plan };
+            let cfg = CoordinatorConfig { expect_robots: 2, plan, ..config() };
             run_coordinator(&bus, cfg, &stop, &mut |_| {}).unwrap()
         })
     };
