@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use p2x_core::fleet::PlanParams;
 use p2x_core::{CellPos, Grid};
+use p2x_protocol::bus::inbox::next_of;
 use p2x_protocol::bus::{Bus, BusError, Inbox, Listen, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
@@ -164,14 +165,6 @@ enum Woke {
     Downlink(Envelope),
     Scan(Envelope),
     Timer,
-}
-
-/// The next message of an inbox the agent may not have, or never.
-async fn next_of(inbox: Option<&Inbox>) -> Option<Envelope> {
-    match inbox {
-        Some(i) => i.next().await,
-        None => std::future::pending().await,
-    }
 }
 
 async fn run_async(

@@ -257,20 +257,29 @@ fn fleet_bench_runs_predictive_fleets_on_one_prediction_per_pass() {
     let manifest = dev_scene_manifest(&dir);
     let json = dir.join("fleet.json");
     for (model, mark) in [("ground-truth", true), ("builtin", false)] {
-        let out = p2x()
-            .args(["fleet-bench", "--manifest"])
-            .arg(&manifest)
-            .args(["--robots", "1,2", "--strategy", "p2", "--model", model, "--json"])
-            .arg(&json)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}", text(&out));
-        assert_eq!(text(&out).contains("[ground truth, eval only]"), mark, "{}", text(&out));
-        let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        let runs = runs.as_array().unwrap();
-        assert_eq!(runs.len(), 2, "{runs:?}");
-        assert!(runs.iter().all(|r| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95), "{runs:?}");
+        let out = fleet_bench_at_1_and_2(&manifest, &json, &["--strategy", "p2", "--model", model]);
+        assert_eq!(out.contains("[ground truth, eval only]"), mark, "{out}");
     }
+}
+
+/// `p2x fleet-bench` of one and two robots on `manifest` with `args`: it
+/// succeeds and both fleets explore the scene (JSON in `json`); its output.
+fn fleet_bench_at_1_and_2(manifest: &Path, json: &Path, args: &[&str]) -> String {
+    let out = p2x()
+        .args(["fleet-bench", "--manifest"])
+        .arg(manifest)
+        .args(["--robots", "1,2", "--json"])
+        .arg(json)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{args:?}: {}", text(&out));
+    let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    let runs = runs.as_array().unwrap();
+    assert_eq!(runs.len(), 2, "{runs:?}");
+    let done = |r: &serde_json::Value| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95;
+    assert!(runs.iter().all(done), "{args:?}: {runs:?}");
+    text(&out)
 }
 
 #[test]
@@ -280,20 +289,8 @@ fn fleet_bench_runs_the_daemons_coordinator_and_agents_on_a_fake_clock() {
     let json = dir.join("fleet.json");
     // every fleet strategy, the predictive ones on the committed FPUNet
     for strategy in ["tsp", "nearest", "p2", "prebased", "p2-tour"] {
-        let out = p2x()
-            .args(["fleet-bench", "--manifest"])
-            .arg(&manifest)
-            .args(["--robots", "1,2", "--engine", "coordinator", "--strategy", strategy, "--json"])
-            .arg(&json)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{strategy}: {}", text(&out));
-        assert!(text(&out).contains("coordinator engine"), "{}", text(&out));
-        let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        let runs = runs.as_array().unwrap();
-        assert_eq!(runs.len(), 2, "{runs:?}");
-        let done = |r: &serde_json::Value| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95;
-        assert!(runs.iter().all(done), "{strategy}: {runs:?}");
+        let out = fleet_bench_at_1_and_2(&manifest, &json, &["--engine", "coordinator", "--strategy", strategy]);
+        assert!(out.contains("coordinator engine"), "{out}");
     }
     // the coordinator never sees the world the ground-truth predictor reads
     let out = p2x()

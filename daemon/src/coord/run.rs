@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::error::{CoordError, Result};
+use p2x_protocol::bus::inbox::next_of;
 use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
@@ -145,14 +146,6 @@ async fn stop_requested(shutdown: &AtomicBool) {
     }
 }
 
-/// The next presence event, or never where the bus has none.
-async fn next_presence(presence: Option<&Inbox<Presence>>) -> Option<Presence> {
-    match presence {
-        Some(p) => p.next().await,
-        None => std::future::pending().await,
-    }
-}
-
 /// Step `events` in order on a blocking worker, stopping after the first
 /// that says stop; the coordinator comes back with the outputs.
 async fn step_blocking(
@@ -195,7 +188,7 @@ async fn drive(
                 Some(e) => events.push(Event::Message(e)),
                 None => return Err(CoordError::BusClosed(bus.name())),
             },
-            Some(Presence::Left(id)) = next_presence(presence) => left = Some(Event::Left(id)),
+            Some(Presence::Left(id)) = next_of(presence) => left = Some(Event::Left(id)),
             () = tokio::time::sleep(TICK) => {}
         }
         // a robot's last messages before its departure: messages come first

@@ -90,6 +90,16 @@ impl<T> Inbox<T> {
     }
 }
 
+/// The next message of an inbox a loop may not have (a presence feed, a
+/// sensor): awaited as [`Inbox::next`], or never where there is none, so a
+/// `select!` branch on it simply stays idle.
+pub async fn next_of<T>(inbox: Option<&Inbox<T>>) -> Option<T> {
+    match inbox {
+        Some(i) => i.next().await,
+        None => std::future::pending().await,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
