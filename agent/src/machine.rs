@@ -432,9 +432,7 @@ pub(crate) fn is_path_in(map: &Grid, route: &[CellPos]) -> bool {
 /// Integrate a scan; the sensor's cell, `None` when it is outside the map.
 pub(crate) fn integrate(map: &mut Grid, scan: &Scan) -> Option<CellPos> {
     let range = p2x_core::scan::RangeScan {
-        x_m: scan.x_m,
-        y_m: scan.y_m,
-        yaw_rad: scan.yaw_rad,
+        sensor: p2x_core::frames::pose(scan.x_m, scan.y_m, scan.yaw_rad),
         angle_min_rad: scan.angle_min_rad,
         angle_increment_rad: scan.angle_increment_rad,
         range_max_m: scan.range_max_m,

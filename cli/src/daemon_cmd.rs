@@ -11,7 +11,7 @@ use p2x_sim::render::render_fleet;
 use serde::Serialize;
 
 use crate::shell_args::{TransportArgs, WorldArgs};
-use p2x_daemon::coord::{run_coordinator, CoordinatorConfig, CoordinatorReport};
+use p2x_daemon::coord::{run_coordinator_observed, CoordinatorConfig, CoordinatorReport};
 
 /// Arguments of `p2x daemon`.
 #[derive(Debug, clap::Args)]
@@ -59,6 +59,8 @@ pub struct DaemonArgs {
     /// Print a progress line at most this often (s); 0 = never.
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 2.0)]
     pub progress_every: f64,
+    #[command(flatten)]
+    pub live: crate::live_args::LiveArgs,
 }
 
 /// The JSON summary.
@@ -100,12 +102,13 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;
+    let mut live = args.live.start()?;
     let t0 = Instant::now();
     let mut last_line = t0;
     let every = args.progress_every;
     let res = truth.as_ref().map_or(0.2, |w| w.grid.resolution_m());
     let truth_free = truth.as_ref().map(|w| w.grid.count(Cell::Free));
-    let report = run_coordinator(bus.as_ref(), config, &shutdown, &mut |s| {
+    let mut on_status = |s: &p2x_protocol::msg::CoordinatorStatus| {
         if every > 0.0 && (last_line.elapsed().as_secs_f64() >= every || s.finished) {
             last_line = Instant::now();
             let share = truth_free
@@ -121,7 +124,8 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
                 paths.join(", ")
             );
         }
-    })?;
+    };
+    let report = run_coordinator_observed(bus.as_ref(), config, &shutdown, &mut on_status, live.observer())?;
     let merged = report.merged.as_ref();
     let coverage = match (&truth, merged, report.robots.first().and_then(|r| r.trail.first())) {
         (Some(w), Some(m), Some(&start)) if w.grid.width() == m.width() && w.grid.height() == m.height() => {
@@ -150,7 +154,8 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&summary)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    if shutdown.load(Ordering::Relaxed) {
+    args.live.linger(&live, &shutdown);
+    if shutdown.load(Ordering::Relaxed) && !(args.live.any() && report.finished) {
         eprintln!("coordinator stopped by a signal; summary, map and picture written");
         return Ok(());
     }

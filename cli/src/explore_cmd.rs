@@ -49,6 +49,8 @@ pub struct ExploreArgs {
     /// as the TLS router, each agent with its own certificate.
     #[arg(long)]
     pub secure: bool,
+    #[command(flatten)]
+    pub live: crate::live_args::LiveArgs,
     /// Give up after this many seconds.
     #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 1800.0)]
     pub timeout: f64,
@@ -206,6 +208,7 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         args.robots.to_string(),
     ]);
     daemon_args.extend(args.planning.to_args());
+    daemon_args.extend(args.live.to_args());
     daemon_args.extend(args.world.to_args());
     let shutdown = crate::shell_args::shutdown_on_signals()?;
     let t0 = Instant::now();
@@ -239,9 +242,17 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
             .with_context(|| format!("starting agent {}", k + 1))?;
         children.0.push((format!("agent {}", k + 1), child));
     }
-    children.wait(&shutdown)?;
+    let waited = children.wait(&shutdown);
+    let waited = match waited {
+        Err(e) if !(args.live.any() && summary_path.exists()) => return Err(e),
+        other => other,
+    };
     let text = std::fs::read_to_string(&summary_path).with_context(|| format!("reading {}", summary_path.display()))?;
     let s: serde_json::Value = serde_json::from_str(&text)?;
+    // a signal is the normal end of a live view serving the finished mission, and only then
+    if s["finished"].as_bool() != Some(true) {
+        waited?;
+    }
     if args.summary_json.is_none() {
         let _ = std::fs::remove_file(&summary_path);
     }

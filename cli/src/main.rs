@@ -11,6 +11,7 @@ mod dataset_cmd;
 mod explore_cmd;
 mod fleet_cmd;
 mod fuzz_cmd;
+mod live_args;
 mod loadtest_cmd;
 mod model_args;
 mod planning_args;

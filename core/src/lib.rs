@@ -5,6 +5,7 @@
 
 pub mod allocate;
 pub mod fleet;
+pub mod frames;
 pub mod frontier;
 pub mod grid;
 pub mod merge;

@@ -3,17 +3,17 @@
 //! (unless already seen occupied), the end cell of a ray that hit something
 //! (range below the sensor's maximum) is occupied.
 
+use nalgebra::{Isometry2, Point2};
+
+use crate::frames::MapGeometry;
 use crate::grid::{Cell, CellPos, Grid};
 
 /// One planar range scan in the grid's world frame.
 #[derive(Debug, Clone, Copy)]
 pub struct RangeScan<'a> {
-    /// Sensor position (m, world frame).
-    pub x_m: f64,
-    /// Sensor position (m, world frame).
-    pub y_m: f64,
-    /// Heading of the sensor (rad, counter-clockwise from +x).
-    pub yaw_rad: f64,
+    /// The sensor's pose in the world frame (its rays leave along its +x,
+    /// turned by their angle counter-clockwise).
+    pub sensor: Isometry2<f64>,
     /// Angle of the first ray relative to the heading (rad).
     pub angle_min_rad: f64,
     /// Angle between consecutive rays (rad).
@@ -27,19 +27,19 @@ pub struct RangeScan<'a> {
 /// Integrate `scan` into `grid`; returns the sensor's cell, `None` (and no
 /// change) when it lies outside the grid.
 pub fn integrate_scan(grid: &mut Grid, scan: &RangeScan<'_>) -> Option<CellPos> {
-    let origin = grid.world_to_cell(scan.x_m, scan.y_m)?;
+    let geo = MapGeometry::of(grid);
+    let at = |d: f64, angle: f64| geo.cell_of(&(scan.sensor * Point2::new(d * angle.cos(), d * angle.sin())));
+    let origin = at(0.0, 0.0)?;
     let step_m = grid.resolution_m() / 2.0;
     grid.set(origin, merge_free(grid.get(origin)));
     for (k, &r) in scan.ranges_m.iter().enumerate() {
         let hit = r.is_finite() && r > 0.0 && (r as f64) < scan.range_max_m;
         let length = if r.is_finite() && r > 0.0 { (r as f64).min(scan.range_max_m) } else { scan.range_max_m };
-        let angle = scan.yaw_rad + scan.angle_min_rad + k as f64 * scan.angle_increment_rad;
-        let (dx, dy) = (angle.cos(), angle.sin());
+        let angle = scan.angle_min_rad + k as f64 * scan.angle_increment_rad;
         let mut last = origin;
         let steps = (length / step_m).floor() as usize;
         for s in 1..=steps {
-            let d = s as f64 * step_m;
-            let Some(cell) = grid.world_to_cell(scan.x_m + d * dx, scan.y_m + d * dy) else { break };
+            let Some(cell) = at(s as f64 * step_m, angle) else { break };
             if cell != last {
                 grid.set(cell, merge_free(grid.get(cell)));
                 last = cell;
@@ -48,8 +48,7 @@ pub fn integrate_scan(grid: &mut Grid, scan: &RangeScan<'_>) -> Option<CellPos> 
         if hit {
             // the return lies on the obstacle's surface: step a quarter cell
             // into it so rounding never marks the free cell before it
-            let into = length + grid.resolution_m() / 4.0;
-            if let Some(end) = grid.world_to_cell(scan.x_m + into * dx, scan.y_m + into * dy) {
+            if let Some(end) = at(length + grid.resolution_m() / 4.0, angle) {
                 grid.set(end, Cell::Occupied);
             }
         }
@@ -76,9 +75,7 @@ mod tests {
         let (x, y) = g.cell_to_world(CellPos::new(2, 1));
         let ranges = [4.0f32, f32::INFINITY];
         let scan = RangeScan {
-            x_m: x,
-            y_m: y,
-            yaw_rad: 0.0,
+            sensor: crate::frames::pose(x, y, 0.0),
             angle_min_rad: 0.0,
             angle_increment_rad: std::f64::consts::PI,
             range_max_m: 6.0,
@@ -88,6 +85,11 @@ mod tests {
         let row: String = g.to_ascii().lines().nth(2).unwrap().to_string();
         // +x: free up to the hit at 4 m, occupied there; -x: free to the border (no return)
         assert_eq!(row, ".....#????", "{row}");
-        assert!(integrate_scan(&mut g, &RangeScan { x_m: -5.0, ..scan }).is_none());
+        assert!(integrate_scan(&mut g, &RangeScan { sensor: crate::frames::pose(-5.0, y, 0.0), ..scan }).is_none());
+        // the same rays from a sensor turned half a turn see the other way
+        let mut h = Grid::filled(10, 5, 1.0, Cell::Unknown).unwrap();
+        let turned = RangeScan { sensor: crate::frames::pose(x, y, std::f64::consts::PI), ..scan };
+        integrate_scan(&mut h, &RangeScan { ranges_m: &[f32::INFINITY, 4.0], ..turned });
+        assert_eq!(h.to_ascii().lines().nth(2).unwrap(), ".....#????");
     }
 }

@@ -8,3 +8,4 @@
 pub mod coord;
 pub mod error;
 pub mod lockstep;
+pub mod view;

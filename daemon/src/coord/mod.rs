@@ -33,6 +33,7 @@ mod report;
 mod run;
 mod state;
 mod step;
+mod view;
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -53,8 +54,9 @@ use pass::frontier_now;
 
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
-pub use run::run_coordinator;
+pub use run::{run_coordinator, run_coordinator_observed};
 pub use step::{Event, Outputs};
+pub use view::{RobotView, ViewFrame};
 
 /// Messages a step sends, in order, with their routes.
 type Outbox = Vec<(Route, Envelope)>;
@@ -100,6 +102,8 @@ pub struct Coordinator {
     fleet_ready: bool,
     /// When the timers of [`Coordinator::step`] last fired.
     timers: step::Timers,
+    /// What the live views need beyond the state (`None` until watched).
+    view: Option<view::ViewLog>,
 }
 
 /// Tile sequence numbers (and reported map sequence numbers) further than
@@ -149,6 +153,7 @@ impl Coordinator {
             log: LogLimit::default(),
             prediction: None,
             fleet_ready: false,
+            view: None,
             report: CoordinatorReport {
                 finished: false,
                 robots: vec![],
@@ -339,6 +344,9 @@ impl Coordinator {
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
         p2x_core::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
         self.frontier_dirty.push((t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h));
+        if let Some(v) = self.view.as_mut() {
+            v.merged(t.tx, t.ty, now);
+        }
         self.report.tiles += 1;
         match r.sequence(t.seq, now) {
             registry::SeqEvent::InOrder => {}
@@ -437,6 +445,9 @@ impl Coordinator {
             let segment = self.config.options.guidance().segment;
             pass.allocate(merged, &frontier, &self.blacklist, &segment, &at, &SolverOptions::default());
         }
+        if let (Some(v), Some(rooms)) = (self.view.as_mut(), pass.rooms.as_ref()) {
+            v.predicted(&rooms.seg.room);
+        }
         let shared = pass.context(&frontier, Some(&self.costs));
         for (k, id) in ids.into_iter().enumerate() {
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
@@ -526,6 +537,9 @@ impl Coordinator {
         stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
         self.open_rooms = graph.graph.node_weights().filter(|r| r.has_frontier).count() as u32;
         self.rooms = Some(seg.room);
+        if let Some(v) = self.view.as_mut() {
+            v.rooms_version += 1;
+        }
         let t = Instant::now();
         for r in self.robots.values_mut() {
             let Some(g) = r.goal.as_mut() else { continue };

@@ -13,6 +13,7 @@ use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
 
 use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, Outputs};
+use crate::view::{Observer, OBSERVE_EVERY};
 
 /// How long the loop waits for a message before it ticks the state machine.
 const TICK: Duration = Duration::from_millis(5);
@@ -27,13 +28,25 @@ pub fn run_coordinator(
     shutdown: &AtomicBool,
     on_status: &mut dyn FnMut(&CoordinatorStatus),
 ) -> Result<CoordinatorReport> {
+    run_coordinator_observed(bus, config, shutdown, on_status, None)
+}
+
+/// [`run_coordinator`], with `observer` (a live view) handed the state at
+/// most every [`OBSERVE_EVERY`] and once at the end.
+pub fn run_coordinator_observed(
+    bus: &dyn Bus,
+    config: CoordinatorConfig,
+    shutdown: &AtomicBool,
+    on_status: &mut dyn FnMut(&CoordinatorStatus),
+    observer: Option<&mut dyn Observer>,
+) -> Result<CoordinatorReport> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("p2x-coordinator")
         .enable_time()
         .build()
         .map_err(CoordError::Runtime)?;
-    runtime.block_on(run_async(bus, config, shutdown, on_status))
+    runtime.block_on(run_async(bus, config, shutdown, on_status, observer))
 }
 
 async fn run_async(
@@ -41,6 +54,7 @@ async fn run_async(
     config: CoordinatorConfig,
     shutdown: &AtomicBool,
     on_status: &mut dyn FnMut(&CoordinatorStatus),
+    observer: Option<&mut dyn Observer>,
 ) -> Result<CoordinatorReport> {
     let instance = p2x_core::rng::mix_seed(&[std::process::id() as u64, now_ns()]);
     let inbox = bus.listen(Listen::Uplinks)?;
@@ -52,8 +66,19 @@ async fn run_async(
     if let Some(dir) = &state_dir {
         c.load_state(dir, t0)?;
     }
+    if observer.is_some() {
+        c.watch();
+    }
     let beat = Heartbeat::default();
-    let mut shell = Shell { bus, beat: &beat, on_status, state_dir: state_dir.as_deref() };
+    let mut shell = Shell {
+        bus,
+        beat: &beat,
+        on_status,
+        state_dir: state_dir.as_deref(),
+        observer: observer.map(|o| -> &mut dyn Observer { o }),
+        observed: None,
+        last_status: None,
+    };
     let c = tokio::select! {
         r = drive(&mut shell, c, &inbox, presence.as_ref(), shutdown) => r?,
         () = beat.run(bus, status_every) => unreachable!("the heartbeat never ends"),
@@ -64,10 +89,11 @@ async fn run_async(
         events.push(Event::Message(e));
     }
     events.push(Event::Shutdown);
-    let (c, outs) = step_blocking(c, events, Instant::now()).await?;
+    let (mut c, outs) = step_blocking(c, events, Instant::now()).await?;
     for out in outs {
         shell.carry_out(&c, out?)?;
     }
+    shell.observe(&mut c, true);
     if let Some(dir) = &state_dir {
         c.save_state(dir)?;
     }
@@ -82,6 +108,10 @@ struct Shell<'a> {
     beat: &'a Heartbeat,
     on_status: &'a mut dyn FnMut(&CoordinatorStatus),
     state_dir: Option<&'a std::path::Path>,
+    observer: Option<&'a mut dyn Observer>,
+    /// When the observer last saw the state.
+    observed: Option<Instant>,
+    last_status: Option<CoordinatorStatus>,
 }
 
 impl Shell<'_> {
@@ -93,6 +123,9 @@ impl Shell<'_> {
         if let Some(s) = &out.status {
             (self.on_status)(s);
             self.beat.published(s);
+            if self.observer.is_some() {
+                self.last_status = Some(s.clone());
+            }
         }
         if let Some(dir) = self.state_dir.filter(|_| out.save_state) {
             if let Err(e) = c.save_state(dir) {
@@ -100,6 +133,19 @@ impl Shell<'_> {
             }
         }
         Ok(out.stop)
+    }
+
+    /// Hand the observer the state, if it is due (or `now_anyway`).
+    fn observe(&mut self, c: &mut Coordinator, now_anyway: bool) {
+        let Some(observer) = self.observer.as_deref_mut() else { return };
+        if !now_anyway && self.observed.is_some_and(|t| t.elapsed() < OBSERVE_EVERY) {
+            return;
+        }
+        let now = Instant::now();
+        self.observed = Some(now);
+        if let Some(frame) = c.view_frame(now) {
+            observer.observe(&frame, self.last_status.as_ref());
+        }
     }
 }
 
@@ -209,6 +255,7 @@ async fn drive(
                 return Ok(c);
             }
         }
+        shell.observe(&mut c, false);
     }
 }
 

@@ -1,0 +1,48 @@
+//! Live views of the coordinator: whatever watches it implements
+//! [`Observer`] and is handed a [`ViewFrame`] by the run loop at most every
+//! [`OBSERVE_EVERY`] (and once at the end). The web page ([`web`], fed by a
+//! [`hub::WebHub`]), Foxglove and MCAP ([`foxglove`]) and ROS 2
+//! ([`ros2`]) are observers.
+
+// pub mod foxglove;
+pub mod hub;
+// pub mod ros2;
+pub mod web;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use p2x_protocol::msg::CoordinatorStatus;
+
+pub use crate::coord::{RobotView, ViewFrame};
+
+/// The run loop hands observers a frame at most this often.
+pub const OBSERVE_EVERY: Duration = Duration::from_millis(100);
+
+/// Something that watches the coordinator. It runs on the coordinator's
+/// loop: it copies what it needs and returns, and does its I/O elsewhere.
+pub trait Observer: Send {
+    /// The state now, with the last status the coordinator published.
+    fn observe(&mut self, frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>);
+}
+
+/// Several observers as one.
+#[derive(Default)]
+pub struct Observers(pub Vec<Box<dyn Observer>>);
+
+impl Observer for Observers {
+    fn observe(&mut self, frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>) {
+        for o in &mut self.0 {
+            o.observe(frame, status);
+        }
+    }
+}
+
+/// The web page's observer: brings its hub up to date.
+pub struct WebObserver(pub Arc<hub::WebHub>);
+
+impl Observer for WebObserver {
+    fn observe(&mut self, frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>) {
+        self.0.update(frame, status);
+    }
+}

@@ -1,0 +1,195 @@
+//! The live web view in a real browser: `p2x explore --http` on a built-in
+//! world, the page loaded twice in headless Chromium (Debian's `chromium`,
+//! which `.ci/run` installs; `$P2X_CHROMIUM` names another), and the
+//! screenshots' pixels checked: the map is drawn, the robot marker is
+//! there, and the known map grows between the two shots. Hostile clients
+//! (raw garbage, WebSocket garbage, a client that never reads) are
+//! connected for the whole mission, which must still finish. The latency
+//! from a merged tile to the page comes from the server's `/stats.json`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn chromium() -> PathBuf {
+    let exe = std::env::var_os("P2X_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| "/usr/bin/chromium".into());
+    assert!(
+        exe.is_file(),
+        "{} is missing: install Debian's chromium (`apt-get install chromium`, as .ci/run does) or set P2X_CHROMIUM",
+        exe.display()
+    );
+    exe
+}
+
+/// A screenshot of `url` after `budget_ms` of the page's (virtual) time.
+fn screenshot(url: &str, out: &Path, profile: &Path, budget_ms: u32) {
+    let status = Command::new(chromium())
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--hide-scrollbars",
+            "--window-size=1000,700",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--virtual-time-budget={budget_ms}"))
+        .arg(format!("--screenshot={}", out.display()))
+        .arg(url)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success() && out.is_file(), "chromium failed ({status}) on {url}");
+}
+
+/// Pixel counts of a screenshot's map area (left of the side panel, below the bar).
+#[derive(Debug, Clone, Copy)]
+struct Pixels {
+    /// Light pixels: free cells (white, or tinted by a room).
+    free: usize,
+    /// Black pixels: walls.
+    walls: usize,
+    /// Pure red: the robot marker.
+    robot: usize,
+}
+
+fn pixels(path: &Path) -> Pixels {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    let (w, h) = (info.width as usize, info.height as usize);
+    let mut p = Pixels { free: 0, walls: 0, robot: 0 };
+    for y in 40..h {
+        for x in 0..w.saturating_sub(270) {
+            let i = (y * w + x) * channels;
+            let (r, g, b) = (buf[i] as i32, buf[i + 1] as i32, buf[i + 2] as i32);
+            if r > 200 && g < 60 && b < 60 {
+                p.robot += 1;
+            } else if r + g + b > 3 * 165 {
+                p.free += 1;
+            } else if r + g + b < 30 {
+                p.walls += 1;
+            }
+        }
+    }
+    p
+}
+
+fn http_get(addr: &str, path: &str) -> String {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).unwrap();
+    text.split_once("\r\n\r\n").map(|(_, body)| body.to_string()).unwrap_or_default()
+}
+
+/// A masked client WebSocket frame (text) carrying `payload`.
+fn ws_frame(payload: &[u8]) -> Vec<u8> {
+    let mask = [0x12u8, 0x34, 0x56, 0x78];
+    let mut f = vec![0x81, 0x80 | payload.len() as u8];
+    f.extend(mask);
+    f.extend(payload.iter().enumerate().map(|(k, b)| b ^ mask[k % 4]));
+    f
+}
+
+/// Open a WebSocket by hand (the upgrade, nothing read after it).
+fn ws_upgrade(addr: &str) -> TcpStream {
+    let mut s = TcpStream::connect(addr).unwrap();
+    write!(
+        s,
+        "GET /ws HTTP/1.1\r\nHost: {addr}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+    )
+    .unwrap();
+    s
+}
+
+#[test]
+fn the_live_page_draws_the_growing_map_and_its_robot_in_chromium() {
+    let dir = p2x_tests::temp_dir("web");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let addr = format!("127.0.0.1:{port}");
+    let t0 = Instant::now();
+    let mut explore = p2x_tests::p2x()
+        .args(["explore", "--building", "small-office", "--step-hz", "8", "--linger", "2", "--http", &addr])
+        .arg("--out")
+        .arg(dir.join("explore.png"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(explore.stdout.take().unwrap()).lines();
+    let url = loop {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no web view URL printed");
+        let line = lines.next().expect("explore ended before printing the web view's URL").unwrap();
+        if let Some(url) = line.strip_prefix("web view on ") {
+            break url.trim().to_string();
+        }
+    };
+    assert_eq!(url, format!("http://{addr}/"));
+    let printed = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+
+    // hostile clients, there for the whole mission
+    let mut raw = TcpStream::connect(&addr).unwrap();
+    raw.write_all(b"\x00\xffGARBAGE / HTTP/9.9\r\n\r\n\x01\x02\x03").unwrap();
+    let mut ws_garbage = ws_upgrade(&addr);
+    for junk in [&b"not json"[..], b"{\"ack\":\"x\"}", b"{\"ack\":1,\"more\":2}", &[0xc3u8, 0x28][..]] {
+        ws_garbage.write_all(&ws_frame(junk)).unwrap();
+    }
+    let never_reads = ws_upgrade(&addr);
+
+    let profile = dir.join("chromium-profile");
+    let (first, second) = (dir.join("web-1.png"), dir.join("web-2.png"));
+    screenshot(&url, &first, &profile, 1500);
+    std::thread::sleep(Duration::from_secs(4));
+    screenshot(&url, &second, &profile, 1500);
+    let (a, b) = (pixels(&first), pixels(&second));
+    println!("screenshots {} and {}: {a:?} then {b:?}", first.display(), second.display());
+    assert!(a.free > 2_000 && a.walls > 300, "no map drawn in the first shot: {a:?}");
+    assert!(a.robot > 30 && b.robot > 30, "no robot marker: {a:?} {b:?}");
+    assert!(b.free as f64 > 1.1 * a.free as f64, "the map did not grow between the shots: {a:?} then {b:?}");
+
+    let stats: serde_json::Value = serde_json::from_str(&http_get(&addr, "/stats.json")).unwrap();
+    println!("web view stats: {stats}");
+    let latency = &stats["latency"];
+    assert!(latency["samples"].as_u64().unwrap_or(0) > 0, "no tile reached a page: {stats}");
+    println!(
+        "merged tile to page: p50 {:.1} ms, p99 {:.1} ms over {} tiles",
+        latency["p50_ms"].as_f64().unwrap(),
+        latency["p99_ms"].as_f64().unwrap(),
+        latency["samples"]
+    );
+    assert!(stats["garbage_messages"].as_u64().unwrap() >= 4, "garbage not counted: {stats}");
+
+    // the mission ends on its own, hostile clients and all
+    let status = loop {
+        if let Some(s) = explore.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(240), "explore did not finish");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let out = printed.join().unwrap().join("\n");
+    assert!(status.success(), "explore failed ({status}):\n{out}");
+    assert!(out.contains("outcome          Complete"), "{out}");
+    drop((raw, ws_garbage, never_reads));
+    if let Some(keep) = std::env::var_os("P2X_WEB_SHOTS") {
+        let keep = PathBuf::from(keep);
+        std::fs::create_dir_all(&keep).unwrap();
+        for f in [&first, &second] {
+            std::fs::copy(f, keep.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+}
