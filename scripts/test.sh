@@ -9,7 +9,11 @@ VENV=${P2X_VENV:-.venv}
 if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV" || { echo "python3 -m venv failed: install the venv module (Debian: apt install python3-venv)" >&2; exit 1; }
 fi
-"$VENV/bin/python" -m pip install -q --disable-pip-version-check onnxruntime==1.31.1
+# ONNX Runtime (FPUNet), and the independent readers the tests check p2x
+# against: mcap + mcap-protobuf-support (recordings), rosbags (ROS 2 CDR),
+# eclipse-zenoh (a ROS 2 peer over Zenoh, the version p2x links)
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check onnxruntime==1.31.1 \
+    mcap==1.3.0 mcap-protobuf-support==0.5.3 rosbags==0.11.9 eclipse-zenoh==1.10.2
 # the venv's own python (not resolved: its symlink target is the base interpreter)
 P2X_PYTHON="$(cd "$VENV/bin" && pwd)/python"
 export P2X_PYTHON

@@ -93,7 +93,9 @@ async fn run_async(
     for out in outs {
         shell.carry_out(&c, out?)?;
     }
-    shell.observe(&mut c, true);
+    if let Some(observer) = shell.observer.as_deref_mut() {
+        observer.finish(c.view_frame(Instant::now()).as_ref(), shell.last_status.as_ref());
+    }
     if let Some(dir) = &state_dir {
         c.save_state(dir)?;
     }
@@ -135,10 +137,10 @@ impl Shell<'_> {
         Ok(out.stop)
     }
 
-    /// Hand the observer the state, if it is due (or `now_anyway`).
-    fn observe(&mut self, c: &mut Coordinator, now_anyway: bool) {
+    /// Hand the observer the state, if it is due.
+    fn observe(&mut self, c: &mut Coordinator) {
         let Some(observer) = self.observer.as_deref_mut() else { return };
-        if !now_anyway && self.observed.is_some_and(|t| t.elapsed() < OBSERVE_EVERY) {
+        if self.observed.is_some_and(|t| t.elapsed() < OBSERVE_EVERY) {
             return;
         }
         let now = Instant::now();
@@ -255,7 +257,7 @@ async fn drive(
                 return Ok(c);
             }
         }
-        shell.observe(&mut c, false);
+        shell.observe(&mut c);
     }
 }
 

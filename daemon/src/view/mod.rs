@@ -4,7 +4,7 @@
 //! [`hub::WebHub`]), Foxglove and MCAP ([`foxglove`]) and ROS 2
 //! ([`ros2`]) are observers.
 
-// pub mod foxglove;
+pub mod foxglove;
 pub mod hub;
 // pub mod ros2;
 pub mod web;
@@ -24,6 +24,13 @@ pub const OBSERVE_EVERY: Duration = Duration::from_millis(100);
 pub trait Observer: Send {
     /// The state now, with the last status the coordinator published.
     fn observe(&mut self, frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>);
+    /// The final state (`None` if no robot ever gave the map a frame), once
+    /// at the end: publish it and close what is open.
+    fn finish(&mut self, frame: Option<&ViewFrame<'_>>, status: Option<&CoordinatorStatus>) {
+        if let Some(frame) = frame {
+            self.observe(frame, status);
+        }
+    }
 }
 
 /// Several observers as one.
@@ -34,6 +41,11 @@ impl Observer for Observers {
     fn observe(&mut self, frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>) {
         for o in &mut self.0 {
             o.observe(frame, status);
+        }
+    }
+    fn finish(&mut self, frame: Option<&ViewFrame<'_>>, status: Option<&CoordinatorStatus>) {
+        for o in &mut self.0 {
+            o.finish(frame, status);
         }
     }
 }
