@@ -10,6 +10,7 @@
 //!   messages a robot bridge publishes on `p2x/<fleet>/robot/<id>/scan`.
 
 pub mod machine;
+pub mod ros2;
 pub mod runner;
 pub mod tiles;
 

@@ -3,6 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use p2x_agent::ros2::{run_bridge, BridgeConfig};
 use p2x_agent::runner::{run_with, Sensing};
 use p2x_agent::AgentConfig;
 
@@ -26,7 +29,9 @@ pub struct AgentArgs {
     pub start_cell: Option<String>,
     /// sim: a simulated LiDAR on the world, the agent drives; bridge: scans
     /// arrive on `p2x/<fleet>/robot/<id>/scan` from a robot (or its bridge),
-    /// which drives itself along the goals' routes; the world only sets the map frame.
+    /// which drives itself along the goals' routes; ros2: the robot's
+    /// `LaserScan` and `PoseStamped` over ROS 2 (`--ros2`, default domain 0),
+    /// its goals published back. With bridge and ros2 the world only sets the map frame.
     #[arg(long, default_value = "sim")]
     pub sensor: String,
     /// Moves per second (0 = as fast as the robot can plan).
@@ -44,6 +49,8 @@ pub struct AgentArgs {
     /// Write the robot's own map as ASCII here at the end.
     #[arg(long)]
     pub map_out: Option<PathBuf>,
+    #[command(flatten)]
+    pub ros2: crate::live_args::Ros2Args,
 }
 
 /// Run the agent.
@@ -71,10 +78,35 @@ pub fn run(args: &AgentArgs) -> Result<()> {
                 }
             },
         },
-        "bridge" => Sensing::Bridge { frame: &world.grid },
-        other => anyhow::bail!("unknown --sensor `{other}` (sim, bridge)"),
+        "bridge" | "ros2" => Sensing::Bridge { frame: &world.grid },
+        other => anyhow::bail!("unknown --sensor `{other}` (sim, bridge, ros2)"),
     };
-    let report = run_with(bus.as_ref(), &config, sensing, &shutdown)?;
+    let report = if args.sensor == "ros2" {
+        let bridge = BridgeConfig {
+            id: args.id,
+            domain: args.ros2.ros2.unwrap_or(0),
+            prefix: args.ros2.ros2_prefix.clone(),
+            link: args.ros2.link(args.transport.zenoh_config.as_deref()),
+        };
+        let stop = AtomicBool::new(false);
+        let bus = bus.as_ref();
+        std::thread::scope(|s| -> Result<_> {
+            let ros = s.spawn(|| {
+                let r = run_bridge(bus, &bridge, &world.grid, &stop);
+                if r.is_err() {
+                    shutdown.store(true, Ordering::Relaxed); // no bridge, no robot
+                }
+                r
+            });
+            let report = run_with(bus, &config, sensing, &shutdown);
+            stop.store(true, Ordering::Relaxed);
+            let counters = ros.join().map_err(|_| anyhow::anyhow!("the ROS 2 bridge panicked"))??;
+            tracing::info!("robot {}: ROS 2 bridge {counters:?}", args.id);
+            Ok(report?)
+        })?
+    } else {
+        run_with(bus.as_ref(), &config, sensing, &shutdown)?
+    };
     tracing::info!(
         "robot {}: {:.1} m, {} goals ({} alone), {} tiles sent",
         args.id,

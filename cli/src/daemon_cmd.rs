@@ -102,7 +102,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;
-    let mut live = args.live.start()?;
+    let mut live = args.live.start(args.transport.zenoh_config.as_deref())?;
     let t0 = Instant::now();
     let mut last_line = t0;
     let every = args.progress_every;

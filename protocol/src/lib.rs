@@ -14,6 +14,7 @@ pub mod codec;
 pub mod fuzz;
 pub mod keys;
 pub mod msg;
+pub mod ros2;
 pub mod validate;
 
 /// Version every wire message carries; peers with another version are refused.

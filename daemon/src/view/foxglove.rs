@@ -274,3 +274,71 @@ fn rooms_message(map: &Grid, rooms: &[u32], geo: &MapGeometry, kind: &str, now: 
     };
     SceneUpdate { deletions: vec![all], entities }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    use tokio_tungstenite::tungstenite::Message as Ws;
+
+    #[test]
+    fn a_foxglove_client_sees_the_channels_and_gets_the_map_it_subscribes_to() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let mut fox = FoxgloveObserver::start(Some(format!("127.0.0.1:{port}").parse().unwrap()), None).unwrap();
+        let map = Grid::from_ascii("..#\n.?#\n", 0.5).unwrap();
+        let now = Instant::now();
+        let frame = |tiles| ViewFrame {
+            elapsed_s: 0.0,
+            map: &map,
+            merged_tiles: tiles,
+            rooms: None,
+            predicted_rooms: None,
+            frontier: vec![],
+            robots: vec![],
+            finished: false,
+        };
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        let (channels, map_bytes) = rt.block_on(async {
+            let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+            req.headers_mut().insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
+            let t = std::time::Duration::from_secs(5);
+            let (mut ws, _) = tokio::time::timeout(t, tokio_tungstenite::connect_async(req)).await.unwrap().unwrap();
+            let mut channels = BTreeMap::new();
+            // serverInfo, then the advertisements of every channel
+            while channels.len() < 4 {
+                let Ws::Text(text) = tokio::time::timeout(t, ws.next()).await.unwrap().unwrap().unwrap() else {
+                    continue;
+                };
+                let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+                if v["op"] == "advertise" {
+                    for c in v["channels"].as_array().unwrap() {
+                        channels.insert(
+                            c["topic"].as_str().unwrap().to_string(),
+                            (c["id"].as_u64().unwrap(), c["schemaName"].as_str().unwrap().to_string()),
+                        );
+                    }
+                }
+            }
+            let map_id = channels["/map"].0;
+            let sub = serde_json::json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": map_id}]});
+            ws.send(Ws::text(sub.to_string())).await.unwrap();
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+            fox.observe(&frame(vec![(0, 0, now)]), None);
+            loop {
+                if let Ws::Binary(b) = tokio::time::timeout(t, ws.next()).await.unwrap().unwrap().unwrap() {
+                    break (channels, b.to_vec());
+                }
+            }
+        });
+        assert_eq!(channels["/map"].1, "foxglove.Grid");
+        assert_eq!(channels["/goals"].1, "foxglove.SceneUpdate");
+        assert_eq!(channels["/rooms/observed"].1, "foxglove.SceneUpdate");
+        // a message-data frame (opcode 1) for subscription 1, carrying the grid's cells
+        assert_eq!(map_bytes[0], 1);
+        assert_eq!(u32::from_le_bytes(map_bytes[1..5].try_into().unwrap()), 1);
+        let cells: Vec<u8> = [0i8, 0, 100, 0, -1, 100].iter().map(|&v| v as u8).collect();
+        assert!(map_bytes.windows(cells.len()).any(|w| w == cells.as_slice()), "the cells are not in the message");
+    }
+}

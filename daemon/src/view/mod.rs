@@ -6,7 +6,7 @@
 
 pub mod foxglove;
 pub mod hub;
-// pub mod ros2;
+pub mod ros2;
 pub mod web;
 
 use std::sync::Arc;
