@@ -97,7 +97,10 @@ def main():
         if seq == 3:
             scan_pub.put(b"\x00\x01\x00\x00garbage that is no LaserScan", attachment=attachment(seq))
         with lock:
-            done = got["map"] is not None and got["goal"] is not None
+            last_map = got["map"]
+            done = got["goal"] is not None and last_map is not None
+        # the first map may come before the first scan's tiles: wait for one that shows the scan
+        done = done and bool((STORE.deserialize_cdr(last_map[1], GRID).data == 0).any())
         if done:
             break
         time.sleep(0.1)

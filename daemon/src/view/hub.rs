@@ -123,30 +123,50 @@ impl WebHub {
     /// Bring the hub up to `frame`: changed tiles get a new version.
     pub fn update(&self, frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>) {
         let geometry = MapGeometry::of(frame.map);
-        // encode outside the lock: the cells of merged tiles, the room layers when re-segmented
+        let (tiles_x, tiles_y) = (geometry.width.div_ceil(TILE_CELLS), geometry.height.div_ceil(TILE_CELLS));
+        // what the hub holds, under a brief lock (the coordinator is its only writer)
+        let Ok((fresh, rooms_seen)) = self.state.lock().map(|st| {
+            let same = st.geometry.is_some_and(|g| g.width == geometry.width && g.height == geometry.height);
+            (!same, if same { st.rooms_seen } else { [None, None] })
+        }) else {
+            return;
+        };
+        // encode outside the lock: every tile of a new map, else the merged
+        // ones, and the room layers when re-segmented
+        let every_tile = || (0..tiles_y).flat_map(move |ty| (0..tiles_x).map(move |tx| (tx, ty)));
+        let all_cells: Vec<Vec<u8>> =
+            if fresh { every_tile().map(|(tx, ty)| cells_of(frame.map, tx, ty)).collect() } else { vec![] };
+        let merged: Vec<(usize, Instant, Vec<u8>)> = frame
+            .merged_tiles
+            .iter()
+            .filter(|&&(tx, ty, _)| !fresh && tx < tiles_x && ty < tiles_y)
+            .map(|&(tx, ty, at)| ((ty * tiles_x + tx) as usize, at, cells_of(frame.map, tx, ty)))
+            .collect();
+        let rooms: Vec<(usize, u64, Vec<Vec<u8>>)> = [frame.rooms, frame.predicted_rooms]
+            .into_iter()
+            .enumerate()
+            .filter_map(|(slot, r)| r.map(|(v, rooms)| (slot, v, rooms)))
+            .filter(|&(slot, v, rooms)| rooms_seen[slot] != Some(v) && rooms.len() == frame.map.len())
+            .map(|(slot, v, rooms)| {
+                (slot, v, every_tile().map(|(tx, ty)| rooms_of(frame.map, rooms, tx, ty)).collect())
+            })
+            .collect();
+        let overlay = overlay_json(frame, status, &geometry);
+
         let Ok(mut st) = self.state.lock() else { return };
         let version = st.version + 1;
         let mut changed = false;
-        if st.geometry.as_ref().is_none_or(|g| g.width != geometry.width || g.height != geometry.height) {
+        if fresh {
             st.geometry = Some(geometry);
-            st.tiles_x = geometry.width.div_ceil(TILE_CELLS);
-            st.tiles_y = geometry.height.div_ceil(TILE_CELLS);
-            st.tiles = vec![Default::default(); (st.tiles_x * st.tiles_y) as usize];
+            (st.tiles_x, st.tiles_y) = (tiles_x, tiles_y);
+            st.tiles = all_cells
+                .into_iter()
+                .map(|bytes| [Layer { version, merged_at: None, bytes }, Layer::default(), Layer::default()])
+                .collect();
             st.rooms_seen = [None, None];
-            for ty in 0..st.tiles_y {
-                for tx in 0..st.tiles_x {
-                    let k = (ty * st.tiles_x + tx) as usize;
-                    st.tiles[k][0] = Layer { version, merged_at: None, bytes: cells_of(frame.map, tx, ty) };
-                }
-            }
             changed = true;
         }
-        for &(tx, ty, at) in &frame.merged_tiles {
-            if tx >= st.tiles_x || ty >= st.tiles_y {
-                continue;
-            }
-            let k = (ty * st.tiles_x + tx) as usize;
-            let bytes = cells_of(frame.map, tx, ty);
+        for (k, at, bytes) in merged {
             let layer = &mut st.tiles[k][0];
             if layer.bytes != bytes {
                 // the earliest merge behind this version sets the clock
@@ -157,25 +177,16 @@ impl WebHub {
                 changed = true;
             }
         }
-        for (slot, rooms) in [frame.rooms, frame.predicted_rooms].into_iter().enumerate() {
-            let Some((v, rooms)) = rooms else { continue };
-            if st.rooms_seen[slot] == Some(v) || rooms.len() != frame.map.len() {
-                continue;
-            }
+        for (slot, v, tiles) in rooms {
             st.rooms_seen[slot] = Some(v);
-            let (tiles_x, tiles_y) = (st.tiles_x, st.tiles_y);
-            for ty in 0..tiles_y {
-                for tx in 0..tiles_x {
-                    let bytes = rooms_of(frame.map, rooms, tx, ty);
-                    let layer = &mut st.tiles[(ty * tiles_x + tx) as usize][slot + 1];
-                    if layer.bytes != bytes {
-                        *layer = Layer { version, merged_at: None, bytes };
-                        changed = true;
-                    }
+            for (k, bytes) in tiles.into_iter().enumerate() {
+                let layer = &mut st.tiles[k][slot + 1];
+                if layer.bytes != bytes {
+                    *layer = Layer { version, merged_at: None, bytes };
+                    changed = true;
                 }
             }
         }
-        let overlay = overlay_json(frame, status, &geometry);
         if overlay != st.overlay {
             st.overlay = overlay;
             st.overlay_version = version;
