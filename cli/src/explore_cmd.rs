@@ -160,6 +160,10 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         zenoh_connect: String::new(),
         zenoh_config: None,
     };
+    if args.secure && args.live.ros2.ros2.is_some() {
+        // the daemon's ROS 2 session would follow the fleet's TLS router config and take its port
+        bail!("--ros2 with --secure: run `p2x daemon --ros2 … --ros2-listen …` with its own config instead");
+    }
     if args.secure && args.transport != "zenoh" && args.transport != "iceoryx2" {
         bail!("unknown transport `{}` (iceoryx2, zenoh)", args.transport);
     }

@@ -171,7 +171,8 @@ fn the_live_page_draws_the_growing_map_and_its_robot_in_chromium() {
         latency["p99_ms"].as_f64().unwrap(),
         latency["samples"]
     );
-    assert!(stats["garbage_messages"].as_u64().unwrap() >= 4, "garbage not counted: {stats}");
+    // three garbage texts counted once each; the invalid UTF-8 frame closes that socket
+    assert_eq!(stats["garbage_messages"].as_u64(), Some(3), "{stats}");
 
     // the mission ends on its own, hostile clients and all
     let status = loop {

@@ -112,6 +112,8 @@ pub struct ClientFrame {
 pub struct WebHub {
     state: Mutex<State>,
     counters: Mutex<WebCounters>,
+    /// Rate limit of the clients' log lines (shared: a crowd of bad clients logs like one).
+    pub(super) log: p2x_protocol::codec::LogLimit,
 }
 
 impl WebHub {

@@ -18,7 +18,6 @@ use axum::extract::State;
 use axum::response::{Html, IntoResponse};
 use axum::routing::get;
 use futures_util::{SinkExt, StreamExt};
-use p2x_protocol::codec::LogLimit;
 
 use super::hub::WebHub;
 use crate::error::{CoordError, Result};
@@ -132,7 +131,8 @@ async fn client(socket: WebSocket, hub: Arc<WebHub>) {
     let mut seen = 0u64;
     let mut unacked: VecDeque<(u64, Vec<Instant>)> = VecDeque::new();
     let mut garbage = 0u32;
-    let log = LogLimit::default();
+    let mut counted = 0u32;
+    let log = &hub.log;
     let mut timer = tokio::time::interval(FRAME_EVERY);
     timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -178,8 +178,10 @@ async fn client(socket: WebSocket, hub: Arc<WebHub>) {
                 }
             }
         }
-        if garbage > 0 {
-            hub.count(|c| c.garbage_messages += u64::from(garbage));
+        if garbage > counted {
+            let new = garbage - counted;
+            counted = garbage;
+            hub.count(|c| c.garbage_messages += u64::from(new));
             log.warn("garbage", || "a web client sent something that is not an acknowledgement".into());
             if garbage >= MAX_GARBAGE {
                 hub.count(|c| c.garbage_clients_dropped += 1);

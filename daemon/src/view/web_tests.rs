@@ -93,7 +93,8 @@ fn clients_that_never_read_or_send_garbage_hold_up_neither_the_updates_nor_an_ho
     println!("{updates} updates, slowest {slowest:?}, honest client {frames_at_6s} frames, {stats:?}");
     assert_eq!(stats.counters.slow_clients_dropped, 1, "the client that never reads stayed: {stats:?}");
     assert_eq!(stats.counters.garbage_clients_dropped, 1, "the garbage client stayed: {stats:?}");
-    assert!(stats.counters.garbage_messages >= 100, "{stats:?}");
+    // counted once each: the client is dropped at the 100th
+    assert_eq!(stats.counters.garbage_messages, 100, "{stats:?}");
     // the honest client kept up at the frame rate (5 Hz for 6 s, minus its late start)
     assert!(frames_at_6s >= 15, "the honest client got {frames_at_6s} frames: {stats:?}");
     assert!(stats.latency.as_ref().is_some_and(|l| l.samples > 0), "no acknowledged tile: {stats:?}");
