@@ -24,10 +24,10 @@ use foxglove::messages::{
 use foxglove::{Channel, Context, McapWriterHandle, WebSocketServerHandle};
 use p2x_core::frames::{quaternion_of_yaw, MapGeometry};
 use p2x_core::segment::NO_ROOM;
-use p2x_core::{Cell, CellPos, Grid};
+use p2x_core::{CellPos, Grid};
 use p2x_protocol::msg::{CoordinatorStatus, RobotId};
 
-use super::{Observer, ViewFrame};
+use super::{occupancy_values, MapPacing, Observer, ViewFrame};
 use crate::error::{CoordError, Result};
 
 /// The frame every message is in.
@@ -44,8 +44,7 @@ pub struct FoxgloveObserver {
     robots: BTreeMap<RobotId, (Channel<PoseInFrame>, Channel<PosesInFrame>)>,
     server: Option<WebSocketServerHandle>,
     mcap: Option<McapWriterHandle<std::io::BufWriter<std::fs::File>>>,
-    map_sent: Option<Instant>,
-    map_dirty: bool,
+    map_pacing: MapPacing,
     rooms_sent: [Option<u64>; 2],
     slow_sent: Option<Instant>,
 }
@@ -86,8 +85,7 @@ impl FoxgloveObserver {
             robots: BTreeMap::new(),
             server,
             mcap,
-            map_sent: None,
-            map_dirty: true,
+            map_pacing: MapPacing::new(SLOW_EVERY, None),
             rooms_sent: [None, None],
             slow_sent: None,
         })
@@ -101,12 +99,9 @@ impl FoxgloveObserver {
     fn publish(&mut self, frame: &ViewFrame<'_>, at_the_end: bool) {
         let geo = MapGeometry::of(frame.map);
         let now = Timestamp::now();
-        self.map_dirty |= !frame.merged_tiles.is_empty();
         let slow_due = at_the_end || self.slow_sent.is_none_or(|t| t.elapsed() >= SLOW_EVERY);
-        if self.map_dirty && (at_the_end || self.map_sent.is_none_or(|t| t.elapsed() >= SLOW_EVERY)) {
+        if self.map_pacing.due(!frame.merged_tiles.is_empty(), at_the_end) {
             self.map.log(&grid_message(frame.map, &geo, now));
-            self.map_sent = Some(Instant::now());
-            self.map_dirty = false;
         }
         for (slot, rooms) in [frame.rooms, frame.predicted_rooms].into_iter().enumerate() {
             if let Some((version, rooms)) = rooms.filter(|(v, _)| slow_due && self.rooms_sent[slot] != Some(*v)) {
@@ -201,15 +196,7 @@ fn pose_at(geo: &MapGeometry, cell: CellPos, yaw_rad: f64) -> Pose {
 /// The map as a `foxglove.Grid`: one int8 `occupancy` per cell, as ROS's
 /// `OccupancyGrid` (−1 unknown, 0 free, 100 occupied), rows in the grid's order.
 fn grid_message(map: &Grid, geo: &MapGeometry, now: Timestamp) -> FoxGrid {
-    let data: Vec<u8> = map
-        .cells()
-        .iter()
-        .map(|c| match c {
-            Cell::Unknown => (-1i8) as u8,
-            Cell::Free => 0,
-            Cell::Occupied => 100,
-        })
-        .collect();
+    let data: Vec<u8> = occupancy_values(map).map(|v| v as u8).collect();
     let o = geo.origin.translation;
     FoxGrid {
         timestamp: Some(now),

@@ -3,15 +3,14 @@
 //! ([`p2x_protocol::ros2`]), at most once a second while it changes, at
 //! least every 5 s, and once at the end, in the frame `map`.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use p2x_core::frames::MapGeometry;
-use p2x_core::Cell;
 use p2x_protocol::msg::CoordinatorStatus;
 use p2x_protocol::ros2::cdr::{Header, OccupancyGrid, Pose, Time};
 use p2x_protocol::ros2::{topic_path, Ros2Link, Ros2Node, Ros2Publisher, OCCUPANCY_GRID};
 
-use super::{Observer, ViewFrame};
+use super::{occupancy_values, MapPacing, Observer, ViewFrame};
 use crate::error::Result;
 
 /// The map goes out at most this often.
@@ -24,8 +23,7 @@ const MAP_AGAIN: Duration = Duration::from_secs(5);
 pub struct Ros2Observer {
     node: Ros2Node,
     map: Ros2Publisher,
-    sent: Option<Instant>,
-    dirty: bool,
+    pacing: MapPacing,
     load_time: Time,
 }
 
@@ -34,7 +32,7 @@ impl Ros2Observer {
     pub fn start(domain: u32, prefix: &str, link: &Ros2Link) -> Result<Self> {
         let node = Ros2Node::open(domain, "p2x_coordinator", link)?;
         let map = node.publisher(&topic_path(prefix, "map"), &OCCUPANCY_GRID)?;
-        Ok(Self { node, map, sent: None, dirty: true, load_time: Time::now() })
+        Ok(Self { node, map, pacing: MapPacing::new(MAP_EVERY, Some(MAP_AGAIN)), load_time: Time::now() })
     }
 
     /// The session's Zenoh id.
@@ -43,16 +41,13 @@ impl Ros2Observer {
     }
 
     fn publish(&mut self, frame: &ViewFrame<'_>, at_the_end: bool) {
-        self.dirty |= !frame.merged_tiles.is_empty() || self.sent.is_some_and(|t| t.elapsed() >= MAP_AGAIN);
-        if !self.dirty || !(at_the_end || self.sent.is_none_or(|t| t.elapsed() >= MAP_EVERY)) {
+        if !self.pacing.due(!frame.merged_tiles.is_empty(), at_the_end) {
             return;
         }
         let msg = occupancy_grid(frame, self.load_time);
         if let Err(e) = self.map.put(msg.encode()) {
             tracing::warn!("publishing the map to ROS 2: {e}");
         }
-        self.sent = Some(Instant::now());
-        self.dirty = false;
     }
 }
 
@@ -68,16 +63,7 @@ pub fn occupancy_grid(frame: &ViewFrame<'_>, load_time: Time) -> OccupancyGrid {
         width: geo.width,
         height: geo.height,
         origin: Pose { position: [o.x, o.y, 0.0], orientation: [q.i, q.j, q.k, q.w] },
-        data: frame
-            .map
-            .cells()
-            .iter()
-            .map(|c| match c {
-                Cell::Unknown => -1,
-                Cell::Free => 0,
-                Cell::Occupied => 100,
-            })
-            .collect(),
+        data: occupancy_values(frame.map).collect(),
     }
 }
 
