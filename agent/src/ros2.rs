@@ -111,7 +111,14 @@ pub fn run_bridge(
                 range_max_m: f64::from(scan.range_max),
                 ranges_m: scan.ranges,
             };
-            bus.send(Route::Sensor(config.id), &Envelope::new(config.id, Message::Scan(msg)))?;
+            // the fleet's own bounds (the receiver checks them too): a bad one is counted here
+            let message = Message::Scan(msg);
+            if let Err(e) = p2x_protocol::validate::check(&message) {
+                n.bad_samples += 1;
+                log.warn("ros2_bad_scan", || format!("robot {}: dropped a scan: {e}", config.id));
+                continue;
+            }
+            bus.send(Route::Sensor(config.id), &Envelope::new(config.id, message))?;
             n.scans += 1;
         }
         while let Ok(e) = downlink.try_recv() {

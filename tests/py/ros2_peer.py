@@ -2,7 +2,7 @@
 implementations nobody on p2x wrote: `eclipse-zenoh` (PyPI) for the
 session, `rosbags` (PyPI) for the CDR messages and their RIHS01 type
 hashes. It publishes the robot's pose (PoseStamped) and LaserScans to an
-agent (plus one garbage sample), and listens to the daemon's
+agent (plus one garbage sample and one scan out of bounds), and listens to the daemon's
 OccupancyGrid and the agent's goal PoseStamped; it prints what it decoded
 as JSON.
 
@@ -96,6 +96,10 @@ def main():
         scan_pub.put(scan_bytes, attachment=attachment(seq))
         if seq == 3:
             scan_pub.put(b"\x00\x01\x00\x00garbage that is no LaserScan", attachment=attachment(seq))
+            # a well-formed LaserScan that breaks the fleet's bounds (a negative range_max)
+            bad = scan_msg()
+            bad.range_max = -1.0
+            scan_pub.put(bytes(STORE.serialize_cdr(bad, SCAN)), attachment=attachment(seq))
         with lock:
             last_map = got["map"]
             done = got["goal"] is not None and last_map is not None

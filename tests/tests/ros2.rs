@@ -61,7 +61,11 @@ fn a_laser_scan_in_over_zenoh_gives_an_occupancy_grid_and_a_goal_out() {
     assert!(out.status.success(), "the ROS 2 peer failed: {}", String::from_utf8_lossy(&out.stderr));
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     println!("{}", serde_json::to_string_pretty(&r).unwrap());
-    assert_eq!(still_running, [true, true], "the daemon or the agent died (a garbage scan was sent)");
+    assert_eq!(
+        still_running,
+        [true, true],
+        "the daemon or the agent died (a garbage scan and one out of bounds were sent)"
+    );
     // our type hashes are rosbags' own RIHS01 computation, and the keys are rmw_zenoh's
     let hashes = &r["hashes"];
     for (name, ours) in [
