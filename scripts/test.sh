@@ -5,6 +5,13 @@
 # environment's Python. Extra arguments go to `cargo test`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# the web view's browser test needs Debian's Chromium (or $P2X_CHROMIUM)
+if [ ! -x /usr/bin/chromium ] && [ -z "${P2X_CHROMIUM:-}" ]; then
+    SUDO=$([ "$(id -u)" = 0 ] || echo sudo)
+    echo "installing Debian's chromium for the browser test" >&2
+    $SUDO apt-get install -y -q chromium >/dev/null 2>&1 || { $SUDO apt-get update -q >/dev/null && $SUDO apt-get install -y -q chromium >/dev/null; } \
+        || { echo "could not install chromium: install it (apt-get install chromium) or set P2X_CHROMIUM" >&2; exit 1; }
+fi
 VENV=${P2X_VENV:-.venv}
 if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV" || { echo "python3 -m venv failed: install the venv module (Debian: apt install python3-venv)" >&2; exit 1; }
