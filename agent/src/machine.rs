@@ -143,9 +143,43 @@ impl<'a> Agent<'a> {
         self.finished || self.gave_up
     }
 
-    /// Whether the robot has a goal (the loop pauses less).
+    /// Whether the robot has a goal.
     pub fn is_following(&self) -> bool {
         self.following.is_some()
+    }
+
+    /// The earliest time after `now` at which a [`AgentEvent::Tick`] can do
+    /// something (say hello, move, publish, notice the coordinator's
+    /// silence); `now` when a tick is due already. The run loop sleeps
+    /// until then or until a message arrives, so an idle or walking robot
+    /// wakes only when it has work.
+    pub fn next_due(&self, now: Instant) -> Instant {
+        let cfg = &self.config;
+        let silent_at = self.last_heard + duration_s(cfg.solo_after_s);
+        let has_worked = self.goals > 0 || self.welcomed.is_some() || self.solo_goals > 0;
+        let plans_alone = self.truth.is_some() && self.following.is_none() && has_worked;
+        // silence matters once: to drop the coordinator, or to plan alone
+        let mut due = match now < silent_at {
+            true => silent_at,
+            false if self.welcomed.is_some() || plans_alone => now,
+            false => now + duration_s(cfg.solo_after_s),
+        };
+        let never_welcomed = self.welcomed.is_none() && self.goals == 0;
+        if cfg.give_up_after_s > 0.0 && never_welcomed {
+            due = due.min((self.started + duration_s(cfg.give_up_after_s)).max(silent_at));
+        }
+        if self.welcomed.is_none() {
+            due = due.min(self.last_hello.map_or(now, |t| t + duration_s(cfg.hello_every_s)));
+        } else {
+            due = due.min(self.last_flush + duration_s(1.0 / cfg.publish_hz));
+        }
+        if self.scanned {
+            due = now;
+        }
+        if self.truth.is_some() && self.following.is_some() {
+            due = due.min(self.next_step);
+        }
+        due.max(now)
     }
 
     /// Take one event at time `now`. An error ends the agent: refused, a

@@ -201,3 +201,66 @@ fn routes_from_the_wire_are_followed_only_inside_the_map_one_step_at_a_time() {
     assert!(!is_path_in(&map, &[c(1, 1), c(1, 3)]), "a jump");
     assert!(!is_path_in(&map, &[c(1, 1), c(u32::MAX, u32::MAX)]), "outside the map");
 }
+
+/// The messages of an agent ticked at every millisecond (the old busy
+/// loop) or only when [`Agent::next_due`] says, with a goal at 50 ms, and
+/// the ticks it took, and when it stopped. Silence after the welcome
+/// leaves it alone, and it gives up with nothing left to explore.
+fn drive(truth: &Grid, only_when_due: bool) -> (Vec<(u64, Message)>, usize, u64) {
+    let config = AgentConfig { step_hz: 5.0, ..AgentConfig::default() };
+    let mut k = Clocked::new(truth, config);
+    let ms = |k: &Clocked, t: Instant| (t - k.t0).as_millis() as u64;
+    let goal = Goal {
+        plan_id: 3,
+        target: Some(WireCell { row: 5, col: 2 }),
+        room: None,
+        alternatives: vec![],
+        // along the upper corridor, down at the right, back along the lower
+        route: (1..=11)
+            .map(|col| (1, col))
+            .chain((2..=4).map(|row| (row, 11)))
+            .chain((2..=10).rev().map(|col| (4, col)))
+            .chain([(5, 2)])
+            .map(|(row, col)| WireCell { row, col })
+            .collect(),
+        expiry_ms: 0,
+    };
+    let (mut sent, mut ticks, mut end) = (Vec::new(), 0, 0);
+    let mut events = vec![(0, Message::Welcome(Welcome { coordinator: 7 })), (50, Message::Goal(goal))];
+    events.reverse();
+    let mut t = 0;
+    while t <= 6000 && !k.agent.is_done() {
+        k.now = k.t0 + Duration::from_millis(t);
+        while events.last().is_some_and(|(at, _)| *at == t) {
+            let (_, m) = events.pop().unwrap();
+            sent.extend(k.down(m).unwrap().into_iter().map(|m| (t, m)));
+        }
+        sent.extend(k.tick().into_iter().map(|m| (t, m)));
+        (ticks, end) = (ticks + 1, t);
+        t = match only_when_due {
+            false => t + 1,
+            true => {
+                let due = ms(&k, k.agent.next_due(k.now)).max(t + 1);
+                events.last().map_or(due, |(at, _)| due.min(*at))
+            }
+        };
+    }
+    (sent, ticks, end)
+}
+
+#[test]
+fn ticks_only_when_due_send_what_a_busy_loop_sends() {
+    let truth = world();
+    let (busy, busy_ticks, busy_end) = drive(&truth, false);
+    let (due, due_ticks, due_end) = drive(&truth, true);
+    let ended = busy.iter().find_map(|(t, m)| match m {
+        Message::Feedback(f) if f.plan_id == 3 => Some((*t, f.status)),
+        _ => None,
+    });
+    assert!(matches!(ended, Some((t, GoalStatus::Reached | GoalStatus::Cleared)) if t > 1000), "walked: {ended:?}");
+    assert!(busy_end > 3000 && busy_end < 3200, "3 s of silence, then alone with nothing left: {busy_end} ms");
+    assert_eq!(due_end, busy_end);
+    assert!(busy.len() > 20, "{} messages", busy.len());
+    assert_eq!(due, busy, "the same messages at the same times");
+    assert!(due_ticks * 10 < busy_ticks, "{due_ticks} ticks when due against {busy_ticks}");
+}

@@ -159,6 +159,10 @@ pub fn run_with(
     runtime.block_on(run_async(bus, config, sensing, shutdown))
 }
 
+/// The longest the loop sleeps without a message or a due tick: how soon
+/// it sees `shutdown`.
+const MAX_PAUSE: Duration = Duration::from_millis(50);
+
 /// What woke the loop.
 enum Woke {
     Status(Envelope),
@@ -223,8 +227,9 @@ async fn run_async(
             tokio::task::yield_now().await;
             continue;
         }
-        // tokio's timers tick in milliseconds: 1 ms while a route is walked
-        let pause = Duration::from_millis(if agent.is_following() { 1 } else { 2 });
+        // asleep until the agent has something to do or a message comes
+        // (at most MAX_PAUSE, to see `shutdown`)
+        let pause = agent.next_due(now).saturating_duration_since(Instant::now()).min(MAX_PAUSE);
         woke = tokio::select! {
             Some(e) = status.next() => Woke::Status(e),
             Some(e) = downlink.next() => Woke::Downlink(e),
