@@ -16,6 +16,9 @@ use serde::Serialize;
 use crate::explore_cmd::percentile;
 use crate::shell_args::{TransportArgs, WorldArgs};
 
+/// How long the daemon gets after the agents end to merge what they sent.
+const DRAIN: Duration = Duration::from_secs(2);
+
 /// Arguments of `p2x loadtest`.
 #[derive(Debug, clap::Args)]
 pub struct LoadtestArgs {
@@ -110,7 +113,8 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     }
     daemon_cmd
         .args(["--strategy", &args.strategy, "--keep-running", "--progress-every", "0"])
-        .args(["--max-runtime", &(args.duration + 3.0).to_string()])
+        // stopped by SIGTERM once the agents are done (this is a safety net)
+        .args(["--max-runtime", &(args.duration + 120.0).to_string()])
         .args(["--silence-timeout", "10"])
         .arg("--summary-json")
         .arg(&summary)
@@ -167,6 +171,13 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         shutdown.store(true, Ordering::Relaxed);
     });
     eprintln!();
+    // the agents' last tiles and byes are on their way: let the daemon
+    // merge them, then stop it (SIGTERM: it drains its inbox and writes
+    // its summary)
+    std::thread::sleep(DRAIN);
+    if let Some(pid) = rustix::process::Pid::from_raw(pid as i32) {
+        let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+    }
     let status = daemon.wait()?;
     if !status.success() {
         bail!("the daemon failed ({status})");

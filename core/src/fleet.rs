@@ -72,6 +72,9 @@ pub enum PlanOutcome {
     Done,
 }
 
+/// How many next-best clusters a goal names ([`GoalChoice::alternatives`]).
+pub const ALTERNATIVES: usize = 3;
+
 /// Decide the next goal of a robot at `robot` on `map`, keeping off `claimed`
 /// (the other robots' goals) and the blacklist.
 pub fn plan_robot(
@@ -104,6 +107,12 @@ pub struct PlanContext<'a> {
     /// The rooms of `predicted` (one segmentation and one room graph for
     /// every robot), for `p2`.
     pub rooms: Option<&'a SharedRooms>,
+    /// The free cells' connected components of the map
+    /// ([`crate::nav::free_components`]), for strategies that look at the
+    /// nearest clusters only ([`Strategy::nearest_only`]): with them a
+    /// decision reads reachability from the labels and settles its
+    /// distance field only as far as those clusters.
+    pub components: Option<&'a [u32]>,
     /// This robot's rooms from the pass's room allocation
     /// ([`crate::allocate`]): frontiers in other robots' rooms are left out
     /// of its candidates, and taken back, as claims are, when its own rooms
@@ -197,6 +206,7 @@ impl SharedPass {
             costs,
             predicted: self.predicted.as_ref(),
             rooms: self.rooms.as_ref().filter(|_| self.predicted.is_some()),
+            components: None,
             allotted: None,
         }
     }
@@ -241,18 +251,28 @@ pub fn plan_robot_in(
         None => frontier_cells_with(plan_map, params.frontier.ignore_wall_holes),
     };
     let mut shares_claim = false;
+    // a strategy that looks at the nearest clusters only gets those (and
+    // the alternatives), its field settled only that far
+    let nearest = strategy.nearest_only().zip(ctx.components);
+    let prepare = |cells: Vec<usize>, discs: &[BlacklistDisc]| match nearest {
+        Some((n, components)) => {
+            let n = n + ALTERNATIVES;
+            Candidates::prepare_nearest(plan_map, cells, robot, discs, &params.frontier, seed, components, n)
+        }
+        None => Candidates::prepare_from(plan_map, cells, robot, discs, &params.frontier, seed),
+    };
     // its own rooms first, when it has some and they hold a candidate
     let own = ctx.allotted.filter(|a| !a.rooms.is_empty()).and_then(|a| {
         let cells: Vec<usize> = frontier.iter().copied().filter(|&i| a.allows(i)).collect();
-        let cand = Candidates::prepare_from(plan_map, cells, robot, &claims, &params.frontier, seed);
+        let cand = prepare(cells, &claims);
         (!cand.clusters.is_empty()).then_some(cand)
     });
     let mut cand = match own {
         Some(cand) => cand,
-        None => Candidates::prepare_from(plan_map, frontier.clone(), robot, &claims, &params.frontier, seed),
+        None => prepare(frontier.clone(), &claims),
     };
     if cand.clusters.is_empty() && !claimed.is_empty() {
-        cand = Candidates::prepare_from(plan_map, frontier, robot, blacklist, &params.frontier, seed);
+        cand = prepare(frontier, blacklist);
         shares_claim = true;
     }
     cand.shared = ctx;
@@ -265,7 +285,7 @@ pub fn plan_robot_in(
     };
     let mut order: Vec<usize> = (0..cand.clusters.len()).filter(|&j| j != k).collect();
     order.sort_by_key(|&j| (cand.robot_cost[j], j));
-    let alternatives = order.iter().take(3).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
+    let alternatives = order.iter().take(ALTERNATIVES).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
     PlanOutcome::Goal(GoalChoice { target, cost_m: cand.robot_cost_m(k), route, alternatives, shares_claim })
 }
 
@@ -327,6 +347,34 @@ mod tests {
             let ctx = PlanContext { frontier: Some(&frontier), costs: Some(&costs), ..Default::default() };
             let known = plan_robot_in(&map, &ctx, at, &claims, &[], &mut Nearest, &params, 1);
             assert_eq!(plain, known);
+        }
+    }
+
+    proptest::proptest! {
+        /// `nearest` with the pass's components (a field settled only to
+        /// its nearest clusters) decides exactly as with a whole field:
+        /// target, cost, route, alternatives and shared claim.
+        #[test]
+        fn nearest_on_components_decides_as_with_a_whole_field(
+            seed in 0u64..100_000, w in 2u32..48, h in 2u32..48, claims in 0usize..8,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let kinds = [Cell::Unknown, Cell::Free, Cell::Free, Cell::Free, Cell::Occupied];
+            let cells: Vec<Cell> = (0..w * h).map(|_| kinds[rng.below(5) as usize]).collect();
+            let map = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let free: Vec<usize> = (0..map.len()).filter(|&i| map.cells()[i] == Cell::Free).collect();
+            proptest::prop_assume!(!free.is_empty());
+            let at = map.pos(free[rng.below(free.len() as u64) as usize]);
+            let pick = |rng: &mut crate::rng::SplitMix64| map.pos(rng.below(map.len() as u64) as usize);
+            let claimed: Vec<CellPos> = (0..claims).map(|_| pick(&mut rng)).collect();
+            let blacklist = [BlacklistDisc { centre: pick(&mut rng), radius_cells: 2.5 }];
+            let params = PlanParams { claim_radius_m: 0.2 * rng.below(8) as f64, ..Default::default() };
+            let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
+            let components = crate::nav::free_components(&map).0;
+            let ctx = PlanContext { frontier: Some(&frontier), components: Some(&components), ..Default::default() };
+            let whole = plan_robot(&map, at, &claimed, &blacklist, &mut Nearest, &params, 1);
+            let near = plan_robot_in(&map, &ctx, at, &claimed, &blacklist, &mut Nearest, &params, 1);
+            proptest::prop_assert_eq!(near, whole);
         }
     }
 

@@ -229,16 +229,19 @@ pub fn cluster_frontiers(
     max_extent_cells: u32,
 ) -> Vec<FrontierCluster> {
     let w = grid.width() as usize;
-    // membership and visits by frontier position: memory in the frontier's
-    // size, not the map's (a 1 km² map has 25 M cells and a few thousand
-    // frontier cells)
-    let slot: std::collections::HashMap<usize, usize> = frontier.iter().enumerate().map(|(k, &i)| (i, k)).collect();
-    let mut seen = vec![false; frontier.len()];
+    // membership and visits by position in the sorted frontier: memory in
+    // the frontier's size, not the map's (a 1 km² map has 25 M cells and a
+    // few thousand frontier cells); a cell's neighbours in one row are one
+    // contiguous run of it, found by one binary search
+    let mut sorted = frontier.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let mut seen = vec![false; sorted.len()];
     let link = link_cells.max(1) as i64;
     let mut clusters = Vec::new();
     let mut stack = Vec::new();
     for &seed in frontier {
-        let Some(&k) = slot.get(&seed) else { continue };
+        let Ok(k) = sorted.binary_search(&seed) else { continue };
         if seen[k] {
             continue;
         }
@@ -248,17 +251,18 @@ pub fn cluster_frontiers(
         while let Some(i) = stack.pop() {
             members.push(i);
             let p = grid.pos(i);
+            let (c0, c1) = ((p.col as i64 - link).max(0), (p.col as i64 + link).min(w as i64 - 1));
             for dr in -link..=link {
-                for dc in -link..=link {
-                    let (rr, cc) = (p.row as i64 + dr, p.col as i64 + dc);
-                    if (dr, dc) != (0, 0) && grid.contains(rr, cc) {
-                        let j = rr as usize * w + cc as usize;
-                        if let Some(&k) = slot.get(&j) {
-                            if !seen[k] {
-                                seen[k] = true;
-                                stack.push(j);
-                            }
-                        }
+                let rr = p.row as i64 + dr;
+                if !grid.contains(rr, c0) {
+                    continue;
+                }
+                let (lo, hi) = (rr as usize * w + c0 as usize, rr as usize * w + c1 as usize);
+                let from = sorted.partition_point(|&j| j < lo);
+                for (k, &j) in sorted[from..].iter().enumerate().take_while(|(_, &j)| j <= hi) {
+                    if j != i && !seen[from + k] {
+                        seen[from + k] = true;
+                        stack.push(j);
                     }
                 }
             }
@@ -363,6 +367,54 @@ mod tests {
                 proptest::prop_assert_eq!(set.cells(), frontier_cells_with(&g, ignore));
                 proptest::prop_assert_eq!(set.len(), set.cells().len());
             }
+        }
+    }
+
+    /// Clusters the plain way: a whole-map membership map, every neighbour
+    /// looked up, seeds in the given order.
+    fn clusters_by_map(grid: &Grid, frontier: &[usize], link: i64, max_extent: u32) -> Vec<FrontierCluster> {
+        let mut member = vec![false; grid.len()];
+        frontier.iter().for_each(|&i| member[i] = true);
+        let mut out = Vec::new();
+        for &seed in frontier {
+            if !std::mem::take(&mut member[seed]) {
+                continue;
+            }
+            let (mut stack, mut cells) = (vec![seed], Vec::new());
+            while let Some(i) = stack.pop() {
+                cells.push(i);
+                let p = grid.pos(i);
+                for (dr, dc) in (-link..=link).flat_map(|dr| (-link..=link).map(move |dc| (dr, dc))) {
+                    let (r, c) = (p.row as i64 + dr, p.col as i64 + dc);
+                    if grid.contains(r, c) && std::mem::take(&mut member[r as usize * grid.width() as usize + c as usize]) {
+                        stack.push(r as usize * grid.width() as usize + c as usize);
+                    }
+                }
+            }
+            cells.sort_unstable();
+            out.extend(split_by_extent(grid, cells, max_extent).into_iter().map(|c| make_cluster(grid, c)));
+        }
+        out
+    }
+
+    proptest::proptest! {
+        /// The clusters found through the sorted frontier are those of a
+        /// whole-map search, in the same order, for any link and split.
+        #[test]
+        fn clusters_equal_a_whole_map_search(
+            seed in 0u64..100_000, w in 1u32..40, h in 1u32..40, link in 1u32..4, extent in 0u32..8, shuffle: bool,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let kinds = [Cell::Unknown, Cell::Free, Cell::Free, Cell::Occupied];
+            let cells: Vec<Cell> = (0..w * h).map(|_| kinds[rng.below(4) as usize]).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let mut f = frontier_cells(&g);
+            if shuffle {
+                for k in (1..f.len()).rev() {
+                    f.swap(k, rng.below(k as u64 + 1) as usize);
+                }
+            }
+            proptest::prop_assert_eq!(cluster_frontiers(&g, &f, link, extent), clusters_by_map(&g, &f, link as i64, extent));
         }
     }
 

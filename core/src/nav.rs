@@ -201,6 +201,56 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
     DistanceField { cost, source, width: w }
 }
 
+/// Dijkstra from `source` until the nearest `n` of `targets` are settled,
+/// and every cell as near as the last of them (ties included); that cost is
+/// returned with the field. Every cell the field gives a cost at most that
+/// high is settled (its cost exact, its path by [`DistanceField::path_to`]
+/// the one the whole field gives); farther cells hold upper bounds or
+/// [`UNREACHABLE`]. With fewer than `n` reachable targets it is the whole
+/// field and the cost is [`UNREACHABLE`].
+pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n: usize) -> (DistanceField, u32) {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let mut cost = vec![UNREACHABLE; cells.len()];
+    if grid.get(source) != Some(Cell::Free) || n == 0 {
+        return (DistanceField { cost, source, width: w }, if n == 0 { 0 } else { UNREACHABLE });
+    }
+    let mut is_target = vec![false; cells.len()];
+    for &t in targets {
+        if let Some(x) = is_target.get_mut(t) {
+            *x = true;
+        }
+    }
+    let (mut found, mut bound) = (0, UNREACHABLE);
+    let s = grid.index(source);
+    let mut queue = BucketQueue::new();
+    cost[s] = 0;
+    queue.push(0, s as u32);
+    while let Some((d, i)) = queue.pop() {
+        let i = i as usize;
+        if d > bound {
+            break;
+        }
+        if d > cost[i] {
+            continue;
+        }
+        if std::mem::take(&mut is_target[i]) {
+            found += 1;
+            if found == n {
+                bound = d;
+            }
+        }
+        for_each_step(cells, w, h, i, |j, step| {
+            let nd = d + step;
+            if nd < cost[j] {
+                cost[j] = nd;
+                queue.push(nd, j as u32);
+            }
+        });
+    }
+    (DistanceField { cost, source, width: w }, bound)
+}
+
 /// Symmetric path costs between all pairs of `cells` (row-major `n × n`,
 /// [`UNREACHABLE`] where no path exists): one early-stopping Dijkstra per
 /// cell, each settling only the cells after it.

@@ -4,7 +4,7 @@
 use crate::fleet::PlanContext;
 use crate::frontier::{cluster_frontiers, frontier_cells_with, FrontierCluster};
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::{cost_to_m, distance_field, pairwise_costs, DistanceField, UNREACHABLE};
+use crate::nav::{cost_to_m, distance_field, distance_field_nearest, pairwise_costs, DistanceField, UNREACHABLE};
 use crate::paircost::PathCostCache;
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
@@ -44,6 +44,45 @@ pub fn in_blacklist(p: CellPos, blacklist: &[BlacklistDisc]) -> bool {
         let dc = f64::from(p.col) - f64::from(b.centre.col);
         dr * dr + dc * dc <= b.radius_cells * b.radius_cells
     })
+}
+
+/// Remove from `cells` (linear indices of `map`) every cell in a disc of
+/// `discs`: the same as `retain(|&i| !in_blacklist(map.pos(i), discs))`.
+/// Ascending `cells` (a frontier) are filtered disc by disc, each disc
+/// looking only at the cells of its own rows (one binary search a row), so
+/// a fleet's claims cost their area, not frontier × robots.
+pub fn retain_outside_discs(map: &Grid, cells: &mut Vec<usize>, discs: &[BlacklistDisc]) {
+    if discs.is_empty() {
+        return;
+    }
+    if discs.len() < 4 || !cells.is_sorted() {
+        cells.retain(|&i| !in_blacklist(map.pos(i), discs));
+        return;
+    }
+    let (w, h) = (i64::from(map.width()), i64::from(map.height()));
+    let mut removed = vec![false; cells.len()];
+    for d in discs {
+        let reach = d.radius_cells.max(0.0).ceil() as i64;
+        let (cr, cc) = (i64::from(d.centre.row), i64::from(d.centre.col));
+        let (c0, c1) = ((cc - reach).max(0), (cc + reach).min(w - 1));
+        if c0 > c1 {
+            continue;
+        }
+        for row in (cr - reach).max(0)..=(cr + reach).min(h - 1) {
+            let (lo, hi) = ((row * w + c0) as usize, (row * w + c1) as usize);
+            let from = cells.partition_point(|&i| i < lo);
+            for (k, &i) in cells[from..].iter().enumerate().take_while(|(_, &i)| i <= hi) {
+                if !removed[from + k] && in_blacklist(map.pos(i), std::slice::from_ref(d)) {
+                    removed[from + k] = true;
+                }
+            }
+        }
+    }
+    let mut k = 0;
+    cells.retain(|_| {
+        k += 1;
+        !removed[k - 1]
+    });
 }
 
 /// Everything a strategy may look at for one decision.
@@ -92,9 +131,7 @@ impl<'a> Candidates<'a> {
         params: &FrontierParams,
         seed: u64,
     ) -> Self {
-        if !blacklist.is_empty() {
-            frontier.retain(|&i| !in_blacklist(map.pos(i), blacklist));
-        }
+        retain_outside_discs(map, &mut frontier, blacklist);
         let all = cluster_frontiers(map, &frontier, params.link_cells, params.max_extent_cells);
         let field = distance_field(map, robot, &[]);
         let mut clusters = Vec::with_capacity(all.len());
@@ -117,6 +154,53 @@ impl<'a> Candidates<'a> {
         Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared: PlanContext::default() }
     }
 
+    /// [`Candidates::prepare_from`] for a strategy that looks only at the
+    /// `nearest` clusters by path cost ([`Strategy::nearest_only`]): the
+    /// clusters are those `nearest` (ties at the last one's cost included),
+    /// in the order `prepare_from` gives them, with the same costs; the
+    /// distance field is settled only that far (farther cells hold upper
+    /// bounds). `components` labels `map`'s free cells
+    /// ([`crate::nav::free_components`]): which clusters, or which of their
+    /// cells, the robot can reach is read from it, not from a whole field.
+    #[allow(clippy::too_many_arguments)]
+    pub fn prepare_nearest(
+        map: &'a Grid,
+        mut frontier: Vec<usize>,
+        robot: CellPos,
+        blacklist: &[BlacklistDisc],
+        params: &FrontierParams,
+        seed: u64,
+        components: &[u32],
+        nearest: usize,
+    ) -> Self {
+        retain_outside_discs(map, &mut frontier, blacklist);
+        let all = cluster_frontiers(map, &frontier, params.link_cells, params.max_extent_cells);
+        let own = (map.get(robot) == Some(Cell::Free)).then(|| components[map.index(robot)]);
+        let mut reachable = Vec::with_capacity(all.len());
+        let mut unreachable_clusters = 0;
+        for c in all {
+            let (near, far): (Vec<usize>, Vec<usize>) = c.cells.iter().partition(|&&i| Some(components[i]) == own);
+            if !far.is_empty() {
+                unreachable_clusters += 1;
+            }
+            if near.is_empty() {
+                continue;
+            }
+            reachable.push(if far.is_empty() { c } else { FrontierCluster::from_cells(map, near) });
+        }
+        let reps: Vec<usize> = reachable.iter().map(|c| map.index(c.representative)).collect();
+        let (field, bound) = distance_field_nearest(map, robot, &reps, nearest);
+        let mut clusters = Vec::with_capacity(nearest);
+        let mut robot_cost = Vec::with_capacity(nearest);
+        for (c, rep) in reachable.into_iter().zip(reps) {
+            if field.cost[rep] <= bound && field.cost[rep] != UNREACHABLE {
+                robot_cost.push(field.cost[rep]);
+                clusters.push(c);
+            }
+        }
+        Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared: PlanContext::default() }
+    }
+
     /// Path cost in metres from the robot to cluster `k`.
     pub fn robot_cost_m(&self, k: usize) -> f64 {
         cost_to_m(self.robot_cost[k], self.map.resolution_m())
@@ -129,6 +213,13 @@ pub trait Strategy: Send {
     fn name(&self) -> &'static str;
     /// Index into `c.clusters` of the next goal, `None` when there is none.
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize>;
+    /// `Some(n)` when the choice depends only on the `n` nearest clusters
+    /// by path cost and their order (ties at the same cost kept): decisions
+    /// may then give it those alone ([`Candidates::prepare_nearest`]).
+    /// `None` (the default): it looks at every cluster.
+    fn nearest_only(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// The frontier cluster with the smallest path cost.
@@ -141,6 +232,9 @@ impl Strategy for Nearest {
     }
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
         (0..c.clusters.len()).min_by_key(|&k| (c.robot_cost[k], k))
+    }
+    fn nearest_only(&self) -> Option<usize> {
+        Some(1)
     }
 }
 
@@ -318,6 +412,32 @@ impl Strategy for FrontierTsp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// Filtering a frontier disc by disc removes exactly the cells in a disc.
+        #[test]
+        fn discs_remove_what_in_blacklist_says(
+            seed in 0u64..100_000, w in 1u32..60, h in 1u32..60, n in 0usize..12, sorted: bool,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let cells: Vec<Cell> = (0..w * h).map(|_| if rng.below(3) == 0 { Cell::Unknown } else { Cell::Free }).collect();
+            let map = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let mut frontier = crate::frontier::frontier_cells(&map);
+            if !sorted {
+                frontier.reverse();
+            }
+            let discs: Vec<BlacklistDisc> = (0..n)
+                .map(|_| BlacklistDisc {
+                    centre: CellPos::new(rng.below(u64::from(h) + 10) as u32, rng.below(u64::from(w) + 10) as u32),
+                    radius_cells: rng.below(200) as f64 / 10.0,
+                })
+                .collect();
+            let mut plain = frontier.clone();
+            plain.retain(|&i| !in_blacklist(map.pos(i), &discs));
+            retain_outside_discs(&map, &mut frontier, &discs);
+            proptest::prop_assert_eq!(frontier, plain);
+        }
+    }
 
     // Robot at (3,1). Two frontiers: a near dead-end pocket on the left
     // column top, and a wide-open unknown area on the far right.

@@ -448,7 +448,11 @@ impl Coordinator {
         if let (Some(v), Some(rooms)) = (self.view.as_mut(), pass.rooms.as_ref()) {
             v.predicted(&rooms.seg.room);
         }
-        let shared = pass.context(&frontier, Some(&self.costs));
+        // free components once for the pass when the strategy looks at the
+        // nearest clusters only: each decision then settles a small field
+        let nearest = planning && self.robots.values().any(|r| needs_goal(r) && r.strategy.nearest_only().is_some());
+        let components = nearest.then(|| p2x_core::nav::free_components(merged).0);
+        let shared = PlanContext { components: components.as_deref(), ..pass.context(&frontier, Some(&self.costs)) };
         for (k, id) in ids.into_iter().enumerate() {
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             let Some(r) = self.robots.get(&id) else { continue };
