@@ -22,8 +22,9 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
+use p2x_core::clusters::FrontierClusters;
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams, SharedPass};
-use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
+use p2x_core::frontier::{is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
 use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_core::rooms::{room_of, RoomGraph};
@@ -270,7 +271,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             .collect();
         frontier_set.update_blocks(&merged, &blocks);
         let frontier = frontier_set.cells();
-        let _clusters = cluster_frontiers(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells);
+        let clusters =
+            FrontierClusters::new(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells);
         mark(&mut stage, &mut lap);
         let seg = segment_rooms(&merged, &seg_params);
         mark(&mut stage, &mut lap);
@@ -314,7 +316,15 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         if planning {
             costs.refresh(&merged, None);
         }
-        let shared = pass.context(&frontier, Some(&costs));
+        // as the coordinator: the pass's clusters, and its free components
+        // for a strategy that looks at the nearest clusters only
+        let nearest = planning && robots.iter().any(|r| r.strategy.nearest_only().is_some());
+        let components = nearest.then(|| p2x_core::nav::free_components(&merged).0);
+        let shared = PlanContext {
+            components: components.as_deref(),
+            clusters: Some(&clusters),
+            ..pass.context(&frontier, Some(&costs))
+        };
         for k in 0..robots.len() {
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             if robots[k].goal.is_some() || (robots[k].done && !changed) || merged.get(robots[k].at) != Some(Cell::Free)

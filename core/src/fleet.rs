@@ -15,13 +15,16 @@
 //! the open rooms among the robots ([`Allotment`]).
 
 use crate::allocate::{allocate_pass, RoomAllocation};
-use crate::frontier::{cluster_frontiers, frontier_cells_with};
+use crate::clusters::{cluster_frontiers, FrontierCluster, FrontierClusters};
+use crate::frontier::frontier_cells_with;
 use crate::grid::{Cell, CellPos, Grid};
 use crate::p2::SharedRooms;
 use crate::paircost::PathCostCache;
 use crate::predicted::Prediction;
 use crate::segment::{SegmentParams, NO_ROOM};
-use crate::strategy::{in_blacklist, BlacklistDisc, Candidates, FrontierParams, Strategy};
+use crate::strategy::{
+    in_blacklist, in_discs, retain_outside_discs, BlacklistDisc, Candidates, FrontierParams, Strategy,
+};
 use crate::tsp::SolverOptions;
 
 /// Settings of a planning decision.
@@ -113,6 +116,10 @@ pub struct PlanContext<'a> {
     /// decision reads reachability from the labels and settles its
     /// distance field only as far as those clusters.
     pub components: Option<&'a [u32]>,
+    /// The clusters of `frontier` ([`FrontierClusters`], found once for
+    /// the pass with `params.frontier`'s link and extent): each decision
+    /// clusters again only the groups its claims touch.
+    pub clusters: Option<&'a FrontierClusters>,
     /// This robot's rooms from the pass's room allocation
     /// ([`crate::allocate`]): frontiers in other robots' rooms are left out
     /// of its candidates, and taken back, as claims are, when its own rooms
@@ -207,6 +214,7 @@ impl SharedPass {
             predicted: self.predicted.as_ref(),
             rooms: self.rooms.as_ref().filter(|_| self.predicted.is_some()),
             components: None,
+            clusters: None,
             allotted: None,
         }
     }
@@ -246,33 +254,41 @@ pub fn plan_robot_in(
         .chain(claimed.iter().map(|&c| BlacklistDisc { centre: c, radius_cells: params.claim_radius_m / res }))
         .collect();
     let ctx = if inflated.is_none() { *ctx } else { PlanContext { allotted: ctx.allotted, ..Default::default() } };
-    let frontier = match ctx.frontier {
-        Some(cells) => cells.to_vec(),
-        None => frontier_cells_with(plan_map, params.frontier.ignore_wall_holes),
+    let frontier = match (ctx.clusters, ctx.frontier) {
+        (Some(pass), _) => pass.frontier().to_vec(),
+        (None, Some(cells)) => cells.to_vec(),
+        (None, None) => frontier_cells_with(plan_map, params.frontier.ignore_wall_holes),
     };
     let mut shares_claim = false;
+    // the clusters of the whole frontier (`None`) or of some of its cells,
+    // less the discs: from the pass's clusters where it has them
+    let clusters_of = |cells: Option<Vec<usize>>, discs: &[BlacklistDisc]| match (cells, ctx.clusters) {
+        (None, Some(pass)) => pass.without(plan_map, &in_discs(plan_map, pass.frontier(), discs)),
+        (cells, _) => {
+            let mut cells = cells.unwrap_or_else(|| frontier.clone());
+            retain_outside_discs(plan_map, &mut cells, discs);
+            cluster_frontiers(plan_map, &cells, params.frontier.link_cells, params.frontier.max_extent_cells)
+        }
+    };
     // a strategy that looks at the nearest clusters only gets those (and
     // the alternatives), its field settled only that far
     let nearest = strategy.nearest_only().zip(ctx.components);
-    let prepare = |cells: Vec<usize>, discs: &[BlacklistDisc]| match nearest {
-        Some((n, components)) => {
-            let n = n + ALTERNATIVES;
-            Candidates::prepare_nearest(plan_map, cells, robot, discs, &params.frontier, seed, components, n)
-        }
-        None => Candidates::prepare_from(plan_map, cells, robot, discs, &params.frontier, seed),
+    let prepare = |all: Vec<FrontierCluster>| match nearest {
+        Some((n, components)) => Candidates::nearest_of(plan_map, all, robot, seed, components, n + ALTERNATIVES),
+        None => Candidates::from_clusters(plan_map, all, robot, seed),
     };
     // its own rooms first, when it has some and they hold a candidate
     let own = ctx.allotted.filter(|a| !a.rooms.is_empty()).and_then(|a| {
         let cells: Vec<usize> = frontier.iter().copied().filter(|&i| a.allows(i)).collect();
-        let cand = prepare(cells, &claims);
+        let cand = prepare(clusters_of(Some(cells), &claims));
         (!cand.clusters.is_empty()).then_some(cand)
     });
     let mut cand = match own {
         Some(cand) => cand,
-        None => prepare(frontier.clone(), &claims),
+        None => prepare(clusters_of(None, &claims)),
     };
     if cand.clusters.is_empty() && !claimed.is_empty() {
-        cand = prepare(frontier, blacklist);
+        cand = prepare(clusters_of(None, blacklist));
         shares_claim = true;
     }
     cand.shared = ctx;
@@ -285,7 +301,8 @@ pub fn plan_robot_in(
     };
     let mut order: Vec<usize> = (0..cand.clusters.len()).filter(|&j| j != k).collect();
     order.sort_by_key(|&j| (cand.robot_cost[j], j));
-    let alternatives = order.iter().take(ALTERNATIVES).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
+    let alternatives =
+        order.iter().take(ALTERNATIVES).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
     PlanOutcome::Goal(GoalChoice { target, cost_m: cand.robot_cost_m(k), route, alternatives, shares_claim })
 }
 
@@ -352,8 +369,10 @@ mod tests {
 
     proptest::proptest! {
         /// `nearest` with the pass's components (a field settled only to
-        /// its nearest clusters) decides exactly as with a whole field:
-        /// target, cost, route, alternatives and shared claim.
+        /// its nearest clusters), and with the pass's clusters, decides
+        /// exactly as with a whole field and its own clustering: target,
+        /// cost, route, alternatives and shared claim; so does `tsp` on the
+        /// pass's clusters.
         #[test]
         fn nearest_on_components_decides_as_with_a_whole_field(
             seed in 0u64..100_000, w in 2u32..48, h in 2u32..48, claims in 0usize..8,
@@ -371,10 +390,24 @@ mod tests {
             let params = PlanParams { claim_radius_m: 0.2 * rng.below(8) as f64, ..Default::default() };
             let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
             let components = crate::nav::free_components(&map).0;
-            let ctx = PlanContext { frontier: Some(&frontier), components: Some(&components), ..Default::default() };
+            let (link, extent) = (params.frontier.link_cells, params.frontier.max_extent_cells);
+            let clusters = FrontierClusters::new(&map, &frontier, link, extent);
             let whole = plan_robot(&map, at, &claimed, &blacklist, &mut Nearest, &params, 1);
-            let near = plan_robot_in(&map, &ctx, at, &claimed, &blacklist, &mut Nearest, &params, 1);
-            proptest::prop_assert_eq!(near, whole);
+            for pass_clusters in [None, Some(&clusters)] {
+                let ctx = PlanContext {
+                    frontier: Some(&frontier),
+                    components: Some(&components),
+                    clusters: pass_clusters,
+                    ..Default::default()
+                };
+                let near = plan_robot_in(&map, &ctx, at, &claimed, &blacklist, &mut Nearest, &params, 1);
+                proptest::prop_assert_eq!(&near, &whole);
+            }
+            // a strategy that looks at every cluster, on the pass's clusters
+            let ctx = PlanContext { frontier: Some(&frontier), clusters: Some(&clusters), ..Default::default() };
+            let mut tsp = crate::strategy::FrontierTsp::default();
+            let alone = plan_robot(&map, at, &claimed, &blacklist, &mut tsp.clone(), &params, 1);
+            proptest::prop_assert_eq!(plan_robot_in(&map, &ctx, at, &claimed, &blacklist, &mut tsp, &params, 1), alone);
         }
     }
 

@@ -4,6 +4,7 @@
 //! (maps, poses, seeds) is passed in, so results are reproducible.
 
 pub mod allocate;
+pub mod clusters;
 pub mod fleet;
 pub mod frames;
 pub mod frontier;

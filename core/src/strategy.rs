@@ -59,6 +59,18 @@ pub fn retain_outside_discs(map: &Grid, cells: &mut Vec<usize>, discs: &[Blackli
         cells.retain(|&i| !in_blacklist(map.pos(i), discs));
         return;
     }
+    let removed = in_discs(map, cells, discs);
+    let mut k = 0;
+    cells.retain(|_| {
+        k += 1;
+        !removed[k - 1]
+    });
+}
+
+/// Which of the ascending `cells` lie in a disc of `discs` (by position in
+/// `cells`), each disc looking only at the cells of its own rows.
+pub fn in_discs(map: &Grid, cells: &[usize], discs: &[BlacklistDisc]) -> Vec<bool> {
+    debug_assert!(cells.is_sorted());
     let (w, h) = (i64::from(map.width()), i64::from(map.height()));
     let mut removed = vec![false; cells.len()];
     for d in discs {
@@ -78,11 +90,7 @@ pub fn retain_outside_discs(map: &Grid, cells: &mut Vec<usize>, discs: &[Blackli
             }
         }
     }
-    let mut k = 0;
-    cells.retain(|_| {
-        k += 1;
-        !removed[k - 1]
-    });
+    removed
 }
 
 /// Everything a strategy may look at for one decision.
@@ -133,6 +141,13 @@ impl<'a> Candidates<'a> {
     ) -> Self {
         retain_outside_discs(map, &mut frontier, blacklist);
         let all = cluster_frontiers(map, &frontier, params.link_cells, params.max_extent_cells);
+        Self::from_clusters(map, all, robot, seed)
+    }
+
+    /// The decision's candidates from its frontier clusters (blacklisted
+    /// and claimed cells already left out), with the robot's whole
+    /// distance field.
+    pub fn from_clusters(map: &'a Grid, all: Vec<FrontierCluster>, robot: CellPos, seed: u64) -> Self {
         let field = distance_field(map, robot, &[]);
         let mut clusters = Vec::with_capacity(all.len());
         let mut robot_cost = Vec::with_capacity(all.len());
@@ -154,27 +169,22 @@ impl<'a> Candidates<'a> {
         Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared: PlanContext::default() }
     }
 
-    /// [`Candidates::prepare_from`] for a strategy that looks only at the
+    /// [`Candidates::from_clusters`] for a strategy that looks only at the
     /// `nearest` clusters by path cost ([`Strategy::nearest_only`]): the
     /// clusters are those `nearest` (ties at the last one's cost included),
-    /// in the order `prepare_from` gives them, with the same costs; the
+    /// in the order `from_clusters` gives them, with the same costs; the
     /// distance field is settled only that far (farther cells hold upper
     /// bounds). `components` labels `map`'s free cells
     /// ([`crate::nav::free_components`]): which clusters, or which of their
     /// cells, the robot can reach is read from it, not from a whole field.
-    #[allow(clippy::too_many_arguments)]
-    pub fn prepare_nearest(
+    pub fn nearest_of(
         map: &'a Grid,
-        mut frontier: Vec<usize>,
+        all: Vec<FrontierCluster>,
         robot: CellPos,
-        blacklist: &[BlacklistDisc],
-        params: &FrontierParams,
         seed: u64,
         components: &[u32],
         nearest: usize,
     ) -> Self {
-        retain_outside_discs(map, &mut frontier, blacklist);
-        let all = cluster_frontiers(map, &frontier, params.link_cells, params.max_extent_cells);
         let own = (map.get(robot) == Some(Cell::Free)).then(|| components[map.index(robot)]);
         let mut reachable = Vec::with_capacity(all.len());
         let mut unreachable_clusters = 0;
@@ -215,7 +225,7 @@ pub trait Strategy: Send {
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize>;
     /// `Some(n)` when the choice depends only on the `n` nearest clusters
     /// by path cost and their order (ties at the same cost kept): decisions
-    /// may then give it those alone ([`Candidates::prepare_nearest`]).
+    /// may then give it those alone ([`Candidates::nearest_of`]).
     /// `None` (the default): it looks at every cluster.
     fn nearest_only(&self) -> Option<usize> {
         None

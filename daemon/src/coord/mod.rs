@@ -39,6 +39,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use crate::error::Result;
+use p2x_core::clusters::FrontierClusters;
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
@@ -452,7 +453,14 @@ impl Coordinator {
         // nearest clusters only: each decision then settles a small field
         let nearest = planning && self.robots.values().any(|r| needs_goal(r) && r.strategy.nearest_only().is_some());
         let components = nearest.then(|| p2x_core::nav::free_components(merged).0);
-        let shared = PlanContext { components: components.as_deref(), ..pass.context(&frontier, Some(&self.costs)) };
+        // the frontier's clusters once: each decision reclusters only what its claims touch
+        let fp = &self.config.plan.frontier;
+        let clusters = planning.then(|| FrontierClusters::new(merged, &frontier, fp.link_cells, fp.max_extent_cells));
+        let shared = PlanContext {
+            components: components.as_deref(),
+            clusters: clusters.as_ref(),
+            ..pass.context(&frontier, Some(&self.costs))
+        };
         for (k, id) in ids.into_iter().enumerate() {
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             let Some(r) = self.robots.get(&id) else { continue };

@@ -1,0 +1,334 @@
+//! Frontier clusters: frontier cells linked by a Chebyshev distance into
+//! groups, each split into pieces no wider than a limit. One function for a
+//! set of cells ([`cluster_frontiers`]) and one structure for a planning
+//! pass ([`FrontierClusters`]) whose decisions each leave out their own
+//! claims.
+
+use crate::grid::{CellPos, Grid};
+
+/// A connected group of frontier cells.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierCluster {
+    /// The member closest to the cluster's centroid: the goal a robot drives to.
+    pub representative: CellPos,
+    /// Member cells (linear indices, ascending).
+    pub cells: Vec<usize>,
+    /// Centroid of the members (row, col), in cells.
+    pub centroid: (f64, f64),
+}
+
+impl FrontierCluster {
+    /// Number of member cells.
+    pub fn size(&self) -> usize {
+        self.cells.len()
+    }
+}
+
+/// Group frontier cells into clusters: two frontier cells belong to the same
+/// cluster when their Chebyshev distance is at most `link_cells` (1 = plain
+/// 8-connectivity). Clusters larger than `max_extent_cells` across are split
+/// into pieces no wider than that (0 = never split), so one long frontier
+/// along a corridor becomes several goals. Output order is deterministic
+/// (by smallest member index).
+pub fn cluster_frontiers(
+    grid: &Grid,
+    frontier: &[usize],
+    link_cells: u32,
+    max_extent_cells: u32,
+) -> Vec<FrontierCluster> {
+    linked_groups(grid, frontier, link_cells)
+        .into_iter()
+        .flat_map(|members| pieces(grid, members, max_extent_cells))
+        .collect()
+}
+
+/// A group's clusters: its pieces no wider than `max_extent` (0 = whole).
+fn pieces(grid: &Grid, members: Vec<usize>, max_extent: u32) -> impl Iterator<Item = FrontierCluster> + '_ {
+    split_by_extent(grid, members, max_extent).into_iter().map(|piece| make_cluster(grid, piece))
+}
+
+/// The linked groups of `cells` (members ascending), in the order their
+/// first cell comes in `cells`.
+fn linked_groups(grid: &Grid, cells: &[usize], link_cells: u32) -> Vec<Vec<usize>> {
+    let w = grid.width() as usize;
+    // membership and visits by position in the sorted cells: memory in the
+    // frontier's size, not the map's (a 1 km² map has 25 M cells and a few
+    // thousand frontier cells); a cell's neighbours in one row are one
+    // contiguous run of them, found by one binary search
+    let mut sorted = cells.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let mut seen = vec![false; sorted.len()];
+    let link = link_cells.max(1) as i64;
+    let mut groups = Vec::new();
+    let mut stack = Vec::new();
+    for &seed in cells {
+        let Ok(k) = sorted.binary_search(&seed) else { continue };
+        if seen[k] {
+            continue;
+        }
+        seen[k] = true;
+        stack.push(seed);
+        let mut members = Vec::new();
+        while let Some(i) = stack.pop() {
+            members.push(i);
+            let p = grid.pos(i);
+            let (c0, c1) = ((p.col as i64 - link).max(0), (p.col as i64 + link).min(w as i64 - 1));
+            for dr in -link..=link {
+                let rr = p.row as i64 + dr;
+                if !grid.contains(rr, c0) {
+                    continue;
+                }
+                let (lo, hi) = (rr as usize * w + c0 as usize, rr as usize * w + c1 as usize);
+                let from = sorted.partition_point(|&j| j < lo);
+                for (k, &j) in sorted[from..].iter().enumerate().take_while(|(_, &j)| j <= hi) {
+                    if j != i && !seen[from + k] {
+                        seen[from + k] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        members.sort_unstable();
+        groups.push(members);
+    }
+    groups
+}
+
+/// A frontier's clusters, found once for a planning pass and kept by
+/// linked group, so that each decision's clusters of the frontier less its
+/// claims ([`FrontierClusters::without`]) recluster only the groups a
+/// claim touches.
+#[derive(Debug, Clone, Default)]
+pub struct FrontierClusters {
+    /// The frontier, ascending.
+    frontier: Vec<usize>,
+    /// The group of each frontier cell (by position in `frontier`).
+    group_of: Vec<u32>,
+    /// Each group's clusters, groups in ascending order of their first cell.
+    groups: Vec<Vec<FrontierCluster>>,
+    link_cells: u32,
+    max_extent_cells: u32,
+}
+
+impl FrontierClusters {
+    /// The clusters of `frontier` (ascending linear indices of `grid`), as
+    /// [`cluster_frontiers`] finds them.
+    pub fn new(grid: &Grid, frontier: &[usize], link_cells: u32, max_extent_cells: u32) -> Self {
+        let mut group_of = vec![0u32; frontier.len()];
+        let mut groups = Vec::new();
+        for (g, members) in linked_groups(grid, frontier, link_cells).into_iter().enumerate() {
+            for i in &members {
+                if let Ok(k) = frontier.binary_search(i) {
+                    group_of[k] = g as u32;
+                }
+            }
+            groups.push(pieces(grid, members, max_extent_cells).collect());
+        }
+        Self { frontier: frontier.to_vec(), group_of, groups, link_cells, max_extent_cells }
+    }
+
+    /// The frontier these clusters are of (ascending).
+    pub fn frontier(&self) -> &[usize] {
+        &self.frontier
+    }
+
+    /// All the clusters, as [`cluster_frontiers`] gives them.
+    pub fn all(&self) -> Vec<FrontierCluster> {
+        self.groups.iter().flatten().cloned().collect()
+    }
+
+    /// The clusters of the frontier without the cells marked in `removed`
+    /// (by position in [`FrontierClusters::frontier`]): equal, in order,
+    /// to [`cluster_frontiers`] of the cells kept. Groups with no cell
+    /// removed keep their clusters; the others are clustered again.
+    pub fn without(&self, grid: &Grid, removed: &[bool]) -> Vec<FrontierCluster> {
+        let mut touched = vec![false; self.groups.len()];
+        for (k, _) in removed.iter().enumerate().filter(|(_, &r)| r) {
+            touched[self.group_of[k] as usize] = true;
+        }
+        let mut kept: Vec<Vec<usize>> = vec![Vec::new(); self.groups.len()];
+        for (k, &i) in self.frontier.iter().enumerate() {
+            let g = self.group_of[k] as usize;
+            if touched[g] && !removed.get(k).copied().unwrap_or(false) {
+                kept[g].push(i);
+            }
+        }
+        // (first cell, clusters) of every group left, then in that order
+        let mut out: Vec<(usize, Vec<FrontierCluster>)> = Vec::with_capacity(self.groups.len());
+        for (g, clusters) in self.groups.iter().enumerate() {
+            if !touched[g] {
+                let first = clusters.iter().filter_map(|c| c.cells.first()).min().copied().unwrap_or(0);
+                out.push((first, clusters.clone()));
+                continue;
+            }
+            for members in linked_groups(grid, &kept[g], self.link_cells) {
+                let first = members[0];
+                out.push((first, pieces(grid, members, self.max_extent_cells).collect()));
+            }
+        }
+        out.sort_by_key(|(first, _)| *first);
+        out.into_iter().flat_map(|(_, c)| c).collect()
+    }
+}
+
+/// Split a member list into pieces whose bounding box is at most `max_extent`
+/// cells on a side, by bucketing members on a square lattice.
+fn split_by_extent(grid: &Grid, members: Vec<usize>, max_extent: u32) -> Vec<Vec<usize>> {
+    if max_extent == 0 {
+        return vec![members];
+    }
+    let (mut r0, mut r1, mut c0, mut c1) = (u32::MAX, 0, u32::MAX, 0);
+    for &i in &members {
+        let p = grid.pos(i);
+        r0 = r0.min(p.row);
+        r1 = r1.max(p.row);
+        c0 = c0.min(p.col);
+        c1 = c1.max(p.col);
+    }
+    if r1 - r0 < max_extent && c1 - c0 < max_extent {
+        return vec![members];
+    }
+    let mut buckets: std::collections::BTreeMap<(u32, u32), Vec<usize>> = Default::default();
+    for i in members {
+        let p = grid.pos(i);
+        buckets.entry(((p.row - r0) / max_extent, (p.col - c0) / max_extent)).or_default().push(i);
+    }
+    buckets.into_values().collect()
+}
+
+impl FrontierCluster {
+    /// A cluster of the given member cells (non-empty, linear indices).
+    pub fn from_cells(grid: &Grid, cells: Vec<usize>) -> Self {
+        make_cluster(grid, cells)
+    }
+}
+
+fn make_cluster(grid: &Grid, cells: Vec<usize>) -> FrontierCluster {
+    let n = cells.len() as f64;
+    let (sr, sc) = cells.iter().fold((0.0, 0.0), |(sr, sc), &i| {
+        let p = grid.pos(i);
+        (sr + p.row as f64, sc + p.col as f64)
+    });
+    let centroid = (sr / n, sc / n);
+    let mut best = cells[0];
+    let mut best_d = f64::INFINITY;
+    for &i in &cells {
+        let p = grid.pos(i);
+        let d = (p.row as f64 - centroid.0).powi(2) + (p.col as f64 - centroid.1).powi(2);
+        if d < best_d {
+            best_d = d;
+            best = i;
+        }
+    }
+    FrontierCluster { representative: grid.pos(best), cells, centroid }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frontier::frontier_cells;
+    use crate::grid::Cell;
+
+    /// Clusters the plain way: a whole-map membership map, every neighbour
+    /// looked up, seeds in the given order.
+    fn clusters_by_map(grid: &Grid, frontier: &[usize], link: i64, max_extent: u32) -> Vec<FrontierCluster> {
+        let mut member = vec![false; grid.len()];
+        frontier.iter().for_each(|&i| member[i] = true);
+        let mut out = Vec::new();
+        for &seed in frontier {
+            if !std::mem::take(&mut member[seed]) {
+                continue;
+            }
+            let (mut stack, mut cells) = (vec![seed], Vec::new());
+            while let Some(i) = stack.pop() {
+                cells.push(i);
+                let p = grid.pos(i);
+                for (dr, dc) in (-link..=link).flat_map(|dr| (-link..=link).map(move |dc| (dr, dc))) {
+                    let (r, c) = (p.row as i64 + dr, p.col as i64 + dc);
+                    if grid.contains(r, c)
+                        && std::mem::take(&mut member[r as usize * grid.width() as usize + c as usize])
+                    {
+                        stack.push(r as usize * grid.width() as usize + c as usize);
+                    }
+                }
+            }
+            cells.sort_unstable();
+            out.extend(split_by_extent(grid, cells, max_extent).into_iter().map(|c| make_cluster(grid, c)));
+        }
+        out
+    }
+
+    proptest::proptest! {
+        /// The clusters found through the sorted frontier are those of a
+        /// whole-map search, in the same order, for any link and split.
+        #[test]
+        fn clusters_equal_a_whole_map_search(
+            seed in 0u64..100_000, w in 1u32..40, h in 1u32..40, link in 1u32..4, extent in 0u32..8, shuffle: bool,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let kinds = [Cell::Unknown, Cell::Free, Cell::Free, Cell::Occupied];
+            let cells: Vec<Cell> = (0..w * h).map(|_| kinds[rng.below(4) as usize]).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let mut f = frontier_cells(&g);
+            if shuffle {
+                for k in (1..f.len()).rev() {
+                    f.swap(k, rng.below(k as u64 + 1) as usize);
+                }
+            }
+            proptest::prop_assert_eq!(cluster_frontiers(&g, &f, link, extent), clusters_by_map(&g, &f, link as i64, extent));
+        }
+    }
+
+    #[test]
+    fn clusters_are_connected_groups() {
+        let g = Grid::from_ascii(
+            "
+            ??#######??
+            ..#.....#..
+            ..#.....#..
+            ###########",
+            0.2,
+        )
+        .unwrap();
+        let f = frontier_cells(&g);
+        let clusters = cluster_frontiers(&g, &f, 1, 0);
+        assert_eq!(clusters.len(), 2);
+        // (1,0), (1,1) and (2,0) (the grid edge is unknown) on each side.
+        assert_eq!(clusters[0].size(), 3);
+        assert_eq!(clusters[1].size(), 3);
+        for c in &clusters {
+            assert!(c.cells.contains(&g.index(c.representative)));
+        }
+    }
+
+    #[test]
+    fn long_clusters_are_split() {
+        let g = Grid::from_ascii("????????????\n............\n............\n", 0.2).unwrap();
+        let f = frontier_cells(&g);
+        assert_eq!(cluster_frontiers(&g, &f, 1, 0).len(), 1);
+        let pieces = cluster_frontiers(&g, &f, 1, 4);
+        assert_eq!(pieces.len(), 3);
+        assert_eq!(pieces.iter().map(FrontierCluster::size).sum::<usize>(), f.len());
+    }
+
+    proptest::proptest! {
+        /// A pass's clusters less any cells equal the clusters of the cells left.
+        #[test]
+        fn clusters_without_cells_equal_clustering_what_is_left(
+            seed in 0u64..100_000, w in 1u32..40, h in 1u32..40, link in 1u32..4, extent in 0u32..8, cut in 0u64..4,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let kinds = [Cell::Unknown, Cell::Free, Cell::Free, Cell::Occupied];
+            let cells: Vec<Cell> = (0..w * h).map(|_| kinds[rng.below(4) as usize]).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let f = frontier_cells(&g);
+            let pass = FrontierClusters::new(&g, &f, link, extent);
+            proptest::prop_assert_eq!(pass.all(), cluster_frontiers(&g, &f, link, extent));
+            // a few cells or many removed, sometimes none
+            let removed: Vec<bool> = f.iter().map(|_| rng.below(8) < cut).collect();
+            let left: Vec<usize> = f.iter().zip(&removed).filter(|(_, &r)| !r).map(|(&i, _)| i).collect();
+            proptest::prop_assert_eq!(pass.without(&g, &removed), cluster_frontiers(&g, &left, link, extent));
+        }
+    }
+}
