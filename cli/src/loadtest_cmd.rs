@@ -4,6 +4,7 @@
 //! rates, planning-cycle and decision latency, goal latency, lost and
 //! out-of-order updates from sequence numbers, daemon CPU and memory.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -64,6 +65,11 @@ struct LoadReport {
     dropped_messages: u64,
     cycle_p50_ms: f64,
     cycle_p99_ms: f64,
+    /// Each timer-cycle stage: p50 and p99 (ms).
+    stages: BTreeMap<String, Spread>,
+    passes: usize,
+    pass_p50_ms: f64,
+    pass_p99_ms: f64,
     decision_p50_ms: f64,
     decision_p99_ms: f64,
     goal_latency_p50_ms: f64,
@@ -71,6 +77,13 @@ struct LoadReport {
     daemon_cpu_s: f64,
     daemon_cpu_share: f64,
     daemon_peak_rss_mib: f64,
+}
+
+/// The median and 99th percentile of a series (ms).
+#[derive(Debug, Serialize)]
+struct Spread {
+    p50_ms: f64,
+    p99_ms: f64,
 }
 
 /// (CPU seconds, peak RSS MiB) of a process, from /proc.
@@ -187,6 +200,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let list =
         |k: &str| -> Vec<f64> { s[k].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect()) };
     let (cycles, decisions, latency) = (list("cycle_ms"), list("decision_ms"), list("goal_latency_ms"));
+    let passes = list("pass_ms");
     let goals: u64 = s["robots"].as_array().into_iter().flatten().filter_map(|r| r["goals"].as_u64()).sum();
     let wall = s["wall_s"].as_f64().unwrap_or(args.duration);
     let tiles = s["tiles"].as_u64().unwrap_or(0);
@@ -206,6 +220,18 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         dropped_messages: s["dropped_messages"].as_u64().unwrap_or(0),
         cycle_p50_ms: percentile(&cycles, 0.5),
         cycle_p99_ms: percentile(&cycles, 0.99),
+        stages: s["stage_ms"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(stage, v)| {
+                let v: Vec<f64> = v.as_array().into_iter().flatten().filter_map(|x| x.as_f64()).collect();
+                (stage.clone(), Spread { p50_ms: percentile(&v, 0.5), p99_ms: percentile(&v, 0.99) })
+            })
+            .collect(),
+        passes: passes.len(),
+        pass_p50_ms: percentile(&passes, 0.5),
+        pass_p99_ms: percentile(&passes, 0.99),
         decision_p50_ms: percentile(&decisions, 0.5),
         decision_p99_ms: percentile(&decisions, 0.99),
         goal_latency_p50_ms: percentile(&latency, 0.5),

@@ -160,6 +160,8 @@ impl Coordinator {
                 robots: vec![],
                 cycles: 0,
                 cycle_ms: vec![],
+                stage_ms: BTreeMap::new(),
+                pass_ms: vec![],
                 decision_ms: vec![],
                 pass_prediction_ms: vec![],
                 prediction_windows: (0, 0),
@@ -518,6 +520,9 @@ impl Coordinator {
                 }
                 PlanOutcome::Done | PlanOutcome::NoPath(_) => r.done = true,
             }
+        }
+        if planning {
+            self.report.pass_ms.push(ms(t_pass.elapsed()));
         }
         self.changed = false;
         let all_done = !self.robots.is_empty()

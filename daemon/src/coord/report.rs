@@ -99,6 +99,12 @@ pub struct CoordinatorReport {
     pub cycles: u64,
     /// Cycle durations (ms).
     pub cycle_ms: Vec<f64>,
+    /// Every timer cycle's stage times (ms), by stage (`frontiers`,
+    /// `segmentation`, `goal-check`, `assignment`).
+    pub stage_ms: BTreeMap<String, Vec<f64>>,
+    /// Assignment passes that planned at least one robot: their durations
+    /// (ms), the pass's shared work and every decision in it.
+    pub pass_ms: Vec<f64>,
     /// Per-robot decisions: planning latency (ms).
     pub decision_ms: Vec<f64>,
     /// Goal latency: feedback received → new goal sent (ms).

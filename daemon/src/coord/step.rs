@@ -133,6 +133,9 @@ impl Coordinator {
             let ta = Instant::now();
             self.assign(&mut out.send, now);
             self.last_stages.push(StageTime { stage: "assignment".into(), ms: ms(ta.elapsed()) });
+            for s in &self.last_stages {
+                self.report.stage_ms.entry(s.stage.clone()).or_default().push(s.ms);
+            }
             self.timers.cycle_ms = ms(t.elapsed());
             self.report.cycles += 1;
             self.report.cycle_ms.push(self.timers.cycle_ms);
