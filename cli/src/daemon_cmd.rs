@@ -56,6 +56,10 @@ pub struct DaemonArgs {
     /// How often to save the state (s).
     #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 2.0)]
     pub snapshot_every: f64,
+    /// A planning pass stops deciding after this long (ms; 0 = never); the
+    /// robots left are planned first in the next pass, a tick later.
+    #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 50.0)]
+    pub pass_budget_ms: f64,
     /// Print a progress line at most this often (s); 0 = never.
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 2.0)]
     pub progress_every: f64,
@@ -99,6 +103,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         expect_robots: args.expect_robots,
         state_dir: args.state_dir.clone(),
         snapshot_every_s: args.snapshot_every,
+        pass_budget_ms: args.pass_budget_ms,
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;

@@ -49,50 +49,90 @@ fn pieces(grid: &Grid, members: Vec<usize>, max_extent: u32) -> impl Iterator<It
 
 /// The linked groups of `cells` (members ascending), in the order their
 /// first cell comes in `cells`.
+///
+/// One sweep over the sorted cells joins each cell to the linked cells
+/// before it (a union–find): the cells of the `link` rows above it within
+/// `link` columns, found by one pointer per row offset that only moves
+/// forward, and those just before it in its own row. Memory and time are
+/// in the number of cells, not the map's size (a 1 km² map has 25 M cells
+/// and a few thousand frontier cells).
 fn linked_groups(grid: &Grid, cells: &[usize], link_cells: u32) -> Vec<Vec<usize>> {
     let w = grid.width() as usize;
-    // membership and visits by position in the sorted cells: memory in the
-    // frontier's size, not the map's (a 1 km² map has 25 M cells and a few
-    // thousand frontier cells); a cell's neighbours in one row are one
-    // contiguous run of them, found by one binary search
     let mut sorted = cells.to_vec();
     sorted.sort_unstable();
     sorted.dedup();
-    let mut seen = vec![false; sorted.len()];
-    let link = link_cells.max(1) as i64;
-    let mut groups = Vec::new();
-    let mut stack = Vec::new();
-    for &seed in cells {
-        let Ok(k) = sorted.binary_search(&seed) else { continue };
-        if seen[k] {
-            continue;
+    let n = sorted.len();
+    let link = link_cells.max(1) as usize;
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut ahead = vec![0usize; link + 1];
+    for k in 0..n {
+        let (r, c) = (sorted[k] / w, sorted[k] % w);
+        // earlier cells of its own row, up to `link` columns to the left
+        for j in (0..k).rev() {
+            if sorted[j] / w != r || c - sorted[j] % w > link {
+                break;
+            }
+            union(&mut parent, k, j);
         }
-        seen[k] = true;
-        stack.push(seed);
-        let mut members = Vec::new();
-        while let Some(i) = stack.pop() {
-            members.push(i);
-            let p = grid.pos(i);
-            let (c0, c1) = ((p.col as i64 - link).max(0), (p.col as i64 + link).min(w as i64 - 1));
-            for dr in -link..=link {
-                let rr = p.row as i64 + dr;
-                if !grid.contains(rr, c0) {
-                    continue;
-                }
-                let (lo, hi) = (rr as usize * w + c0 as usize, rr as usize * w + c1 as usize);
-                let from = sorted.partition_point(|&j| j < lo);
-                for (k, &j) in sorted[from..].iter().enumerate().take_while(|(_, &j)| j <= hi) {
-                    if j != i && !seen[from + k] {
-                        seen[from + k] = true;
-                        stack.push(j);
-                    }
-                }
+        for (d, next) in ahead.iter_mut().enumerate().skip(1) {
+            if r < d {
+                break;
+            }
+            let (lo, hi) = ((r - d) * w + c.saturating_sub(link), (r - d) * w + (c + link).min(w - 1));
+            while *next < k && sorted[*next] < lo {
+                *next += 1;
+            }
+            for j in (*next..k).take_while(|&j| sorted[j] <= hi) {
+                union(&mut parent, k, j);
             }
         }
-        members.sort_unstable();
-        groups.push(members);
     }
-    groups
+    // groups by their first (smallest) cell, members ascending
+    let mut group = vec![u32::MAX; n];
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut group_of = Vec::with_capacity(n);
+    for (k, &i) in sorted.iter().enumerate() {
+        let root = find(&mut parent, k);
+        if group[root] == u32::MAX {
+            group[root] = groups.len() as u32;
+            groups.push(Vec::new());
+        }
+        groups[group[root] as usize].push(i);
+        group_of.push(group[root]);
+    }
+    if cells.is_sorted() {
+        return groups;
+    }
+    // in the order their first cell comes in `cells`
+    let mut order = Vec::with_capacity(groups.len());
+    let mut placed = vec![false; groups.len()];
+    for i in cells {
+        if let Ok(k) = sorted.binary_search(i) {
+            let g = group_of[k] as usize;
+            if !std::mem::replace(&mut placed[g], true) {
+                order.push(g);
+            }
+        }
+    }
+    let mut groups: Vec<Option<Vec<usize>>> = groups.into_iter().map(Some).collect();
+    order.into_iter().filter_map(|g| groups[g].take()).collect()
+}
+
+/// The root of `k`'s set, halving the path on the way.
+fn find(parent: &mut [u32], mut k: usize) -> usize {
+    while parent[k] as usize != k {
+        parent[k] = parent[parent[k] as usize];
+        k = parent[k] as usize;
+    }
+    k
+}
+
+/// Join the sets of `a` and `b`: the larger root goes under the smaller.
+fn union(parent: &mut [u32], a: usize, b: usize) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra != rb {
+        parent[ra.max(rb)] = ra.min(rb) as u32;
+    }
 }
 
 /// A frontier's clusters, found once for a planning pass and kept by
@@ -131,6 +171,16 @@ impl FrontierClusters {
     /// The frontier these clusters are of (ascending).
     pub fn frontier(&self) -> &[usize] {
         &self.frontier
+    }
+
+    /// How many clusters there are.
+    pub fn len(&self) -> usize {
+        self.groups.iter().map(Vec::len).sum()
+    }
+
+    /// Whether there is no cluster.
+    pub fn is_empty(&self) -> bool {
+        self.groups.is_empty()
     }
 
     /// All the clusters, as [`cluster_frontiers`] gives them.

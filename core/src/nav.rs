@@ -356,33 +356,16 @@ pub fn reachable_mask(grid: &Grid, source: CellPos) -> Vec<bool> {
 }
 
 /// Label the connected components of free cells (robot moves). Returns a
-/// label per cell (`u32::MAX` for non-free cells) and the size of each label.
+/// label per cell (`u32::MAX` for non-free cells), numbered in row-major
+/// order of each component's first cell, and the size of each label.
+///
+/// A diagonal move needs both cells beside it free, so the robot's moves
+/// connect exactly the cells that 4-connected steps do: the labels are the
+/// free cells' 4-connected components, found run by run
+/// ([`crate::raster::components4`]).
 pub fn free_components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
-    let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
-    let mut label = vec![u32::MAX; cells.len()];
-    let mut sizes = Vec::new();
-    let mut stack = Vec::new();
-    for s in 0..cells.len() {
-        if cells[s] != Cell::Free || label[s] != u32::MAX {
-            continue;
-        }
-        let id = sizes.len() as u32;
-        label[s] = id;
-        stack.push(s);
-        let mut size = 0;
-        while let Some(i) = stack.pop() {
-            size += 1;
-            for_each_step(cells, w, h, i, |j, _| {
-                if label[j] == u32::MAX {
-                    label[j] = id;
-                    stack.push(j);
-                }
-            });
-        }
-        sizes.push(size);
-    }
-    (label, sizes)
+    crate::raster::components4(grid.width() as usize, grid.height() as usize, |i| cells[i] == Cell::Free)
 }
 
 /// Length in metres of a cell path (sum of straight and diagonal steps).
@@ -464,6 +447,48 @@ mod tests {
         let t = g.index(CellPos::new(2, 2));
         let part = distance_field(&g, CellPos::new(1, 1), &[t]);
         assert_eq!(part.cost[t], full.cost[t]);
+    }
+
+    /// Components the plain way: a search over the robot's own moves.
+    fn free_components_by_moves(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
+        let (w, h) = (grid.width() as usize, grid.height() as usize);
+        let cells = grid.cells();
+        let mut label = vec![u32::MAX; cells.len()];
+        let mut sizes = Vec::new();
+        let mut stack = Vec::new();
+        for s in 0..cells.len() {
+            if cells[s] != Cell::Free || label[s] != u32::MAX {
+                continue;
+            }
+            let id = sizes.len() as u32;
+            label[s] = id;
+            stack.push(s);
+            let mut size = 0;
+            while let Some(i) = stack.pop() {
+                size += 1;
+                for_each_step(cells, w, h, i, |j, _| {
+                    if label[j] == u32::MAX {
+                        label[j] = id;
+                        stack.push(j);
+                    }
+                });
+            }
+            sizes.push(size);
+        }
+        (label, sizes)
+    }
+
+    proptest::proptest! {
+        /// The run-based labels are those of a search over robot moves,
+        /// numbering and sizes included.
+        #[test]
+        fn free_components_follow_robot_moves(seed in 0u64..100_000, w in 1u32..40, h in 1u32..40) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let kinds = [Cell::Free, Cell::Free, Cell::Occupied, Cell::Unknown];
+            let cells: Vec<Cell> = (0..w * h).map(|_| kinds[rng.below(4) as usize]).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            proptest::prop_assert_eq!(free_components(&g), free_components_by_moves(&g));
+        }
     }
 
     proptest::proptest! {

@@ -41,7 +41,7 @@ use std::time::{Duration, Instant};
 use crate::error::Result;
 use p2x_core::clusters::FrontierClusters;
 use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
-use p2x_core::frontier::{cluster_frontiers, is_frontier_with, FrontierSet};
+use p2x_core::frontier::is_frontier_with;
 use p2x_core::paircost::PathCostCache;
 use p2x_core::predicted::Prediction;
 use p2x_core::segment::{segment_rooms, SegmentParams};
@@ -51,7 +51,7 @@ use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::Route;
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
-use pass::frontier_now;
+use pass::MapDerived;
 
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
@@ -67,13 +67,12 @@ pub struct Coordinator {
     config: CoordinatorConfig,
     instance: u64,
     merged: Option<Grid>,
-    /// The merged map's frontier cells, kept up to date tile by tile (built
-    /// on first use; `None` again whenever the map is replaced).
-    frontier: Option<FrontierSet>,
+    /// The frontier, its clusters and the free components of the merged map.
+    derived: MapDerived,
+    /// The robot a pass decided for last: a pass with a budget starts after it.
+    plan_after: RobotId,
     /// Path costs between frontier representatives, refreshed at each pass.
     costs: PathCostCache,
-    /// Blocks merged since the frontier set was last brought up to date.
-    frontier_dirty: Vec<(u32, u32, u32, u32)>,
     frame: Option<MapFrame>,
     robots: BTreeMap<RobotId, RobotEntry>,
     departed: Vec<RobotSummary>,
@@ -132,9 +131,9 @@ impl Coordinator {
             config,
             instance,
             merged: None,
-            frontier: None,
+            derived: MapDerived::default(),
+            plan_after: 0,
             costs: PathCostCache::default(),
-            frontier_dirty: Vec::new(),
             frame: None,
             robots: BTreeMap::new(),
             departed: Vec::new(),
@@ -346,7 +345,7 @@ impl Coordinator {
         };
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
         p2x_core::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
-        self.frontier_dirty.push((t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h));
+        self.derived.merged((t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h));
         if let Some(v) = self.view.as_mut() {
             v.merged(t.tx, t.ty, now);
         }
@@ -398,7 +397,6 @@ impl Coordinator {
         }
         // 1. feedback whose tiles are all merged ends the robot's goal
         let res = merged.resolution_m();
-        let mut latency_from: BTreeMap<RobotId, Instant> = BTreeMap::new();
         for r in self.robots.values_mut() {
             let merged_up_to = r.contiguous_seq();
             let Some((f, at)) = r.pending.take_if(|(f, _)| merged_up_to >= f.map_seq) else { continue };
@@ -409,7 +407,7 @@ impl Coordinator {
                 }
             }
             r.goal = None;
-            latency_from.insert(r.id, at);
+            r.freed_at = Some(at);
             self.changed = true;
         }
         // 2. every robot without a goal is planned (robots that found nothing
@@ -423,7 +421,7 @@ impl Coordinator {
         let planning = self.robots.values().any(needs_goal);
         let frontier = if planning {
             self.costs.refresh(merged, None);
-            frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config)
+            self.derived.frontier(merged, &self.config)
         } else {
             Vec::new()
         };
@@ -451,19 +449,30 @@ impl Coordinator {
         if let (Some(v), Some(rooms)) = (self.view.as_mut(), pass.rooms.as_ref()) {
             v.predicted(&rooms.seg.room);
         }
-        // free components once for the pass when the strategy looks at the
-        // nearest clusters only: each decision then settles a small field
-        let nearest = planning && self.robots.values().any(|r| needs_goal(r) && r.strategy.nearest_only().is_some());
-        let components = nearest.then(|| p2x_core::nav::free_components(merged).0);
-        // the frontier's clusters once: each decision reclusters only what its claims touch
-        let fp = &self.config.plan.frontier;
-        let clusters = planning.then(|| FrontierClusters::new(merged, &frontier, fp.link_cells, fp.max_extent_cells));
-        let shared = PlanContext {
-            components: components.as_deref(),
-            clusters: clusters.as_ref(),
-            ..pass.context(&frontier, Some(&self.costs))
+        // the frontier's clusters (each decision reclusters only what its
+        // claims touch) and, when the strategy looks at the nearest clusters
+        // only, the free components (each decision then settles a small
+        // field): found again only when the map changed
+        if planning {
+            let nearest = self.robots.values().any(|r| needs_goal(r) && r.strategy.nearest_only().is_some());
+            self.derived.refresh(merged, &frontier, &self.config, nearest);
+        }
+        let (clusters, components) = self.derived.shared();
+        let shared = PlanContext { components, clusters, ..pass.context(&frontier, Some(&self.costs)) };
+        // the robots after the last one planned come first (a pass may
+        // stop at its budget)
+        let budget = Duration::from_secs_f64(self.config.pass_budget_ms.max(0.0) / 1000.0);
+        let first = match budget.is_zero() {
+            true => 0,
+            false => ids.iter().position(|&id| id > self.plan_after).unwrap_or(0),
         };
-        for (k, id) in ids.into_iter().enumerate() {
+        let (mut cut_short, mut decided, t_decide) = (false, 0, Instant::now());
+        for (k, id) in ids.into_iter().enumerate().cycle().skip(first).take(self.robots.len()) {
+            // at least one decision a pass, whatever the pass's shared work took
+            if !budget.is_zero() && decided > 0 && t_decide.elapsed() >= budget {
+                cut_short = true;
+                break;
+            }
             let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             let Some(r) = self.robots.get(&id) else { continue };
             let on_map = merged.get(r.at) == Some(Cell::Free);
@@ -490,6 +499,7 @@ impl Coordinator {
                 }
             };
             self.report.decision_ms.push(ms(t0.elapsed()));
+            (self.plan_after, decided) = (id, decided + 1);
             tracing::debug!("robot {id} at ({}, {}): {:?}", r.at.row, r.at.col, outcome_name(&outcome));
             match outcome {
                 PlanOutcome::Goal(choice) => {
@@ -513,7 +523,7 @@ impl Coordinator {
                     };
                     out.push((Route::Downlink(id), Envelope::new(id, Message::Goal(goal))));
                     r.assign(plan_id, choice.target);
-                    if let Some(&at) = latency_from.get(&id) {
+                    if let Some(at) = r.freed_at.take() {
                         // the time since the feedback, planning included
                         self.report.goal_latency_ms.push(ms((now - at) + t_pass.elapsed()));
                     }
@@ -524,7 +534,8 @@ impl Coordinator {
         if planning {
             self.report.pass_ms.push(ms(t_pass.elapsed()));
         }
-        self.changed = false;
+        // robots passed over keep what made them due
+        self.changed = cut_short && self.changed;
         let all_done = !self.robots.is_empty()
             && self.robots.values().all(|r| r.goal.is_none() && r.pending.is_none() && r.done && r.has_map());
         if all_done && !waiting && !self.finished {
@@ -539,14 +550,9 @@ impl Coordinator {
         let mut stages = Vec::new();
         let t = Instant::now();
         let ignore = self.config.plan.frontier.ignore_wall_holes;
-        let frontier = frontier_now(&mut self.frontier, &mut self.frontier_dirty, merged, &self.config);
-        let clusters = cluster_frontiers(
-            merged,
-            &frontier,
-            self.config.plan.frontier.link_cells,
-            self.config.plan.frontier.max_extent_cells,
-        );
-        self.last_frontiers = clusters.len() as u32;
+        let frontier = self.derived.frontier(merged, &self.config);
+        self.derived.refresh(merged, &frontier, &self.config, false);
+        self.last_frontiers = self.derived.shared().0.map_or(0, FrontierClusters::len) as u32;
         stages.push(StageTime { stage: "frontiers".into(), ms: ms(t.elapsed()) });
         let t = Instant::now();
         let seg = segment_rooms(merged, &SegmentParams::default());

@@ -1,27 +1,90 @@
-//! What a planning pass shares: the merged map's frontier kept up to date,
-//! and the fleet's one model session.
+//! What a planning pass shares: what it derives from the merged map, kept
+//! from pass to pass, and the fleet's one model session.
 
 use crate::error::{CoordError, Result};
+use p2x_core::clusters::FrontierClusters;
 use p2x_core::frontier::FrontierSet;
+use p2x_core::nav::free_components;
 use p2x_core::Grid;
 
 use super::{Coordinator, CoordinatorConfig};
 
-/// The merged map's frontier cells: the set brought up to date with the
-/// blocks merged since it was last used (built in full the first time).
-pub(super) fn frontier_now(
-    set: &mut Option<FrontierSet>,
-    dirty: &mut Vec<(u32, u32, u32, u32)>,
-    merged: &Grid,
-    config: &CoordinatorConfig,
-) -> Vec<usize> {
-    let ignore = config.plan.frontier.ignore_wall_holes;
-    match set {
-        Some(s) => s.update_blocks(merged, dirty),
-        None => *set = Some(FrontierSet::new(merged, ignore)),
+/// What the planning passes derive from the merged map, kept from pass to
+/// pass: the frontier (brought up to date with the blocks merged since),
+/// and the frontier's clusters and the free components, found again only
+/// when a block was merged since they were found.
+#[derive(Debug, Default)]
+pub(super) struct MapDerived {
+    /// The merged map's frontier cells, kept up to date tile by tile (built
+    /// on first use; `None` again whenever the map is replaced).
+    frontier: Option<FrontierSet>,
+    /// Blocks merged since the frontier set was last brought up to date.
+    dirty: Vec<(u32, u32, u32, u32)>,
+    /// Bumped at every merged block and when the map is replaced.
+    version: u64,
+    clusters: Option<(u64, FrontierClusters)>,
+    components: Option<(u64, Vec<u32>)>,
+}
+
+impl MapDerived {
+    /// A block (row, col, width, height) of the merged map was merged.
+    pub(super) fn merged(&mut self, block: (u32, u32, u32, u32)) {
+        self.dirty.push(block);
+        self.version += 1;
     }
-    dirty.clear();
-    set.as_ref().map(FrontierSet::cells).unwrap_or_default()
+
+    /// The merged map was replaced (a resumed state): everything is found again.
+    pub(super) fn reset(&mut self) {
+        let version = self.version + 1;
+        *self = Self { version, ..Self::default() };
+    }
+
+    /// The merged map's frontier cells (ascending), the set brought up to
+    /// date with the blocks merged since it was last used (built in full
+    /// the first time).
+    pub(super) fn frontier(&mut self, merged: &Grid, config: &CoordinatorConfig) -> Vec<usize> {
+        let ignore = config.plan.frontier.ignore_wall_holes;
+        match &mut self.frontier {
+            Some(s) => {
+                // a tile merged again since is looked at once
+                self.dirty.sort_unstable();
+                self.dirty.dedup();
+                s.update_blocks(merged, &self.dirty);
+            }
+            None => self.frontier = Some(FrontierSet::new(merged, ignore)),
+        }
+        self.dirty.clear();
+        self.frontier.as_ref().map(FrontierSet::cells).unwrap_or_default()
+    }
+
+    /// The frontier cells as last brought up to date (none before the first pass).
+    pub(super) fn frontier_cells(&self) -> Vec<usize> {
+        self.frontier.as_ref().map(FrontierSet::cells).unwrap_or_default()
+    }
+
+    /// Bring the frontier's clusters (of `frontier`, from
+    /// [`MapDerived::frontier`] since the last merge) and, with
+    /// `components`, the free components up to date; they are then in
+    /// [`MapDerived::shared`].
+    pub(super) fn refresh(&mut self, merged: &Grid, frontier: &[usize], config: &CoordinatorConfig, components: bool) {
+        let v = self.version;
+        if self.clusters.as_ref().is_none_or(|(at, _)| *at != v) {
+            let fp = &config.plan.frontier;
+            self.clusters = Some((v, FrontierClusters::new(merged, frontier, fp.link_cells, fp.max_extent_cells)));
+        }
+        if components && self.components.as_ref().is_none_or(|(at, _)| *at != v) {
+            self.components = Some((v, free_components(merged).0));
+        }
+    }
+
+    /// The clusters and the components (where asked for) of the last
+    /// [`MapDerived::refresh`], if the map has not changed since.
+    pub(super) fn shared(&self) -> (Option<&FrontierClusters>, Option<&[u32]>) {
+        let now = |at: &u64| *at == self.version;
+        let clusters = self.clusters.as_ref().filter(|(at, _)| now(at)).map(|(_, c)| c);
+        let components = self.components.as_ref().filter(|(at, _)| now(at)).map(|(_, c)| c.as_slice());
+        (clusters, components)
+    }
 }
 
 impl Coordinator {

@@ -40,6 +40,9 @@ pub struct RobotEntry {
     pub goal: Option<SentGoal>,
     /// Feedback waiting for the tiles it refers to.
     pub pending: Option<(Feedback, Instant)>,
+    /// When the feedback that ended its last goal arrived, until it has a
+    /// new goal (the goal latency).
+    pub freed_at: Option<Instant>,
     /// The last plan for it found nothing.
     pub done: bool,
     /// Its own strategy (some keep state between decisions).
@@ -115,6 +118,7 @@ impl RobotEntry {
             resync_sent: None,
             goal: None,
             pending: None,
+            freed_at: None,
             done: false,
             strategy,
             decisions: 0,

@@ -42,6 +42,12 @@ pub struct CoordinatorConfig {
     pub state_dir: Option<std::path::PathBuf>,
     /// Save the state this often (s).
     pub snapshot_every_s: f64,
+    /// A planning pass stops deciding once its decisions have taken this
+    /// long (ms; 0 = never; one decision is always made): the robots left are planned first in the next pass, a tick
+    /// later, so a crowd waiting for goals never holds the loop (messages,
+    /// merges, the status) for long. 0 keeps runs reproducible (lockstep
+    /// missions, tests); the daemon sets it.
+    pub pass_budget_ms: f64,
 }
 
 impl Default for CoordinatorConfig {
@@ -60,6 +66,7 @@ impl Default for CoordinatorConfig {
             expect_robots: 0,
             state_dir: None,
             snapshot_every_s: 2.0,
+            pass_budget_ms: 0.0,
         }
     }
 }

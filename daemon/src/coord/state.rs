@@ -144,8 +144,7 @@ impl Coordinator {
         self.report.tiles = snap.tiles;
         self.frame = Some(f);
         self.merged = Some(merged);
-        self.frontier = None;
-        self.frontier_dirty.clear();
+        self.derived.reset();
         self.changed = true;
         tracing::info!(
             "resumed from {}: {} robots, {} departed, {} known cells",

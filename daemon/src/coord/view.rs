@@ -109,7 +109,7 @@ impl Coordinator {
             merged_tiles,
             rooms: self.rooms.as_deref().map(|r| (rooms_version, r)),
             predicted_rooms: log.and_then(|v| v.predicted_rooms.as_deref().map(|r| (v.predicted_version, r))),
-            frontier: self.frontier.as_ref().map(|f| f.cells()).unwrap_or_default(),
+            frontier: self.derived.frontier_cells(),
             robots,
             finished: self.finished,
         })
