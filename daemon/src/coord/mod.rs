@@ -30,6 +30,7 @@
 mod pass;
 mod registry;
 mod report;
+mod rooms;
 mod run;
 mod state;
 mod step;
@@ -44,7 +45,6 @@ use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::paircost::PathCostCache;
 use p2x_core::predicted::Prediction;
-use p2x_core::segment::{segment_rooms, SegmentParams};
 use p2x_core::strategy::BlacklistDisc;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
@@ -52,6 +52,7 @@ use p2x_protocol::bus::Route;
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
 use pass::MapDerived;
+pub use rooms::{ObservedRooms, SegmentRequest};
 
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
@@ -71,6 +72,10 @@ pub struct Coordinator {
     derived: MapDerived,
     /// The robot a pass decided for last: a pass with a budget starts after it.
     plan_after: RobotId,
+    /// The map to segment apart, for the next outputs.
+    segment: Option<SegmentRequest>,
+    /// A segmentation asked for has not come back.
+    segmenting: bool,
     /// Path costs between frontier representatives, refreshed at each pass.
     costs: PathCostCache,
     frame: Option<MapFrame>,
@@ -133,6 +138,8 @@ impl Coordinator {
             merged: None,
             derived: MapDerived::default(),
             plan_after: 0,
+            segment: None,
+            segmenting: false,
             costs: PathCostCache::default(),
             frame: None,
             robots: BTreeMap::new(),
@@ -554,15 +561,18 @@ impl Coordinator {
         self.derived.refresh(merged, &frontier, &self.config, false);
         self.last_frontiers = self.derived.shared().0.map_or(0, FrontierClusters::len) as u32;
         stages.push(StageTime { stage: "frontiers".into(), ms: ms(t.elapsed()) });
-        let t = Instant::now();
-        let seg = segment_rooms(merged, &SegmentParams::default());
-        let graph = p2x_core::rooms::RoomGraph::build(merged, &seg, &frontier);
-        stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
-        self.open_rooms = graph.graph.node_weights().filter(|r| r.has_frontier).count() as u32;
-        self.rooms = Some(seg.room);
-        if let Some(v) = self.view.as_mut() {
-            v.rooms_version += 1;
+        let request = SegmentRequest { map: merged.clone(), frontier };
+        if !self.config.segment_apart {
+            let t = Instant::now();
+            let rooms = ObservedRooms { ms: 0.0, ..request.segment() };
+            stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
+            self.take_rooms(rooms);
+        } else if !self.segmenting {
+            // the run loop segments it on its own worker; one at a time
+            self.segmenting = true;
+            self.segment = Some(request);
         }
+        let Some(merged) = self.merged.as_ref() else { return stages };
         let t = Instant::now();
         for r in self.robots.values_mut() {
             let Some(g) = r.goal.as_mut() else { continue };

@@ -48,6 +48,10 @@ pub struct CoordinatorConfig {
     /// merges, the status) for long. 0 keeps runs reproducible (lockstep
     /// missions, tests); the daemon sets it.
     pub pass_budget_ms: f64,
+    /// Ask the shell to segment the observed map (`Outputs::segment`, the
+    /// rooms back as `Event::Rooms`) instead of segmenting it inside the
+    /// cycle; the run loop sets it.
+    pub segment_apart: bool,
 }
 
 impl Default for CoordinatorConfig {
@@ -67,6 +71,7 @@ impl Default for CoordinatorConfig {
             state_dir: None,
             snapshot_every_s: 2.0,
             pass_budget_ms: 0.0,
+            segment_apart: false,
         }
     }
 }

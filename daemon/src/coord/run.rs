@@ -12,7 +12,7 @@ use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
 
-use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, Outputs};
+use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, ObservedRooms, Outputs};
 use crate::view::{Observer, OBSERVE_EVERY};
 
 /// How long the loop waits for a message before it ticks the state machine.
@@ -62,6 +62,9 @@ async fn run_async(
     let t0 = Instant::now();
     let status_every = duration_s(config.status_every_s);
     let state_dir = config.state_dir.clone();
+    // the observed rooms are found on a worker of their own, off the cycle
+    let config = CoordinatorConfig { segment_apart: true, ..config };
+    let (rooms_tx, mut rooms_rx) = tokio::sync::mpsc::unbounded_channel();
     let mut c = Coordinator::new(config, instance, t0);
     if let Some(dir) = &state_dir {
         c.load_state(dir, t0)?;
@@ -78,9 +81,10 @@ async fn run_async(
         observer: observer.map(|o| -> &mut dyn Observer { o }),
         observed: None,
         last_status: None,
+        rooms: rooms_tx,
     };
     let c = tokio::select! {
-        r = drive(&mut shell, c, &inbox, presence.as_ref(), shutdown) => r?,
+        r = drive(&mut shell, c, &inbox, presence.as_ref(), &mut rooms_rx, shutdown) => r?,
         () = beat.run(bus, status_every) => unreachable!("the heartbeat never ends"),
     };
     // what already arrived is merged and counted, not dropped with the process
@@ -114,6 +118,8 @@ struct Shell<'a> {
     /// When the observer last saw the state.
     observed: Option<Instant>,
     last_status: Option<CoordinatorStatus>,
+    /// Where the segmentation worker sends the rooms it found.
+    rooms: tokio::sync::mpsc::UnboundedSender<ObservedRooms>,
 }
 
 impl Shell<'_> {
@@ -128,6 +134,14 @@ impl Shell<'_> {
             if self.observer.is_some() {
                 self.last_status = Some(s.clone());
             }
+        }
+        if let Some(request) = out.segment {
+            let tx = self.rooms.clone();
+            tokio::task::spawn_blocking(move || {
+                let t = Instant::now();
+                let rooms = request.segment();
+                let _ = tx.send(ObservedRooms { ms: t.elapsed().as_secs_f64() * 1e3, ..rooms });
+            });
         }
         if let Some(dir) = self.state_dir.filter(|_| out.save_state) {
             if let Err(e) = c.save_state(dir) {
@@ -223,6 +237,7 @@ async fn drive(
     mut c: Coordinator,
     inbox: &Inbox,
     presence: Option<&Inbox<Presence>>,
+    rooms: &mut tokio::sync::mpsc::UnboundedReceiver<ObservedRooms>,
     shutdown: &AtomicBool,
 ) -> Result<Coordinator> {
     let bus = shell.bus;
@@ -237,6 +252,7 @@ async fn drive(
                 None => return Err(CoordError::BusClosed(bus.name())),
             },
             Some(Presence::Left(id)) = next_of(presence) => left = Some(Event::Left(id)),
+            Some(r) = rooms.recv() => events.push(Event::Rooms(r)),
             () = tokio::time::sleep(TICK) => {}
         }
         // a robot's last messages before its departure: messages come first

@@ -28,6 +28,9 @@ pub enum Event {
     /// The daemon is stopping (a signal): the robots are told if
     /// exploration is not finished.
     Shutdown,
+    /// The observed rooms of the map an earlier step asked to segment
+    /// ([`Outputs::segment`]).
+    Rooms(super::ObservedRooms),
 }
 
 /// What one step asks of the shell.
@@ -40,6 +43,9 @@ pub struct Outputs {
     pub status: Option<CoordinatorStatus>,
     /// Write the state snapshot now (the shell owns the files).
     pub save_state: bool,
+    /// Segment this map apart and step the rooms back in as
+    /// [`Event::Rooms`] (only with `CoordinatorConfig::segment_apart`).
+    pub segment: Option<super::SegmentRequest>,
     /// The run is over: exploration finished and the robots had time to
     /// say bye, the runtime limit passed, or a shutdown was asked for.
     pub stop: bool,
@@ -86,6 +92,7 @@ impl Coordinator {
             }
             Event::VersionMismatch(id, version) => self.refuse_version(&mut out.send, id, version, now),
             Event::Tick => self.tick(&mut out, now),
+            Event::Rooms(rooms) => self.take_rooms(rooms),
             Event::Shutdown => {
                 if !self.finished {
                     // the robots go on alone and join the next coordinator
@@ -130,6 +137,7 @@ impl Coordinator {
             self.timers.last_cycle = now;
             let t = Instant::now();
             self.last_stages = self.cycle(&mut out.send);
+            out.segment = self.segment.take();
             let ta = Instant::now();
             self.assign(&mut out.send, now);
             self.last_stages.push(StageTime { stage: "assignment".into(), ms: ms(ta.elapsed()) });

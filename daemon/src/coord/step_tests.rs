@@ -296,3 +296,50 @@ fn a_pass_predicts_once_whatever_the_number_of_robots() {
     }
     assert!(seen[0] > 0 && seen[0] == seen[1], "windows for 1 and 3 robots: {seen:?}");
 }
+
+#[test]
+fn the_rooms_are_segmented_apart_one_map_at_a_time_and_shown_when_back() {
+    let map = corridor(false, false);
+    let mut inline = Clocked::new(config());
+    let mut apart = Clocked::new(CoordinatorConfig { segment_apart: true, ..config() });
+    for k in [&mut inline, &mut apart] {
+        k.join(1, &map, cell_at(3, 18));
+    }
+    assert!(inline.at(0.6).tick().segment.is_none(), "inline: segmented in the cycle");
+    let request = apart.at(0.6).tick().segment.expect("apart: a map to segment");
+    assert_eq!(request.map, map);
+    assert!(apart.at(1.2).tick().segment.is_none(), "one at a time: the first has not come back");
+    let rooms = request.segment();
+    assert!(rooms.open_rooms > 0);
+    apart.step(Event::Rooms(rooms.clone()));
+    assert_eq!(apart.c.rooms.as_ref(), inline.c.rooms.as_ref(), "the same rooms as inline");
+    assert_eq!(apart.c.status(0.0).open_rooms, inline.c.status(0.0).open_rooms);
+    assert!(apart.at(1.8).tick().segment.is_some(), "back: the next cycle asks again");
+    // rooms of a map of another size (replaced since) are not taken
+    apart.step(Event::Rooms(ObservedRooms { room: vec![0; 3], ..rooms }));
+    assert_eq!(apart.c.rooms.as_ref().map(Vec::len), Some(map.len()));
+}
+
+#[test]
+fn a_pass_over_budget_leaves_the_robots_left_to_the_next_one_in_turn() {
+    let map = corridor(false, false);
+    // any decision uses up the budget: one robot a pass
+    let mut k = Clocked::new(CoordinatorConfig { pass_budget_ms: 1e-3, ..config() });
+    for id in 1..=3 {
+        k.join(id, &map, cell_at(3, 16 + id));
+    }
+    let mut order = Vec::new();
+    for n in 0..3 {
+        let out = k.at(0.6 + 0.01 * f64::from(n)).tick();
+        let planned: Vec<RobotId> = (1..=3).filter(|&id| goal(&out, id).is_some()).collect();
+        assert_eq!(planned.len(), 1, "pass {n}: {planned:?}");
+        order.extend(planned);
+    }
+    assert_eq!(order, vec![1, 2, 3], "each in turn");
+    let mut unbounded = Clocked::new(config());
+    for id in 1..=3 {
+        unbounded.join(id, &map, cell_at(3, 16 + id));
+    }
+    let out = unbounded.at(0.6).tick();
+    assert_eq!((1..=3).filter(|&id| goal(&out, id).is_some()).count(), 3, "no budget: all in one pass");
+}
