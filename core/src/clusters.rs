@@ -138,37 +138,59 @@ fn union(parent: &mut [u32], a: usize, b: usize) {
 /// A frontier's clusters, found once for a planning pass and kept by
 /// linked group, so that each decision's clusters of the frontier less its
 /// claims ([`FrontierClusters::without`]) recluster only the groups a
-/// claim touches.
+/// claim touches. Cells can also be left out for good
+/// ([`FrontierClusters::leave_out`]: the claims every decision of a pass
+/// shares, as goals are handed out).
 #[derive(Debug, Clone, Default)]
 pub struct FrontierClusters {
     /// The frontier, ascending.
     frontier: Vec<usize>,
     /// The group of each frontier cell (by position in `frontier`).
     group_of: Vec<u32>,
-    /// Each group's clusters, groups in ascending order of their first cell.
+    /// The cells left out for good (by position in `frontier`).
+    gone: Vec<bool>,
+    /// Each group's clusters (empty when every cell of it is gone).
     groups: Vec<Vec<FrontierCluster>>,
     link_cells: u32,
     max_extent_cells: u32,
+}
+
+/// The first (smallest) cell of a group's clusters.
+fn first_cell(clusters: &[FrontierCluster]) -> usize {
+    clusters.iter().filter_map(|c| c.cells.first()).min().copied().unwrap_or(usize::MAX)
 }
 
 impl FrontierClusters {
     /// The clusters of `frontier` (ascending linear indices of `grid`), as
     /// [`cluster_frontiers`] finds them.
     pub fn new(grid: &Grid, frontier: &[usize], link_cells: u32, max_extent_cells: u32) -> Self {
-        let mut group_of = vec![0u32; frontier.len()];
-        let mut groups = Vec::new();
-        for (g, members) in linked_groups(grid, frontier, link_cells).into_iter().enumerate() {
-            for i in &members {
-                if let Ok(k) = frontier.binary_search(i) {
-                    group_of[k] = g as u32;
-                }
-            }
-            groups.push(pieces(grid, members, max_extent_cells).collect());
+        let mut c = Self {
+            frontier: frontier.to_vec(),
+            group_of: vec![0; frontier.len()],
+            gone: vec![false; frontier.len()],
+            groups: Vec::new(),
+            link_cells,
+            max_extent_cells,
+        };
+        let groups = linked_groups(grid, frontier, link_cells);
+        c.groups = vec![Vec::new(); groups.len()];
+        for (g, members) in groups.into_iter().enumerate() {
+            c.set_group(grid, g, members);
         }
-        Self { frontier: frontier.to_vec(), group_of, groups, link_cells, max_extent_cells }
+        c
     }
 
-    /// The frontier these clusters are of (ascending).
+    /// Group `g` is `members` (ascending): its cells point to it, its clusters are cut.
+    fn set_group(&mut self, grid: &Grid, g: usize, members: Vec<usize>) {
+        for i in &members {
+            if let Ok(k) = self.frontier.binary_search(i) {
+                self.group_of[k] = g as u32;
+            }
+        }
+        self.groups[g] = pieces(grid, members, self.max_extent_cells).collect();
+    }
+
+    /// The frontier these clusters are of (ascending), left-out cells included.
     pub fn frontier(&self) -> &[usize] {
         &self.frontier
     }
@@ -180,27 +202,60 @@ impl FrontierClusters {
 
     /// Whether there is no cluster.
     pub fn is_empty(&self) -> bool {
-        self.groups.is_empty()
+        self.len() == 0
     }
 
-    /// All the clusters, as [`cluster_frontiers`] gives them.
+    /// All the clusters, as [`cluster_frontiers`] gives them for the cells
+    /// not left out.
     pub fn all(&self) -> Vec<FrontierCluster> {
-        self.groups.iter().flatten().cloned().collect()
+        let mut groups: Vec<&Vec<FrontierCluster>> = self.groups.iter().filter(|g| !g.is_empty()).collect();
+        groups.sort_by_key(|g| first_cell(g));
+        groups.into_iter().flatten().cloned().collect()
+    }
+
+    /// Leave out for good the cells marked in `removed` (by position in
+    /// [`FrontierClusters::frontier`]): the groups they were in are
+    /// clustered again, and [`FrontierClusters::all`] and
+    /// [`FrontierClusters::without`] no longer see them.
+    pub fn leave_out(&mut self, grid: &Grid, removed: &[bool]) {
+        let mut touched = Vec::new();
+        for (k, _) in removed.iter().enumerate().filter(|(_, &r)| r) {
+            if !std::mem::replace(&mut self.gone[k], true) {
+                touched.push(self.group_of[k] as usize);
+            }
+        }
+        touched.sort_unstable();
+        touched.dedup();
+        for g in touched {
+            let mut left: Vec<usize> = self.groups[g].iter().flat_map(|c| c.cells.iter().copied()).collect();
+            left.retain(|i| self.frontier.binary_search(i).is_ok_and(|k| !self.gone[k]));
+            left.sort_unstable();
+            self.groups[g].clear();
+            for (n, members) in linked_groups(grid, &left, self.link_cells).into_iter().enumerate() {
+                let at = if n == 0 { g } else { self.groups.len() };
+                if n > 0 {
+                    self.groups.push(Vec::new());
+                }
+                self.set_group(grid, at, members);
+            }
+        }
     }
 
     /// The clusters of the frontier without the cells marked in `removed`
-    /// (by position in [`FrontierClusters::frontier`]): equal, in order,
-    /// to [`cluster_frontiers`] of the cells kept. Groups with no cell
-    /// removed keep their clusters; the others are clustered again.
+    /// (by position in [`FrontierClusters::frontier`]) and those left out:
+    /// equal, in order, to [`cluster_frontiers`] of the cells kept. Groups
+    /// with no cell removed keep their clusters; the others are clustered
+    /// again.
     pub fn without(&self, grid: &Grid, removed: &[bool]) -> Vec<FrontierCluster> {
         let mut touched = vec![false; self.groups.len()];
-        for (k, _) in removed.iter().enumerate().filter(|(_, &r)| r) {
+        let newly = |k: usize| removed.get(k).copied().unwrap_or(false) && !self.gone[k];
+        for k in (0..self.frontier.len()).filter(|&k| newly(k)) {
             touched[self.group_of[k] as usize] = true;
         }
         let mut kept: Vec<Vec<usize>> = vec![Vec::new(); self.groups.len()];
         for (k, &i) in self.frontier.iter().enumerate() {
             let g = self.group_of[k] as usize;
-            if touched[g] && !removed.get(k).copied().unwrap_or(false) {
+            if touched[g] && !self.gone[k] && !newly(k) {
                 kept[g].push(i);
             }
         }
@@ -208,8 +263,9 @@ impl FrontierClusters {
         let mut out: Vec<(usize, Vec<FrontierCluster>)> = Vec::with_capacity(self.groups.len());
         for (g, clusters) in self.groups.iter().enumerate() {
             if !touched[g] {
-                let first = clusters.iter().filter_map(|c| c.cells.first()).min().copied().unwrap_or(0);
-                out.push((first, clusters.clone()));
+                if !clusters.is_empty() {
+                    out.push((first_cell(clusters), clusters.clone()));
+                }
                 continue;
             }
             for members in linked_groups(grid, &kept[g], self.link_cells) {
@@ -378,6 +434,20 @@ mod tests {
             // a few cells or many removed, sometimes none
             let removed: Vec<bool> = f.iter().map(|_| rng.below(8) < cut).collect();
             let left: Vec<usize> = f.iter().zip(&removed).filter(|(_, &r)| !r).map(|(&i, _)| i).collect();
+            proptest::prop_assert_eq!(pass.without(&g, &removed), cluster_frontiers(&g, &left, link, extent));
+            // cells left out for good, in two rounds, then more removed for one decision
+            let mut pass = pass;
+            let mut gone = vec![false; f.len()];
+            for _ in 0..2 {
+                let round: Vec<bool> = f.iter().map(|_| rng.below(8) < cut).collect();
+                pass.leave_out(&g, &round);
+                gone.iter_mut().zip(&round).for_each(|(g, &r)| *g |= r);
+                let left: Vec<usize> = f.iter().zip(&gone).filter(|(_, &r)| !r).map(|(&i, _)| i).collect();
+                proptest::prop_assert_eq!(pass.all(), cluster_frontiers(&g, &left, link, extent));
+                proptest::prop_assert_eq!(pass.len(), pass.all().len());
+            }
+            let both: Vec<bool> = gone.iter().zip(&removed).map(|(&a, &b)| a || b).collect();
+            let left: Vec<usize> = f.iter().zip(&both).filter(|(_, &r)| !r).map(|(&i, _)| i).collect();
             proptest::prop_assert_eq!(pass.without(&g, &removed), cluster_frontiers(&g, &left, link, extent));
         }
     }

@@ -120,6 +120,11 @@ pub struct PlanContext<'a> {
     /// the pass with `params.frontier`'s link and extent): each decision
     /// clusters again only the groups its claims touch.
     pub clusters: Option<&'a FrontierClusters>,
+    /// `clusters` with exactly this decision's claims (the discs of
+    /// `claim_radius_m` around the goals it is given as claimed) and its
+    /// blacklist left out ([`FrontierClusters::leave_out`]), kept by a
+    /// pass as it hands out goals: the decision then clusters nothing.
+    pub claimed: Option<&'a FrontierClusters>,
     /// This robot's rooms from the pass's room allocation
     /// ([`crate::allocate`]): frontiers in other robots' rooms are left out
     /// of its candidates, and taken back, as claims are, when its own rooms
@@ -215,6 +220,7 @@ impl SharedPass {
             rooms: self.rooms.as_ref().filter(|_| self.predicted.is_some()),
             components: None,
             clusters: None,
+            claimed: None,
             allotted: None,
         }
     }
@@ -262,12 +268,16 @@ pub fn plan_robot_in(
     let mut shares_claim = false;
     // the clusters of the whole frontier (`None`) or of some of its cells,
     // less the discs: from the pass's clusters where it has them
-    let clusters_of = |cells: Option<Vec<usize>>, discs: &[BlacklistDisc]| match (cells, ctx.clusters) {
-        (None, Some(pass)) => pass.without(plan_map, &in_discs(plan_map, pass.frontier(), discs)),
-        (cells, _) => {
-            let mut cells = cells.unwrap_or_else(|| frontier.clone());
-            retain_outside_discs(plan_map, &mut cells, discs);
-            cluster_frontiers(plan_map, &cells, params.frontier.link_cells, params.frontier.max_extent_cells)
+    let clusters_of = |cells: Option<Vec<usize>>, with_claims: bool| {
+        let discs = if with_claims { &claims[..] } else { blacklist };
+        match (cells, ctx.clusters, ctx.claimed) {
+            (None, _, Some(claimed)) if with_claims => claimed.all(),
+            (None, Some(pass), _) => pass.without(plan_map, &in_discs(plan_map, pass.frontier(), discs)),
+            (cells, _, _) => {
+                let mut cells = cells.unwrap_or_else(|| frontier.clone());
+                retain_outside_discs(plan_map, &mut cells, discs);
+                cluster_frontiers(plan_map, &cells, params.frontier.link_cells, params.frontier.max_extent_cells)
+            }
         }
     };
     // a strategy that looks at the nearest clusters only gets those (and
@@ -280,15 +290,15 @@ pub fn plan_robot_in(
     // its own rooms first, when it has some and they hold a candidate
     let own = ctx.allotted.filter(|a| !a.rooms.is_empty()).and_then(|a| {
         let cells: Vec<usize> = frontier.iter().copied().filter(|&i| a.allows(i)).collect();
-        let cand = prepare(clusters_of(Some(cells), &claims));
+        let cand = prepare(clusters_of(Some(cells), true));
         (!cand.clusters.is_empty()).then_some(cand)
     });
     let mut cand = match own {
         Some(cand) => cand,
-        None => prepare(clusters_of(None, &claims)),
+        None => prepare(clusters_of(None, true)),
     };
     if cand.clusters.is_empty() && !claimed.is_empty() {
-        cand = prepare(clusters_of(None, blacklist));
+        cand = prepare(clusters_of(None, false));
         shares_claim = true;
     }
     cand.shared = ctx;
@@ -393,11 +403,21 @@ mod tests {
             let (link, extent) = (params.frontier.link_cells, params.frontier.max_extent_cells);
             let clusters = FrontierClusters::new(&map, &frontier, link, extent);
             let whole = plan_robot(&map, at, &claimed, &blacklist, &mut Nearest, &params, 1);
-            for pass_clusters in [None, Some(&clusters)] {
+            // the pass's clusters with these claims and the blacklist left out
+            let res = map.resolution_m();
+            let discs: Vec<BlacklistDisc> = blacklist
+                .iter()
+                .copied()
+                .chain(claimed.iter().map(|&c| BlacklistDisc { centre: c, radius_cells: params.claim_radius_m / res }))
+                .collect();
+            let mut left_out = clusters.clone();
+            left_out.leave_out(&map, &in_discs(&map, &frontier, &discs));
+            for (pass_clusters, claimed_clusters) in [(None, None), (Some(&clusters), None), (Some(&clusters), Some(&left_out))] {
                 let ctx = PlanContext {
                     frontier: Some(&frontier),
                     components: Some(&components),
                     clusters: pass_clusters,
+                    claimed: claimed_clusters,
                     ..Default::default()
                 };
                 let near = plan_robot_in(&map, &ctx, at, &claimed, &blacklist, &mut Nearest, &params, 1);

@@ -45,7 +45,7 @@ use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::paircost::PathCostCache;
 use p2x_core::predicted::Prediction;
-use p2x_core::strategy::BlacklistDisc;
+use p2x_core::strategy::{in_discs, BlacklistDisc};
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::Route;
@@ -466,6 +466,23 @@ impl Coordinator {
         }
         let (clusters, components) = self.derived.shared();
         let shared = PlanContext { components, clusters, ..pass.context(&frontier, Some(&self.costs)) };
+        // and those clusters less the blacklist and every goal's claim, kept
+        // as the pass hands out goals: a decision's claims are every other
+        // robot's goal, and a robot planned has none
+        let res = merged.resolution_m();
+        let claim = |c: CellPos| BlacklistDisc { centre: c, radius_cells: self.config.plan.claim_radius_m / res };
+        let mut claimed_clusters = clusters.filter(|_| planning && self.config.plan.robot_radius_m <= 0.0).map(|c| {
+            let goals = self.robots.values().filter_map(|r| r.goal.as_ref().map(|g| claim(g.target)));
+            let discs: Vec<BlacklistDisc> = self.blacklist.iter().copied().chain(goals).collect();
+            let mut c = c.clone();
+            c.leave_out(merged, &in_discs(merged, &frontier, &discs));
+            c
+        });
+        let leave_out = |c: &mut Option<FrontierClusters>, disc: BlacklistDisc| {
+            if let Some(c) = c.as_mut() {
+                c.leave_out(merged, &in_discs(merged, &frontier, &[disc]));
+            }
+        };
         // the robots after the last one planned come first (a pass may
         // stop at its budget)
         let budget = Duration::from_secs_f64(self.config.pass_budget_ms.max(0.0) / 1000.0);
@@ -480,7 +497,6 @@ impl Coordinator {
                 cut_short = true;
                 break;
             }
-            let ctx = PlanContext { allotted: pass.allotment(k), ..shared };
             let Some(r) = self.robots.get(&id) else { continue };
             let on_map = merged.get(r.at) == Some(Cell::Free);
             let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed);
@@ -496,11 +512,12 @@ impl Coordinator {
                     p2x_core::rng::mix_seed(&[self.config.seed ^ (u64::from(id.saturating_sub(1)) << 32), r.decisions]);
                 r.decisions += 1;
                 let plan = &self.config.plan;
+                let ctx = PlanContext { allotted: pass.allotment(k), claimed: claimed_clusters.as_ref(), ..shared };
                 match plan_robot_in(merged, &ctx, r.at, &claimed, &self.blacklist, r.strategy.as_mut(), plan, seed) {
                     PlanOutcome::NoPath(t) => {
-                        let res = merged.resolution_m();
-                        self.blacklist
-                            .push(BlacklistDisc { centre: t, radius_cells: self.config.blacklist_radius_m / res });
+                        let disc = BlacklistDisc { centre: t, radius_cells: self.config.blacklist_radius_m / res };
+                        self.blacklist.push(disc);
+                        leave_out(&mut claimed_clusters, disc);
                     }
                     other => break other,
                 }
@@ -530,6 +547,7 @@ impl Coordinator {
                     };
                     out.push((Route::Downlink(id), Envelope::new(id, Message::Goal(goal))));
                     r.assign(plan_id, choice.target);
+                    leave_out(&mut claimed_clusters, claim(choice.target));
                     if let Some(at) = r.freed_at.take() {
                         // the time since the feedback, planning included
                         self.report.goal_latency_ms.push(ms((now - at) + t_pass.elapsed()));
