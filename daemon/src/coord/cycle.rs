@@ -1,0 +1,49 @@
+//! The timer cycle: the frontier and its clusters brought up to date, the
+//! observed rooms (inline, or asked of the run loop's worker), and the
+//! goals another robot has cleared cancelled.
+
+use std::time::Instant;
+
+use p2x_core::clusters::FrontierClusters;
+use p2x_core::frontier::is_frontier_with;
+use p2x_protocol::bus::Route;
+use p2x_protocol::msg::*;
+
+use super::{ms, Coordinator, Outbox, SegmentRequest};
+
+impl Coordinator {
+    /// The timer cycle: frontiers, rooms, goals another robot has cleared.
+    pub(super) fn cycle(&mut self, out: &mut Outbox) -> Vec<StageTime> {
+        let Some(merged) = self.merged.as_ref() else { return vec![] };
+        let mut stages = Vec::new();
+        let t = Instant::now();
+        let ignore = self.config.plan.frontier.ignore_wall_holes;
+        let frontier = self.derived.frontier(merged, &self.config);
+        self.derived.refresh(merged, &frontier, &self.config, false);
+        self.last_frontiers = self.derived.shared().0.map_or(0, FrontierClusters::len) as u32;
+        stages.push(StageTime { stage: "frontiers".into(), ms: ms(t.elapsed()) });
+        let request = SegmentRequest { map: merged.clone(), frontier };
+        if !self.config.segment_apart {
+            let t = Instant::now();
+            let rooms = request.segment();
+            stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
+            self.take_rooms(rooms);
+        } else if !self.segmenting {
+            // the run loop segments it on its own worker; one at a time
+            self.segmenting = true;
+            self.segment = Some(request);
+        }
+        let Some(merged) = self.merged.as_ref() else { return stages };
+        let t = Instant::now();
+        for r in self.robots.values_mut() {
+            let Some(g) = r.goal.as_mut() else { continue };
+            if r.pending.is_none() && !g.cancelled && !is_frontier_with(merged, g.target, ignore) {
+                // another robot saw it: stop the robot, plan again from where it reports standing
+                g.cancelled = true;
+                out.push((Route::Downlink(r.id), Envelope::new(r.id, Message::CancelGoal(g.plan_id))));
+            }
+        }
+        stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
+        stages
+    }
+}
