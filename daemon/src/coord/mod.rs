@@ -485,7 +485,7 @@ impl Coordinator {
         };
         // the robots after the last one planned come first (a pass may
         // stop at its budget)
-        let budget = Duration::from_secs_f64(self.config.pass_budget_ms.max(0.0) / 1000.0);
+        let budget = p2x_protocol::validate::duration_s(self.config.pass_budget_ms / 1000.0);
         let first = match budget.is_zero() {
             true => 0,
             false => ids.iter().position(|&id| id > self.plan_after).unwrap_or(0),
