@@ -215,12 +215,11 @@ pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n
     if grid.get(source) != Some(Cell::Free) || n == 0 {
         return (DistanceField { cost, source, width: w }, if n == 0 { 0 } else { UNREACHABLE });
     }
-    let mut is_target = vec![false; cells.len()];
-    for &t in targets {
-        if let Some(x) = is_target.get_mut(t) {
-            *x = true;
-        }
-    }
+    // the targets sorted, each counted once: a binary search per settled
+    // cell instead of a map-sized flag array to fill and clear
+    let mut targets: Vec<usize> = targets.to_vec();
+    targets.sort_unstable();
+    targets.dedup();
     let (mut found, mut bound) = (0, UNREACHABLE);
     let s = grid.index(source);
     let mut queue = BucketQueue::new();
@@ -234,7 +233,8 @@ pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n
         if d > cost[i] {
             continue;
         }
-        if std::mem::take(&mut is_target[i]) {
+        // (a cell gets here once: at its final cost)
+        if targets.binary_search(&i).is_ok() {
             found += 1;
             if found == n {
                 bound = d;

@@ -426,8 +426,14 @@ impl Coordinator {
         let needs_goal =
             |r: &RobotEntry| r.goal.is_none() && r.pending.is_none() && r.has_map() && (!r.done || changed);
         let planning = self.robots.values().any(needs_goal);
+        // a strategy that looks only at its nearest clusters (by its own
+        // path costs) needs no pair costs: they are kept for the others
+        let nearest = |r: &RobotEntry| r.strategy.nearest_only().is_some();
+        let pair_costs = self.robots.values().any(|r| needs_goal(r) && !nearest(r));
         let frontier = if planning {
-            self.costs.refresh(merged, None);
+            if pair_costs {
+                self.costs.refresh(merged, None);
+            }
             self.derived.frontier(merged, &self.config)
         } else {
             Vec::new()
@@ -461,11 +467,12 @@ impl Coordinator {
         // only, the free components (each decision then settles a small
         // field): found again only when the map changed
         if planning {
-            let nearest = self.robots.values().any(|r| needs_goal(r) && r.strategy.nearest_only().is_some());
-            self.derived.refresh(merged, &frontier, &self.config, nearest);
+            let any_nearest = self.robots.values().any(|r| needs_goal(r) && nearest(r));
+            self.derived.refresh(merged, &frontier, &self.config, any_nearest);
         }
         let (clusters, components) = self.derived.shared();
-        let shared = PlanContext { components, clusters, ..pass.context(&frontier, Some(&self.costs)) };
+        let costs = pair_costs.then_some(&self.costs);
+        let shared = PlanContext { components, clusters, ..pass.context(&frontier, costs) };
         // and those clusters less the blacklist and every goal's claim, kept
         // as the pass hands out goals: a decision's claims are every other
         // robot's goal, and a robot planned has none
