@@ -58,7 +58,7 @@ pub struct DaemonArgs {
     pub snapshot_every: f64,
     /// A planning pass stops deciding after this long (ms; 0 = never); the
     /// robots left are planned first in the next pass, a tick later.
-    #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 50.0)]
+    #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 100.0)]
     pub pass_budget_ms: f64,
     /// Print a progress line at most this often (s); 0 = never.
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 2.0)]
