@@ -108,9 +108,13 @@ fn two_in_process_agents_explore_over_the_memory_bus_body() {
             .map(|(k, start)| {
                 let (bus, truth, agent_stop) = (&bus, &truth, &agent_stop);
                 s.spawn(move || {
+                    // 50 moves a second: the first robot cannot cover the
+                    // floor (≥ 0.6 s) before the second's first map (sent
+                    // within 0.1 s of its welcome) is merged and planned on
                     let cfg = AgentConfig {
                         id: k as u32 + 1,
                         lidar: LidarConfig { range_m: 2.0, rays: 180 },
+                        step_hz: 50.0,
                         ..AgentConfig::default()
                     };
                     run_agent(bus, &cfg, truth, start, agent_stop).unwrap()
