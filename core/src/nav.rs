@@ -154,13 +154,7 @@ pub fn distance_field(grid: &Grid, source: CellPos, stop_after: &[usize]) -> Dis
 /// [`distance_field`] that also ends once every cell up to `max_cost` is
 /// settled: cells beyond hold [`UNREACHABLE`] or upper bounds.
 pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize], max_cost: u32) -> DistanceField {
-    let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
-    let mut cost = vec![UNREACHABLE; cells.len()];
-    let s = grid.index(source);
-    if grid.get(source) != Some(Cell::Free) {
-        return DistanceField { cost, source, width: w };
-    }
     let mut pending = 0usize;
     let mut is_target = Vec::new();
     if !stop_after.is_empty() {
@@ -172,33 +166,16 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
             }
         }
     }
-    let mut queue = BucketQueue::new();
-    cost[s] = 0;
-    queue.push(0, s as u32);
-    while let Some((d, i)) = queue.pop() {
-        let i = i as usize;
+    settle_from(grid, source, |i, d| {
         if d > max_cost {
-            break;
+            return false;
         }
-        if d > cost[i] {
-            continue;
-        }
-        if !is_target.is_empty() && is_target[i] {
-            is_target[i] = false;
+        if !is_target.is_empty() && std::mem::take(&mut is_target[i]) {
             pending -= 1;
-            if pending == 0 {
-                break;
-            }
+            return pending > 0;
         }
-        for_each_step(cells, w, h, i, |j, step| {
-            let nd = d + step;
-            if nd < cost[j] {
-                cost[j] = nd;
-                queue.push(nd, j as u32);
-            }
-        });
-    }
-    DistanceField { cost, source, width: w }
+        true
+    })
 }
 
 /// Dijkstra from `source` until the nearest `n` of `targets` are settled,
@@ -209,11 +186,9 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
 /// [`UNREACHABLE`]. With fewer than `n` reachable targets it is the whole
 /// field and the cost is [`UNREACHABLE`].
 pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n: usize) -> (DistanceField, u32) {
-    let (w, h) = (grid.width() as usize, grid.height() as usize);
-    let cells = grid.cells();
-    let mut cost = vec![UNREACHABLE; cells.len()];
-    if grid.get(source) != Some(Cell::Free) || n == 0 {
-        return (DistanceField { cost, source, width: w }, if n == 0 { 0 } else { UNREACHABLE });
+    if n == 0 {
+        let cost = vec![UNREACHABLE; grid.len()];
+        return (DistanceField { cost, source, width: grid.width() as usize }, 0);
     }
     // the targets sorted, each counted once: a binary search per settled
     // cell instead of a map-sized flag array to fill and clear
@@ -221,24 +196,43 @@ pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n
     targets.sort_unstable();
     targets.dedup();
     let (mut found, mut bound) = (0, UNREACHABLE);
+    let field = settle_from(grid, source, |i, d| {
+        if d > bound {
+            return false;
+        }
+        if targets.binary_search(&i).is_ok() {
+            found += 1;
+            if found == n {
+                bound = d;
+            }
+        }
+        true
+    });
+    (field, bound)
+}
+
+/// Dijkstra from `source` over free cells (a bucket queue): `settled(i, d)`
+/// sees each cell once, in order of cost, at its final cost `d`, before its
+/// neighbours are relaxed; the search ends when it returns `false`. Cells
+/// not settled hold [`UNREACHABLE`] or upper bounds (costs of real paths).
+fn settle_from(grid: &Grid, source: CellPos, mut settled: impl FnMut(usize, u32) -> bool) -> DistanceField {
+    let (w, h) = (grid.width() as usize, grid.height() as usize);
+    let cells = grid.cells();
+    let mut cost = vec![UNREACHABLE; cells.len()];
+    if grid.get(source) != Some(Cell::Free) {
+        return DistanceField { cost, source, width: w };
+    }
     let s = grid.index(source);
     let mut queue = BucketQueue::new();
     cost[s] = 0;
     queue.push(0, s as u32);
     while let Some((d, i)) = queue.pop() {
         let i = i as usize;
-        if d > bound {
-            break;
-        }
         if d > cost[i] {
             continue;
         }
-        // (a cell gets here once: at its final cost)
-        if targets.binary_search(&i).is_ok() {
-            found += 1;
-            if found == n {
-                bound = d;
-            }
+        if !settled(i, d) {
+            break;
         }
         for_each_step(cells, w, h, i, |j, step| {
             let nd = d + step;
@@ -248,7 +242,7 @@ pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n
             }
         });
     }
-    (DistanceField { cost, source, width: w }, bound)
+    DistanceField { cost, source, width: w }
 }
 
 /// Symmetric path costs between all pairs of `cells` (row-major `n × n`,
