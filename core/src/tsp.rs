@@ -239,7 +239,7 @@ const NEIGHBOURS: usize = 10;
 /// 1–[`OR_OPT_MAX_LEN`] nodes moved next to a neighbour, either direction) over
 /// neighbour lists, first improvement, until no move improves. Don't-look
 /// bits: only nodes in `active`, and the ends of every edge a move changes,
-/// are examined.
+/// are examined; with every node active, sweeps repeat until none moves.
 fn local_search(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, active: &[usize]) {
     let n = tour.len();
     let mut fwd = vec![0.0; n + 1];
@@ -253,30 +253,54 @@ fn local_search(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, ac
             queue.push_back(v);
         }
     }
-    let mut dirty = true;
-    while let Some(a) = queue.pop_front() {
-        queued[a] = false;
-        if dirty {
-            for k in 0..n {
-                let (x, y) = (tour[k], tour[(k + 1) % n]);
-                fwd[k + 1] = fwd[k] + costs.get(x, y);
-                bwd[k + 1] = bwd[k] + costs.get(y, x);
-                pos[tour[k]] = k;
-            }
-            dirty = false;
+    // positions are kept current; the prefix sums only 2-opt needs are
+    // rebuilt when it runs after a move
+    let rebuild_pos = |tour: &[usize], pos: &mut [usize]| {
+        for (k, &v) in tour.iter().enumerate() {
+            pos[v] = k;
         }
-        let touched = two_opt_at(costs, &near.both, tour, &pos, &fwd, &bwd, pos[a])
-            .or_else(|| or_opt_at(costs, near, tour, &pos, a))
-            .or_else(|| segment_swap_at(costs, near, tour, &pos, a));
-        if let Some(nodes) = touched {
-            dirty = true;
-            for v in nodes.into_iter().chain([a]) {
-                if !queued[v] {
-                    queued[v] = true;
-                    queue.push_back(v);
+    };
+    rebuild_pos(tour, &mut pos);
+    let mut sums_stale = true;
+    // a search over every node ends at a true local optimum: it sweeps all
+    // nodes again until a sweep changes nothing (a move can open one at a
+    // node it did not touch)
+    let sweep = active.len() >= n;
+    let mut moved = false;
+    loop {
+        while let Some(a) = queue.pop_front() {
+            queued[a] = false;
+            let mut touched =
+                or_opt_at(costs, near, tour, &pos, a).or_else(|| segment_swap_at(costs, near, tour, &pos, a));
+            if touched.is_none() {
+                if sums_stale {
+                    for k in 0..n {
+                        let (x, y) = (tour[k], tour[(k + 1) % n]);
+                        fwd[k + 1] = fwd[k] + costs.get(x, y);
+                        bwd[k + 1] = bwd[k] + costs.get(y, x);
+                    }
+                    sums_stale = false;
+                }
+                touched = two_opt_at(costs, &near.both, tour, &pos, &fwd, &bwd, pos[a]);
+            }
+            if let Some(nodes) = touched {
+                moved = true;
+                rebuild_pos(tour, &mut pos);
+                sums_stale = true;
+                for v in nodes.into_iter().chain([a]) {
+                    if !queued[v] {
+                        queued[v] = true;
+                        queue.push_back(v);
+                    }
                 }
             }
         }
+        if !(sweep && moved) {
+            return;
+        }
+        moved = false;
+        queued.fill(true);
+        queue.extend(0..n);
     }
 }
 
@@ -314,8 +338,15 @@ fn two_opt_at(
     bwd: &[f64],
     i: usize,
 ) -> Option<Vec<usize>> {
+    let n = tour.len();
     let a = tour[i];
+    let round_trip = |u: usize, v: usize| costs.get(u, v) + costs.get(v, u);
+    // gain criterion: the new edge must be shorter (both ways) than one of a's tour edges
+    let bound = round_trip(a, tour[(i + 1) % n]).max(round_trip(a, tour[(i + n - 1) % n]));
     for &c in &near[a] {
+        if round_trip(a, c) >= bound {
+            break;
+        }
         let j = pos[c];
         // new edge a→c: reverse the part between them (either side of i)
         let (lo, hi) = if j > i { (i, j) } else { (j, i) };
@@ -330,6 +361,10 @@ fn two_opt_at(
 }
 
 /// An improving Or-opt move of a segment that starts or ends at node `a`.
+///
+/// Gain criterion: a new edge next to the segment is only tried while it is
+/// cheaper than what removing the segment saves (the lists are sorted, so
+/// the scan stops there).
 fn or_opt_at(
     costs: &CostMatrix,
     near: &Neighbours,
@@ -339,49 +374,109 @@ fn or_opt_at(
 ) -> Option<Vec<usize>> {
     let n = tour.len();
     let at = pos[a];
-    for len in 1..=OR_OPT_MAX_LEN.min(n.saturating_sub(3)) {
-        for s in [Some(at), (at + 1).checked_sub(len)].into_iter().flatten() {
-            if s + len > n || (len == 1 && s != at) {
+    let max_len = OR_OPT_MAX_LEN.min(n.saturating_sub(3));
+    for forward in [true, false] {
+        // the segment grows from `a` forwards (a is its first node) or backwards (its last)
+        let (mut inner_fwd, mut inner_bwd) = (0.0, 0.0);
+        for len in 1..=max_len {
+            if !forward && len == 1 {
                 continue;
             }
-            let seg = &tour[s..s + len];
-            let (first, last) = (seg[0], seg[len - 1]);
+            let s = if forward {
+                at
+            } else {
+                match (at + 1).checked_sub(len) {
+                    Some(s) => s,
+                    None => break,
+                }
+            };
+            if s + len > n {
+                break;
+            }
+            if len > 1 {
+                let (u, v) = if forward { (tour[s + len - 2], tour[s + len - 1]) } else { (tour[s], tour[s + 1]) };
+                inner_fwd += costs.get(u, v);
+                inner_bwd += costs.get(v, u);
+            }
+            let (first, last) = (tour[s], tour[s + len - 1]);
             let p = tour[(s + n - 1) % n];
             let q = tour[(s + len) % n];
-            let inner_fwd: f64 = seg.windows(2).map(|w| costs.get(w[0], w[1])).sum();
-            let inner_bwd: f64 = seg.windows(2).map(|w| costs.get(w[1], w[0])).sum();
-            let removed = costs.get(p, first) + costs.get(last, q) - costs.get(p, q) + inner_fwd;
-            // candidate edges (x at m, y at m+1): x a cheap way into either
-            // end, or y a cheap way out of either end
-            let before = near.into[first].iter().chain(&near.into[last]).map(|&x| pos[x]);
-            let after = near.out[last].iter().chain(&near.out[first]).map(|&y| (pos[y] + n - 1) % n);
-            {
-                for m in before.chain(after) {
-                    // the edge must lie outside the segment and not be (p, first) or (last, q)
-                    let outside = if m + 1 >= s && m < s + len { false } else { (m + 1) % n != s };
-                    if !outside {
-                        continue;
+            let saved = costs.get(p, first) + costs.get(last, q) - costs.get(p, q);
+            let saved_flipped = saved + inner_fwd - inner_bwd;
+            if saved.max(saved_flipped) <= EPS {
+                continue;
+            }
+            let outside = |m: usize| !(m + 1 >= s && m < s + len) && (m + 1) % n != s;
+            // the first improving edge found: its start m, and whether the segment goes in flipped
+            let mut found: Option<(usize, bool)> = None;
+            let mut try_edge = |m: usize, flipped: bool| -> bool {
+                if !outside(m) {
+                    return false;
+                }
+                let (x, y) = (tour[m], tour[(m + 1) % n]);
+                let add = if flipped {
+                    costs.get(x, last) + costs.get(first, y) - costs.get(x, y) - saved_flipped
+                } else {
+                    costs.get(x, first) + costs.get(last, y) - costs.get(x, y) - saved
+                };
+                if add < -EPS {
+                    found = Some((m, flipped));
+                    return true;
+                }
+                false
+            };
+            'search: {
+                for &x in &near.into[first] {
+                    if costs.get(x, first) >= saved {
+                        break;
                     }
-                    let (x, y) = (tour[m], tour[(m + 1) % n]);
-                    let keep = costs.get(x, first) + costs.get(last, y) - costs.get(x, y) + inner_fwd;
-                    let flip = costs.get(x, last) + costs.get(first, y) - costs.get(x, y) + inner_bwd;
-                    if keep.min(flip) - removed < -EPS {
-                        let moved: Vec<usize> =
-                            if flip < keep { seg.iter().rev().copied().collect() } else { seg.to_vec() };
-                        let mut out = Vec::with_capacity(n);
-                        for (k, &v) in tour.iter().enumerate() {
-                            if k >= s && k < s + len {
-                                continue;
-                            }
-                            out.push(v);
-                            if k == m {
-                                out.extend_from_slice(&moved);
-                            }
-                        }
-                        *tour = out;
-                        return Some(vec![p, first, last, q, x, y]);
+                    if try_edge(pos[x], false) {
+                        break 'search;
                     }
                 }
+                for &y in &near.out[last] {
+                    if costs.get(last, y) >= saved {
+                        break;
+                    }
+                    if try_edge((pos[y] + n - 1) % n, false) {
+                        break 'search;
+                    }
+                }
+                if len > 1 {
+                    for &x in &near.into[last] {
+                        if costs.get(x, last) >= saved_flipped {
+                            break;
+                        }
+                        if try_edge(pos[x], true) {
+                            break 'search;
+                        }
+                    }
+                    for &y in &near.out[first] {
+                        if costs.get(first, y) >= saved_flipped {
+                            break;
+                        }
+                        if try_edge((pos[y] + n - 1) % n, true) {
+                            break 'search;
+                        }
+                    }
+                }
+            }
+            if let Some((m, flipped)) = found {
+                let seg = &tour[s..s + len];
+                let moved: Vec<usize> = if flipped { seg.iter().rev().copied().collect() } else { seg.to_vec() };
+                let (x, y) = (tour[m], tour[(m + 1) % n]);
+                let mut out = Vec::with_capacity(n);
+                for (k, &v) in tour.iter().enumerate() {
+                    if k >= s && k < s + len {
+                        continue;
+                    }
+                    out.push(v);
+                    if k == m {
+                        out.extend_from_slice(&moved);
+                    }
+                }
+                *tour = out;
+                return Some(vec![p, first, last, q, x, y]);
             }
         }
     }
@@ -410,16 +505,20 @@ fn segment_swap_at(
     let b = at(1);
     let ab = costs.get(a, b);
     for &c in &near.out[a] {
+        let g1 = ab - costs.get(a, c);
+        if g1 <= EPS {
+            break;
+        }
         let rc = rel(c);
         if rc < 2 {
             continue;
         }
         let d = at(rc - 1);
-        let base = ab + costs.get(d, c) - costs.get(a, c);
-        if base <= EPS {
-            continue;
-        }
+        let base = g1 + costs.get(d, c);
         for &e in &near.into[b] {
+            if base - costs.get(e, b) <= EPS {
+                break;
+            }
             let re = rel(e);
             if re < rc {
                 continue;
