@@ -14,9 +14,14 @@ pub struct TspArgs {
     /// Solve the open path starting at node K (1-based, as in TSPLIB) instead of a closed tour.
     #[arg(long)]
     pub open_from: Option<usize>,
-    /// Iterated-local-search kicks (plus 5 × n²/100).
+    /// Iterated-local-search kicks (plus `--kicks-per-node` × n²/100).
     #[arg(long, default_value_t = 20)]
     pub kicks: usize,
+    /// Kicks per n²/100 (n nodes), so large instances get more: 10 takes
+    /// about 1 s at 300 nodes on a 2-core dev machine (the planners use 5
+    /// or fewer).
+    #[arg(long, default_value_t = 10)]
+    pub kicks_per_node: usize,
     /// Seed of the kicks.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -27,7 +32,8 @@ pub fn run(args: &TspArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
     let inst = parse_tsplib(&text).with_context(|| format!("{}", args.file.display()))?;
     let n = inst.costs.len();
-    let opts = SolverOptions { kicks: args.kicks, seed: args.seed, ..Default::default() };
+    let opts =
+        SolverOptions { kicks: args.kicks, kicks_per_node: args.kicks_per_node, seed: args.seed, ..Default::default() };
     let t0 = std::time::Instant::now();
     let sol = match args.open_from {
         Some(k) if k == 0 || k > n => bail!("--open-from {k} is not a node (1..={n})"),

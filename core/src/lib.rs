@@ -26,5 +26,6 @@ pub mod strategy;
 pub mod tour;
 pub mod tsp;
 pub mod tsplib;
+pub mod warm;
 
 pub use grid::{Cell, CellPos, Grid, GridError};

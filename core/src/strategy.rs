@@ -348,13 +348,41 @@ pub struct FrontierTsp {
     /// Path costs between representatives kept from the last decisions,
     /// where a coordinator pass does not share its own.
     costs: PathCostCache,
+    /// The last decision's tour (its representatives in order), which the
+    /// next one starts from as well ([`crate::warm`]).
+    previous: Vec<CellPos>,
 }
 
 impl FrontierTsp {
     /// The strategy with these solver settings.
     pub fn with_solver(solver: SolverOptions) -> Self {
-        Self { solver, costs: PathCostCache::default() }
+        Self { solver, costs: PathCostCache::default(), previous: Vec::new() }
     }
+}
+
+/// How far (m) a node may have moved since the last tour and keep its place
+/// in the warm start.
+pub const WARM_REACH_M: f64 = 2.0;
+
+/// The open tour from node 0 on `costs` over `nodes` (node 0 the robot),
+/// started from `previous` as well when there is one; `previous` becomes
+/// this tour's nodes (without the robot), in order.
+pub fn warm_tour(
+    costs: &CostMatrix,
+    nodes: &[CellPos],
+    res_m: f64,
+    previous: &mut Vec<CellPos>,
+    opts: &SolverOptions,
+) -> Vec<usize> {
+    let s = if previous.is_empty() {
+        solve_open_path(costs, 0, opts)
+    } else {
+        let reach_cells = (WARM_REACH_M / res_m).round().clamp(0.0, f64::from(u32::MAX)) as u32;
+        let warm = crate::warm::warm_order(previous, nodes, costs, reach_cells);
+        crate::warm::solve_open_path_from(costs, 0, &warm, opts)
+    };
+    *previous = s.order.iter().skip(1).filter_map(|&k| nodes.get(k).copied()).collect();
+    s.order
 }
 
 impl Default for FrontierTsp {
@@ -412,8 +440,10 @@ impl Strategy for FrontierTsp {
                     }
                 };
                 let opts = SolverOptions { seed: self.solver.seed ^ c.seed, ..self.solver };
-                let s = solve_open_path(&m, 0, &opts);
-                s.order.get(1).map(|&k| k - 1)
+                let nodes: Vec<CellPos> =
+                    std::iter::once(c.robot).chain(c.clusters.iter().map(|k| k.representative)).collect();
+                let order = warm_tour(&m, &nodes, c.map.resolution_m(), &mut self.previous, &opts);
+                order.get(1).map(|&k| k - 1)
             }
         }
     }

@@ -31,8 +31,8 @@ use crate::nav::{distance_field, octile, pairwise_costs_within, DistanceField, C
 use crate::predict::Predictor;
 use crate::predicted::Prediction;
 use crate::rays::RayTable;
-use crate::strategy::{Candidates, FrontierTsp, Strategy};
-use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
+use crate::strategy::{warm_tour, Candidates, FrontierTsp, Strategy};
+use crate::tsp::{CostMatrix, SolverOptions};
 
 /// A large finite cost for pairs without a path.
 const NO_PATH: f64 = 1e12;
@@ -86,12 +86,25 @@ pub struct P2Tour {
     pub prediction: Prediction,
     rays: Option<(f64, RayTable)>,
     committed: Option<CellPos>,
+    /// The last viewpoint tour (without the robot), the next one's warm start.
+    previous: Vec<CellPos>,
+    /// The plain frontier tour, kept so that it starts from its last tour too.
+    fallback: FrontierTsp,
 }
 
 impl P2Tour {
     /// `p2-tour` with default settings on `predictor`.
     pub fn new(predictor: Box<dyn Predictor>) -> Self {
-        Self { params: TourParams::default(), prediction: Prediction::new(predictor), rays: None, committed: None }
+        let params = TourParams::default();
+        let fallback = FrontierTsp::with_solver(params.solver);
+        Self {
+            params,
+            prediction: Prediction::new(predictor),
+            rays: None,
+            committed: None,
+            previous: Vec::new(),
+            fallback,
+        }
     }
 }
 
@@ -112,11 +125,15 @@ impl Strategy for P2Tour {
             self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
         }
         let choice = match &self.rays {
-            Some((_, rays)) => coverage_choice(c, &predicted, rays, &self.params, &solver, &mut self.committed),
+            Some((_, rays)) => {
+                let keep = Kept { committed: &mut self.committed, previous: &mut self.previous };
+                coverage_choice(c, &predicted, rays, &self.params, &solver, keep)
+            }
             None => None,
         };
-        // (the fallback's seed is the base seed: `FrontierTsp` mixes in the decision's again)
-        choice.or_else(|| FrontierTsp::with_solver(solver).choose(c))
+        // (the fallback mixes in the decision's seed itself)
+        self.fallback.solver = self.params.solver;
+        choice.or_else(|| self.fallback.choose(c))
     }
 }
 
@@ -176,7 +193,16 @@ pub fn greedy_cover(sets: &[Vec<u32>], targets: usize, min_gain: impl Fn(usize) 
 /// `exact_cost`; a pair further apart costs its octile distance × 1.4 (at
 /// least `exact_cost`): a far pair's exact cost barely moves the first steps
 /// of the tour, and the searches stay local.
-fn open_tour(map: &Grid, nodes: &[CellPos], exact_cost: u32, solver: &SolverOptions) -> Vec<usize> {
+///
+/// The tour starts from `previous` (the last one) as well, which it
+/// replaces ([`warm_tour`]).
+fn open_tour(
+    map: &Grid,
+    nodes: &[CellPos],
+    exact_cost: u32,
+    solver: &SolverOptions,
+    previous: &mut Vec<CellPos>,
+) -> Vec<usize> {
     let n = nodes.len();
     let pair = pairwise_costs_within(map, nodes, exact_cost);
     let costs = CostMatrix::from_fn(n, |a, b| match (a, b) {
@@ -190,7 +216,15 @@ fn open_tour(map: &Grid, nodes: &[CellPos], exact_cost: u32, solver: &SolverOpti
         }
         _ => f64::from(pair[a * n + b]),
     });
-    solve_open_path(&costs, 0, solver).order.into_iter().skip(1).collect()
+    warm_tour(&costs, nodes, map.resolution_m(), previous, solver).into_iter().skip(1).collect()
+}
+
+/// What `p2-tour` keeps from one decision to the next.
+pub struct Kept<'a> {
+    /// The viewpoint it heads for, while it still has enough to show.
+    pub committed: &'a mut Option<CellPos>,
+    /// The last viewpoint tour (without the robot), the next one's warm start.
+    pub previous: &'a mut Vec<CellPos>,
 }
 
 /// The cluster `p2-tour` heads for, `None` when no viewpoint
@@ -201,8 +235,9 @@ pub fn coverage_choice(
     rays: &RayTable,
     params: &TourParams,
     solver: &SolverOptions,
-    committed: &mut Option<CellPos>,
+    kept: Kept<'_>,
 ) -> Option<usize> {
+    let Kept { committed, previous } = kept;
     let mut target = coverage_targets(c, predicted);
     let field = distance_field(predicted, c.robot, &[]);
     if params.reachable_targets_only {
@@ -253,7 +288,7 @@ pub fn coverage_choice(
         r if r.is_finite() => (r / c.map.resolution_m() * f64::from(COST_STRAIGHT)).min(f64::from(u32::MAX - 1)) as u32,
         _ => u32::MAX,
     };
-    let first = chosen[*open_tour(predicted, &nodes, exact_cost, solver).first()? - 1];
+    let first = chosen[*open_tour(predicted, &nodes, exact_cost, solver, previous).first()? - 1];
     if first < c.clusters.len() {
         return Some(first);
     }

@@ -2,13 +2,16 @@
 //! paths from a fixed start.
 //!
 //! - `n <= exact_max_n` (default 12): Held–Karp dynamic programming, exact.
-//! - larger: nearest-neighbour construction, then iterated local search —
-//!   2-opt (with the exact cost of the reversed segment, so asymmetric costs
-//!   are handled) and Or-opt (moving segments of 1–7 nodes, kept or
-//!   reversed) and the orientation-preserving 3-opt segment swap ("or3opt",
-//!   segments of any length, exact on asymmetric costs) over 10-long
-//!   candidate lists (round-trip, out- and in-edges) with don't-look bits, kicked by local double-bridge
-//!   moves; the best tour is kept.
+//! - larger: nearest-neighbour construction (or a given warm start,
+//!   [`crate::warm`]), then iterated local search — the orientation-preserving
+//!   3-opt segment swap ("or3opt", segments of any length, exact on
+//!   asymmetric costs), Or-opt (segments of 1–3 nodes, kept or reversed) and
+//!   2-opt (with the exact cost of the reversed segment) over 10-long
+//!   candidate lists (out-edges, in-edges, round trips), first improvement,
+//!   with don't-look bits and the gain criterion (a scan stops at the first
+//!   new edge dearer than the one it replaces), all applied in place; kicked
+//!   by local three-block exchanges (`A B C` → `C B A`), which no single
+//!   move of the search undoes; the best tour is kept.
 //!
 //! An open path from `start` is a closed tour on the same costs with every
 //! edge back into `start` set to zero.
@@ -96,7 +99,7 @@ pub fn solve_tour(costs: &CostMatrix, opts: &SolverOptions) -> Solution {
         let (a, b) = (costs.tour_cost(&order), costs.tour_cost(&rev));
         return if b < a { Solution { order: rev, cost: b } } else { Solution { order, cost: a } };
     }
-    let mut order = if n <= opts.exact_max_n { held_karp(costs) } else { iterated_local_search(costs, opts) };
+    let mut order = if n <= opts.exact_max_n { held_karp(costs) } else { iterated_local_search(costs, opts, None) };
     if let Some(k) = order.iter().position(|&v| v == 0) {
         order.rotate_left(k);
     }
@@ -110,13 +113,19 @@ pub fn solve_open_path(costs: &CostMatrix, start: usize, opts: &SolverOptions) -
     if n == 0 {
         return Solution { order: vec![], cost: 0.0 };
     }
-    let open = CostMatrix::from_fn(n, |i, j| if j == start { 0.0 } else { costs.get(i, j) });
+    let open = open_costs(costs, start);
     let mut order = solve_tour(&open, opts).order;
     if let Some(k) = order.iter().position(|&v| v == start) {
         order.rotate_left(k);
     }
     let cost = costs.path_cost(&order);
     Solution { order, cost }
+}
+
+/// `costs` with every edge back into `start` free: an open path from
+/// `start` is a closed tour on these.
+pub(crate) fn open_costs(costs: &CostMatrix, start: usize) -> CostMatrix {
+    CostMatrix::from_fn(costs.len(), |i, j| if j == start { 0.0 } else { costs.get(i, j) })
 }
 
 /// Exact Held–Karp over subsets, tour from node 0. O(2ⁿ·n²).
@@ -199,8 +208,12 @@ fn nearest_neighbour(costs: &CostMatrix) -> Vec<usize> {
 
 const EPS: f64 = 1e-9;
 
-/// Longest segment an Or-opt move relocates.
-const OR_OPT_MAX_LEN: usize = 7;
+/// Most nodes a kick spans.
+const KICK_WINDOW: usize = 50;
+
+/// Longest segment an Or-opt move relocates (the segment swap moves longer
+/// ones, unreversed).
+const OR_OPT_MAX_LEN: usize = 3;
 
 /// Candidate lists of every node, 10 long (all others when `n` ≤ 11).
 struct Neighbours {
@@ -253,15 +266,12 @@ fn local_search(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, ac
             queue.push_back(v);
         }
     }
-    // positions are kept current; the prefix sums only 2-opt needs are
-    // rebuilt when it runs after a move
-    let rebuild_pos = |tour: &[usize], pos: &mut [usize]| {
-        for (k, &v) in tour.iter().enumerate() {
-            pos[v] = k;
-        }
-    };
-    rebuild_pos(tour, &mut pos);
-    let mut sums_stale = true;
+    // positions are kept current over the span a move changed; the prefix
+    // sums only 2-opt needs are brought up to date when it runs after a move
+    for (k, &v) in tour.iter().enumerate() {
+        pos[v] = k;
+    }
+    let mut sums_stale_from: Option<usize> = Some(0);
     // a search over every node ends at a true local optimum: it sweeps all
     // nodes again until a sweep changes nothing (a move can open one at a
     // node it did not touch)
@@ -273,20 +283,22 @@ fn local_search(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, ac
             let mut touched =
                 or_opt_at(costs, near, tour, &pos, a).or_else(|| segment_swap_at(costs, near, tour, &pos, a));
             if touched.is_none() {
-                if sums_stale {
-                    for k in 0..n {
+                if let Some(from) = sums_stale_from.take() {
+                    // the edge into position `from` changed too
+                    for k in from.saturating_sub(1)..n {
                         let (x, y) = (tour[k], tour[(k + 1) % n]);
                         fwd[k + 1] = fwd[k] + costs.get(x, y);
                         bwd[k + 1] = bwd[k] + costs.get(y, x);
                     }
-                    sums_stale = false;
                 }
                 touched = two_opt_at(costs, &near.both, tour, &pos, &fwd, &bwd, pos[a]);
             }
-            if let Some(nodes) = touched {
+            if let Some(Applied { nodes, span: (lo, hi) }) = touched {
                 moved = true;
-                rebuild_pos(tour, &mut pos);
-                sums_stale = true;
+                for (k, &v) in tour.iter().enumerate().take(hi + 1).skip(lo) {
+                    pos[v] = k;
+                }
+                sums_stale_from = Some(sums_stale_from.map_or(lo, |f| f.min(lo)));
                 for v in nodes.into_iter().chain([a]) {
                     if !queued[v] {
                         queued[v] = true;
@@ -304,6 +316,13 @@ fn local_search(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, ac
     }
 }
 
+/// An applied move: the ends of the edges it changed, and the span of
+/// positions (inclusive) whose nodes it moved.
+struct Applied {
+    nodes: Vec<usize>,
+    span: (usize, usize),
+}
+
 /// Reverse `tour[lo+1..=hi]` if that shortens the tour; the ends of the
 /// changed edges when applied.
 fn try_reverse(
@@ -313,7 +332,7 @@ fn try_reverse(
     bwd: &[f64],
     lo: usize,
     hi: usize,
-) -> Option<Vec<usize>> {
+) -> Option<Applied> {
     let n = tour.len();
     if hi < lo + 2 || (lo == 0 && hi == n - 1) {
         return None;
@@ -323,7 +342,7 @@ fn try_reverse(
     let delta = costs.get(a, c) + costs.get(b, d) - costs.get(a, b) - costs.get(c, d) + inner;
     if delta < -EPS {
         tour[lo + 1..=hi].reverse();
-        return Some(vec![a, b, c, d]);
+        return Some(Applied { nodes: vec![a, b, c, d], span: (lo + 1, hi) });
     }
     None
 }
@@ -337,7 +356,7 @@ fn two_opt_at(
     fwd: &[f64],
     bwd: &[f64],
     i: usize,
-) -> Option<Vec<usize>> {
+) -> Option<Applied> {
     let n = tour.len();
     let a = tour[i];
     let round_trip = |u: usize, v: usize| costs.get(u, v) + costs.get(v, u);
@@ -365,13 +384,7 @@ fn two_opt_at(
 /// Gain criterion: a new edge next to the segment is only tried while it is
 /// cheaper than what removing the segment saves (the lists are sorted, so
 /// the scan stops there).
-fn or_opt_at(
-    costs: &CostMatrix,
-    near: &Neighbours,
-    tour: &mut Vec<usize>,
-    pos: &[usize],
-    a: usize,
-) -> Option<Vec<usize>> {
+fn or_opt_at(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, pos: &[usize], a: usize) -> Option<Applied> {
     let n = tour.len();
     let at = pos[a];
     let max_len = OR_OPT_MAX_LEN.min(n.saturating_sub(3));
@@ -462,21 +475,20 @@ fn or_opt_at(
                 }
             }
             if let Some((m, flipped)) = found {
-                let seg = &tour[s..s + len];
-                let moved: Vec<usize> = if flipped { seg.iter().rev().copied().collect() } else { seg.to_vec() };
                 let (x, y) = (tour[m], tour[(m + 1) % n]);
-                let mut out = Vec::with_capacity(n);
-                for (k, &v) in tour.iter().enumerate() {
-                    if k >= s && k < s + len {
-                        continue;
-                    }
-                    out.push(v);
-                    if k == m {
-                        out.extend_from_slice(&moved);
-                    }
+                // the segment goes right after position m, in place
+                let (lo, hi) = if m > s {
+                    tour[s..=m].rotate_left(len);
+                    (s, m)
+                } else {
+                    tour[m + 1..s + len].rotate_right(len);
+                    (m + 1, s + len - 1)
+                };
+                if flipped {
+                    let at = if m > s { m + 1 - len } else { m + 1 };
+                    tour[at..at + len].reverse();
                 }
-                *tour = out;
-                return Some(vec![p, first, last, q, x, y]);
+                return Some(Applied { nodes: vec![p, first, last, q, x, y], span: (lo, hi) });
             }
         }
     }
@@ -494,7 +506,7 @@ fn segment_swap_at(
     tour: &mut Vec<usize>,
     pos: &[usize],
     a: usize,
-) -> Option<Vec<usize>> {
+) -> Option<Applied> {
     let n = tour.len();
     if n < 4 {
         return None;
@@ -526,23 +538,35 @@ fn segment_swap_at(
             let f = at((re + 1) % n);
             let gain = base + costs.get(e, f) - costs.get(e, b) - costs.get(d, f);
             if gain > EPS {
+                let nodes = vec![a, b, c, d, e, f];
+                if i + re < n {
+                    // the two segments lie at i+1..=i+re: swap them in place
+                    tour[i + 1..=i + re].rotate_left(rc - 1);
+                    return Some(Applied { nodes, span: (i + 1, i + re) });
+                }
                 let mut out = Vec::with_capacity(n);
                 out.push(a);
                 out.extend((rc..=re).map(at));
                 out.extend((1..rc).map(at));
                 out.extend((re + 1..n).map(at));
                 *tour = out;
-                return Some(vec![a, b, c, d, e, f]);
+                return Some(Applied { nodes, span: (0, n - 1) });
             }
         }
     }
     None
 }
 
-fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize> {
+/// Iterated local search from `initial` (every node once), or from the
+/// nearest-neighbour tour; the best closed tour found.
+pub(crate) fn iterated_local_search(
+    costs: &CostMatrix,
+    opts: &SolverOptions,
+    initial: Option<Vec<usize>>,
+) -> Vec<usize> {
     let n = costs.len();
     let near = neighbour_lists(costs);
-    let mut best = nearest_neighbour(costs);
+    let mut best = initial.unwrap_or_else(|| nearest_neighbour(costs));
     let everyone: Vec<usize> = (0..n).collect();
     local_search(costs, &near, &mut best, &everyone);
     let mut best_cost = costs.tour_cost(&best);
@@ -551,26 +575,37 @@ fn iterated_local_search(costs: &CostMatrix, opts: &SolverOptions) -> Vec<usize>
     let mut current_cost = best_cost;
     for _ in 0..opts.kicks + opts.kicks_per_node * n * n / 100 {
         let (mut cand, active) = if n < 16 {
-            // too small for a double bridge to explore: restart from a shuffle
+            // too small for a local kick to explore: restart from a shuffle
             let mut t = current.clone();
             for i in (2..n).rev() {
                 t.swap(i, 1 + rng.below(i as u64) as usize);
             }
             (t, everyone.clone())
         } else {
-            // double bridge A C B D with three distinct cuts in 1..n, close
-            // together (a window of at most 30 nodes) so the kick stays local
-            let window = (n - 1).min(30);
+            // three adjacent blocks A B C, close together (a window of at
+            // most 50 nodes) so the kick stays local, put back as C B A:
+            // orientation kept, and unlike a double bridge (A B → B A) no
+            // single segment swap of the local search undoes it
+            let window = (n - 1).min(KICK_WINDOW);
             let w0 = 1 + rng.below((n - window) as u64) as usize;
-            let a = w0 + rng.below(window as u64 - 2) as usize;
-            let b = a + 1 + rng.below((w0 + window - a - 2) as u64) as usize;
-            let c = b + 1 + rng.below((w0 + window - b - 1) as u64) as usize;
+            let mut cuts = [0usize; 4];
+            loop {
+                for x in cuts.iter_mut() {
+                    *x = w0 + rng.below(window as u64) as usize;
+                }
+                cuts.sort_unstable();
+                if cuts[0] < cuts[1] && cuts[1] < cuts[2] && cuts[2] < cuts[3] {
+                    break;
+                }
+            }
+            let [a, b, c, d] = cuts;
             let mut t = Vec::with_capacity(n);
             t.extend_from_slice(&current[..a]);
+            t.extend_from_slice(&current[c..d]);
             t.extend_from_slice(&current[b..c]);
             t.extend_from_slice(&current[a..b]);
-            t.extend_from_slice(&current[c..]);
-            let ends = vec![current[a - 1], current[a], current[b - 1], current[b], current[c - 1], current[c % n]];
+            t.extend_from_slice(&current[d..]);
+            let ends = [a, b, c, d].iter().flat_map(|&k| [current[k - 1], current[k % n]]).collect();
             (t, ends)
         };
         local_search(costs, &near, &mut cand, &active);
