@@ -384,7 +384,7 @@ fn two_opt_at(
 /// Gain criterion: a new edge next to the segment is only tried while it is
 /// cheaper than what removing the segment saves (the lists are sorted, so
 /// the scan stops there).
-fn or_opt_at(costs: &CostMatrix, near: &Neighbours, tour: &mut Vec<usize>, pos: &[usize], a: usize) -> Option<Applied> {
+fn or_opt_at(costs: &CostMatrix, near: &Neighbours, tour: &mut [usize], pos: &[usize], a: usize) -> Option<Applied> {
     let n = tour.len();
     let at = pos[a];
     let max_len = OR_OPT_MAX_LEN.min(n.saturating_sub(3));
