@@ -228,6 +228,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let mut totals = Vec::new();
     let (mut decisions, mut tiles_merged, mut explored) = (0usize, 0usize, false);
     let progress = ProgressBar::new("cycles", args.cycles as usize);
+    // the last cycle's clusters, which the next brings up to date
+    let mut kept_clusters: Option<FrontierClusters> = None;
     for cycle in 0..args.cycles {
         // the robots move and scan (the agents' work, not timed)
         for r in &mut robots {
@@ -271,8 +273,10 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             .collect();
         frontier_set.update_blocks(&merged, &blocks);
         let frontier = frontier_set.cells();
-        let clusters =
-            FrontierClusters::new(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells);
+        let clusters = match kept_clusters.take() {
+            Some(last) => last.updated(&merged, &frontier),
+            None => FrontierClusters::new(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells),
+        };
         mark(&mut stage, &mut lap);
         let seg = segment_rooms(&merged, &seg_params);
         mark(&mut stage, &mut lap);
@@ -356,6 +360,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             }
         }
         mark(&mut stage, &mut lap);
+        kept_clusters = Some(clusters);
         totals.push(ms(cycle_t0));
         progress.inc(&format!("cycle {} ms", totals.last().map_or(0, |t| t.round() as u64)));
         if robots.iter().all(|r| r.goal.is_none() && r.done) {

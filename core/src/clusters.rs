@@ -141,7 +141,7 @@ fn union(parent: &mut [u32], a: usize, b: usize) {
 /// claim touches. Cells can also be left out for good
 /// ([`FrontierClusters::leave_out`]: the claims every decision of a pass
 /// shares, as goals are handed out).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct FrontierClusters {
     /// The frontier, ascending.
     frontier: Vec<usize>,
@@ -153,6 +153,8 @@ pub struct FrontierClusters {
     groups: Vec<Vec<FrontierCluster>>,
     link_cells: u32,
     max_extent_cells: u32,
+    /// The width of the grid the cells index.
+    width: u32,
 }
 
 /// The first (smallest) cell of a group's clusters.
@@ -171,6 +173,7 @@ impl FrontierClusters {
             groups: Vec::new(),
             link_cells,
             max_extent_cells,
+            width: grid.width(),
         };
         let groups = linked_groups(grid, frontier, link_cells);
         c.groups = vec![Vec::new(); groups.len()];
@@ -178,6 +181,71 @@ impl FrontierClusters {
             c.set_group(grid, g, members);
         }
         c
+    }
+
+    /// The clusters of `frontier` (ascending) on `grid`, found from these
+    /// clusters of an earlier frontier on the same map: a group that lost
+    /// no cell and gained no linked one keeps its clusters, and only the
+    /// cells of the other groups and the new cells are clustered again.
+    /// Equal to [`FrontierClusters::new`] of `frontier`. With cells left
+    /// out, or a grid of another width, everything is found again.
+    pub fn updated(&self, grid: &Grid, frontier: &[usize]) -> Self {
+        let (link, w) = (self.link_cells.max(1) as usize, grid.width() as usize);
+        if self.width != grid.width() || self.gone.contains(&true) || w == 0 {
+            return Self::new(grid, frontier, self.link_cells, self.max_extent_cells);
+        }
+        let old = &self.frontier;
+        let in_old = |i: usize| old.binary_search(&i).ok();
+        // a group is found again when it lost a cell or a new cell links to one of its cells
+        let mut redo = vec![false; self.groups.len()];
+        for (k, i) in old.iter().enumerate() {
+            if frontier.binary_search(i).is_err() {
+                redo[self.group_of[k] as usize] = true;
+            }
+        }
+        for &i in frontier.iter().filter(|&&i| in_old(i).is_none()) {
+            let (r, c) = (i / w, i % w);
+            for row in r.saturating_sub(link)..=r + link {
+                let (lo, hi) = (row * w + c.saturating_sub(link), row * w + (c + link).min(w - 1));
+                let from = old.partition_point(|&j| j < lo);
+                for k in (from..old.len()).take_while(|&k| old[k] <= hi) {
+                    redo[self.group_of[k] as usize] = true;
+                }
+            }
+        }
+        // kept groups as they were, the rest clustered again (they are whole
+        // linked groups of `frontier`: a kept group links to none of them)
+        let again: Vec<usize> =
+            frontier.iter().copied().filter(|&i| in_old(i).is_none_or(|k| redo[self.group_of[k] as usize])).collect();
+        let mut groups: Vec<(usize, Vec<FrontierCluster>)> = self
+            .groups
+            .iter()
+            .zip(&redo)
+            .filter(|(g, &r)| !r && !g.is_empty())
+            .map(|(g, _)| (first_cell(g), g.clone()))
+            .collect();
+        for members in linked_groups(grid, &again, self.link_cells) {
+            groups.push((members[0], pieces(grid, members, self.max_extent_cells).collect()));
+        }
+        // numbered by first cell, as `new` numbers them
+        groups.sort_unstable_by_key(|(first, _)| *first);
+        let mut group_of = vec![0; frontier.len()];
+        for (g, (_, clusters)) in groups.iter().enumerate() {
+            for i in clusters.iter().flat_map(|c| &c.cells) {
+                if let Ok(k) = frontier.binary_search(i) {
+                    group_of[k] = g as u32;
+                }
+            }
+        }
+        Self {
+            frontier: frontier.to_vec(),
+            group_of,
+            gone: vec![false; frontier.len()],
+            groups: groups.into_iter().map(|(_, c)| c).collect(),
+            link_cells: self.link_cells,
+            max_extent_cells: self.max_extent_cells,
+            width: self.width,
+        }
     }
 
     /// Group `g` is `members` (ascending): its cells point to it, its clusters are cut.
@@ -449,6 +517,35 @@ mod tests {
             let both: Vec<bool> = gone.iter().zip(&removed).map(|(&a, &b)| a || b).collect();
             let left: Vec<usize> = f.iter().zip(&both).filter(|(_, &r)| !r).map(|(&i, _)| i).collect();
             proptest::prop_assert_eq!(pass.without(&g, &removed), cluster_frontiers(&g, &left, link, extent));
+        }
+    }
+
+    proptest::proptest! {
+        /// Clusters brought up to date along random edits of the cell set
+        /// (blocks of cells added and removed, as merged tiles change a
+        /// frontier) equal the clusters found from scratch at every step.
+        #[test]
+        fn updated_clusters_equal_a_full_recomputation(
+            seed in 0u64..100_000, w in 1u32..40, h in 1u32..40, link in 1u32..4, extent in 0u32..8, steps in 1usize..8,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let g = Grid::from_cells(w, h, 0.2, vec![Cell::Unknown; (w * h) as usize]).unwrap();
+            let mut member: Vec<bool> = (0..w * h).map(|_| rng.below(4) == 0).collect();
+            let cells = |m: &[bool]| -> Vec<usize> { (0..m.len()).filter(|&i| m[i]).collect() };
+            let mut clusters = FrontierClusters::new(&g, &cells(&member), link, extent);
+            for _ in 0..steps {
+                // a block of cells redrawn, denser or sparser than before
+                let (r0, c0) = (rng.below(u64::from(h)) as u32, rng.below(u64::from(w)) as u32);
+                let (bh, bw, density) = (1 + rng.below(6) as u32, 1 + rng.below(6) as u32, rng.below(5));
+                for r in r0..(r0 + bh).min(h) {
+                    for c in c0..(c0 + bw).min(w) {
+                        member[(r * w + c) as usize] = rng.below(4) < density;
+                    }
+                }
+                let f = cells(&member);
+                clusters = clusters.updated(&g, &f);
+                proptest::prop_assert_eq!(&clusters, &FrontierClusters::new(&g, &f, link, extent));
+            }
         }
     }
 }

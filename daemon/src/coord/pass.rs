@@ -11,8 +11,9 @@ use super::{Coordinator, CoordinatorConfig};
 
 /// What the planning passes derive from the merged map, kept from pass to
 /// pass: the frontier (brought up to date with the blocks merged since),
-/// and the frontier's clusters and the free components, found again only
-/// when a block was merged since they were found.
+/// the frontier's clusters (brought up to date from the last ones when a
+/// block was merged since) and the free components (found again only when
+/// a block was merged since they were found).
 #[derive(Debug, Default)]
 pub(super) struct MapDerived {
     /// The merged map's frontier cells, kept up to date tile by tile (built
@@ -70,7 +71,12 @@ impl MapDerived {
         let v = self.version;
         if self.clusters.as_ref().is_none_or(|(at, _)| *at != v) {
             let fp = &config.plan.frontier;
-            self.clusters = Some((v, FrontierClusters::new(merged, frontier, fp.link_cells, fp.max_extent_cells)));
+            // from the last clusters: only the groups the merges changed are found again
+            let clusters = match &self.clusters {
+                Some((_, last)) => last.updated(merged, frontier),
+                None => FrontierClusters::new(merged, frontier, fp.link_cells, fp.max_extent_cells),
+            };
+            self.clusters = Some((v, clusters));
         }
         if components && self.components.as_ref().is_none_or(|(at, _)| *at != v) {
             self.components = Some((v, free_components(merged).0));
