@@ -10,7 +10,7 @@ doors), 10-200 nodes. Every instance is an open path from node 1, written as
 an ATSP whose edges back into node 1 cost 0, solved by `p2x tsp --open-from 1`
 and by elkai on the same integer matrix.
 
-usage: python3 bench/tsp_vs_lkh.py [--p2x target/release/p2x] [--sizes 10,20,50,100,200] [--reps 3] [--kinds euclid,asym,rooms]
+usage: python3 bench/tsp_vs_lkh.py [--p2x target/release/p2x] [--p2x-args "--kicks-per-node 20"] [--sizes 10,20,50,100,200] [--reps 3] [--kinds euclid,asym,rooms]
 """
 import argparse, math, os, random, subprocess, tempfile, time
 
@@ -58,7 +58,7 @@ def path_cost(m, order):
     return sum(m[a][b] for a, b in zip(order, order[1:]))
 
 
-def run_p2x(p2x, m):
+def run_p2x(p2x, m, extra=()):
     n = len(m)
     with tempfile.NamedTemporaryFile("w", suffix=".atsp", delete=False) as f:
         f.write(f"NAME: bench\nTYPE: ATSP\nDIMENSION: {n}\nEDGE_WEIGHT_TYPE: EXPLICIT\nEDGE_WEIGHT_FORMAT: FULL_MATRIX\nEDGE_WEIGHT_SECTION\n")
@@ -66,7 +66,7 @@ def run_p2x(p2x, m):
             f.write(" ".join(map(str, row)) + "\n")
         f.write("EOF\n")
         path = f.name
-    out = subprocess.run([p2x, "tsp", path, "--open-from", "1"], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([p2x, "tsp", path, "--open-from", "1", *extra], capture_output=True, text=True, check=True).stdout
     os.unlink(path)
     # "...: open path length L in T ms"
     words = out.split()
@@ -91,6 +91,7 @@ def main():
     ap.add_argument("--sizes", default="10,20,50,100,200")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--kinds", default="euclid,asym,rooms")
+    ap.add_argument("--p2x-args", default="", help="extra arguments of `p2x tsp`, e.g. \"--kicks-per-node 20\"")
     args = ap.parse_args()
     kinds = args.kinds.split(",")
     print(f"{'kind':<10} {'n':>4} {'p2x len':>10} {'lkh len':>10} {'gap %':>7} {'p2x ms':>9} {'lkh ms':>9}")
@@ -102,7 +103,7 @@ def main():
             for rep in range(args.reps):
                 rng = random.Random(1000 * n + rep)
                 m = gen(n, rng)
-                ours, ours_ms = run_p2x(args.p2x, m)
+                ours, ours_ms = run_p2x(args.p2x, m, args.p2x_args.split())
                 lkh, lkh_ms = run_lkh(m)
                 rows.append((ours, lkh, ours_ms, lkh_ms))
             ours = sum(r[0] for r in rows) / len(rows)
