@@ -17,10 +17,10 @@ pub struct TspArgs {
     /// Iterated-local-search kicks (plus `--kicks-per-node` × n²/100).
     #[arg(long, default_value_t = 20)]
     pub kicks: usize,
-    /// Kicks per n²/100 (n nodes), so large instances get more: 10 takes
-    /// about 1 s at 300 nodes on a 2-core dev machine (the planners use 5
+    /// Kicks per n²/100 (n nodes), so large instances get more: 20 takes
+    /// about 0.8 s at 300 nodes on a 2-core dev machine (the planners use 5
     /// or fewer).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 20)]
     pub kicks_per_node: usize,
     /// Seed of the kicks.
     #[arg(long, default_value_t = 1)]
