@@ -420,9 +420,8 @@ fn or_opt_at(costs: &CostMatrix, near: &Neighbours, tour: &mut [usize], pos: &[u
                 continue;
             }
             let outside = |m: usize| !(m + 1 >= s && m < s + len) && (m + 1) % n != s;
-            // the first improving edge found: its start m, and whether the segment goes in flipped
-            let mut found: Option<(usize, bool)> = None;
-            let mut try_edge = |m: usize, flipped: bool| -> bool {
+            // whether the segment, put in after position m (flipped or not), shortens the tour
+            let improves = |m: usize, flipped: bool| -> bool {
                 if !outside(m) {
                     return false;
                 }
@@ -432,48 +431,21 @@ fn or_opt_at(costs: &CostMatrix, near: &Neighbours, tour: &mut [usize], pos: &[u
                 } else {
                     costs.get(x, first) + costs.get(last, y) - costs.get(x, y) - saved
                 };
-                if add < -EPS {
-                    found = Some((m, flipped));
-                    return true;
-                }
-                false
+                add < -EPS
             };
-            'search: {
-                for &x in &near.into[first] {
-                    if costs.get(x, first) >= saved {
-                        break;
-                    }
-                    if try_edge(pos[x], false) {
-                        break 'search;
-                    }
-                }
-                for &y in &near.out[last] {
-                    if costs.get(last, y) >= saved {
-                        break;
-                    }
-                    if try_edge((pos[y] + n - 1) % n, false) {
-                        break 'search;
-                    }
-                }
-                if len > 1 {
-                    for &x in &near.into[last] {
-                        if costs.get(x, last) >= saved_flipped {
-                            break;
-                        }
-                        if try_edge(pos[x], true) {
-                            break 'search;
-                        }
-                    }
-                    for &y in &near.out[first] {
-                        if costs.get(first, y) >= saved_flipped {
-                            break;
-                        }
-                        if try_edge((pos[y] + n - 1) % n, true) {
-                            break 'search;
-                        }
-                    }
-                }
-            }
+            // the scans, in order: (nodes coming into `end`, or else going out
+            // of it; the segment end; whether the segment goes in flipped)
+            let scans = [(true, first, false), (false, last, false), (true, last, true), (false, first, true)];
+            // the first improving edge found: its start m, and whether the segment goes in flipped
+            let found = scans.into_iter().take(if len > 1 { 4 } else { 2 }).find_map(|(into, end, flipped)| {
+                let bound = if flipped { saved_flipped } else { saved };
+                let list = if into { &near.into[end] } else { &near.out[end] };
+                list.iter()
+                    .take_while(|&&v| (if into { costs.get(v, end) } else { costs.get(end, v) }) < bound)
+                    .map(|&v| if into { pos[v] } else { (pos[v] + n - 1) % n })
+                    .find(|&m| improves(m, flipped))
+                    .map(|m| (m, flipped))
+            });
             if let Some((m, flipped)) = found {
                 let (x, y) = (tour[m], tour[(m + 1) % n]);
                 // the segment goes right after position m, in place
