@@ -497,7 +497,7 @@ impl TileLog {
                 continue;
             }
             self.seq += 1;
-            let tile = MapTile { seq: self.seq, tx: key.0, ty: key.1, packed: packed.clone() };
+            let tile = MapTile { seq: self.seq, tx: key.0, ty: key.1, packed: packed.clone().into() };
             send.push(Envelope::new(id, Message::MapTile(tile)));
             self.sent.insert(key, (packed, self.seq));
         }

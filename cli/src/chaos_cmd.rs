@@ -275,7 +275,7 @@ fn spoof(fleet: &str, peer: &ZenohBus, rng: &mut FuzzRng, robots: u32, out: &Hos
     let wall = vec![WireState::Occupied; (TILE_CELLS * TILE_CELLS) as usize];
     let frame = MapFrame { width: 64, height: 64, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
     let (kind, message) = match rng.below(4) {
-        0 => ("map", Message::MapTile(MapTile { seq: 1, tx: 0, ty: 0, packed: pack_cells(&wall) })),
+        0 => ("map", Message::MapTile(MapTile { seq: 1, tx: 0, ty: 0, packed: pack_cells(&wall).into() })),
         1 => ("bye", Message::Bye),
         2 => ("hello", Message::Hello(Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 1, col: 1 } })),
         _ => ("control", Message::Refused(Refused { reason: "chaos-spoof".into() })),

@@ -77,7 +77,9 @@ impl Link {
                     zenoh_config: None,
                 };
                 // both sides publish map tiles into the uplink (as robots 1 and
-                // 2) and skip their own: the message type and route map data takes
+                // 2) and skip their own: the message type and route map data
+                // takes (Zenoh keys name the kind, not the direction, so a tile
+                // on a downlink would come back to its sender too)
                 let bus = args.open()?;
                 let inbox = bus.listen(Listen::Uplinks)?;
                 Ok(Link::Bus { bus, inbox, me: if parent { 1 } else { 2 } })
@@ -106,23 +108,43 @@ impl Link {
         }
     }
 
-    fn send(&self, payload: &[u8], seq: u64) -> Result<()> {
+    /// A message of `size` payload bytes as this link sends it: a map tile
+    /// for the bus (built once; sending encodes it), raw bytes for Zenoh.
+    fn outgoing(&self, size: usize) -> Outgoing {
         match self {
-            Link::Bus { bus, me, .. } => {
-                let m = Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: payload.to_vec() });
-                bus.send(Route::Uplink(*me), &Envelope::new(*me, m))?;
+            Link::Bus { me, .. } => {
+                let tile = MapTile { seq: 0, tx: 0, ty: 0, packed: vec![0x5au8; size].into() };
+                Outgoing::Tile(Envelope::new(*me, Message::MapTile(tile)))
             }
-            Link::Raw { session, out, .. } => session
-                .put(out.clone(), payload.to_vec())
+            Link::Raw { .. } => Outgoing::Raw(vec![0x5au8; size]),
+        }
+    }
+
+    /// Send `out` as message `seq`: the bus encodes the tile (one copy into
+    /// the loaned sample or the Zenoh buffer), a raw put copies the bytes once.
+    fn send(&self, out: &mut Outgoing, seq: u64) -> Result<()> {
+        match (self, out) {
+            (Link::Bus { bus, me, .. }, Outgoing::Tile(envelope)) => {
+                // an echoed tile goes back under this side's robot id
+                envelope.robot = *me;
+                if let Message::MapTile(t) = &mut envelope.message {
+                    t.seq = seq;
+                }
+                bus.send(Route::Uplink(*me), envelope)?;
+            }
+            (Link::Raw { session, out, .. }, Outgoing::Raw(bytes)) => session
+                .put(out.clone(), bytes.clone())
                 .congestion_control(zenoh::qos::CongestionControl::Block)
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh put: {e}"))?,
+            _ => bail!("a message of the other kind of link"),
         }
         Ok(())
     }
 
-    /// Receive one message; its payload size.
-    fn recv(&self, within: Duration) -> Option<usize> {
+    /// Receive one message within `within`: its payload size, and for the
+    /// bus the message itself (an echo sends it back as it came).
+    fn recv(&self, within: Duration) -> Option<(usize, Option<Outgoing>)> {
         match self {
             Link::Bus { inbox, me, .. } => {
                 let deadline = Instant::now() + within;
@@ -131,15 +153,22 @@ impl Link {
                     if e.robot == *me {
                         continue;
                     }
-                    return Some(match e.message {
+                    let n = match &e.message {
                         Message::MapTile(t) => t.packed.len(),
                         _ => 0,
-                    });
+                    };
+                    return Some((n, Some(Outgoing::Tile(e))));
                 }
             }
-            Link::Raw { inbox, .. } => inbox.recv_timeout(within).ok(),
+            Link::Raw { inbox, .. } => inbox.recv_timeout(within).ok().map(|n| (n, None)),
         }
     }
+}
+
+/// A message ready to send on a [`Link`].
+enum Outgoing {
+    Tile(Envelope),
+    Raw(Vec<u8>),
 }
 
 /// One transport at one message size.
@@ -158,12 +187,12 @@ pub struct TransportRecord {
 }
 
 fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) -> Result<TransportRecord> {
-    let payload = vec![0x5au8; size];
+    let mut out = link.outgoing(size);
     let mut rtt = Vec::with_capacity(round_trips);
     for k in 0..round_trips {
         let s = Instant::now();
-        link.send(&payload, k as u64)?;
-        let n = link.recv(WAIT).with_context(|| format!("{t}: round trip {k} lost"))?;
+        link.send(&mut out, k as u64)?;
+        let (n, _) = link.recv(WAIT).with_context(|| format!("{t}: round trip {k} lost"))?;
         if n != size {
             bail!("{t}: echoed {n} bytes instead of {size}");
         }
@@ -172,7 +201,7 @@ fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) 
     // throughput: `burst` messages sent back to back, each echoed
     let s = Instant::now();
     for k in 0..burst {
-        link.send(&payload, k as u64)?;
+        link.send(&mut out, k as u64)?;
     }
     for k in 0..burst {
         link.recv(WAIT).with_context(|| format!("{t}: burst message {k} lost"))?;
@@ -192,8 +221,18 @@ fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) 
 pub fn run(args: &TransportBenchArgs) -> Result<()> {
     if let Some(t) = &args.echo {
         let link = Link::open(t, &args.fleet, &args.endpoint, false)?;
-        while let Some(n) = link.recv(Duration::from_secs(30)) {
-            link.send(&vec![0u8; n], 0)?;
+        // the bus sends back the tile it got; raw Zenoh bytes of the same size
+        let mut raw = Outgoing::Raw(Vec::new());
+        while let Some((n, got)) = link.recv(Duration::from_secs(30)) {
+            match got {
+                Some(mut tile) => link.send(&mut tile, 0)?,
+                None => {
+                    if !matches!(&raw, Outgoing::Raw(b) if b.len() == n) {
+                        raw = Outgoing::Raw(vec![0u8; n]);
+                    }
+                    link.send(&mut raw, 0)?;
+                }
+            }
         }
         return Ok(());
     }
@@ -218,8 +257,9 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
             .context("starting the echo process")?;
         // handshake: small pings until one comes back
         let t0 = Instant::now();
+        let mut ping = link.outgoing(8);
         loop {
-            link.send(&[0; 8], 0)?;
+            link.send(&mut ping, 0)?;
             if link.recv(Duration::from_millis(200)).is_some() {
                 break;
             }

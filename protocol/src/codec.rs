@@ -5,12 +5,14 @@
 //! drop by cause and log it at most once a second per cause.
 
 use std::collections::HashMap;
+use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use crate::msg::{Envelope, Message, RobotId};
+use crate::msg::{Envelope, MapTile, Message, RobotId};
 use crate::validate::{self, Invalid};
+use crate::wire_bytes::{HeldBuffer, WireBytes};
 use crate::PROTOCOL_VERSION;
 
 /// Largest message accepted (bytes): a resync sends tiles one by one, so
@@ -83,11 +85,66 @@ pub fn encoded_len(e: &Envelope) -> Result<usize, EncodeError> {
     Ok(n)
 }
 
-/// Encode `e` to a new buffer.
+/// Encode `e` to a new buffer of exactly [`encoded_len`] bytes (each field
+/// copied once, nothing zeroed first); a transport takes it as it is.
 pub fn encode(e: &Envelope) -> Result<Vec<u8>, EncodeError> {
-    let mut buf = vec![0u8; encoded_len(e)?];
-    encode_into(e, &mut buf)?;
-    Ok(buf)
+    let fail = |err: postcard::Error| EncodeError::Failed(err.to_string());
+    let buf = Vec::with_capacity(encoded_len(e)?);
+    let buf = postcard::serialize_with_flavor(&header(e), ExactVec(buf)).map_err(fail)?;
+    postcard::serialize_with_flavor(&e.message, ExactVec(buf)).map_err(fail)
+}
+
+/// Encode `e` into uninitialised memory (a freshly loaned shared-memory
+/// sample, not zeroed first), returning the bytes written: every byte of
+/// `buf[..written]` is then initialised.
+pub fn encode_into_uninit(e: &Envelope, buf: &mut [MaybeUninit<u8>]) -> Result<usize, EncodeError> {
+    let fail = |err: postcard::Error| EncodeError::Failed(err.to_string());
+    let head = postcard::serialize_with_flavor(&header(e), UninitSlice { buf, at: 0 }).map_err(fail)?;
+    let body =
+        postcard::serialize_with_flavor(&e.message, UninitSlice { buf: &mut buf[head..], at: 0 }).map_err(fail)?;
+    Ok(head + body)
+}
+
+/// postcard's output into uninitialised memory; its output is the count
+/// of bytes written from the start.
+struct UninitSlice<'a> {
+    buf: &'a mut [MaybeUninit<u8>],
+    at: usize,
+}
+
+impl postcard::ser_flavors::Flavor for UninitSlice<'_> {
+    type Output = usize;
+    fn try_push(&mut self, byte: u8) -> postcard::Result<()> {
+        self.try_extend(&[byte])
+    }
+    fn try_extend(&mut self, bytes: &[u8]) -> postcard::Result<()> {
+        let end = self.at + bytes.len();
+        let slot = self.buf.get_mut(self.at..end).ok_or(postcard::Error::SerializeBufferFull)?;
+        slot.write_copy_of_slice(bytes);
+        self.at = end;
+        Ok(())
+    }
+    fn finalize(self) -> postcard::Result<usize> {
+        Ok(self.at)
+    }
+}
+
+/// postcard's output into a vector reserved at the encoded size.
+struct ExactVec(Vec<u8>);
+
+impl postcard::ser_flavors::Flavor for ExactVec {
+    type Output = Vec<u8>;
+    fn try_push(&mut self, byte: u8) -> postcard::Result<()> {
+        self.0.push(byte);
+        Ok(())
+    }
+    fn try_extend(&mut self, bytes: &[u8]) -> postcard::Result<()> {
+        self.0.extend_from_slice(bytes);
+        Ok(())
+    }
+    fn finalize(self) -> postcard::Result<Vec<u8>> {
+        Ok(self.0)
+    }
 }
 
 /// Encode `e` into `buf` (exactly [`encoded_len`] bytes long, e.g. a loaned
@@ -101,19 +158,65 @@ pub fn encode_into(e: &Envelope, buf: &mut [u8]) -> Result<usize, EncodeError> {
 
 /// Decode one message and check its bounds; trailing bytes are malformed.
 pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
+    let (version, robot, rest) = decode_header(bytes)?;
+    let (message, rest): (Message, &[u8]) = postcard::take_from_bytes(rest).map_err(malformed)?;
+    finish(version, robot, message, rest)
+}
+
+/// Map tiles of at least this many packed bytes borrow the receive buffer
+/// in [`decode_held`]; smaller messages are copied out (the buffer is then
+/// released at once, as a copy of a few KiB costs less than holding it).
+pub const HOLD_MIN_BYTES: usize = 64 << 10;
+
+/// Decode the message in `buffer` as [`decode`] does, but a map tile of at
+/// least [`HOLD_MIN_BYTES`] keeps its cells in the buffer (no copy): the
+/// buffer lives as long as the tile. Same checks, same errors.
+pub fn decode_held(buffer: Box<dyn HeldBuffer>) -> Result<Envelope, DecodeError> {
+    let bytes = buffer.bytes();
+    let (version, robot, rest) = decode_header(bytes)?;
+    let Ok(((tag, seq, tx, ty, packed), after)) = postcard::take_from_bytes::<(u32, u64, u32, u32, &[u8])>(rest) else {
+        return decode(bytes);
+    };
+    if tag != map_tile_tag() || packed.len() < HOLD_MIN_BYTES || !after.is_empty() {
+        return decode(bytes);
+    }
+    let (start, len) = (bytes.len() - packed.len(), packed.len());
+    let packed = WireBytes::held(buffer, start, len).ok_or_else(|| DecodeError::Malformed("tile range".into()))?;
+    finish(version, robot, Message::MapTile(MapTile { seq, tx, ty, packed }), &[])
+}
+
+/// postcard's variant tag of [`Message::MapTile`] (its index, as a varint).
+fn map_tile_tag() -> u32 {
+    static TAG: OnceLock<u32> = OnceLock::new();
+    *TAG.get_or_init(|| {
+        let tile = Message::MapTile(MapTile { seq: 0, tx: 0, ty: 0, packed: Vec::new().into() });
+        let bytes = postcard::to_allocvec(&tile).unwrap_or_default();
+        postcard::from_bytes::<(u32, u64, u32, u32, &[u8])>(&bytes).map_or(u32::MAX, |fields| fields.0)
+    })
+}
+
+fn malformed(err: postcard::Error) -> DecodeError {
+    DecodeError::Malformed(err.to_string())
+}
+
+/// Size, magic and version; the bytes after the header.
+fn decode_header(bytes: &[u8]) -> Result<(u16, RobotId, &[u8]), DecodeError> {
     if bytes.len() > MAX_MESSAGE_BYTES {
         return Err(DecodeError::Oversize(bytes.len()));
     }
-    let bad = |err: postcard::Error| DecodeError::Malformed(err.to_string());
     if !bytes.starts_with(&MAGIC) {
         return Err(DecodeError::Malformed("not a p2x message (no magic)".into()));
     }
     let ((_, version, robot), rest): (([u8; 4], u16, RobotId), &[u8]) =
-        postcard::take_from_bytes(bytes).map_err(bad)?;
+        postcard::take_from_bytes(bytes).map_err(malformed)?;
     if version != PROTOCOL_VERSION {
         return Err(DecodeError::Version { got: version, robot });
     }
-    let (message, rest): (Message, &[u8]) = postcard::take_from_bytes(rest).map_err(bad)?;
+    Ok((version, robot, rest))
+}
+
+/// No trailing bytes, the bounds kept: the envelope.
+fn finish(version: u16, robot: RobotId, message: Message, rest: &[u8]) -> Result<Envelope, DecodeError> {
     if !rest.is_empty() {
         return Err(DecodeError::Malformed(format!("{} trailing bytes", rest.len())));
     }
@@ -273,11 +376,22 @@ impl Counters {
     /// whose kind the origin does not carry, is dropped too. Every drop is
     /// counted by cause and logged, at most once a second per cause.
     pub fn accept(&self, bytes: &[u8], origin: Origin<'_>) -> Result<Envelope, DecodeError> {
+        self.judge(decode(bytes), origin)
+    }
+
+    /// [`Counters::accept`] through [`decode_held`]: a large map tile keeps
+    /// borrowing `buffer` instead of a copy.
+    pub fn accept_held(&self, buffer: Box<dyn HeldBuffer>, origin: Origin<'_>) -> Result<Envelope, DecodeError> {
+        self.judge(decode_held(buffer), origin)
+    }
+
+    /// The origin checks and the counting of [`Counters::accept`].
+    fn judge(&self, decoded: Result<Envelope, DecodeError>, origin: Origin<'_>) -> Result<Envelope, DecodeError> {
         let spoof = |header: RobotId| match origin.robot {
             Some(key) if key != header => Some(DecodeError::Spoofed { header, key }),
             _ => None,
         };
-        let r = match decode(bytes) {
+        let r = match decoded {
             Ok(e) => match (spoof(e.robot), origin.kind) {
                 (Some(err), _) => Err(err),
                 (None, Some(k)) if k != e.message.kind() => {
@@ -346,7 +460,7 @@ mod tests {
 
     fn tile() -> Envelope {
         let states: Vec<WireState> = (0..4096).map(|i| [WireState::Free, WireState::Occupied][i % 7 / 6]).collect();
-        Envelope::new(7, Message::MapTile(MapTile { seq: 3, tx: 1, ty: 2, packed: pack_cells(&states) }))
+        Envelope::new(7, Message::MapTile(MapTile { seq: 3, tx: 1, ty: 2, packed: pack_cells(&states).into() }))
     }
 
     #[test]
@@ -405,6 +519,14 @@ mod tests {
             let e = Envelope::new(7, m);
             let bytes = encode(&e).unwrap();
             assert_eq!(bytes.len(), encoded_len(&e).unwrap());
+            assert_eq!(bytes.capacity(), bytes.len(), "reserved at the encoded size");
+            let mut into = vec![0u8; bytes.len()];
+            assert_eq!(encode_into(&e, &mut into).unwrap(), bytes.len());
+            assert_eq!(into, bytes);
+            let mut uninit = vec![MaybeUninit::new(0xee); bytes.len() + 1];
+            assert_eq!(encode_into_uninit(&e, &mut uninit).unwrap(), bytes.len());
+            assert_eq!(read_initialised(&uninit), [bytes.clone(), vec![0xee]].concat(), "written, the rest untouched");
+            assert!(encode_into_uninit(&e, &mut uninit[..bytes.len() - 1]).is_err(), "a short buffer");
             assert_eq!(decode(&bytes).unwrap(), e);
         }
     }
@@ -490,10 +612,72 @@ mod tests {
         assert!(log.warn("a", || "1".into()) && log.warn("a", || "2".into()));
     }
 
+    /// The bytes of a buffer the test initialised before encoding over it.
+    #[allow(unsafe_code)]
+    fn read_initialised(buf: &[MaybeUninit<u8>]) -> Vec<u8> {
+        // SAFETY: every element was initialised when the buffer was made
+        buf.iter().map(|u| unsafe { u.assume_init() }).collect()
+    }
+
+    struct Held(Vec<u8>);
+    impl HeldBuffer for Held {
+        fn bytes(&self) -> &[u8] {
+            &self.0
+        }
+    }
+
+    fn decode_copy_held(bytes: &[u8]) -> Result<Envelope, DecodeError> {
+        decode_held(Box::new(Held(bytes.to_vec())))
+    }
+
+    #[test]
+    fn held_decoding_equals_copying_and_borrows_only_large_tiles() {
+        let packed = vec![0x55; HOLD_MIN_BYTES].into();
+        let big = Envelope::new(4, Message::MapTile(MapTile { seq: 9, tx: 2, ty: 5, packed }));
+        for (e, borrows) in [(big, true), (tile(), false), (Envelope::new(2, Message::Bye), false)] {
+            let bytes = encode(&e).unwrap();
+            let d = decode_copy_held(&bytes).unwrap();
+            assert_eq!(d, e);
+            assert_eq!(matches!(&d.message, Message::MapTile(t) if t.packed.is_held()), borrows);
+            for bad in [bytes[..bytes.len() - 1].to_vec(), [bytes.clone(), vec![0]].concat()] {
+                assert!(decode(&bad).is_err());
+                assert_eq!(decode_copy_held(&bad), decode(&bad));
+            }
+        }
+        let c = Counters::default();
+        let bye = encode(&Envelope::new(1, Message::Bye)).unwrap();
+        let as_2 = c.accept_held(Box::new(Held(bye)), Origin { robot: Some(2), kind: None });
+        assert_eq!(as_2, Err(DecodeError::Spoofed { header: 1, key: 2 }));
+        assert_eq!(c.snapshot().spoofed, 1);
+    }
+
     proptest::proptest! {
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..512)) {
             let _ = decode(&bytes);
+            proptest::prop_assert_eq!(decode_copy_held(&bytes), decode(&bytes));
+        }
+
+        #[test]
+        fn held_decoding_of_cut_or_padded_large_tiles_equals_copying(
+            seq in 0u64..1 << 40,
+            extra in 0usize..3,
+            cut in 0usize..12,
+            pad in proptest::collection::vec(proptest::num::u8::ANY, 0..3),
+            head in proptest::collection::vec(proptest::num::u8::ANY, 0..24),
+        ) {
+            let packed = vec![0xa5; HOLD_MIN_BYTES - 1 + extra].into();
+            let e = Envelope::new(6, Message::MapTile(MapTile { seq, tx: 1, ty: 3, packed }));
+            let mut bytes = encode(&e).unwrap();
+            bytes.truncate(bytes.len() - cut);
+            bytes.extend(&pad);
+            // a random head after the header: other tags, other lengths
+            let mut other = bytes[..6].to_vec();
+            other.extend(&head);
+            other.extend(&bytes[6..]);
+            for b in [bytes, other] {
+                proptest::prop_assert_eq!(decode_copy_held(&b), decode(&b));
+            }
         }
     }
 }

@@ -105,7 +105,7 @@ pub fn message(r: &mut FuzzRng) -> Message {
         2 => Message::Refused(Refused { reason: text(r) }),
         3 => {
             let n = if r.chance(80) { 4096 } else { r.len(5000, 4096) };
-            Message::MapTile(MapTile { seq: r.u64(64), tx: r.u32(3), ty: r.u32(3), packed: states(r, n) })
+            Message::MapTile(MapTile { seq: r.u64(64), tx: r.u32(3), ty: r.u32(3), packed: states(r, n).into() })
         }
         4 if r.chance(50) => Message::ResyncRequest,
         4 => Message::ResyncSince(r.u64(64)),

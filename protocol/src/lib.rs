@@ -5,6 +5,7 @@
 //! - [`codec`]: the one postcard encode / decode entry point, with size and
 //!   version checks and drop counters;
 //! - [`validate`]: the bounds every decoded message must keep;
+//! - [`wire_bytes`]: large fields that borrow their receive buffer;
 //! - [`fuzz`]: a seeded structure-aware generator of hostile input;
 //! - [`keys`]: Zenoh key expressions under `p2x/<fleet>/…`;
 //! - [`bus`]: the `Bus` trait and its Zenoh, iceoryx2 and in-memory backends.
@@ -16,6 +17,7 @@ pub mod keys;
 pub mod msg;
 pub mod ros2;
 pub mod validate;
+pub mod wire_bytes;
 
 /// Version every wire message carries; peers with another version are refused.
 /// Version 2 added the [`codec::MAGIC`] header bytes and the message bounds.

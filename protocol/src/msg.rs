@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::wire_bytes::WireBytes;
+
 /// A robot's id within its fleet.
 pub type RobotId = u32;
 
@@ -94,9 +96,10 @@ pub struct MapTile {
     /// Tile row.
     pub ty: u32,
     /// Cells row-major, 4 per byte (low bits first), see [`pack_cells`];
-    /// one byte string on the wire (copied whole, not element by element).
-    #[serde(with = "serde_bytes")]
-    pub packed: Vec<u8>,
+    /// one byte string on the wire (copied whole, not element by element);
+    /// a large tile received over shared memory or Zenoh borrows its
+    /// receive buffer instead of a copy ([`WireBytes`]).
+    pub packed: WireBytes,
 }
 
 /// Pack cell states 4 to a byte.

@@ -45,7 +45,7 @@ fn pair(backend: &str) -> (Box<dyn Bus>, Box<dyn Bus>) {
 }
 
 fn tile(seq: u64, bytes: usize) -> Message {
-    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: vec![(seq % 251) as u8; bytes] })
+    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: vec![(seq % 251) as u8; bytes].into() })
 }
 
 /// The robot repeats `Hello` until the coordinator hears one (links can
@@ -65,6 +65,37 @@ fn handshake(coord_in: &Inbox, robot: &dyn Bus, id: RobotId) {
     }
     // drain repeated hellos
     while coord_in.recv_timeout(Duration::from_millis(200)).is_ok() {}
+}
+
+/// Large tiles borrow their receive buffer where the backend can (iceoryx2
+/// up to `MAX_HELD` samples at a time, Zenoh when the payload is one
+/// buffer), and a consumer that keeps them all still gets each one whole;
+/// a buffer released is lent again.
+fn large_tiles_borrow_their_buffers(backend: &str, coord_in: &Inbox, robot: &dyn Bus) {
+    let large = 256 << 10;
+    let receive = |want: u64| match coord_in.recv_timeout(WAIT).unwrap().message {
+        Message::MapTile(t) => {
+            assert_eq!(t.seq, want, "{backend}: out of order");
+            assert_eq!(t.packed.len(), large);
+            assert!(t.packed.iter().all(|&b| b == (want % 251) as u8), "{backend}: tile {want} altered");
+            t
+        }
+        m => panic!("{backend}: unexpected {m:?}"),
+    };
+    for seq in 10..22u64 {
+        robot.send(Route::Uplink(1), &Envelope::new(1, tile(seq, large))).unwrap();
+    }
+    let kept: Vec<MapTile> = (10..22u64).map(receive).collect();
+    let held = kept.iter().filter(|t| t.packed.is_held()).count();
+    let lent = match backend {
+        "iceoryx2" => p2x_protocol::bus::iceoryx::MAX_HELD,
+        "zenoh" => kept.len(),
+        _ => 0,
+    };
+    assert_eq!(held, lent, "{backend}: tiles borrowing their buffers");
+    drop(kept);
+    robot.send(Route::Uplink(1), &Envelope::new(1, tile(30, large))).unwrap();
+    assert_eq!(receive(30).packed.is_held(), lent > 0, "{backend}: a released buffer is lent again");
 }
 
 fn suite(backend: &str) {
@@ -95,6 +126,7 @@ fn suite(backend: &str) {
         Message::MapTile(t) => assert_eq!(t.packed.len(), 1 << 20),
         m => panic!("{m:?}"),
     }
+    large_tiles_borrow_their_buffers(backend, &coord_in, robot.as_ref());
 
     // downlink reaches its robot only
     let goal = Goal {

@@ -73,7 +73,7 @@ impl Fleet {
 
 fn tile_of(id: RobotId) -> Envelope {
     let states = vec![WireState::Occupied; 4096];
-    Envelope::new(id, Message::MapTile(MapTile { seq: 1, tx: 0, ty: 0, packed: pack_cells(&states) }))
+    Envelope::new(id, Message::MapTile(MapTile { seq: 1, tx: 0, ty: 0, packed: pack_cells(&states).into() }))
 }
 
 /// Robot 2 (its own valid certificate) sends `spoof` as robot 1 on robot 1's

@@ -72,7 +72,7 @@ impl Fleet {
 
 fn all_occupied_tile(seq: u64) -> Message {
     let states = vec![WireState::Occupied; (TILE_CELLS * TILE_CELLS) as usize];
-    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: pack_cells(&states) })
+    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: pack_cells(&states).into() })
 }
 
 #[test]

@@ -62,7 +62,7 @@ fn goal(out: &Outputs, id: RobotId) -> Option<Goal> {
 }
 
 fn tile(map: &Grid, seq: u64) -> Message {
-    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: pack_tile(map, 0, 0) })
+    Message::MapTile(MapTile { seq, tx: 0, ty: 0, packed: pack_tile(map, 0, 0).into() })
 }
 
 fn pose(at: WireCell, map_seq: u64) -> Message {

@@ -1,6 +1,9 @@
 //! iceoryx2 backend: zero-copy publish–subscribe between processes on one
 //! host. Messages are encoded straight into the loaned shared-memory sample;
-//! receivers decode from shared memory. Publishers retry until delivered
+//! receivers decode from shared memory, and a large map tile keeps its
+//! sample instead of a copy of its cells (at most [`MAX_HELD`] samples per
+//! receiver at a time; beyond that, or below [`codec::HOLD_MIN_BYTES`],
+//! the cells are copied and the sample released at once). Publishers retry until delivered
 //! (no overflow), so map data is never lost. Each publish–subscribe service
 //! has an event service beside it (`…/wake`): a sender notifies after every
 //! sample, and a receiver sleeps in the listener until notified, with no
@@ -8,7 +11,7 @@
 //! coordinator relies on silence timeouts.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -19,10 +22,15 @@ use iceoryx2::service::ipc_threadsafe;
 use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
 use crate::codec::{self, CounterSnapshot};
 use crate::msg::{Envelope, RobotId};
+use crate::wire_bytes::HeldBuffer;
 
 const BACKEND: &str = "iceoryx2";
 /// Robots a fleet may have on one host (plus tools: status viewers, load tests).
 const MAX_ROBOTS: usize = 256;
+/// Samples one receiver keeps for the large tiles it handed on undecoded
+/// (each until its message is dropped); the publishers' pools hold that
+/// many more samples per subscriber, so a slow consumer never starves them.
+pub const MAX_HELD: usize = 4;
 
 /// Port limits and subscriber buffer of one service. Shared memory per
 /// publisher grows with subscribers × buffer × sample size, so each route
@@ -113,6 +121,7 @@ impl IceoryxBus {
             .max_subscribers(limits.subscribers)
             .max_nodes(MAX_ROBOTS + 8)
             .subscriber_max_buffer_size(limits.buffer)
+            .subscriber_max_borrowed_samples(MAX_HELD + 1)
             .history_size(0)
             .enable_safe_overflow(false)
             .open_or_create()
@@ -167,8 +176,16 @@ impl Bus for IceoryxBus {
             pubs.insert(name.clone(), (p, n));
         }
         let (publisher, notifier) = pubs.get(&name).ok_or_else(|| fail("publisher vanished"))?;
-        let mut sample = publisher.loan_slice(len).map_err(fail)?;
-        codec::encode_into(message, sample.payload_mut())?;
+        // loaned uninitialised: zeroing 1 MiB first would cost as much as encoding it
+        let mut sample = publisher.loan_slice_uninit(len).map_err(fail)?;
+        let written = codec::encode_into_uninit(message, sample.payload_mut())?;
+        if written != len {
+            return Err(BusError::transport(BACKEND, format!("encoded {written} of {len} bytes")));
+        }
+        #[allow(unsafe_code)]
+        // SAFETY: `encode_into_uninit` initialised bytes 0..written, and
+        // written == len is the whole loaned slice
+        let sample = unsafe { sample.assume_init() };
         sample.send().map_err(fail)?;
         notifier.notify().map_err(fail)?;
         Ok(())
@@ -226,11 +243,20 @@ fn receive(
         Listen::Status => Some(0),
         Listen::Uplinks => None,
     };
+    let held = Arc::new(AtomicUsize::new(0));
     while !stop.load(Ordering::Relaxed) {
         loop {
             match subscriber.receive() {
                 Ok(Some(sample)) => {
-                    if let Ok(e) = counters.accept(sample.payload(), codec::Origin { robot, kind: None }) {
+                    let origin = codec::Origin { robot, kind: None };
+                    let large = sample.payload().len() >= codec::HOLD_MIN_BYTES;
+                    let decoded = if large && held.load(Ordering::Acquire) < MAX_HELD {
+                        held.fetch_add(1, Ordering::AcqRel);
+                        counters.accept_held(Box::new(HeldSample { sample: Some(sample), held: held.clone() }), origin)
+                    } else {
+                        counters.accept(sample.payload(), origin)
+                    };
+                    if let Ok(e) = decoded {
                         if tx.send(e).is_err() {
                             return;
                         }
@@ -248,6 +274,27 @@ fn receive(
             tracing::warn!("iceoryx2 event wait failed: {e:?}");
             std::thread::sleep(Duration::from_millis(1));
         }
+    }
+}
+
+/// A received sample whose bytes a decoded message borrows; counted in
+/// `held` until it is released.
+struct HeldSample {
+    sample: Option<iceoryx2::sample::Sample<Service, [u8], ()>>,
+    held: Arc<AtomicUsize>,
+}
+
+impl HeldBuffer for HeldSample {
+    fn bytes(&self) -> &[u8] {
+        self.sample.as_ref().map_or(&[], |s| s.payload())
+    }
+}
+
+impl Drop for HeldSample {
+    fn drop(&mut self) {
+        // released first: the count never says less than iceoryx2 lends
+        drop(self.sample.take());
+        self.held.fetch_sub(1, Ordering::AcqRel);
     }
 }
 

@@ -1,11 +1,15 @@
 //! Zenoh backend: peer mode on loopback by default, or any mode (router,
 //! client, TLS) from a Zenoh config file. Map data is sent with
-//! `CongestionControl::Block`; robot presence uses liveliness tokens.
+//! `CongestionControl::Block`; robot presence uses liveliness tokens. A
+//! large map tile borrows its received payload (joined once where Zenoh
+//! delivers it in fragments) instead of a second copy.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
+use zenoh::bytes::ZBytes;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -15,6 +19,7 @@ use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, Presence
 use crate::codec::{self, CounterSnapshot};
 use crate::keys;
 use crate::msg::{Envelope, RobotId};
+use crate::wire_bytes::HeldBuffer;
 
 /// How to open the Zenoh session.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,7 +90,13 @@ impl ZenohBus {
                     return;
                 };
                 let origin = codec::Origin { robot: Some(robot), kind: Some(kind) };
-                if let Ok(e) = counters.accept(&sample.payload().to_bytes(), origin) {
+                let payload = sample.payload();
+                let decoded = if payload.len() >= codec::HOLD_MIN_BYTES {
+                    counters.accept_held(Box::new(HeldPayload::of(payload)), origin)
+                } else {
+                    counters.accept(&payload.to_bytes(), origin)
+                };
+                if let Ok(e) = decoded {
                     let _ = tx.send(e);
                 }
             })
@@ -105,6 +116,35 @@ impl ZenohBus {
             .congestion_control(CongestionControl::Block)
             .wait()
             .map_err(|e| BusError::transport(BACKEND, e))
+    }
+}
+
+/// A large received payload that a decoded tile borrows: Zenoh's own
+/// buffer when the payload is one slice, else the fragments joined once.
+enum HeldPayload {
+    Shared(ZBytes),
+    Joined(Vec<u8>),
+}
+
+impl HeldPayload {
+    fn of(payload: &ZBytes) -> Self {
+        match payload.to_bytes() {
+            Cow::Borrowed(_) => Self::Shared(payload.clone()),
+            Cow::Owned(joined) => Self::Joined(joined),
+        }
+    }
+}
+
+impl HeldBuffer for HeldPayload {
+    fn bytes(&self) -> &[u8] {
+        match self {
+            // one slice, so `to_bytes` borrows
+            Self::Shared(payload) => match payload.to_bytes() {
+                Cow::Borrowed(bytes) => bytes,
+                Cow::Owned(_) => &[],
+            },
+            Self::Joined(bytes) => bytes,
+        }
     }
 }
 
