@@ -88,20 +88,18 @@ pub fn encoded_len(e: &Envelope) -> Result<usize, EncodeError> {
 /// Encode `e` to a new buffer of exactly [`encoded_len`] bytes (each field
 /// copied once, nothing zeroed first); a transport takes it as it is.
 pub fn encode(e: &Envelope) -> Result<Vec<u8>, EncodeError> {
-    let fail = |err: postcard::Error| EncodeError::Failed(err.to_string());
     let buf = Vec::with_capacity(encoded_len(e)?);
-    let buf = postcard::serialize_with_flavor(&header(e), ExactVec(buf)).map_err(fail)?;
-    postcard::serialize_with_flavor(&e.message, ExactVec(buf)).map_err(fail)
+    let buf = postcard::serialize_with_flavor(&header(e), ExactVec(buf)).map_err(encode_failed)?;
+    postcard::serialize_with_flavor(&e.message, ExactVec(buf)).map_err(encode_failed)
 }
 
 /// Encode `e` into uninitialised memory (a freshly loaned shared-memory
 /// sample, not zeroed first), returning the bytes written: every byte of
 /// `buf[..written]` is then initialised.
 pub fn encode_into_uninit(e: &Envelope, buf: &mut [MaybeUninit<u8>]) -> Result<usize, EncodeError> {
-    let fail = |err: postcard::Error| EncodeError::Failed(err.to_string());
-    let head = postcard::serialize_with_flavor(&header(e), UninitSlice { buf, at: 0 }).map_err(fail)?;
-    let body =
-        postcard::serialize_with_flavor(&e.message, UninitSlice { buf: &mut buf[head..], at: 0 }).map_err(fail)?;
+    let head = postcard::serialize_with_flavor(&header(e), UninitSlice { buf, at: 0 }).map_err(encode_failed)?;
+    let body = postcard::serialize_with_flavor(&e.message, UninitSlice { buf: &mut buf[head..], at: 0 })
+        .map_err(encode_failed)?;
     Ok(head + body)
 }
 
@@ -150,9 +148,8 @@ impl postcard::ser_flavors::Flavor for ExactVec {
 /// Encode `e` into `buf` (exactly [`encoded_len`] bytes long, e.g. a loaned
 /// shared-memory sample), returning the bytes written.
 pub fn encode_into(e: &Envelope, buf: &mut [u8]) -> Result<usize, EncodeError> {
-    let fail = |err: postcard::Error| EncodeError::Failed(err.to_string());
-    let head = postcard::to_slice(&header(e), buf).map_err(fail)?.len();
-    let body = postcard::to_slice(&e.message, &mut buf[head..]).map_err(fail)?.len();
+    let head = postcard::to_slice(&header(e), buf).map_err(encode_failed)?.len();
+    let body = postcard::to_slice(&e.message, &mut buf[head..]).map_err(encode_failed)?.len();
     Ok(head + body)
 }
 
@@ -193,6 +190,10 @@ fn map_tile_tag() -> u32 {
         let bytes = postcard::to_allocvec(&tile).unwrap_or_default();
         postcard::from_bytes::<(u32, u64, u32, u32, &[u8])>(&bytes).map_or(u32::MAX, |fields| fields.0)
     })
+}
+
+fn encode_failed(err: postcard::Error) -> EncodeError {
+    EncodeError::Failed(err.to_string())
 }
 
 fn malformed(err: postcard::Error) -> DecodeError {

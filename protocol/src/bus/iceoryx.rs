@@ -3,12 +3,12 @@
 //! receivers decode from shared memory, and a large map tile keeps its
 //! sample instead of a copy of its cells (at most [`MAX_HELD`] samples per
 //! receiver at a time; beyond that, or below [`codec::HOLD_MIN_BYTES`],
-//! the cells are copied and the sample released at once). Publishers retry until delivered
-//! (no overflow), so map data is never lost. Each publish–subscribe service
-//! has an event service beside it (`…/wake`): a sender notifies after every
-//! sample, and a receiver sleeps in the listener until notified, with no
-//! polling (a 50 ms timeout only checks for shutdown). No presence: the
-//! coordinator relies on silence timeouts.
+//! the cells are copied and the sample released at once). Publishers retry
+//! until delivered (no overflow), so map data is never lost. Each
+//! publish–subscribe service has an event service beside it (`…/wake`): a
+//! sender notifies after every sample, and a receiver sleeps in the
+//! listener until notified, with no polling (a 50 ms timeout only checks
+//! for shutdown). No presence: the coordinator relies on silence timeouts.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
