@@ -156,8 +156,7 @@ pub fn encode_into(e: &Envelope, buf: &mut [u8]) -> Result<usize, EncodeError> {
 /// Decode one message and check its bounds; trailing bytes are malformed.
 pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
     let (version, robot, rest) = decode_header(bytes)?;
-    let (message, rest): (Message, &[u8]) = postcard::take_from_bytes(rest).map_err(malformed)?;
-    finish(version, robot, message, rest)
+    decode_body(version, robot, rest)
 }
 
 /// Map tiles of at least this many packed bytes borrow the receive buffer
@@ -172,10 +171,10 @@ pub fn decode_held(buffer: Box<dyn HeldBuffer>) -> Result<Envelope, DecodeError>
     let bytes = buffer.bytes();
     let (version, robot, rest) = decode_header(bytes)?;
     let Ok(((tag, seq, tx, ty, packed), after)) = postcard::take_from_bytes::<(u32, u64, u32, u32, &[u8])>(rest) else {
-        return decode(bytes);
+        return decode_body(version, robot, rest);
     };
     if tag != map_tile_tag() || packed.len() < HOLD_MIN_BYTES || !after.is_empty() {
-        return decode(bytes);
+        return decode_body(version, robot, rest);
     }
     let (start, len) = (bytes.len() - packed.len(), packed.len());
     let packed = WireBytes::held(buffer, start, len).ok_or_else(|| DecodeError::Malformed("tile range".into()))?;
@@ -214,6 +213,12 @@ fn decode_header(bytes: &[u8]) -> Result<(u16, RobotId, &[u8]), DecodeError> {
         return Err(DecodeError::Version { got: version, robot });
     }
     Ok((version, robot, rest))
+}
+
+/// The message after the header, copied out of `rest`.
+fn decode_body(version: u16, robot: RobotId, rest: &[u8]) -> Result<Envelope, DecodeError> {
+    let (message, rest): (Message, &[u8]) = postcard::take_from_bytes(rest).map_err(malformed)?;
+    finish(version, robot, message, rest)
 }
 
 /// No trailing bytes, the bounds kept: the envelope.

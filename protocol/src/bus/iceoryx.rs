@@ -249,12 +249,12 @@ fn receive(
             match subscriber.receive() {
                 Ok(Some(sample)) => {
                     let origin = codec::Origin { robot, kind: None };
-                    let large = sample.payload().len() >= codec::HOLD_MIN_BYTES;
-                    let decoded = if large && held.load(Ordering::Acquire) < MAX_HELD {
+                    let bytes = sample.payload();
+                    let decoded = if bytes.len() >= codec::HOLD_MIN_BYTES && held.load(Ordering::Acquire) < MAX_HELD {
                         held.fetch_add(1, Ordering::AcqRel);
                         counters.accept_held(Box::new(HeldSample { sample: Some(sample), held: held.clone() }), origin)
                     } else {
-                        counters.accept(sample.payload(), origin)
+                        counters.accept(bytes, origin)
                     };
                     if let Ok(e) = decoded {
                         if tx.send(e).is_err() {
