@@ -35,6 +35,11 @@ pub struct BenchArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Path-cost searches run at once within a run of the tour strategies
+    /// (default: the cores left to each worker, at most 4; the costs and so
+    /// the results are the same for any number).
+    #[arg(long, value_parser = crate::bounds::threads)]
+    pub search_threads: Option<usize>,
     /// Seed for random starts and strategies.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -57,9 +62,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if kinds.is_empty() {
         bail!("--strategy names no strategy");
     }
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let options = StrategyOptions {
         lambda: args.lambda,
         predictor: if kinds.iter().any(|k| k.needs_model()) { Some(args.model.source()?) } else { None },
+        search_threads: crate::search_threads(args.search_threads, threads),
     };
     let rows = parse_manifest(&args.manifest)?;
     if rows.is_empty() {
@@ -76,7 +83,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if let Some(dir) = &args.render {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let config = crate::mission_config(args.seed, args.robot_radius)?;
     let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
     let render_errors = std::sync::Mutex::new(Vec::new());
@@ -95,10 +101,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let wall = started.elapsed().as_secs_f64();
     println!("{}", summary_table(&records, &kinds));
     println!(
-        "\n{} runs on {} scenes, {} threads, wall time {}",
+        "\n{} runs on {} scenes, {} threads ({} search threads each), wall time {}",
         records.len(),
         scenes.len(),
         threads,
+        options.search_threads,
         fmt_duration(wall)
     );
     if let Some(path) = &args.json {
@@ -108,6 +115,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "seed": args.seed,
             "lambda": args.lambda,
             "threads": threads,
+            "search_threads": options.search_threads,
             "wall_s": wall,
             "runs": records,
         });

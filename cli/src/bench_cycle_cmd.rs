@@ -84,6 +84,10 @@ pub struct BenchCycleArgs {
     /// The model of the predictive strategies.
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
+    /// Path-cost searches run at once (default: the cores, at most 4; the
+    /// costs and so the mission are the same for any number).
+    #[arg(long, value_parser = crate::bounds::threads)]
+    pub search_threads: Option<usize>,
 }
 
 /// Goals that cannot be resolved are blacklisted with this radius (m), as the coordinator's default.
@@ -183,8 +187,12 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
-    let options =
-        StrategyOptions { lambda: 0.08, predictor: if kind.needs_model() { Some(args.model.source()?) } else { None } };
+    let search_threads = crate::search_threads(args.search_threads, 1);
+    let options = StrategyOptions {
+        lambda: 0.08,
+        predictor: if kind.needs_model() { Some(args.model.source()?) } else { None },
+        search_threads,
+    };
     let world = floor(args)?;
     let truth = &world.grid;
     let (options, mut prediction) = options.for_fleet(Some(truth))?;
@@ -219,7 +227,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let plan = PlanParams { allocate_rooms: args.room_allocation, ..PlanParams::default() };
     let ignore = plan.frontier.ignore_wall_holes;
     let mut frontier_set = FrontierSet::new(&merged, ignore);
-    let mut costs = PathCostCache::default();
+    let mut costs = PathCostCache::with_threads(search_threads);
     let seg_params = SegmentParams::default();
     let guidance = options.guidance();
     let solver = SolverOptions::default();

@@ -27,6 +27,19 @@ fn within(text: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
     }
 }
 
+/// Most threads a flag may ask for.
+pub const MAX_THREADS: usize = 256;
+
+/// A thread count, 1..=[`MAX_THREADS`].
+pub fn threads(text: &str) -> Result<usize, String> {
+    let v: usize = text.trim().parse().map_err(|_| format!("`{text}` is not a whole number of threads"))?;
+    if (1..=MAX_THREADS).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} threads is outside 1..={MAX_THREADS}"))
+    }
+}
+
 /// A duration in seconds, 0 allowed (0 means "never" or "off" where the flag says so).
 pub fn seconds(text: &str) -> Result<f64, String> {
     within(text, 0.0, MAX_SECONDS, "s")

@@ -104,6 +104,15 @@ fn command() -> clap::Command {
     ))
 }
 
+/// Path-cost searches run at once: `flag`, or by default the cores (at
+/// most 4) shared by `other_threads` workers of the command itself.
+fn search_threads(flag: Option<usize>, other_threads: usize) -> usize {
+    flag.unwrap_or_else(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        (cores / other_threads.max(1)).clamp(1, 4)
+    })
+}
+
 /// The mission settings both commands share, with their arguments checked.
 fn mission_config(seed: u64, robot_radius_m: f64) -> Result<p2x_sim::mission::MissionConfig> {
     if !(robot_radius_m.is_finite() && robot_radius_m >= 0.0) {

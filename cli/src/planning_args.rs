@@ -26,6 +26,11 @@ pub struct PlanningArgs {
     /// its own rooms' frontiers first, claims the fallback.
     #[arg(long)]
     pub room_allocation: bool,
+    /// Path-cost searches run at once by the tour strategies and the
+    /// planning pass (default: the cores, at most 4; the costs and so the
+    /// plans are the same for any number).
+    #[arg(long, value_parser = crate::bounds::threads)]
+    pub search_threads: Option<usize>,
 }
 
 /// A strategy name, checked when the arguments are parsed.
@@ -46,7 +51,11 @@ impl PlanningArgs {
     /// The strategy's options; the model only for the predictive strategies.
     pub fn options(&self) -> Result<StrategyOptions> {
         let predictor = if self.strategy.needs_model() { Some(self.model.source()?) } else { None };
-        Ok(StrategyOptions { lambda: self.lambda, predictor })
+        Ok(StrategyOptions {
+            lambda: self.lambda,
+            predictor,
+            search_threads: crate::search_threads(self.search_threads, 1),
+        })
     }
 
     /// The fleet's planning parameters.
@@ -66,6 +75,9 @@ impl PlanningArgs {
         ];
         if self.room_allocation {
             v.push("--room-allocation".into());
+        }
+        if let Some(n) = self.search_threads {
+            v.extend(["--search-threads".into(), n.to_string()]);
         }
         v.extend(self.model.to_args());
         v

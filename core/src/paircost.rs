@@ -4,6 +4,7 @@
 //! from one map to the next while the map only gains free cells.
 
 use std::cell::RefCell;
+use std::cmp::Reverse;
 use std::collections::{HashMap, HashSet};
 
 use crate::grid::{Cell, CellPos, Grid};
@@ -34,27 +35,58 @@ pub struct PathCostCache {
     /// The padded free cells of `map` and search buffers, kept up to date
     /// by `refresh` (no full-map allocation per search on a large map).
     searcher: RefCell<Option<(PaddedFree, PaddedSearch)>>,
+    /// Searches run at once by [`PathCostCache::pairwise`] (1: one after another).
+    threads: usize,
+    /// Search buffers of the threads beyond the first, kept like `searcher`'s.
+    helpers: RefCell<Vec<PaddedSearch>>,
 }
 
 impl Clone for PathCostCache {
     /// The costs and the map; the search buffers are built again when needed.
     fn clone(&self) -> Self {
-        Self { pairs: self.pairs.clone(), map: self.map.clone(), width: self.width, searcher: RefCell::new(None) }
+        Self {
+            pairs: self.pairs.clone(),
+            map: self.map.clone(),
+            width: self.width,
+            searcher: RefCell::new(None),
+            threads: self.threads,
+            helpers: RefCell::new(Vec::new()),
+        }
     }
 }
 
 impl PathCostCache {
+    /// An empty cache whose searches run on `threads` threads at once (the
+    /// costs are the same for any number: each search is exact and alone).
+    pub fn with_threads(threads: usize) -> Self {
+        Self { threads: threads.max(1), ..Self::default() }
+    }
+
+    /// Searches run at once (1 when built by `default`).
+    pub fn threads(&self) -> usize {
+        self.threads.max(1)
+    }
+
     /// [`crate::nav::pairwise_costs`] of `cells` on `grid`, searching only the
     /// pairs not yet known (the same values, cell for cell). `grid` must be
     /// the map of the last [`PathCostCache::refresh`] (or the only map this
     /// cache has seen).
     pub fn pairwise(&self, grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
         let refreshed = self.map.len() == grid.len() && self.width == grid.width();
+        let mut helpers = self.helpers.borrow_mut();
+        let threads = self.threads();
         if refreshed {
-            fill_pairs(&mut self.pairs.borrow_mut(), &mut self.searcher.borrow_mut(), grid, cells)
+            fill_pairs(
+                &mut self.pairs.borrow_mut(),
+                &mut self.searcher.borrow_mut(),
+                &mut helpers,
+                threads,
+                grid,
+                cells,
+            )
         } else {
             // never refreshed (one map only): buffers for this call alone
-            fill_pairs(&mut self.pairs.borrow_mut(), &mut None, grid, cells)
+            fill_pairs(&mut self.pairs.borrow_mut(), &mut None, &mut Vec::new(), threads, grid, cells)
         }
     }
 
@@ -72,6 +104,7 @@ impl PathCostCache {
         if self.map.len() != now.len() || self.width != grid.width() {
             pairs.clear();
             *searcher = None;
+            self.helpers.get_mut().clear();
         } else {
             let mut gained = Vec::new();
             let mut lost = false;
@@ -138,26 +171,31 @@ fn forget_shortened(
 /// (keys: the two linear indices, smaller first) and keeping them.
 ///
 /// `searcher` holds the padded map of `grid` and search buffers when the
-/// caller keeps them (built here when `None`).
+/// caller keeps them (built here when `None`); `helpers`, the buffers of
+/// the other `threads - 1` threads (grown here as needed).
 fn fill_pairs(
     pairs: &mut HashMap<(usize, usize), u32>,
     searcher: &mut Option<(PaddedFree, PaddedSearch)>,
+    helpers: &mut Vec<PaddedSearch>,
+    threads: usize,
     grid: &Grid,
     cells: &[CellPos],
 ) -> Vec<u32> {
     let n = cells.len();
     let idx: Vec<usize> = cells.iter().map(|&p| grid.index(p)).collect();
     let key = |a: usize, b: usize| (a.min(b), a.max(b));
-    for i in 0..n.saturating_sub(1) {
-        let missing: Vec<usize> = (i + 1..n).filter(|&j| !pairs.contains_key(&key(idx[i], idx[j]))).collect();
-        if missing.is_empty() {
-            continue;
-        }
+    let plan = search_plan(n, |i, j| pairs.contains_key(&key(idx[i], idx[j])));
+    if !plan.is_empty() {
         let (padded, search) = searcher.get_or_insert_with(|| searcher_for(grid));
-        let targets: Vec<usize> = missing.iter().map(|&j| padded.index(cells[j])).collect();
-        search.run(padded, padded.index(cells[i]), &targets, u32::MAX);
-        for (&j, &t) in missing.iter().zip(&targets) {
-            pairs.insert(key(idx[i], idx[j]), search.cost[t]);
+        let targets: Vec<(usize, Vec<usize>)> = plan
+            .iter()
+            .map(|(i, partners)| (padded.index(cells[*i]), partners.iter().map(|&j| padded.index(cells[j])).collect()))
+            .collect();
+        let found = run_searches(padded, search, helpers, threads, &targets);
+        for ((i, partners), costs) in plan.iter().zip(found) {
+            for (&j, d) in partners.iter().zip(costs) {
+                pairs.insert(key(idx[*i], idx[j]), d);
+            }
         }
     }
     let mut out = vec![0u32; n * n];
@@ -166,6 +204,93 @@ fn fill_pairs(
             let d = pairs.get(&key(idx[i], idx[j])).copied().unwrap_or(UNREACHABLE);
             out[i * n + j] = d;
             out[j * n + i] = d;
+        }
+    }
+    out
+}
+
+/// Which searches find the pairs of `0..n` that `known(i, j)` (`i < j`)
+/// lacks: each source with the partners searched from it. A cost is the
+/// same from either end, so the fewest sources that cover every missing
+/// pair are wanted; greedily, the cell with the most missing pairs first
+/// (the lowest index among equals), searched to all of them. With a few
+/// new cells among many known ones, the new ones are the sources; with
+/// none known, cell `i` searches to the cells after it.
+fn search_plan(n: usize, known: impl Fn(usize, usize) -> bool) -> Vec<(usize, Vec<usize>)> {
+    // `missing[i * n + j]`, both ways, and each cell's count of them
+    let mut missing = vec![false; n * n];
+    let mut count = vec![0usize; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            if !known(i, j) {
+                (missing[i * n + j], missing[j * n + i]) = (true, true);
+                count[i] += 1;
+                count[j] += 1;
+            }
+        }
+    }
+    let mut plan = Vec::new();
+    while let Some(i) = (0..n).filter(|&i| count[i] > 0).max_by_key(|&i| (count[i], Reverse(i))) {
+        let partners: Vec<usize> = (0..n).filter(|&j| missing[i * n + j]).collect();
+        for &j in &partners {
+            (missing[i * n + j], missing[j * n + i]) = (false, false);
+            count[j] -= 1;
+        }
+        count[i] = 0;
+        plan.push((i, partners));
+    }
+    plan
+}
+
+/// The costs from each source of `searches` (padded indices) to its
+/// targets, on `threads` threads at once (`search` and `helpers` their
+/// buffers): the same costs, in the same order, for any number of threads.
+fn run_searches(
+    padded: &PaddedFree,
+    search: &mut PaddedSearch,
+    helpers: &mut Vec<PaddedSearch>,
+    threads: usize,
+    searches: &[(usize, Vec<usize>)],
+) -> Vec<Vec<u32>> {
+    let one = |search: &mut PaddedSearch, (source, targets): &(usize, Vec<usize>)| -> Vec<u32> {
+        search.run(padded, *source, targets, u32::MAX);
+        targets.iter().map(|&t| search.cost[t]).collect()
+    };
+    let threads = threads.clamp(1, searches.len().max(1));
+    if threads == 1 {
+        return searches.iter().map(|s| one(search, s)).collect();
+    }
+    while helpers.len() < threads - 1 {
+        helpers.push(PaddedSearch::new(padded.free.len()));
+    }
+    // each thread takes the next search not taken yet
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let work = |search: &mut PaddedSearch| -> Vec<(usize, Vec<u32>)> {
+        let mut done = Vec::new();
+        loop {
+            let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(s) = searches.get(k) else { return done };
+            done.push((k, one(search, s)));
+        }
+    };
+    let work = &work;
+    let mut found: Vec<(usize, Vec<u32>)> = std::thread::scope(|scope| {
+        let others: Vec<_> = helpers[..threads - 1].iter_mut().map(|h| scope.spawn(move || work(h))).collect();
+        let mut all = work(search);
+        for handle in others {
+            // a search does not panic; if one did, its thread's share is
+            // searched again below
+            all.extend(handle.join().unwrap_or_default());
+        }
+        all
+    });
+    found.sort_by_key(|(k, _)| *k);
+    let mut out: Vec<Vec<u32>> = Vec::with_capacity(searches.len());
+    let mut found = found.into_iter().peekable();
+    for (k, s) in searches.iter().enumerate() {
+        match found.next_if(|(at, _)| *at == k) {
+            Some((_, costs)) => out.push(costs),
+            None => out.push(one(search, s)),
         }
     }
     out
@@ -357,6 +482,54 @@ mod tests {
                     costs.refresh(&g, None);
                 }
                 assert_eq!(costs.pairwise(&g, &pick), pairwise_costs(&g, &pick), "round {round} step {step}");
+            }
+        }
+    }
+
+    /// The plan searches every missing pair once, from one of its ends, and
+    /// with `k` cells new among known ones (every pair of two known cells
+    /// known, no other) it needs at most `k` searches.
+    #[test]
+    fn the_search_plan_covers_each_missing_pair_once_from_few_sources() {
+        let mut rng = crate::rng::SplitMix64::new(5);
+        for round in 0..200 {
+            let n = 1 + round % 23;
+            let new: Vec<bool> = (0..n).map(|_| rng.below(4) == 0).collect();
+            let k = new.iter().filter(|&&x| x).count();
+            // pairs between two known cells are known, and in odd rounds some others
+            let extra = if round % 2 == 1 { rng.next_u64() } else { 0 };
+            let known = |i: usize, j: usize| (!new[i] && !new[j]) || (extra >> ((i * 7 + j) % 64)) & 1 == 1;
+            let plan = search_plan(n, known);
+            let mut seen = std::collections::BTreeSet::new();
+            for (i, partners) in &plan {
+                for &j in partners {
+                    assert!(j != *i && !known(*i.min(&j), *i.max(&j)), "round {round}: ({i}, {j}) known");
+                    assert!(seen.insert((*i.min(&j), *i.max(&j))), "round {round}: ({i}, {j}) twice");
+                }
+            }
+            let wanted = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).filter(|&(i, j)| !known(i, j)).count();
+            assert_eq!(seen.len(), wanted, "round {round}");
+            if extra == 0 {
+                assert!(plan.len() <= k, "round {round}: {} searches for {k} new cells", plan.len());
+            }
+        }
+    }
+
+    /// Searches on several threads give the costs of one search per cell.
+    #[test]
+    fn searches_on_threads_give_the_same_costs() {
+        let mut rng = crate::rng::SplitMix64::new(9);
+        for round in 0..40 {
+            let (w, h) = (10 + round % 13, 8 + round % 9);
+            let cells: Vec<Cell> =
+                (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let pool: Vec<CellPos> =
+                (0..14).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let mut cache = PathCostCache::with_threads(1 + round as usize % 4);
+            cache.refresh(&g, None);
+            for take in [6, 14] {
+                assert_eq!(cache.pairwise(&g, &pool[..take]), pairwise_costs(&g, &pool[..take]), "round {round}");
             }
         }
     }

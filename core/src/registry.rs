@@ -57,11 +57,14 @@ pub struct StrategyOptions {
     pub lambda: f64,
     /// The floor-plan predictor of `p2`, `prebased` and `p2-tour`.
     pub predictor: Option<PredictorSource>,
+    /// Path-cost searches run at once by the tour strategies and a fleet's
+    /// planning pass (1: one after another; the costs are the same).
+    pub search_threads: usize,
 }
 
 impl Default for StrategyOptions {
     fn default() -> Self {
-        Self { lambda: 0.08, predictor: None }
+        Self { lambda: 0.08, predictor: None, search_threads: 1 }
     }
 }
 
@@ -109,6 +112,7 @@ impl std::fmt::Debug for StrategyOptions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("StrategyOptions")
             .field("lambda", &self.lambda)
+            .field("search_threads", &self.search_threads)
             .field(
                 "predictor",
                 &self.predictor.as_ref().map(|p| if p.is_ground_truth() { "ground truth" } else { "model" }),
@@ -203,7 +207,7 @@ impl StrategyKind {
         Ok(match self {
             Self::Nearest => Some(Box::new(Nearest)),
             Self::Nbv => Some(Box::new(Nbv::default())),
-            Self::Tsp => Some(Box::new(FrontierTsp::default())),
+            Self::Tsp => Some(Box::new(FrontierTsp::default().with_search_threads(options.search_threads))),
             Self::P2Observed => Some(Box::new(P2Observed { guidance })),
             Self::P2 => Some(Box::new(P2::new(guidance, predictor()?))),
             Self::Prebased => Some(Box::new(Prebased::new(predictor()?))),

@@ -358,6 +358,13 @@ impl FrontierTsp {
     pub fn with_solver(solver: SolverOptions) -> Self {
         Self { solver, costs: PathCostCache::default(), previous: Vec::new() }
     }
+
+    /// This strategy with its path-cost searches (when it keeps its own
+    /// costs) run on `threads` threads at once.
+    pub fn with_search_threads(mut self, threads: usize) -> Self {
+        self.costs = PathCostCache::with_threads(threads);
+        self
+    }
 }
 
 /// How far (m) a node may have moved since the last tour and keep its place

@@ -132,6 +132,7 @@ impl Coordinator {
     /// A coordinator with no robots yet, started at `now`; `instance` tells
     /// restarts apart.
     pub fn new(config: CoordinatorConfig, instance: u64, now: Instant) -> Self {
+        let search_threads = config.options.search_threads;
         Self {
             config,
             instance,
@@ -140,7 +141,7 @@ impl Coordinator {
             plan_after: 0,
             segment: None,
             segmenting: false,
-            costs: PathCostCache::default(),
+            costs: PathCostCache::with_threads(search_threads),
             frame: None,
             robots: BTreeMap::new(),
             departed: Vec::new(),
