@@ -106,17 +106,37 @@ impl BucketQueue {
 /// Shortest-path costs from one source to every free cell.
 #[derive(Debug, Clone)]
 pub struct DistanceField {
-    /// Cost per cell (row-major), [`UNREACHABLE`] where no path exists.
-    pub cost: Vec<u32>,
+    /// Cost + 1 per cell (row-major), 0 where no path was found: a field
+    /// starts as zeroed memory, which the system hands out untouched, so a
+    /// search on a large map pays for the cells it reaches, not the map.
+    reached: Vec<u32>,
     /// The source cell.
     pub source: CellPos,
     width: usize,
 }
 
+/// A cost as a field stores it (`UNREACHABLE` → 0).
+#[inline(always)]
+fn stored(cost: u32) -> u32 {
+    cost.wrapping_add(1)
+}
+
 impl DistanceField {
+    /// A field of `len` cells, none reached.
+    fn unreached(len: usize, source: CellPos, width: usize) -> Self {
+        Self { reached: vec![0; len], source, width }
+    }
+
+    /// Cost to the cell of linear index `i`, [`UNREACHABLE`] where no path
+    /// was found (or `i` is outside the map).
+    #[inline]
+    pub fn cost(&self, i: usize) -> u32 {
+        self.reached.get(i).map_or(UNREACHABLE, |&c| c.wrapping_sub(1))
+    }
+
     /// Cost to a cell, `None` when unreachable.
     pub fn cost_at(&self, pos: CellPos) -> Option<u32> {
-        let c = self.cost[pos.row as usize * self.width + pos.col as usize];
+        let c = self.cost(pos.row as usize * self.width + pos.col as usize);
         (c != UNREACHABLE).then_some(c)
     }
 
@@ -125,14 +145,14 @@ impl DistanceField {
     pub fn path_to(&self, grid: &Grid, goal: CellPos) -> Option<Vec<CellPos>> {
         let (w, h) = (grid.width() as usize, grid.height() as usize);
         let mut i = grid.index(goal);
-        if self.cost.get(i).copied().unwrap_or(UNREACHABLE) == UNREACHABLE {
+        if self.cost(i) == UNREACHABLE {
             return None;
         }
         let mut path = vec![goal];
-        while self.cost[i] != 0 {
+        while self.cost(i) != 0 {
             let mut next = None;
             for_each_step(grid.cells(), w, h, i, |j, step| {
-                if next.is_none() && self.cost[j] != UNREACHABLE && self.cost[j] + step == self.cost[i] {
+                if next.is_none() && self.cost(j) != UNREACHABLE && self.cost(j) + step == self.cost(i) {
                     next = Some(j);
                 }
             });
@@ -187,8 +207,7 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
 /// field and the cost is [`UNREACHABLE`].
 pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n: usize) -> (DistanceField, u32) {
     if n == 0 {
-        let cost = vec![UNREACHABLE; grid.len()];
-        return (DistanceField { cost, source, width: grid.width() as usize }, 0);
+        return (DistanceField::unreached(grid.len(), source, grid.width() as usize), 0);
     }
     // the targets sorted, each counted once: a binary search per settled
     // cell instead of a map-sized flag array to fill and clear
@@ -218,31 +237,32 @@ pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n
 fn settle_from(grid: &Grid, source: CellPos, mut settled: impl FnMut(usize, u32) -> bool) -> DistanceField {
     let (w, h) = (grid.width() as usize, grid.height() as usize);
     let cells = grid.cells();
-    let mut cost = vec![UNREACHABLE; cells.len()];
+    let mut field = DistanceField::unreached(cells.len(), source, w);
     if grid.get(source) != Some(Cell::Free) {
-        return DistanceField { cost, source, width: w };
+        return field;
     }
+    let reached = &mut field.reached;
     let s = grid.index(source);
     let mut queue = BucketQueue::new();
-    cost[s] = 0;
+    reached[s] = stored(0);
     queue.push(0, s as u32);
     while let Some((d, i)) = queue.pop() {
         let i = i as usize;
-        if d > cost[i] {
+        if stored(d) > reached[i] {
             continue;
         }
         if !settled(i, d) {
             break;
         }
         for_each_step(cells, w, h, i, |j, step| {
-            let nd = d + step;
-            if nd < cost[j] {
-                cost[j] = nd;
-                queue.push(nd, j as u32);
+            let nd = stored(d + step);
+            if reached[j] == 0 || nd < reached[j] {
+                reached[j] = nd;
+                queue.push(d + step, j as u32);
             }
         });
     }
-    DistanceField { cost, source, width: w }
+    field
 }
 
 /// Symmetric path costs between all pairs of `cells` (row-major `n × n`,
@@ -440,7 +460,7 @@ mod tests {
         let full = distance_field(&g, CellPos::new(1, 1), &[]);
         let t = g.index(CellPos::new(2, 2));
         let part = distance_field(&g, CellPos::new(1, 1), &[t]);
-        assert_eq!(part.cost[t], full.cost[t]);
+        assert_eq!(part.cost(t), full.cost(t));
     }
 
     /// Components the plain way: a search over the robot's own moves.
@@ -503,7 +523,7 @@ mod tests {
                     proptest::prop_assert!(path.windows(2).all(|s| adjacent(s[0], s[1])));
                     proptest::prop_assert!(path.iter().all(|&q| g.get(q) == Some(Cell::Free)));
                     let len = path_length_m(&path, 0.2);
-                    let want = cost_to_m(f.cost[i], 0.2);
+                    let want = cost_to_m(f.cost(i), 0.2);
                     proptest::prop_assert!((len - want).abs() < 1e-3 * (1.0 + want), "{} vs {}", len, want);
                 }
             }
@@ -528,8 +548,8 @@ mod tests {
             for i in 0..n {
                 let f = distance_field_within(&g, pts[i], &idx[i + 1..], max_cost);
                 for j in i + 1..n {
-                    proptest::prop_assert_eq!(pair[i * n + j], f.cost[idx[j]], "pair {} {}", i, j);
-                    proptest::prop_assert_eq!(pair[j * n + i], f.cost[idx[j]]);
+                    proptest::prop_assert_eq!(pair[i * n + j], f.cost(idx[j]), "pair {} {}", i, j);
+                    proptest::prop_assert_eq!(pair[j * n + i], f.cost(idx[j]));
                 }
             }
         }
@@ -543,7 +563,7 @@ mod tests {
         for (i, &a) in cells.iter().enumerate() {
             let full = distance_field(&g, a, &[]);
             for (j, &b) in cells.iter().enumerate() {
-                let want = if i == j { 0 } else { full.cost[g.index(b)] };
+                let want = if i == j { 0 } else { full.cost(g.index(b)) };
                 assert_eq!(pair[i * cells.len() + j], want, "{a:?} -> {b:?}");
             }
         }

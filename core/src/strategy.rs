@@ -154,7 +154,7 @@ impl<'a> Candidates<'a> {
         let mut unreachable_clusters = 0;
         for c in all {
             // A cluster may straddle a wall: keep the reachable members only.
-            let (near, far): (Vec<usize>, Vec<usize>) = c.cells.iter().partition(|&&i| field.cost[i] != UNREACHABLE);
+            let (near, far): (Vec<usize>, Vec<usize>) = c.cells.iter().partition(|&&i| field.cost(i) != UNREACHABLE);
             if !far.is_empty() {
                 unreachable_clusters += 1;
             }
@@ -163,7 +163,7 @@ impl<'a> Candidates<'a> {
             }
             let c = if far.is_empty() { c } else { FrontierCluster::from_cells(map, near) };
             let rep = map.index(c.representative);
-            robot_cost.push(field.cost[rep]);
+            robot_cost.push(field.cost(rep));
             clusters.push(c);
         }
         Self { map, robot, clusters, robot_cost, field, unreachable_clusters, seed, shared: PlanContext::default() }
@@ -203,8 +203,8 @@ impl<'a> Candidates<'a> {
         let mut clusters = Vec::with_capacity(nearest);
         let mut robot_cost = Vec::with_capacity(nearest);
         for (c, rep) in reachable.into_iter().zip(reps) {
-            if field.cost[rep] <= bound && field.cost[rep] != UNREACHABLE {
-                robot_cost.push(field.cost[rep]);
+            if field.cost(rep) <= bound && field.cost(rep) != UNREACHABLE {
+                robot_cost.push(field.cost(rep));
                 clusters.push(c);
             }
         }

@@ -243,7 +243,7 @@ pub fn coverage_choice(
     if params.reachable_targets_only {
         // predicted-free cells no predicted path reaches are noise, not rooms
         for (i, t) in target.iter_mut().enumerate() {
-            if *t && predicted.cells()[i] == Cell::Free && field.cost[i] == UNREACHABLE {
+            if *t && predicted.cells()[i] == Cell::Free && field.cost(i) == UNREACHABLE {
                 *t = false;
             }
         }
@@ -254,7 +254,7 @@ pub fn coverage_choice(
     // enough to show (no replanning churn between near-equal tours)
     if let Some(v) = committed.take() {
         let i = predicted.index(v);
-        if params.commit && obs[i] == Cell::Unknown && field.cost[i] != UNREACHABLE {
+        if params.commit && obs[i] == Cell::Unknown && field.cost(i) != UNREACHABLE {
             let mut stamp = vec![u32::MAX; predicted.len()];
             if footprint(predicted, rays, v, &target, &mut stamp, 0).len() >= min_gain.max(1) {
                 *committed = Some(v);
@@ -267,7 +267,7 @@ pub fn coverage_choice(
     viewpoints.extend((0..predicted.len()).filter_map(|i| {
         let p = predicted.pos(i);
         let on_lattice = p.row.is_multiple_of(k) && p.col.is_multiple_of(k);
-        (params.viewpoint_spacing_m > 0.0 && on_lattice && obs[i] == Cell::Unknown && field.cost[i] != UNREACHABLE)
+        (params.viewpoint_spacing_m > 0.0 && on_lattice && obs[i] == Cell::Unknown && field.cost(i) != UNREACHABLE)
             .then_some(p)
     }));
     let mut stamp = vec![u32::MAX; predicted.len()];
