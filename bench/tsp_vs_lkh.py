@@ -10,7 +10,7 @@ doors), 10-200 nodes. Every instance is an open path from node 1, written as
 an ATSP whose edges back into node 1 cost 0, solved by `p2x tsp --open-from 1`
 and by elkai on the same integer matrix.
 
-usage: python3 bench/tsp_vs_lkh.py [--p2x target/release/p2x] [--p2x-args "--kicks-per-node 20"] [--sizes 10,20,50,100,200] [--reps 3] [--kinds euclid,asym,rooms]
+usage: python3 bench/tsp_vs_lkh.py [--p2x target/release/p2x] [--p2x-args "--kicks-per-node 20"] [--sizes 10,20,50,100,200] [--reps 3] [--first-rep 0] [--kinds euclid,asym,rooms]
 """
 import argparse, math, os, random, subprocess, tempfile, time
 
@@ -90,6 +90,7 @@ def main():
     ap.add_argument("--p2x", default="target/release/p2x")
     ap.add_argument("--sizes", default="10,20,50,100,200")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--first-rep", type=int, default=0, help="instances first-rep..first-rep+reps-1 of each size (other seeds)")
     ap.add_argument("--kinds", default="euclid,asym,rooms")
     ap.add_argument("--p2x-args", default="", help="extra arguments of `p2x tsp`, e.g. \"--kicks-per-node 20\"")
     args = ap.parse_args()
@@ -100,7 +101,7 @@ def main():
             continue
         for n in map(int, args.sizes.split(",")):
             rows = []
-            for rep in range(args.reps):
+            for rep in range(args.first_rep, args.first_rep + args.reps):
                 rng = random.Random(1000 * n + rep)
                 m = gen(n, rng)
                 ours, ours_ms = run_p2x(args.p2x, m, args.p2x_args.split())

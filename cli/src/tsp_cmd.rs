@@ -25,6 +25,10 @@ pub struct TspArgs {
     /// Seed of the kicks.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Independent searches whose shared edges are fixed before a last
+    /// search on the rest (1: one search; more: about 1.4 × the kicks of one).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub merge_runs: u16,
 }
 
 /// Solve and report.
@@ -32,8 +36,13 @@ pub fn run(args: &TspArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
     let inst = parse_tsplib(&text).with_context(|| format!("{}", args.file.display()))?;
     let n = inst.costs.len();
-    let opts =
-        SolverOptions { kicks: args.kicks, kicks_per_node: args.kicks_per_node, seed: args.seed, ..Default::default() };
+    let opts = SolverOptions {
+        kicks: args.kicks,
+        kicks_per_node: args.kicks_per_node,
+        seed: args.seed,
+        merge_runs: usize::from(args.merge_runs),
+        ..Default::default()
+    };
     let t0 = std::time::Instant::now();
     let sol = match args.open_from {
         Some(k) if k == 0 || k > n => bail!("--open-from {k} is not a node (1..={n})"),

@@ -25,6 +25,7 @@ pub mod segment;
 pub mod strategy;
 pub mod tour;
 pub mod tsp;
+mod tsp_merge;
 pub mod tsplib;
 pub mod warm;
 

@@ -13,6 +13,9 @@
 //!   by local three-block exchanges (`A B C` → `C B A`), which no single
 //!   move of the search undoes; the best tour is kept.
 //!
+//! With [`SolverOptions::merge_runs`], several such searches are merged on
+//! the edges they all share (`crate::tsp_merge`).
+//!
 //! An open path from `start` is a closed tour on the same costs with every
 //! edge back into `start` set to zero.
 
@@ -73,11 +76,14 @@ pub struct SolverOptions {
     pub kicks_per_node: usize,
     /// Seed for the kicks.
     pub seed: u64,
+    /// Searches merged on their backbone (`crate::tsp_merge`) within the
+    /// same kick budget; 0 or 1: one search.
+    pub merge_runs: usize,
 }
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { exact_max_n: 12, kicks: 20, kicks_per_node: 5, seed: 1 }
+        Self { exact_max_n: 12, kicks: 20, kicks_per_node: 5, seed: 1, merge_runs: 0 }
     }
 }
 
@@ -99,7 +105,13 @@ pub fn solve_tour(costs: &CostMatrix, opts: &SolverOptions) -> Solution {
         let (a, b) = (costs.tour_cost(&order), costs.tour_cost(&rev));
         return if b < a { Solution { order: rev, cost: b } } else { Solution { order, cost: a } };
     }
-    let mut order = if n <= opts.exact_max_n { held_karp(costs) } else { iterated_local_search(costs, opts, None) };
+    let mut order = if n <= opts.exact_max_n {
+        held_karp(costs)
+    } else if opts.merge_runs > 1 && n >= 16 {
+        crate::tsp_merge::merged_search(costs, opts, None, opts.merge_runs)
+    } else {
+        iterated_local_search(costs, opts, None)
+    };
     if let Some(k) = order.iter().position(|&v| v == 0) {
         order.rotate_left(k);
     }
