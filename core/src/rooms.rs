@@ -50,7 +50,10 @@ impl RoomGraph {
         let n = seg.rooms;
         let mut sum = vec![(0.0f64, 0.0f64, 0usize); n];
         let mut closed = vec![true; n];
-        for (i, &l) in seg.room.iter().enumerate() {
+        // only the rows that may hold a room
+        let w = map.width() as usize;
+        let (start, end) = (seg.rows.start * w, (seg.rows.end * w).min(seg.room.len()));
+        for (i, &l) in seg.room.iter().enumerate().take(end).skip(start) {
             if l == NO_ROOM {
                 continue;
             }

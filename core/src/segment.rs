@@ -58,6 +58,9 @@ pub struct Segmentation {
     /// Cells where two different rooms touch (the room side of each
     /// boundary), with the pair `(a, b)`, `a < b`.
     pub door_cells: Vec<(usize, u32, u32)>,
+    /// The rows that may hold a room: every cell of every other row is
+    /// [`NO_ROOM`] (on a large map mostly unknown, readers skip them).
+    pub rows: std::ops::Range<usize>,
 }
 
 /// Each squared distance looked up in `key_of`.
@@ -82,7 +85,7 @@ pub fn segment_rooms(grid: &Grid, params: &SegmentParams) -> Segmentation {
         }
     }
     if r0 == usize::MAX {
-        return Segmentation { room: vec![NO_ROOM; w * h], rooms: 0, door_cells: vec![] };
+        return Segmentation { room: vec![NO_ROOM; w * h], rooms: 0, door_cells: vec![], rows: 0..0 };
     }
     let margin = ((2.0 * params.door_half_width_m).max(1.0) / grid.resolution_m()).ceil() as usize + 2;
     let (r0, c0) = (r0.saturating_sub(margin), c0.saturating_sub(margin));
@@ -100,7 +103,7 @@ pub fn segment_rooms(grid: &Grid, params: &SegmentParams) -> Segmentation {
     }
     let full_index = |i: usize| (r0 + i / sw - 1) * w + c0 + i % sw - 1;
     let door_cells = part.door_cells.iter().map(|&(i, a, b)| (full_index(i), a, b)).collect();
-    Segmentation { room, rooms: part.rooms, door_cells }
+    Segmentation { room, rooms: part.rooms, door_cells, rows: r0..r1 }
 }
 
 /// Segmentation of a `w`×`h` grid whose border cells are not free, so the
@@ -221,7 +224,7 @@ fn segment_framed(w: usize, h: usize, cells: &[Cell], res: f64, params: &Segment
             }
         }
     }
-    Segmentation { room, rooms, door_cells }
+    Segmentation { room, rooms, door_cells, rows: 0..h }
 }
 
 /// Step 5: rooms under `min_cells` merge into the neighbour they share most
@@ -373,5 +376,29 @@ pub(crate) mod tests {
         assert_eq!(a, b);
         assert_eq!(a.room[g.index(crate::CellPos::new(5, 55))], NO_ROOM);
         assert_eq!(a.rooms, 3);
+    }
+
+    /// Rooms lie within `rows`, which is narrower than the map when the
+    /// map has wide unknown margins above and below.
+    #[test]
+    fn rooms_lie_within_their_rows() {
+        let floor = three_rooms(true);
+        let (w, h) = (floor.width(), floor.height());
+        let mut g = Grid::from_cells(w, h + 60, 0.2, vec![Cell::Unknown; (w * (h + 60)) as usize]).unwrap();
+        for i in 0..floor.len() {
+            let p = floor.pos(i);
+            g.set(crate::CellPos::new(p.row + 30, p.col), floor.cells()[i]);
+        }
+        let s = segment_rooms(&g, &SegmentParams::default());
+        assert_eq!(s.rooms, 3);
+        assert!(s.rows.start > 0 && s.rows.end < g.height() as usize, "{:?}", s.rows);
+        for (i, &l) in s.room.iter().enumerate() {
+            if !s.rows.contains(&(i / w as usize)) {
+                assert_eq!(l, NO_ROOM, "cell {i}");
+            }
+        }
+        let empty =
+            segment_rooms(&Grid::from_cells(4, 4, 0.2, vec![Cell::Unknown; 16]).unwrap(), &SegmentParams::default());
+        assert_eq!(empty.rows, 0..0);
     }
 }
