@@ -10,6 +10,9 @@ use std::collections::{HashMap, HashSet};
 use crate::grid::{Cell, CellPos, Grid};
 use crate::nav::{BucketQueue, COST_DIAGONAL, COST_STRAIGHT, UNREACHABLE};
 
+/// Cells compared at once when a refresh looks for changed cells.
+const DIFF_BLOCK: usize = 4096;
+
 /// More cached pairs than this and the cache starts again.
 const MAX_CACHED_PAIRS: usize = 1 << 20;
 
@@ -101,23 +104,35 @@ impl PathCostCache {
             let wanted: HashSet<usize> = cells.iter().map(|&p| grid.index(p)).collect();
             pairs.retain(|(a, b), _| wanted.contains(a) && wanted.contains(b));
         }
-        if self.map.len() != now.len() || self.width != grid.width() {
+        let resized = self.map.len() != now.len() || self.width != grid.width();
+        if resized {
             pairs.clear();
             *searcher = None;
             self.helpers.get_mut().clear();
+            self.map.clear();
+            self.map.extend_from_slice(now);
         } else {
             let mut gained = Vec::new();
             let mut lost = false;
             let w = grid.width() as usize;
-            for (i, (&old, &new)) in self.map.iter().zip(now).enumerate() {
-                if old != new {
-                    lost |= old == Cell::Free;
-                    if new == Cell::Free {
-                        gained.push(i);
-                    }
-                    if let Some((padded, _)) = searcher.as_mut() {
-                        let at = padded.index(CellPos::new((i / w) as u32, (i % w) as u32));
-                        padded.free[at] = new == Cell::Free;
+            // blocks compared whole first (no early exit, so it vectorises):
+            // on a large map most are unchanged; `self.map` becomes `now`
+            for (b, (was, is)) in self.map.chunks_mut(DIFF_BLOCK).zip(now.chunks(DIFF_BLOCK)).enumerate() {
+                if was.iter().zip(is).fold(0u8, |acc, (&x, &y)| acc | (x as u8 ^ y as u8)) == 0 {
+                    continue;
+                }
+                for (k, (old, &new)) in was.iter_mut().zip(is).enumerate() {
+                    if *old != new {
+                        let i = b * DIFF_BLOCK + k;
+                        lost |= *old == Cell::Free;
+                        if new == Cell::Free {
+                            gained.push(i);
+                        }
+                        if let Some((padded, _)) = searcher.as_mut() {
+                            let at = padded.index(CellPos::new((i / w) as u32, (i % w) as u32));
+                            padded.free[at] = new == Cell::Free;
+                        }
+                        *old = new;
                     }
                 }
             }
@@ -128,8 +143,6 @@ impl PathCostCache {
                 forget_shortened(pairs, padded, search, grid, &gained);
             }
         }
-        self.map.clear();
-        self.map.extend_from_slice(now);
         self.width = grid.width();
     }
 }
@@ -482,6 +495,35 @@ mod tests {
                     costs.refresh(&g, None);
                 }
                 assert_eq!(costs.pairwise(&g, &pick), pairwise_costs(&g, &pick), "round {round} step {step}");
+            }
+        }
+    }
+
+    /// The same on a map of several comparison blocks, each step changing
+    /// cells in only some of them.
+    #[test]
+    fn incremental_costs_equal_fresh_ones_on_a_map_of_many_blocks() {
+        let mut rng = crate::rng::SplitMix64::new(23);
+        let (w, h) = (97u32, 88u32);
+        assert!((w * h) as usize > 2 * DIFF_BLOCK);
+        for round in 0..6 {
+            let truth: Vec<Cell> =
+                (0..w * h).map(|_| if rng.below(5) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let mut seen = vec![Cell::Unknown; (w * h) as usize];
+            let mut costs = PathCostCache::default();
+            let pool: Vec<CellPos> =
+                (0..6).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            for step in 0..25 {
+                let (r0, c0) = (rng.below(h as u64) as u32, rng.below(w as u64) as u32);
+                for r in r0..(r0 + 30).min(h) {
+                    for c in c0..(c0 + 30).min(w) {
+                        let i = (r * w + c) as usize;
+                        seen[i] = truth[i];
+                    }
+                }
+                let g = Grid::from_cells(w, h, 0.2, seen.clone()).unwrap();
+                costs.refresh(&g, None);
+                assert_eq!(costs.pairwise(&g, &pool), pairwise_costs(&g, &pool), "round {round} step {step}");
             }
         }
     }
