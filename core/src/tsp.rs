@@ -197,10 +197,15 @@ fn held_karp(costs: &CostMatrix) -> Vec<usize> {
 }
 
 fn nearest_neighbour(costs: &CostMatrix) -> Vec<usize> {
+    nearest_neighbour_from(costs, 0)
+}
+
+/// The nearest-neighbour tour from node `start` (`< n`).
+pub(crate) fn nearest_neighbour_from(costs: &CostMatrix, start: usize) -> Vec<usize> {
     let n = costs.len();
     let mut used = vec![false; n];
-    let mut order = vec![0];
-    used[0] = true;
+    let mut order = vec![start];
+    used[start] = true;
     for _ in 1..n {
         let cur = order[order.len() - 1];
         let mut best = (f64::INFINITY, usize::MAX);
