@@ -287,26 +287,17 @@ fn run_searches(
         }
     };
     let work = &work;
-    let mut found: Vec<(usize, Vec<u32>)> = std::thread::scope(|scope| {
+    // each search's costs in its slot; a search does not panic, but if one
+    // did, its thread's share is searched again here
+    let mut slots: Vec<Option<Vec<u32>>> = vec![None; searches.len()];
+    std::thread::scope(|scope| {
         let others: Vec<_> = helpers[..threads - 1].iter_mut().map(|h| scope.spawn(move || work(h))).collect();
-        let mut all = work(search);
-        for handle in others {
-            // a search does not panic; if one did, its thread's share is
-            // searched again below
-            all.extend(handle.join().unwrap_or_default());
+        let mine = work(search);
+        for (k, costs) in others.into_iter().flat_map(|h| h.join().unwrap_or_default()).chain(mine) {
+            slots[k] = Some(costs);
         }
-        all
     });
-    found.sort_by_key(|(k, _)| *k);
-    let mut out: Vec<Vec<u32>> = Vec::with_capacity(searches.len());
-    let mut found = found.into_iter().peekable();
-    for (k, s) in searches.iter().enumerate() {
-        match found.next_if(|(at, _)| *at == k) {
-            Some((_, costs)) => out.push(costs),
-            None => out.push(one(search, s)),
-        }
-    }
-    out
+    slots.into_iter().zip(searches).map(|(slot, s)| slot.unwrap_or_else(|| one(search, s))).collect()
 }
 
 /// The padded free cells of `grid` and search buffers of its size.
