@@ -28,7 +28,8 @@ use p2x_core::frontier::{is_frontier_with, FrontierSet};
 use p2x_core::paircost::PathCostCache;
 use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_core::rooms::{room_of, RoomGraph};
-use p2x_core::segment::{segment_rooms, SegmentParams};
+use p2x_core::segment::SegmentParams;
+use p2x_core::segment_incr::IncrementalSegmentation;
 use p2x_core::strategy::{BlacklistDisc, Strategy};
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
@@ -238,6 +239,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let progress = ProgressBar::new("cycles", args.cycles as usize);
     // the last cycle's clusters, which the next brings up to date
     let mut kept_clusters: Option<FrontierClusters> = None;
+    // the segmentation, brought up to date from the merged tiles
+    let mut segmenter: Option<IncrementalSegmentation> = None;
     for cycle in 0..args.cycles {
         // the robots move and scan (the agents' work, not timed)
         for r in &mut robots {
@@ -286,12 +289,15 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             None => FrontierClusters::new(&merged, &frontier, plan.frontier.link_cells, plan.frontier.max_extent_cells),
         };
         mark(&mut stage, &mut lap);
-        let seg = segment_rooms(&merged, &seg_params);
+        let seg = match segmenter.as_mut() {
+            Some(kept) => kept.update_blocks(&merged, &blocks),
+            None => segmenter.insert(IncrementalSegmentation::new(&merged, &seg_params)).segmentation(),
+        };
         mark(&mut stage, &mut lap);
-        let graph = RoomGraph::build(&merged, &seg, &frontier);
+        let graph = RoomGraph::build(&merged, seg, &frontier);
         mark(&mut stage, &mut lap);
         for r in &robots {
-            if let Some(room) = room_of(&seg, &merged, r.at) {
+            if let Some(room) = room_of(seg, &merged, r.at) {
                 std::hint::black_box(graph.visit_order(room, &solver));
             }
         }

@@ -22,6 +22,7 @@ pub mod rng;
 pub mod rooms;
 pub mod scan;
 pub mod segment;
+pub mod segment_incr;
 pub mod strategy;
 pub mod tour;
 pub mod tsp;

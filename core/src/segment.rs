@@ -75,35 +75,115 @@ fn levels<T: SquaredDistance>(d2: Vec<T>, key_of: &[u16]) -> Vec<u16> {
 /// framed by one unknown cell so no neighbour lookup leaves the box.
 pub fn segment_rooms(grid: &Grid, params: &SegmentParams) -> Segmentation {
     let (w, h) = (grid.width() as usize, grid.height() as usize);
-    let cells = grid.cells();
-    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for (r, row) in cells.chunks_exact(w.max(1)).enumerate() {
-        if let Some(first) = row.iter().position(|&c| c == Cell::Free) {
-            let last = row.iter().rposition(|&c| c == Cell::Free).unwrap_or(first);
-            (r0, r1) = (r0.min(r), r);
-            (c0, c1) = (c0.min(first), c1.max(last));
+    let free_cols: Vec<(usize, usize)> = grid.cells().chunks_exact(w.max(1)).map(free_span).collect();
+    let Some(frame) = SegmentBox::around(&free_cols, grid, params) else {
+        return Segmentation { room: vec![NO_ROOM; w * h], rooms: 0, door_cells: vec![], rows: 0..0 };
+    };
+    let part = frame.segment(&frame.framed_cells(grid), grid.resolution_m(), params);
+    let mut room = vec![NO_ROOM; w * h];
+    frame.write_rooms(&part, &mut room, w);
+    Segmentation { room, rooms: part.rooms, door_cells: frame.door_cells(&part, w), rows: frame.rows() }
+}
+
+/// The first and last free column of a row, `(usize::MAX, 0)` without one.
+/// Chunks are tested whole (a fold without an early exit vectorises), so
+/// a row of unknown cells costs a fraction of a cell-by-cell search.
+pub(crate) fn free_span(row: &[Cell]) -> (usize, usize) {
+    const CHUNK: usize = 64;
+    let has_free = |chunk: &[Cell]| chunk.iter().fold(false, |any, &c| any | (c == Cell::Free));
+    let Some(first_chunk) = row.chunks(CHUNK).position(has_free) else {
+        return (usize::MAX, 0);
+    };
+    let last_chunk = row.chunks(CHUNK).rposition(has_free).unwrap_or(first_chunk);
+    let first = row[first_chunk * CHUNK..].iter().position(|&c| c == Cell::Free).unwrap_or(0);
+    let last_start = last_chunk * CHUNK;
+    let last = row[last_start..(last_start + CHUNK).min(row.len())].iter().rposition(|&c| c == Cell::Free).unwrap_or(0);
+    (first_chunk * CHUNK + first, last_start + last)
+}
+
+/// The part of a map a segmentation works on: the free cells' bounding box
+/// grown by the margin and clipped to the map (rows `r0..r1`, columns
+/// `c0..c1`), segmented framed by one unknown cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct SegmentBox {
+    r0: usize,
+    r1: usize,
+    c0: usize,
+    c1: usize,
+}
+
+impl SegmentBox {
+    /// The box of a map whose rows have the free spans `free_cols` (as
+    /// [`free_span`] gives them), `None` without a free cell.
+    pub(crate) fn around(free_cols: &[(usize, usize)], grid: &Grid, params: &SegmentParams) -> Option<Self> {
+        let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+        for (r, &(first, last)) in free_cols.iter().enumerate() {
+            if first != usize::MAX {
+                (r0, r1) = (r0.min(r), r);
+                (c0, c1) = (c0.min(first), c1.max(last));
+            }
+        }
+        if r0 == usize::MAX {
+            return None;
+        }
+        let (w, h) = (grid.width() as usize, grid.height() as usize);
+        let margin = ((2.0 * params.door_half_width_m).max(1.0) / grid.resolution_m()).ceil() as usize + 2;
+        Some(Self {
+            r0: r0.saturating_sub(margin),
+            r1: (r1 + margin + 1).min(h),
+            c0: c0.saturating_sub(margin),
+            c1: (c1 + margin + 1).min(w),
+        })
+    }
+
+    /// The rows of the map the box covers.
+    pub(crate) fn rows(&self) -> std::ops::Range<usize> {
+        self.r0..self.r1
+    }
+
+    /// Width and height of the framed box.
+    fn framed_size(&self) -> (usize, usize) {
+        (self.c1 - self.c0 + 2, self.r1 - self.r0 + 2)
+    }
+
+    /// The box's cells of `grid`, framed by one unknown cell.
+    pub(crate) fn framed_cells(&self, grid: &Grid) -> Vec<Cell> {
+        let (w, cw) = (grid.width() as usize, self.c1 - self.c0);
+        let (sw, sh) = self.framed_size();
+        let mut sub = vec![Cell::Unknown; sw * sh];
+        for r in 0..self.r1 - self.r0 {
+            sub[(r + 1) * sw + 1..][..cw].copy_from_slice(&grid.cells()[(self.r0 + r) * w + self.c0..][..cw]);
+        }
+        sub
+    }
+
+    /// Segment the framed cells (from [`Self::framed_cells`]).
+    pub(crate) fn segment(&self, framed: &[Cell], res: f64, params: &SegmentParams) -> Segmentation {
+        let (sw, sh) = self.framed_size();
+        segment_framed(sw, sh, framed, res, params)
+    }
+
+    /// Copy the box's room labels from `part` into a map-sized `room`
+    /// array of rows of `w` cells.
+    pub(crate) fn write_rooms(&self, part: &Segmentation, room: &mut [u32], w: usize) {
+        let (cw, sw) = (self.c1 - self.c0, self.framed_size().0);
+        for r in 0..self.r1 - self.r0 {
+            room[(self.r0 + r) * w + self.c0..][..cw].copy_from_slice(&part.room[(r + 1) * sw + 1..][..cw]);
         }
     }
-    if r0 == usize::MAX {
-        return Segmentation { room: vec![NO_ROOM; w * h], rooms: 0, door_cells: vec![], rows: 0..0 };
+
+    /// Set every cell of the box in a map-sized `room` array to [`NO_ROOM`].
+    pub(crate) fn clear_rooms(&self, room: &mut [u32], w: usize) {
+        for r in self.r0..self.r1 {
+            room[r * w + self.c0..r * w + self.c1].fill(NO_ROOM);
+        }
     }
-    let margin = ((2.0 * params.door_half_width_m).max(1.0) / grid.resolution_m()).ceil() as usize + 2;
-    let (r0, c0) = (r0.saturating_sub(margin), c0.saturating_sub(margin));
-    let (r1, c1) = ((r1 + margin + 1).min(h), (c1 + margin + 1).min(w));
-    let (cw, ch) = (c1 - c0, r1 - r0);
-    let (sw, sh) = (cw + 2, ch + 2);
-    let mut sub = vec![Cell::Unknown; sw * sh];
-    for r in 0..ch {
-        sub[(r + 1) * sw + 1..][..cw].copy_from_slice(&cells[(r0 + r) * w + c0..][..cw]);
+
+    /// `part`'s door cells as indices of a map of rows of `w` cells.
+    pub(crate) fn door_cells(&self, part: &Segmentation, w: usize) -> Vec<(usize, u32, u32)> {
+        let sw = self.framed_size().0;
+        part.door_cells.iter().map(|&(i, a, b)| ((self.r0 + i / sw - 1) * w + self.c0 + i % sw - 1, a, b)).collect()
     }
-    let part = segment_framed(sw, sh, &sub, grid.resolution_m(), params);
-    let mut room = vec![NO_ROOM; w * h];
-    for r in 0..ch {
-        room[(r0 + r) * w + c0..][..cw].copy_from_slice(&part.room[(r + 1) * sw + 1..][..cw]);
-    }
-    let full_index = |i: usize| (r0 + i / sw - 1) * w + c0 + i % sw - 1;
-    let door_cells = part.door_cells.iter().map(|&(i, a, b)| (full_index(i), a, b)).collect();
-    Segmentation { room, rooms: part.rooms, door_cells, rows: r0..r1 }
 }
 
 /// Segmentation of a `w`×`h` grid whose border cells are not free, so the
