@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
-use p2x_core::predict::{Predictor, WINDOW_CELLS};
+use p2x_core::predict::{PredictError, Predictor, WINDOW_CELLS};
 use p2x_core::registry::{PredictorFactory, PredictorSource};
-use p2x_onnx::{init_backend, onnxruntime_candidates, Backend, BackendRequest, OnnxPredictor};
+use p2x_onnx::{init_backend, onnxruntime_candidates, Backend, BackendRequest, OnnxPredictor, SessionPool};
 
 /// The committed FPUNet model (`model/fpunet.onnx`), built into the binary
 /// so the main job runs anywhere.
@@ -43,8 +43,13 @@ pub struct ModelArgs {
     #[arg(long)]
     pub ort_lib: Option<PathBuf>,
     /// Intra-op threads per model session.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::bounds::threads)]
     pub inference_threads: usize,
+    /// Model sessions side by side: the windows of one call are divided
+    /// among them, each on a thread of its own (on small CPUs two sessions
+    /// of one thread infer more windows a second than one of two threads).
+    #[arg(long, default_value_t = 1, value_parser = crate::bounds::threads)]
+    pub inference_sessions: usize,
 }
 
 impl ModelArgs {
@@ -57,6 +62,8 @@ impl ModelArgs {
             self.backend.clone(),
             "--inference-threads".into(),
             self.inference_threads.to_string(),
+            "--inference-sessions".into(),
+            self.inference_sessions.to_string(),
         ];
         if let Some(lib) = &self.ort_lib {
             v.extend(["--ort-lib".into(), lib.display().to_string()]);
@@ -103,6 +110,14 @@ impl ModelArgs {
         Ok(OnnxPredictor::from_bytes(&bytes, &name, WINDOW_CELLS, self.inference_threads)?)
     }
 
+    /// A predictor of the model with the sessions and threads asked for
+    /// (one session, or a [`SessionPool`]).
+    pub fn predictor(&self) -> Result<Box<dyn Predictor>> {
+        self.backend()?;
+        let (bytes, name) = self.model_bytes()?;
+        Ok(build(&bytes, &name, self.inference_sessions, self.inference_threads)?)
+    }
+
     /// Where predictions come from: the ground truth, or the model (loaded
     /// once here as a check).
     pub fn source(&self) -> Result<PredictorSource> {
@@ -119,9 +134,15 @@ impl ModelArgs {
         let probe = self.load()?;
         tracing::info!("FPUNet: {}", probe.describe());
         let (bytes, name) = self.model_bytes()?;
-        let threads = self.inference_threads;
-        Ok(Arc::new(move || {
-            OnnxPredictor::from_bytes(&bytes, &name, WINDOW_CELLS, threads).map(|p| Box::new(p) as Box<dyn Predictor>)
-        }))
+        let (sessions, threads) = (self.inference_sessions, self.inference_threads);
+        Ok(Arc::new(move || build(&bytes, &name, sessions, threads)))
     }
+}
+
+/// One session of the model in `bytes`, or a pool of `sessions`.
+fn build(bytes: &[u8], name: &str, sessions: usize, threads: usize) -> Result<Box<dyn Predictor>, PredictError> {
+    Ok(match sessions {
+        0 | 1 => Box::new(OnnxPredictor::from_bytes(bytes, name, WINDOW_CELLS, threads)?),
+        n => Box::new(SessionPool::from_bytes(bytes, name, WINDOW_CELLS, n, threads)?),
+    })
 }

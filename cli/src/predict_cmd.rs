@@ -249,7 +249,7 @@ pub fn bench(args: &BenchPredictArgs) -> Result<()> {
         .map(|s| s.trim().parse::<usize>().ok().filter(|&b| b > 0))
         .collect::<Option<_>>()
         .with_context(|| format!("--batches {:?}: expected positive sizes like 1,16", args.batches))?;
-    let mut predictor = args.model.load()?;
+    let mut predictor = args.model.predictor()?;
     let size = predictor.window_cells();
     let cells = (size * size) as usize;
     let pool: Vec<u8> = match &args.windows {
@@ -263,7 +263,10 @@ pub fn bench(args: &BenchPredictArgs) -> Result<()> {
         bail!("no windows to time");
     }
     let backend = p2x_onnx::backend().map(ToString::to_string).unwrap_or_default();
-    println!("inference on {backend}, {} intra-op threads, {size}×{size} windows", args.model.inference_threads);
+    println!(
+        "inference on {backend}, {} session(s) of {} intra-op threads, {size}×{size} windows",
+        args.model.inference_sessions, args.model.inference_threads
+    );
     for &b in &batches {
         let input: Vec<u8> = pool.chunks(cells).cycle().take(b).flatten().copied().collect();
         predictor.predict(&input, b)?; // warm-up

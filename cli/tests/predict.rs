@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use p2x_core::predict::window;
+use p2x_core::predict::{window, Predictor};
 use p2x_core::{Cell, CellPos};
 
 fn p2x() -> Command {
@@ -93,6 +93,31 @@ fn the_model_gives_the_same_argmax_under_both_backends() {
     assert_eq!(tract["whole_window"], ort["whole_window"]);
     // the model predicts walls in what it has not seen
     assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
+}
+
+/// Sessions side by side (`--inference-sessions`) give the codes one
+/// session gives, window for window, whatever the number of sessions.
+#[test]
+fn a_pool_of_sessions_predicts_as_one_session() {
+    let libraries = p2x_onnx::onnxruntime_candidates(None);
+    p2x_onnx::init_backend(&p2x_onnx::BackendRequest::OnnxRuntime(libraries))
+        .expect("ONNX Runtime must be installed (scripts/test.sh installs it)");
+    let dir = temp("pool");
+    tiny_dataset(&dir);
+    let x = p2x_sim::dataset::read_npy(&dir.join("test_x.npy")).unwrap();
+    let bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model/fpunet.onnx")).unwrap();
+    let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, "fpunet", 128, 1).unwrap();
+    let expected = one.predict(&x.data, x.n).unwrap();
+    for sessions in [2, 4] {
+        let mut pool = p2x_onnx::SessionPool::from_bytes(&bytes, "fpunet", 128, sessions, 1).unwrap();
+        assert_eq!(pool.sessions(), sessions);
+        assert!(pool.describe().contains(&format!("{sessions} sessions")), "{}", pool.describe());
+        assert!(pool.predict(&x.data, x.n).unwrap() == expected, "{sessions} sessions differ from one");
+        // a call of fewer windows than sessions, and a wrong length
+        let cells = 128 * 128;
+        assert!(pool.predict(&x.data[..cells], 1).unwrap() == expected[..cells]);
+        assert!(pool.predict(&x.data[..cells - 1], 1).is_err());
+    }
 }
 
 /// The committed int8 model (`model/quantize.py`) predicts as the float

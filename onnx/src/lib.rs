@@ -21,6 +21,9 @@ use ort::value::Tensor;
 
 use p2x_core::predict::{PredictError, Predictor};
 
+mod pool;
+pub use pool::SessionPool;
+
 /// Which inference backend a process asks for.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum BackendRequest {

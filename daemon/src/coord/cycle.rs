@@ -22,16 +22,16 @@ impl Coordinator {
         self.derived.refresh(merged, &frontier, &self.config, false);
         self.last_frontiers = self.derived.shared().0.map_or(0, FrontierClusters::len) as u32;
         stages.push(StageTime { stage: "frontiers".into(), ms: ms(t.elapsed()) });
-        let request = SegmentRequest { map: merged.clone(), frontier };
         if !self.config.segment_apart {
             let t = Instant::now();
-            let rooms = request.segment();
+            let rooms = SegmentRequest::segment_map(merged, &frontier);
             stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
             self.take_rooms(rooms);
         } else if !self.segmenting {
-            // the run loop segments it on its own worker; one at a time
+            // the run loop segments a copy on its own worker; one at a time
+            // (no copy while one is under way)
             self.segmenting = true;
-            self.segment = Some(request);
+            self.segment = Some(SegmentRequest { map: merged.clone(), frontier });
         }
         let Some(merged) = self.merged.as_ref() else { return stages };
         let t = Instant::now();

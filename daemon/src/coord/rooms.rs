@@ -35,8 +35,14 @@ impl SegmentRequest {
     /// Segment the map and build its room graph (`ms` left at 0 for the
     /// caller to fill in).
     pub fn segment(&self) -> ObservedRooms {
-        let seg = segment_rooms(&self.map, &SegmentParams::default());
-        let graph = RoomGraph::build(&self.map, &seg, &self.frontier);
+        Self::segment_map(&self.map, &self.frontier)
+    }
+
+    /// The rooms of `map` with frontier cells `frontier`, as
+    /// [`SegmentRequest::segment`] finds them, without a copy of the map.
+    pub fn segment_map(map: &Grid, frontier: &[usize]) -> ObservedRooms {
+        let seg = segment_rooms(map, &SegmentParams::default());
+        let graph = RoomGraph::build(map, &seg, frontier);
         let open_rooms = graph.graph.node_weights().filter(|r| r.has_frontier).count() as u32;
         ObservedRooms { room: seg.room, open_rooms, ms: 0.0 }
     }

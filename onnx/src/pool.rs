@@ -1,0 +1,84 @@
+//! Model sessions side by side: the windows of one call are divided among
+//! them, each session inferring its share on a thread of its own.
+//!
+//! FPUNet is a small net whose layers are memory-bound, so the intra-op
+//! threads of one session wait on each other at every layer; sessions that
+//! each take whole windows do not. On the 2-core dev machine two sessions of
+//! one thread infer ~1.5× as many windows a second as one session of two
+//! threads (README, issue 14). Each window is inferred on its own (batch 1,
+//! the fastest on one thread), and the codes come back in window order, the
+//! same as one session gives.
+
+use p2x_core::predict::{PredictError, Predictor};
+
+use crate::OnnxPredictor;
+
+/// Several sessions of one model, one thread each per call.
+pub struct SessionPool {
+    sessions: Vec<OnnxPredictor>,
+}
+
+impl SessionPool {
+    /// `sessions` sessions (at least one) of the model in `bytes` (named
+    /// `label`), each with `threads` intra-op threads.
+    pub fn from_bytes(
+        bytes: &[u8],
+        label: &str,
+        window: u32,
+        sessions: usize,
+        threads: usize,
+    ) -> Result<Self, PredictError> {
+        let sessions = (0..sessions.max(1))
+            .map(|_| OnnxPredictor::from_bytes(bytes, label, window, threads))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { sessions })
+    }
+
+    /// Number of sessions.
+    pub fn sessions(&self) -> usize {
+        self.sessions.len()
+    }
+}
+
+/// The codes of `n` windows inferred one at a time on `session`.
+fn one_by_one(session: &mut OnnxPredictor, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+    let cells = windows.len() / n.max(1);
+    let mut out = Vec::with_capacity(windows.len());
+    for w in windows.chunks(cells.max(1)) {
+        out.extend(session.predict(w, 1)?);
+    }
+    Ok(out)
+}
+
+impl Predictor for SessionPool {
+    fn describe(&self) -> String {
+        let first = self.sessions.first().map(Predictor::describe).unwrap_or_default();
+        format!("{first}, {} sessions", self.sessions.len())
+    }
+    fn window_cells(&self) -> u32 {
+        self.sessions.first().map_or(p2x_core::predict::WINDOW_CELLS, Predictor::window_cells)
+    }
+    fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+        let cells = (self.window_cells() as usize).pow(2);
+        if windows.len() != n * cells {
+            return Err(PredictError::Inference(format!("{} bytes for {n} windows", windows.len())));
+        }
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let per_session = n.div_ceil(self.sessions.len());
+        std::thread::scope(|scope| {
+            let running: Vec<_> = self
+                .sessions
+                .iter_mut()
+                .zip(windows.chunks(per_session * cells))
+                .map(|(session, part)| scope.spawn(move || one_by_one(session, part, part.len() / cells)))
+                .collect();
+            let mut out = Vec::with_capacity(windows.len());
+            for r in running {
+                out.extend(r.join().map_err(|_| PredictError::Inference("an inference thread panicked".into()))??);
+            }
+            Ok(out)
+        })
+    }
+}
