@@ -175,18 +175,30 @@ impl Predictor for GroundTruth {
     }
 }
 
-/// Window centres for the frontier representatives `reps`: greedily, in the
-/// given order, a representative closer than `min_spacing` cells (Chebyshev)
-/// to an already chosen centre is covered by that window and skipped.
+/// Window centres for the frontier representatives `reps`: a greedy cover.
+/// A representative closer than `min_spacing` cells (Chebyshev) to a
+/// centre is covered by that window; centres are representatives, each in
+/// turn the one that covers the most representatives not yet covered (the
+/// first in `reps` among equals), until every one is covered.
 pub fn select_centres(reps: &[CellPos], min_spacing: u32) -> Vec<CellPos> {
+    let near = |p: CellPos, q: CellPos| p.row.abs_diff(q.row) < min_spacing && p.col.abs_diff(q.col) < min_spacing;
+    let mut covered = vec![false; reps.len()];
     let mut chosen: Vec<CellPos> = Vec::new();
-    for &p in reps {
-        let covered = chosen.iter().any(|q| p.row.abs_diff(q.row) < min_spacing && p.col.abs_diff(q.col) < min_spacing);
-        if !covered {
-            chosen.push(p);
+    loop {
+        let mut best: Option<(usize, usize)> = None;
+        for (i, &p) in reps.iter().enumerate() {
+            let gain = reps.iter().zip(&covered).filter(|&(&q, &done)| !done && near(p, q)).count();
+            if gain > best.map_or(0, |(g, _)| g) {
+                best = Some((gain, i));
+            }
         }
+        let Some((_, i)) = best else { return chosen };
+        let centre = reps[i];
+        for (q, done) in reps.iter().zip(covered.iter_mut()) {
+            *done |= near(centre, *q);
+        }
+        chosen.push(centre);
     }
-    chosen
 }
 
 /// Algorithm 1: the predicted global map. Starts from `observed`; for every
@@ -271,6 +283,11 @@ mod tests {
     fn nearby_frontiers_share_a_window() {
         let reps = [CellPos::new(50, 50), CellPos::new(60, 40), CellPos::new(50, 90), CellPos::new(10, 10)];
         assert_eq!(select_centres(&reps, 32), vec![CellPos::new(50, 50), CellPos::new(50, 90), CellPos::new(10, 10)]);
+        // the middle one of three in a row covers all three: one window,
+        // where taking them in order needs two
+        let row = [CellPos::new(0, 0), CellPos::new(0, 20), CellPos::new(0, 40)];
+        assert_eq!(select_centres(&row, 32), vec![CellPos::new(0, 20)]);
+        assert!(select_centres(&[], 32).is_empty());
     }
 
     /// Predicts occupied everywhere (a test double for the contract, not FPUNet).
@@ -300,6 +317,26 @@ mod tests {
     }
 
     proptest! {
+        /// Every representative lies within the spacing of a centre, every
+        /// centre is a representative, and every window covers one that no
+        /// earlier window covers.
+        #[test]
+        fn the_centres_cover_every_representative_without_a_wasted_window(
+            reps in proptest::collection::vec((0u32..200, 0u32..200), 0..40),
+            spacing in 1u32..64,
+        ) {
+            let reps: Vec<CellPos> = reps.into_iter().map(|(r, c)| CellPos::new(r, c)).collect();
+            let near = |p: CellPos, q: CellPos| p.row.abs_diff(q.row) < spacing && p.col.abs_diff(q.col) < spacing;
+            let centres = select_centres(&reps, spacing);
+            for &p in &reps {
+                prop_assert!(centres.iter().any(|&c| near(c, p)), "{:?} uncovered", p);
+            }
+            for (k, &c) in centres.iter().enumerate() {
+                prop_assert!(reps.contains(&c));
+                prop_assert!(reps.iter().any(|&p| near(c, p) && !centres[..k].iter().any(|&e| near(e, p))));
+            }
+        }
+
         #[test]
         fn algorithm_1_never_changes_an_observed_cell(
             g in grid_strategy(),

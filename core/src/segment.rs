@@ -458,6 +458,20 @@ pub(crate) mod tests {
         assert_eq!(a.rooms, 3);
     }
 
+    proptest::proptest! {
+        /// The chunked free-span search finds what a cell-by-cell one finds.
+        #[test]
+        fn free_spans_match_a_plain_search(codes in proptest::collection::vec(0u8..6, 0..300)) {
+            // mostly unknown, as large maps are
+            let row: Vec<Cell> = codes.iter().map(|&c| match c { 1 => Cell::Free, 2 => Cell::Occupied, _ => Cell::Unknown }).collect();
+            let plain = match row.iter().position(|&c| c == Cell::Free) {
+                Some(first) => (first, row.iter().rposition(|&c| c == Cell::Free).unwrap()),
+                None => (usize::MAX, 0),
+            };
+            proptest::prop_assert_eq!(free_span(&row), plain);
+        }
+    }
+
     /// Rooms lie within `rows`, which is narrower than the map when the
     /// map has wide unknown margins above and below.
     #[test]
