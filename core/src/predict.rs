@@ -179,25 +179,34 @@ impl Predictor for GroundTruth {
 /// A representative closer than `min_spacing` cells (Chebyshev) to a
 /// centre is covered by that window; centres are representatives, each in
 /// turn the one that covers the most representatives not yet covered (the
-/// first in `reps` among equals), until every one is covered.
+/// first in `reps` among equals), until every one is covered. Each
+/// representative's neighbours are found once and the counts kept up to
+/// date as representatives are covered: O(n²) for n representatives.
 pub fn select_centres(reps: &[CellPos], min_spacing: u32) -> Vec<CellPos> {
     let near = |p: CellPos, q: CellPos| p.row.abs_diff(q.row) < min_spacing && p.col.abs_diff(q.col) < min_spacing;
+    let neighbours: Vec<Vec<usize>> =
+        reps.iter().map(|&p| (0..reps.len()).filter(|&j| near(p, reps[j])).collect()).collect();
+    // per representative: how many not yet covered its window would cover
+    let mut gain: Vec<usize> = neighbours.iter().map(Vec::len).collect();
     let mut covered = vec![false; reps.len()];
     let mut chosen: Vec<CellPos> = Vec::new();
     loop {
-        let mut best: Option<(usize, usize)> = None;
-        for (i, &p) in reps.iter().enumerate() {
-            let gain = reps.iter().zip(&covered).filter(|&(&q, &done)| !done && near(p, q)).count();
-            if gain > best.map_or(0, |(g, _)| g) {
-                best = Some((gain, i));
+        let mut best: Option<usize> = None;
+        for (i, &g) in gain.iter().enumerate() {
+            if g > best.map_or(0, |b| gain[b]) {
+                best = Some(i);
             }
         }
-        let Some((_, i)) = best else { return chosen };
-        let centre = reps[i];
-        for (q, done) in reps.iter().zip(covered.iter_mut()) {
-            *done |= near(centre, *q);
+        let Some(centre) = best else { return chosen };
+        chosen.push(reps[centre]);
+        for &q in &neighbours[centre] {
+            if !std::mem::replace(&mut covered[q], true) {
+                // near is symmetric: q's neighbours are the windows that counted q
+                for &p in &neighbours[q] {
+                    gain[p] -= 1;
+                }
+            }
         }
-        chosen.push(centre);
     }
 }
 
@@ -335,6 +344,15 @@ mod tests {
                 prop_assert!(reps.contains(&c));
                 prop_assert!(reps.iter().any(|&p| near(c, p) && !centres[..k].iter().any(|&e| near(e, p))));
             }
+            // the same cover as counting every representative's gain afresh each round
+            let mut plain: Vec<CellPos> = Vec::new();
+            loop {
+                let uncovered = |p: CellPos| !plain.iter().any(|&c| near(c, p));
+                let gain = |c: CellPos| reps.iter().filter(|&&p| uncovered(p) && near(c, p)).count();
+                let Some(best) = reps.iter().copied().rev().max_by_key(|&c| gain(c)).filter(|&c| gain(c) > 0) else { break };
+                plain.push(best);
+            }
+            prop_assert_eq!(centres, plain);
         }
 
         #[test]

@@ -4,7 +4,7 @@
 //! FPUNet is a small net whose layers are memory-bound, so the intra-op
 //! threads of one session wait on each other at every layer; sessions that
 //! each take whole windows do not. On the 2-core dev machine two sessions of
-//! one thread infer ~1.5× as many windows a second as one session of two
+//! one thread infer ~1.2× as many windows a second as one session of two
 //! threads (README, issue 14). Each window is inferred on its own (batch 1,
 //! the fastest on one thread), and the codes come back in window order, the
 //! same as one session gives.
@@ -40,11 +40,11 @@ impl SessionPool {
     }
 }
 
-/// The codes of `n` windows inferred one at a time on `session`.
-fn one_by_one(session: &mut OnnxPredictor, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
-    let cells = windows.len() / n.max(1);
+/// The codes of the windows of `cells` cells in `windows`, inferred one at
+/// a time on `session`.
+fn one_by_one(session: &mut OnnxPredictor, windows: &[u8], cells: usize) -> Result<Vec<u8>, PredictError> {
     let mut out = Vec::with_capacity(windows.len());
-    for w in windows.chunks(cells.max(1)) {
+    for w in windows.chunks(cells) {
         out.extend(session.predict(w, 1)?);
     }
     Ok(out)
@@ -66,13 +66,16 @@ impl Predictor for SessionPool {
         if n == 0 {
             return Ok(Vec::new());
         }
+        if cells == 0 {
+            return Err(PredictError::Inference("windows of no cells".into()));
+        }
         let per_session = n.div_ceil(self.sessions.len());
         std::thread::scope(|scope| {
             let running: Vec<_> = self
                 .sessions
                 .iter_mut()
                 .zip(windows.chunks(per_session * cells))
-                .map(|(session, part)| scope.spawn(move || one_by_one(session, part, part.len() / cells)))
+                .map(|(session, part)| scope.spawn(move || one_by_one(session, part, cells)))
                 .collect();
             let mut out = Vec::with_capacity(windows.len());
             for r in running {
