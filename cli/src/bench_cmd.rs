@@ -65,7 +65,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let options = StrategyOptions {
         lambda: args.lambda,
-        predictor: if kinds.iter().any(|k| k.needs_model()) { Some(args.model.source()?) } else { None },
+        predictor: if kinds.iter().any(|k| k.needs_model()) { Some(args.model.source(threads)?) } else { None },
         search_threads: crate::search_threads(args.search_threads, threads),
     };
     let rows = parse_manifest(&args.manifest)?;

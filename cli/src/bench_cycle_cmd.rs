@@ -191,7 +191,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let search_threads = crate::search_threads(args.search_threads, 1);
     let options = StrategyOptions {
         lambda: 0.08,
-        predictor: if kind.needs_model() { Some(args.model.source()?) } else { None },
+        predictor: if kind.needs_model() { Some(args.model.source(1)?) } else { None },
         search_threads,
     };
     let world = floor(args)?;

@@ -100,7 +100,8 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
-    let predictor = if kind.needs_model() { Some(args.model.source()?) } else { None };
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let predictor = if kind.needs_model() { Some(args.model.source(threads)?) } else { None };
     let options = StrategyOptions { predictor, ..StrategyOptions::default() };
     let rows = parse_manifest(&args.manifest)?;
     let loading = ProgressBar::new("loading", rows.len());
@@ -122,7 +123,6 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     }
     let config = crate::mission_config(args.seed, 0.0)?;
     let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| sizes.iter().map(move |&n| (s, n))).collect();
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let bar = ProgressBar::new("fleet", jobs.len());
     let next = AtomicUsize::new(0);
     let out = Mutex::new(Vec::new());

@@ -46,10 +46,11 @@ pub struct ModelArgs {
     #[arg(long, default_value_t = 1, value_parser = crate::bounds::threads)]
     pub inference_threads: usize,
     /// Model sessions side by side: the windows of one call are divided
-    /// among them, each on a thread of its own (on small CPUs two sessions
-    /// of one thread infer more windows a second than one of two threads).
-    #[arg(long, default_value_t = 1, value_parser = crate::bounds::threads)]
-    pub inference_sessions: usize,
+    /// among them, each on a thread of its own (two sessions of one thread
+    /// infer more windows a second than one of two threads). Default: the
+    /// cores, at most 4, shared by a command's parallel runs.
+    #[arg(long, value_parser = crate::bounds::threads)]
+    pub inference_sessions: Option<usize>,
 }
 
 impl ModelArgs {
@@ -62,9 +63,10 @@ impl ModelArgs {
             self.backend.clone(),
             "--inference-threads".into(),
             self.inference_threads.to_string(),
-            "--inference-sessions".into(),
-            self.inference_sessions.to_string(),
         ];
+        if let Some(n) = self.inference_sessions {
+            v.extend(["--inference-sessions".into(), n.to_string()]);
+        }
         if let Some(lib) = &self.ort_lib {
             v.extend(["--ort-lib".into(), lib.display().to_string()]);
         }
@@ -110,31 +112,40 @@ impl ModelArgs {
         Ok(OnnxPredictor::from_bytes(&bytes, &name, WINDOW_CELLS, self.inference_threads)?)
     }
 
+    /// Sessions per predictor: `--inference-sessions`, or by default the
+    /// cores (at most 4) shared by `runs` predictors running at once.
+    pub fn sessions(&self, runs: usize) -> usize {
+        self.inference_sessions.unwrap_or_else(|| {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            (cores / runs.max(1)).clamp(1, 4)
+        })
+    }
+
     /// A predictor of the model with the sessions and threads asked for
     /// (one session, or a [`SessionPool`]).
     pub fn predictor(&self) -> Result<Box<dyn Predictor>> {
         self.backend()?;
         let (bytes, name) = self.model_bytes()?;
-        Ok(build(&bytes, &name, self.inference_sessions, self.inference_threads)?)
+        Ok(build(&bytes, &name, self.sessions(1), self.inference_threads)?)
     }
 
     /// Where predictions come from: the ground truth, or the model (loaded
-    /// once here as a check).
-    pub fn source(&self) -> Result<PredictorSource> {
+    /// once here as a check), for `runs` predictors running at once.
+    pub fn source(&self, runs: usize) -> Result<PredictorSource> {
         if self.model == GROUND_TRUTH_NAME {
             tracing::info!("predictor: the ground truth (evaluation only)");
             return Ok(PredictorSource::GroundTruth);
         }
-        Ok(PredictorSource::Model(self.factory()?))
+        Ok(PredictorSource::Model(self.factory(runs)?))
     }
 
-    /// A factory of predictors (one session per strategy instance), checked
-    /// by loading the model once.
-    pub fn factory(&self) -> Result<PredictorFactory> {
+    /// A factory of predictors (each with [`ModelArgs::sessions`] sessions,
+    /// one set per strategy instance), checked by loading the model once.
+    pub fn factory(&self, runs: usize) -> Result<PredictorFactory> {
         let probe = self.load()?;
-        tracing::info!("FPUNet: {}", probe.describe());
+        let (sessions, threads) = (self.sessions(runs), self.inference_threads);
+        tracing::info!("FPUNet: {}, {sessions} session(s) of {threads} thread(s)", probe.describe());
         let (bytes, name) = self.model_bytes()?;
-        let (sessions, threads) = (self.inference_sessions, self.inference_threads);
         Ok(Arc::new(move || build(&bytes, &name, sessions, threads)))
     }
 }

@@ -50,7 +50,7 @@ impl PlanningArgs {
 
     /// The strategy's options; the model only for the predictive strategies.
     pub fn options(&self) -> Result<StrategyOptions> {
-        let predictor = if self.strategy.needs_model() { Some(self.model.source()?) } else { None };
+        let predictor = if self.strategy.needs_model() { Some(self.model.source(1)?) } else { None };
         Ok(StrategyOptions {
             lambda: self.lambda,
             predictor,

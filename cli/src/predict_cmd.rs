@@ -265,7 +265,8 @@ pub fn bench(args: &BenchPredictArgs) -> Result<()> {
     let backend = p2x_onnx::backend().map(ToString::to_string).unwrap_or_default();
     println!(
         "inference on {backend}, {} session(s) of {} intra-op threads, {size}×{size} windows",
-        args.model.inference_sessions, args.model.inference_threads
+        args.model.sessions(1),
+        args.model.inference_threads
     );
     for &b in &batches {
         let input: Vec<u8> = pool.chunks(cells).cycle().take(b).flatten().copied().collect();
