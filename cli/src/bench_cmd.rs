@@ -62,11 +62,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if kinds.is_empty() {
         bail!("--strategy names no strategy");
     }
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = args.threads.unwrap_or_else(crate::cores);
     let options = StrategyOptions {
         lambda: args.lambda,
         predictor: if kinds.iter().any(|k| k.needs_model()) { Some(args.model.source(threads)?) } else { None },
-        search_threads: crate::search_threads(args.search_threads, threads),
+        search_threads: crate::shared_cores(args.search_threads, threads),
     };
     let rows = parse_manifest(&args.manifest)?;
     if rows.is_empty() {

@@ -188,7 +188,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
-    let search_threads = crate::search_threads(args.search_threads, 1);
+    let search_threads = crate::shared_cores(args.search_threads, 1);
     let options = StrategyOptions {
         lambda: 0.08,
         predictor: if kind.needs_model() { Some(args.model.source(1)?) } else { None },

@@ -166,7 +166,7 @@ pub fn run(args: &DatasetArgs) -> Result<()> {
     let next = AtomicUsize::new(0);
     let out: Mutex<Vec<RunOut>> = Mutex::new(Vec::new());
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = args.threads.unwrap_or_else(crate::cores);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
             s.spawn(|| {

@@ -100,7 +100,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = args.threads.unwrap_or_else(crate::cores);
     let predictor = if kind.needs_model() { Some(args.model.source(threads)?) } else { None };
     let options = StrategyOptions { predictor, ..StrategyOptions::default() };
     let rows = parse_manifest(&args.manifest)?;

@@ -104,13 +104,16 @@ fn command() -> clap::Command {
     ))
 }
 
-/// Path-cost searches run at once: `flag`, or by default the cores (at
-/// most 4) shared by `other_threads` workers of the command itself.
-fn search_threads(flag: Option<usize>, other_threads: usize) -> usize {
-    flag.unwrap_or_else(|| {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        (cores / other_threads.max(1)).clamp(1, 4)
-    })
+/// The machine's cores (1 when they cannot be told).
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Threads of one kind (path-cost searches, inference sessions): `flag`,
+/// or by default the cores (at most 4) shared by `workers` workers of the
+/// command itself.
+fn shared_cores(flag: Option<usize>, workers: usize) -> usize {
+    flag.unwrap_or_else(|| (cores() / workers.max(1)).clamp(1, 4))
 }
 
 /// The mission settings both commands share, with their arguments checked.

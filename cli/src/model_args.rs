@@ -115,10 +115,7 @@ impl ModelArgs {
     /// Sessions per predictor: `--inference-sessions`, or by default the
     /// cores (at most 4) shared by `runs` predictors running at once.
     pub fn sessions(&self, runs: usize) -> usize {
-        self.inference_sessions.unwrap_or_else(|| {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            (cores / runs.max(1)).clamp(1, 4)
-        })
+        crate::shared_cores(self.inference_sessions, runs)
     }
 
     /// A predictor of the model with the sessions and threads asked for

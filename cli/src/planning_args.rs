@@ -54,7 +54,7 @@ impl PlanningArgs {
         Ok(StrategyOptions {
             lambda: self.lambda,
             predictor,
-            search_threads: crate::search_threads(self.search_threads, 1),
+            search_threads: crate::shared_cores(self.search_threads, 1),
         })
     }
 

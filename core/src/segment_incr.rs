@@ -1,7 +1,7 @@
 //! Room segmentation kept from map to map and brought up to date from the
-//! blocks that changed, equal to [`segment_rooms`] of the new map.
+//! blocks that changed, equal to [`segment_rooms`](crate::segment::segment_rooms) of the new map.
 //!
-//! [`segment_rooms`] scans every row of the map for free cells and fills a
+//! [`segment_rooms`](crate::segment::segment_rooms) scans every row of the map for free cells and fills a
 //! map-sized label array; on a large map that is mostly unknown (the 1 km²
 //! campus: 25 M cells around a few thousand m² seen) those two passes are
 //! most of its time. [`IncrementalSegmentation`] keeps each row's free
@@ -12,7 +12,7 @@
 //! watershed is not local: a change can move a room boundary far away).
 
 use crate::grid::{Cell, Grid};
-use crate::segment::{free_span, segment_rooms, SegmentBox, SegmentParams, Segmentation, NO_ROOM};
+use crate::segment::{free_span, SegmentBox, SegmentParams, Segmentation, NO_ROOM};
 
 /// A map's segmentation, kept up to date from the blocks that change.
 #[derive(Debug, Clone)]
@@ -101,17 +101,12 @@ impl IncrementalSegmentation {
         self.seg.rows = b.rows();
         self.last = Some((b, cells));
     }
-
-    /// Whether this equals [`segment_rooms`] of `grid` (for tests and
-    /// debugging: it segments the whole map).
-    pub fn matches(&self, grid: &Grid) -> bool {
-        self.seg == segment_rooms(grid, &self.params)
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::segment::segment_rooms;
     use crate::segment::tests::three_room_floor;
     use crate::CellPos;
     use proptest::prelude::*;
@@ -138,23 +133,24 @@ mod tests {
         g.set(CellPos::new(0, 0), Cell::Occupied);
         inc.update_blocks(&g, &[(0, 0, 1, 1)]);
         assert_eq!((inc.segmented, inc.kept), (1, 1));
-        assert!(inc.matches(&g));
+        assert_eq!(inc.segmentation(), &fresh(&g));
         // a wall closing the first door: the box's cells changed
         for r in 19..24 {
             g.set(CellPos::new(r, 40), Cell::Occupied);
         }
         inc.update_blocks(&g, &[(19, 40, 1, 5)]);
         assert_eq!(inc.segmented, 2);
-        assert!(inc.matches(&g));
+        assert_eq!(inc.segmentation(), &fresh(&g));
         // every free cell unknown: no rooms, no labels left behind
         let blank = Grid::filled(g.width(), g.height(), 0.2, Cell::Unknown).unwrap();
         let seg = inc.update_blocks(&blank, &[(0, 0, g.width(), g.height())]);
         assert_eq!((seg.rooms, seg.rows.clone()), (0, 0..0));
         assert!(seg.room.iter().all(|&l| l == NO_ROOM));
-        assert!(inc.matches(&blank));
+        assert_eq!(inc.segmentation(), &fresh(&blank));
         // a map of another size starts again
         let small = three_room_floor(|_, _| {});
-        assert!(inc.update_blocks(&small, &[]).rooms == 3 && inc.matches(&small));
+        assert_eq!(inc.update_blocks(&small, &[]).rooms, 3);
+        assert_eq!(inc.segmentation(), &fresh(&small));
     }
 
     /// A random edit: a rectangle (row, col, height, width) set to one
@@ -181,6 +177,11 @@ mod tests {
         (r0, c0, bw, bh)
     }
 
+    /// The full recomputation the kept segmentation must equal.
+    fn fresh(grid: &Grid) -> Segmentation {
+        segment_rooms(grid, &SegmentParams::default())
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(48))]
         /// On random edit sequences (rooms revealed, walls drawn, free
@@ -196,11 +197,11 @@ mod tests {
                 g = Grid::filled(g.width(), g.height(), 0.2, Cell::Unknown).unwrap();
             }
             let mut inc = IncrementalSegmentation::new(&g, &SegmentParams::default());
-            prop_assert!(inc.matches(&g));
+            prop_assert_eq!(inc.segmentation(), &fresh(&g));
             for edit in edits {
                 let block = apply(&mut g, edit);
                 inc.update_blocks(&g, &[block]);
-                prop_assert_eq!(inc.segmentation(), &segment_rooms(&g, &SegmentParams::default()));
+                prop_assert_eq!(inc.segmentation(), &fresh(&g));
             }
         }
     }
