@@ -63,6 +63,17 @@ fn tiny_dataset(dir: &Path) {
     p2x_sim::dataset::write_npy(&dir.join("test_y.npy"), &ys, 128).unwrap();
 }
 
+/// The [`tiny_dataset`] input windows (in a temporary folder named after
+/// `name`), with ONNX Runtime set up as this process's backend.
+fn tiny_windows_on_onnxruntime(name: &str) -> p2x_sim::dataset::WindowArray {
+    let libraries = p2x_onnx::onnxruntime_candidates(None);
+    p2x_onnx::init_backend(&p2x_onnx::BackendRequest::OnnxRuntime(libraries))
+        .expect("ONNX Runtime must be installed (scripts/test.sh installs it)");
+    let dir = temp(name);
+    tiny_dataset(&dir);
+    p2x_sim::dataset::read_npy(&dir.join("test_x.npy")).unwrap()
+}
+
 fn eval(dir: &Path, backend: &str, extra: &[&str]) -> (Output, Option<serde_json::Value>) {
     let json = dir.join(format!("{backend}.json"));
     let out = p2x()
@@ -99,12 +110,7 @@ fn the_model_gives_the_same_argmax_under_both_backends() {
 /// session gives, window for window, whatever the number of sessions.
 #[test]
 fn a_pool_of_sessions_predicts_as_one_session() {
-    let libraries = p2x_onnx::onnxruntime_candidates(None);
-    p2x_onnx::init_backend(&p2x_onnx::BackendRequest::OnnxRuntime(libraries))
-        .expect("ONNX Runtime must be installed (scripts/test.sh installs it)");
-    let dir = temp("pool");
-    tiny_dataset(&dir);
-    let x = p2x_sim::dataset::read_npy(&dir.join("test_x.npy")).unwrap();
+    let x = tiny_windows_on_onnxruntime("pool");
     let bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model/fpunet.onnx")).unwrap();
     let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, "fpunet", 128, 1).unwrap();
     let expected = one.predict(&x.data, x.n).unwrap();
@@ -126,12 +132,7 @@ fn a_pool_of_sessions_predicts_as_one_session() {
 /// (measured: see model/README.md).
 #[test]
 fn the_int8_model_agrees_with_the_float_model() {
-    let libraries = p2x_onnx::onnxruntime_candidates(None);
-    p2x_onnx::init_backend(&p2x_onnx::BackendRequest::OnnxRuntime(libraries))
-        .expect("ONNX Runtime must be installed (scripts/test.sh installs it)");
-    let dir = temp("int8");
-    tiny_dataset(&dir);
-    let x = p2x_sim::dataset::read_npy(&dir.join("test_x.npy")).unwrap();
+    let x = tiny_windows_on_onnxruntime("int8");
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model");
     let mut codes = Vec::new();
     for file in ["fpunet.onnx", "fpunet.int8.onnx"] {

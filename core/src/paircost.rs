@@ -448,28 +448,41 @@ mod tests {
     /// A static world revealed step by step (cells only turn from unknown to
     /// their true state), and sometimes a free cell walled in (as a merged
     /// map may): the incremental costs equal a fresh search at every step.
+    /// A `w`×`h` world whose cells are occupied one time in `one_in`, else free.
+    fn random_world(rng: &mut crate::rng::SplitMix64, w: u32, h: u32, one_in: u64) -> Vec<Cell> {
+        (0..w * h).map(|_| if rng.below(one_in) == 0 { Cell::Occupied } else { Cell::Free }).collect()
+    }
+
+    /// `n` random cells of a `w`×`h` map.
+    fn random_cells(rng: &mut crate::rng::SplitMix64, n: usize, w: u32, h: u32) -> Vec<CellPos> {
+        (0..n).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect()
+    }
+
+    /// Copy a `side`×`side` block at a random corner from `truth` into `seen`.
+    fn reveal_block(rng: &mut crate::rng::SplitMix64, seen: &mut [Cell], truth: &[Cell], w: u32, h: u32, side: u32) {
+        let corner = random_cells(rng, 1, w, h)[0];
+        for r in corner.row..(corner.row + side).min(h) {
+            for c in corner.col..(corner.col + side).min(w) {
+                let i = (r * w + c) as usize;
+                seen[i] = truth[i];
+            }
+        }
+    }
+
     #[test]
     fn incremental_costs_equal_fresh_ones_while_the_map_is_revealed() {
         let mut rng = crate::rng::SplitMix64::new(11);
         for round in 0..300 {
             let (w, h) = (6 + round % 11, 5 + round % 8);
-            let truth: Vec<Cell> =
-                (0..w * h).map(|_| if rng.below(3) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let truth = random_world(&mut rng, w, h, 3);
             let mut seen = vec![Cell::Unknown; (w * h) as usize];
             let mut costs = PathCostCache::default();
             // the same cells asked for at every step (frontier representatives
             // persist), plus one that changes
-            let pool: Vec<CellPos> =
-                (0..8).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let pool = random_cells(&mut rng, 8, w, h);
             for step in 0..12 {
                 // reveal a random block; now and then wall in a free cell
-                let (r0, c0) = (rng.below(h as u64) as u32, rng.below(w as u64) as u32);
-                for r in r0..(r0 + 2).min(h) {
-                    for c in c0..(c0 + 2).min(w) {
-                        let i = (r * w + c) as usize;
-                        seen[i] = truth[i];
-                    }
-                }
+                reveal_block(&mut rng, &mut seen, &truth, w, h, 2);
                 if round % 5 == 0 && step == 6 {
                     if let Some(i) = seen.iter().position(|&c| c == Cell::Free) {
                         seen[i] = Cell::Occupied;
@@ -477,7 +490,7 @@ mod tests {
                 }
                 let g = Grid::from_cells(w, h, 0.2, seen.clone()).unwrap();
                 let mut pick = pool.clone();
-                pick.push(CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32));
+                pick.extend(random_cells(&mut rng, 1, w, h));
                 pick.sort_by_key(|p| (p.row, p.col));
                 pick.dedup();
                 if step % 2 == 0 {
@@ -498,20 +511,12 @@ mod tests {
         let (w, h) = (97u32, 88u32);
         assert!((w * h) as usize > 2 * DIFF_BLOCK);
         for round in 0..6 {
-            let truth: Vec<Cell> =
-                (0..w * h).map(|_| if rng.below(5) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let truth = random_world(&mut rng, w, h, 5);
             let mut seen = vec![Cell::Unknown; (w * h) as usize];
             let mut costs = PathCostCache::default();
-            let pool: Vec<CellPos> =
-                (0..6).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let pool = random_cells(&mut rng, 6, w, h);
             for step in 0..25 {
-                let (r0, c0) = (rng.below(h as u64) as u32, rng.below(w as u64) as u32);
-                for r in r0..(r0 + 30).min(h) {
-                    for c in c0..(c0 + 30).min(w) {
-                        let i = (r * w + c) as usize;
-                        seen[i] = truth[i];
-                    }
-                }
+                reveal_block(&mut rng, &mut seen, &truth, w, h, 30);
                 let g = Grid::from_cells(w, h, 0.2, seen.clone()).unwrap();
                 costs.refresh(&g, None);
                 assert_eq!(costs.pairwise(&g, &pool), pairwise_costs(&g, &pool), "round {round} step {step}");
@@ -554,11 +559,8 @@ mod tests {
         let mut rng = crate::rng::SplitMix64::new(9);
         for round in 0..40 {
             let (w, h) = (10 + round % 13, 8 + round % 9);
-            let cells: Vec<Cell> =
-                (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
-            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
-            let pool: Vec<CellPos> =
-                (0..14).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let g = Grid::from_cells(w, h, 0.2, random_world(&mut rng, w, h, 4)).unwrap();
+            let pool = random_cells(&mut rng, 14, w, h);
             let mut cache = PathCostCache::with_threads(1 + round as usize % 4);
             cache.refresh(&g, None);
             for take in [6, 14] {
@@ -572,11 +574,8 @@ mod tests {
         let mut rng = crate::rng::SplitMix64::new(3);
         for round in 0..30 {
             let (w, h) = (8 + round % 9, 6 + round % 7);
-            let cells: Vec<Cell> =
-                (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
-            let g = Grid::from_cells(w, h, 0.2, cells).unwrap();
-            let pool: Vec<CellPos> =
-                (0..10).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect();
+            let g = Grid::from_cells(w, h, 0.2, random_world(&mut rng, w, h, 4)).unwrap();
+            let pool = random_cells(&mut rng, 10, w, h);
             let cache = PathCostCache::default();
             for _ in 0..4 {
                 // overlapping subsets in any order, as robots' clusters are
