@@ -198,12 +198,19 @@ fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) 
         }
         rtt.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    // throughput: `burst` messages sent back to back, each echoed
+    // throughput: `burst` messages sent back to back, each echoed; echoes
+    // that have arrived are taken between sends, as a consumer keeps up
+    // (unread, the bus's would pile up in its inbox, each holding its
+    // buffer, where raw Zenoh's receiver keeps only a length)
     let s = Instant::now();
+    let mut echoed = 0;
     for k in 0..burst {
         link.send(&mut out, k as u64)?;
+        while echoed < burst && link.recv(Duration::ZERO).is_some() {
+            echoed += 1;
+        }
     }
-    for k in 0..burst {
+    for k in echoed..burst {
         link.recv(WAIT).with_context(|| format!("{t}: burst message {k} lost"))?;
     }
     let secs = s.elapsed().as_secs_f64();

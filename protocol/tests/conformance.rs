@@ -241,3 +241,41 @@ fn zenoh_drops_spoofed_misrouted_and_oversize_messages() {
     let c = coord.counters();
     assert_eq!((c.spoofed, c.wrong_key, c.oversize), (1, 1, 0), "{c:?}: Zenoh dropped the 16 MiB itself");
 }
+
+/// Large Zenoh messages are encoded and joined into kept buffers: tiles of
+/// changing content sent and dropped one after another all arrive whole
+/// (a buffer is never written while a message still reads it), and each
+/// side keeps its buffers for the next ones.
+#[test]
+fn zenoh_reuses_its_large_buffers_and_tiles_stay_whole() {
+    let f = fleet("zb");
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let coord = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
+    let robot = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+    let coord_in = coord.listen(Listen::Uplinks).unwrap();
+    handshake(&coord_in, &robot, 1);
+    let large = 256 << 10;
+    let mut kept = Vec::new();
+    for seq in 1..=40u64 {
+        robot.send(Route::Uplink(1), &Envelope::new(1, tile(seq, large))).unwrap();
+        match coord_in.recv_timeout(WAIT).unwrap().message {
+            Message::MapTile(t) => {
+                assert_eq!(t.seq, seq);
+                assert!(t.packed.len() == large && t.packed.iter().all(|&b| b == (seq % 251) as u8), "tile {seq}");
+                // every fourth kept to the end, the others dropped at once
+                if seq % 4 == 0 {
+                    kept.push(t);
+                }
+            }
+            m => panic!("unexpected {m:?}"),
+        }
+    }
+    for t in &kept {
+        assert!(t.packed.iter().all(|&b| b == (t.seq % 251) as u8), "kept tile {} altered", t.seq);
+    }
+    assert!(robot.idle_buffers() >= 1, "the sender keeps its encode buffer");
+    let n = kept.len();
+    drop(kept);
+    assert!(coord.idle_buffers() >= n, "the receiver keeps the join buffers of the tiles dropped");
+}

@@ -13,6 +13,7 @@ use std::sync::Arc;
 use crate::codec::{CounterSnapshot, Counters};
 use crate::msg::{Envelope, RobotId};
 
+pub mod buffers;
 pub mod iceoryx;
 pub mod inbox;
 pub mod memory;

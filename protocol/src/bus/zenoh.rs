@@ -2,12 +2,14 @@
 //! client, TLS) from a Zenoh config file. Map data is sent with
 //! `CongestionControl::Block`; robot presence uses liveliness tokens. A
 //! large map tile borrows its received payload (joined once where Zenoh
-//! delivers it in fragments) instead of a second copy.
+//! delivers it in fragments) instead of a second copy. Large messages are
+//! encoded into, and joined into, buffers kept for reuse
+//! ([`super::buffers`]), so their memory is not mapped afresh each time.
 
 use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use zenoh::bytes::ZBytes;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -15,6 +17,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
+use super::buffers::{BufferPool, Pooled, POOLED_MIN_BYTES};
 use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
 use crate::codec::{self, CounterSnapshot};
 use crate::keys;
@@ -45,6 +48,8 @@ pub struct ZenohBus {
     publishers: Mutex<HashMap<String, Publisher<'static>>>,
     subscribers: Mutex<Vec<Subscriber<()>>>,
     counters: SharedCounters,
+    /// Buffers of large messages, sent and received, kept for reuse.
+    buffers: Arc<BufferPool>,
 }
 
 impl ZenohBus {
@@ -74,12 +79,14 @@ impl ZenohBus {
             publishers: Mutex::new(HashMap::new()),
             subscribers: Mutex::new(Vec::new()),
             counters: SharedCounters::default(),
+            buffers: Arc::default(),
         })
     }
 
     fn subscribe(&self, key: &str, tx: InboxSender) -> Result<(), BusError> {
         let counters = self.counters.clone();
         let fleet = self.fleet.clone();
+        let buffers = self.buffers.clone();
         let sub = self
             .session
             .declare_subscriber(key.to_string())
@@ -92,7 +99,7 @@ impl ZenohBus {
                 let origin = codec::Origin { robot: Some(robot), kind: Some(kind) };
                 let payload = sample.payload();
                 let decoded = if payload.len() >= codec::HOLD_MIN_BYTES {
-                    counters.accept_held(Box::new(HeldPayload::of(payload)), origin)
+                    counters.accept_held(Box::new(HeldPayload::of(payload, &buffers)), origin)
                 } else {
                     counters.accept(&payload.to_bytes(), origin)
                 };
@@ -108,6 +115,11 @@ impl ZenohBus {
 }
 
 impl ZenohBus {
+    /// Buffers of large messages kept idle for reuse now (encode and join).
+    pub fn idle_buffers(&self) -> usize {
+        self.buffers.idle()
+    }
+
     /// Put raw bytes on `key` (under nothing: the whole key expression), as a
     /// faulty or hostile peer would: fault injection and its tests.
     pub fn put_raw(&self, key: &str, bytes: Vec<u8>) -> Result<(), BusError> {
@@ -120,18 +132,23 @@ impl ZenohBus {
 }
 
 /// A large received payload that a decoded tile borrows: Zenoh's own
-/// buffer when the payload is one slice, else the fragments joined once.
+/// buffer when the payload is one slice, else the fragments joined once
+/// into a buffer of the bus's pool (given back when the tile is dropped).
 enum HeldPayload {
     Shared(ZBytes),
-    Joined(Vec<u8>),
+    Joined(Pooled),
 }
 
 impl HeldPayload {
-    fn of(payload: &ZBytes) -> Self {
-        match payload.to_bytes() {
-            Cow::Borrowed(_) => Self::Shared(payload.clone()),
-            Cow::Owned(joined) => Self::Joined(joined),
+    fn of(payload: &ZBytes, pool: &Arc<BufferPool>) -> Self {
+        if payload.slices().nth(1).is_none() {
+            return Self::Shared(payload.clone());
         }
+        let mut joined = pool.take(payload.len());
+        for slice in payload.slices() {
+            joined.extend_from_slice(slice);
+        }
+        Self::Joined(Pooled::new(joined, pool.clone()))
     }
 }
 
@@ -143,7 +160,7 @@ impl HeldBuffer for HeldPayload {
                 Cow::Borrowed(bytes) => bytes,
                 Cow::Owned(_) => &[],
             },
-            Self::Joined(bytes) => bytes,
+            Self::Joined(bytes) => bytes.as_ref(),
         }
     }
 }
@@ -160,7 +177,14 @@ impl Bus for ZenohBus {
     }
     fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
         let key = keys::route_key(&self.fleet, route, message.message.kind());
-        let bytes = codec::encode(message)?;
+        // a large message in a kept buffer that Zenoh gives back once sent
+        let len = codec::encoded_len(message)?;
+        let bytes: ZBytes = if len >= POOLED_MIN_BYTES {
+            let buf = codec::encode_reusing(message, self.buffers.take(len))?;
+            bytes::Bytes::from_owner(Pooled::new(buf, self.buffers.clone())).into()
+        } else {
+            codec::encode(message)?.into()
+        };
         let mut pubs = self.publishers.lock().map_err(|e| BusError::transport(BACKEND, e))?;
         if !pubs.contains_key(&key) {
             let p = self
