@@ -1,5 +1,6 @@
 //! The timer cycle: the frontier and its clusters brought up to date, the
-//! observed rooms (inline, or asked of the run loop's worker), and the
+//! observed rooms (inline, or asked of the run loop's worker, each brought
+//! up to date with the blocks merged since), and the
 //! goals another robot has cleared cancelled.
 
 use std::time::Instant;
@@ -24,14 +25,15 @@ impl Coordinator {
         stages.push(StageTime { stage: "frontiers".into(), ms: ms(t.elapsed()) });
         if !self.config.segment_apart {
             let t = Instant::now();
-            let rooms = SegmentRequest::segment_map(merged, &frontier);
+            let request = SegmentRequest { update: self.derived.segment_update(merged), frontier };
+            let rooms = self.inline_rooms.segment(request);
             stages.push(StageTime { stage: "segmentation".into(), ms: ms(t.elapsed()) });
             self.take_rooms(rooms);
         } else if !self.segmenting {
-            // the run loop segments a copy on its own worker; one at a time
-            // (no copy while one is under way)
+            // the run loop's worker brings its copy up to date with the
+            // blocks merged since its last request; one at a time
             self.segmenting = true;
-            self.segment = Some(SegmentRequest { map: merged.clone(), frontier });
+            self.segment = Some(SegmentRequest { update: self.derived.segment_update(merged), frontier });
         }
         let Some(merged) = self.merged.as_ref() else { return stages };
         let t = Instant::now();

@@ -52,7 +52,7 @@ use p2x_protocol::bus::Route;
 use p2x_protocol::codec::LogLimit;
 use p2x_protocol::msg::*;
 use pass::MapDerived;
-pub use rooms::{ObservedRooms, SegmentRequest};
+pub use rooms::{BlockCells, MapUpdate, ObservedRooms, RoomSegmenter, SegmentRequest};
 
 pub use registry::RobotEntry;
 pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
@@ -76,6 +76,8 @@ pub struct Coordinator {
     segment: Option<SegmentRequest>,
     /// A segmentation asked for has not come back.
     segmenting: bool,
+    /// The rooms segmented inline (without `segment_apart`).
+    inline_rooms: RoomSegmenter,
     /// Path costs between frontier representatives, refreshed at each pass.
     costs: PathCostCache,
     frame: Option<MapFrame>,
@@ -141,6 +143,7 @@ impl Coordinator {
             plan_after: 0,
             segment: None,
             segmenting: false,
+            inline_rooms: RoomSegmenter::default(),
             costs: PathCostCache::with_threads(search_threads),
             frame: None,
             robots: BTreeMap::new(),

@@ -7,6 +7,7 @@ use p2x_core::frontier::FrontierSet;
 use p2x_core::nav::free_components;
 use p2x_core::Grid;
 
+use super::rooms::{BlockCells, MapUpdate};
 use super::{Coordinator, CoordinatorConfig};
 
 /// What the planning passes derive from the merged map, kept from pass to
@@ -25,13 +26,41 @@ pub(super) struct MapDerived {
     version: u64,
     clusters: Option<(u64, FrontierClusters)>,
     components: Option<(u64, Vec<u32>)>,
+    /// Blocks merged since the last segmentation request.
+    segment_dirty: Vec<(u32, u32, u32, u32)>,
+    /// Whether the segmenter has had the whole map (since it was replaced).
+    segmenter_synced: bool,
 }
 
 impl MapDerived {
     /// A block (row, col, width, height) of the merged map was merged.
     pub(super) fn merged(&mut self, block: (u32, u32, u32, u32)) {
         self.dirty.push(block);
+        if self.segmenter_synced {
+            self.segment_dirty.push(block);
+        }
         self.version += 1;
+    }
+
+    /// What the segmenter's copy needs to catch up with `merged`: the whole
+    /// map the first time (and after [`MapDerived::resync_segmenter`] or a
+    /// reset), else the cells of the blocks merged since the last update.
+    pub(super) fn segment_update(&mut self, merged: &Grid) -> MapUpdate {
+        if !std::mem::replace(&mut self.segmenter_synced, true) {
+            self.segment_dirty.clear();
+            return MapUpdate::Whole(merged.clone());
+        }
+        // a tile merged again since is sent once
+        self.segment_dirty.sort_unstable();
+        self.segment_dirty.dedup();
+        let blocks = self.segment_dirty.drain(..).map(|b| BlockCells::of(merged, b)).collect();
+        MapUpdate::Blocks(blocks)
+    }
+
+    /// The next segmenter update sends the whole map.
+    pub(super) fn resync_segmenter(&mut self) {
+        self.segmenter_synced = false;
+        self.segment_dirty.clear();
     }
 
     /// The merged map was replaced (a resumed state): everything is found again.

@@ -12,7 +12,7 @@ use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
 
-use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, ObservedRooms, Outputs};
+use super::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, ObservedRooms, Outputs, RoomSegmenter};
 use crate::view::{Observer, OBSERVE_EVERY};
 
 /// How long the loop waits for a message before it ticks the state machine.
@@ -82,6 +82,7 @@ async fn run_async(
         observed: None,
         last_status: None,
         rooms: rooms_tx,
+        segmenter: Default::default(),
     };
     let c = tokio::select! {
         r = drive(&mut shell, c, &inbox, presence.as_ref(), &mut rooms_rx, shutdown) => r?,
@@ -120,6 +121,8 @@ struct Shell<'a> {
     last_status: Option<CoordinatorStatus>,
     /// Where the segmentation worker sends the rooms it found.
     rooms: tokio::sync::mpsc::UnboundedSender<ObservedRooms>,
+    /// The segmentation worker's copy of the map and its rooms.
+    segmenter: std::sync::Arc<std::sync::Mutex<RoomSegmenter>>,
 }
 
 impl Shell<'_> {
@@ -137,9 +140,18 @@ impl Shell<'_> {
         }
         if let Some(request) = out.segment {
             let tx = self.rooms.clone();
+            let segmenter = self.segmenter.clone();
             tokio::task::spawn_blocking(move || {
                 let t = Instant::now();
-                let rooms = request.segment();
+                // one request at a time: the lock is never contended; after
+                // a panic the copy starts again (its rooms are refused and
+                // the coordinator sends the whole map next)
+                let mut segmenter = segmenter.lock().unwrap_or_else(|poisoned| {
+                    let mut kept = poisoned.into_inner();
+                    *kept = RoomSegmenter::default();
+                    kept
+                });
+                let rooms = segmenter.segment(request);
                 let _ = tx.send(ObservedRooms { ms: t.elapsed().as_secs_f64() * 1e3, ..rooms });
             });
         }

@@ -307,17 +307,22 @@ fn the_rooms_are_segmented_apart_one_map_at_a_time_and_shown_when_back() {
     }
     assert!(inline.at(0.6).tick().segment.is_none(), "inline: segmented in the cycle");
     let request = apart.at(0.6).tick().segment.expect("apart: a map to segment");
-    assert_eq!(request.map, map);
+    assert_eq!(request.update, MapUpdate::Whole(map.clone()), "the whole map first");
     assert!(apart.at(1.2).tick().segment.is_none(), "one at a time: the first has not come back");
-    let rooms = request.segment();
+    let mut worker = RoomSegmenter::default();
+    let rooms = worker.segment(request);
     assert!(rooms.open_rooms > 0);
     apart.step(Event::Rooms(rooms.clone()));
     assert_eq!(apart.c.rooms.as_ref(), inline.c.rooms.as_ref(), "the same rooms as inline");
     assert_eq!(apart.c.status(0.0).open_rooms, inline.c.status(0.0).open_rooms);
-    assert!(apart.at(1.8).tick().segment.is_some(), "back: the next cycle asks again");
-    // rooms of a map of another size (replaced since) are not taken
+    let next = apart.at(1.8).tick().segment.expect("back: the next cycle asks again");
+    assert_eq!(next.update, MapUpdate::Blocks(vec![]), "nothing merged since");
+    // rooms of a map of another size (replaced since) are not taken, and
+    // the next request sends the whole map again
     apart.step(Event::Rooms(ObservedRooms { room: vec![0; 3], ..rooms }));
     assert_eq!(apart.c.rooms.as_ref().map(Vec::len), Some(map.len()));
+    let again = apart.at(2.4).tick().segment.expect("asked again");
+    assert_eq!(again.update, MapUpdate::Whole(map.clone()));
 }
 
 #[test]
@@ -342,4 +347,60 @@ fn a_pass_over_budget_leaves_the_robots_left_to_the_next_one_in_turn() {
     }
     let out = unbounded.at(0.6).tick();
     assert_eq!((1..=3).filter(|&id| goal(&out, id).is_some()).count(), 3, "no budget: all in one pass");
+}
+
+/// Robot 1's tile `(tx, ty)` of `map`.
+fn tile_at(map: &Grid, tx: u32, ty: u32, seq: u64) -> Message {
+    Message::MapTile(MapTile { seq, tx, ty, packed: pack_tile(map, tx, ty).into() })
+}
+
+#[test]
+fn the_worker_s_rooms_kept_up_to_date_from_merged_blocks_equal_a_full_segmentation() {
+    use p2x_core::segment::{segment_rooms, SegmentParams};
+    use p2x_sim::generate::{generate_building, BuildingParams};
+    // an office of several tiles, revealed a random block at a time, the
+    // rest at the end
+    let truth = generate_building(&BuildingParams::sized(30.0, 20.0), 3);
+    let frame = frame_of(&truth);
+    let (tiles_x, tiles_y) = frame.tiles();
+    assert!(tiles_x * tiles_y >= 4, "{tiles_x}x{tiles_y} tiles");
+    let mut seen = Grid::filled(truth.width(), truth.height(), truth.resolution_m(), p2x_core::Cell::Unknown).unwrap();
+    let mut k = Clocked::new(CoordinatorConfig { segment_apart: true, ..config() });
+    k.join(1, &seen, cell_at(1, 1));
+    let mut worker = RoomSegmenter::default();
+    let mut rng = p2x_core::rng::SplitMix64::new(7);
+    let (mut seq, mut whole, mut blocks) = (1u64, 0, 0);
+    for step in 0..40u32 {
+        // reveal a block of the truth and send the tiles it touches
+        let (w, h) = (truth.width(), truth.height());
+        let (r0, c0) = ((rng.next_u64() % u64::from(h)) as u32, (rng.next_u64() % u64::from(w)) as u32);
+        let (r0, c0, r1, c1) = if step == 39 { (0, 0, h, w) } else { (r0, c0, (r0 + 40).min(h), (c0 + 60).min(w)) };
+        for r in r0..r1 {
+            for c in c0..c1 {
+                let p = p2x_core::CellPos::new(r, c);
+                seen.set(p, truth.get(p).unwrap());
+            }
+        }
+        for ty in r0 / TILE_CELLS..=(r1 - 1) / TILE_CELLS {
+            for tx in c0 / TILE_CELLS..=(c1 - 1) / TILE_CELLS {
+                seq += 1;
+                k.send(1, tile_at(&seen, tx, ty, seq));
+            }
+        }
+        let out = k.at(0.6 * f64::from(step + 1)).tick();
+        let Some(request) = out.segment else { continue };
+        match &request.update {
+            MapUpdate::Whole(_) => whole += 1,
+            MapUpdate::Blocks(b) => blocks += usize::from(!b.is_empty()),
+        }
+        let merged = k.c.merged.clone().unwrap();
+        let full = segment_rooms(&merged, &SegmentParams::default());
+        let expected = ObservedRooms::of(&merged, &full, &request.frontier);
+        let rooms = worker.segment(request);
+        assert_eq!(rooms, expected, "step {step}: the worker's rooms equal a full segmentation of the merged map");
+        k.step(Event::Rooms(rooms));
+    }
+    assert_eq!(seen, truth, "the whole floor was revealed");
+    assert_eq!(whole, 1, "the whole map is sent once");
+    assert!(blocks >= 20, "later requests carry the merged blocks ({blocks})");
 }
