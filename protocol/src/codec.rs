@@ -88,14 +88,17 @@ pub fn encoded_len(e: &Envelope) -> Result<usize, EncodeError> {
 /// Encode `e` to a new buffer of exactly [`encoded_len`] bytes (each field
 /// copied once, nothing zeroed first); a transport takes it as it is.
 pub fn encode(e: &Envelope) -> Result<Vec<u8>, EncodeError> {
-    encode_reusing(e, Vec::new())
+    encode_with(e, Vec::with_capacity)
 }
 
-/// [`encode`] into `buf` (emptied first, grown to the encoded size when
-/// short): a buffer kept from an earlier message is written again in place.
-pub fn encode_reusing(e: &Envelope, mut buf: Vec<u8>) -> Result<Vec<u8>, EncodeError> {
+/// [`encode`] into the buffer `buffer` gives for the encoded size (emptied
+/// first, grown when short): a buffer kept from an earlier message is
+/// written again in place.
+pub fn encode_with(e: &Envelope, buffer: impl FnOnce(usize) -> Vec<u8>) -> Result<Vec<u8>, EncodeError> {
+    let len = encoded_len(e)?;
+    let mut buf = buffer(len);
     buf.clear();
-    buf.reserve_exact(encoded_len(e)?);
+    buf.reserve_exact(len);
     let buf = postcard::serialize_with_flavor(&header(e), ExactVec(buf)).map_err(encode_failed)?;
     postcard::serialize_with_flavor(&e.message, ExactVec(buf)).map_err(encode_failed)
 }

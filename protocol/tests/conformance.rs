@@ -20,6 +20,16 @@ fn fleet(tag: &str) -> String {
     format!("conf{tag}{}x{}", std::process::id(), N.fetch_add(1, Ordering::Relaxed))
 }
 
+/// Two Zenoh peers of `fleet` over loopback TCP: the one that listens
+/// (coordinator side) and the one that connects to it.
+fn zenoh_pair(fleet: &str) -> (ZenohBus, ZenohBus) {
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let coord = ZenohBus::open(fleet, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
+    let robot = ZenohBus::open(fleet, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+    (coord, robot)
+}
+
 /// (coordinator side, robot side) of one fleet.
 fn pair(backend: &str) -> (Box<dyn Bus>, Box<dyn Bus>) {
     match backend {
@@ -28,12 +38,7 @@ fn pair(backend: &str) -> (Box<dyn Bus>, Box<dyn Bus>) {
             (Box::new(a.clone()), Box::new(a))
         }
         "zenoh" => {
-            let f = fleet("z");
-            let port = free_loopback_port().unwrap();
-            let endpoint = format!("tcp/127.0.0.1:{port}");
-            let coord =
-                ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
-            let robot = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+            let (coord, robot) = zenoh_pair(&fleet("z"));
             (Box::new(coord), Box::new(robot))
         }
         "iceoryx2" => {
@@ -223,10 +228,7 @@ fn bad_bytes_are_dropped_and_counted() {
 #[test]
 fn zenoh_drops_spoofed_misrouted_and_oversize_messages() {
     let f = fleet("s");
-    let port = free_loopback_port().unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let coord = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
-    let peer = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+    let (coord, peer) = zenoh_pair(&f);
     let inbox = coord.listen(Listen::Uplinks).unwrap();
     handshake(&inbox, &peer, 2);
     let key = |id: u32, kind: &str| p2x_protocol::keys::robot_key(&f, id, kind);
@@ -248,11 +250,7 @@ fn zenoh_drops_spoofed_misrouted_and_oversize_messages() {
 /// side keeps its buffers for the next ones.
 #[test]
 fn zenoh_reuses_its_large_buffers_and_tiles_stay_whole() {
-    let f = fleet("zb");
-    let port = free_loopback_port().unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let coord = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![endpoint.clone()], connect: vec![] }).unwrap();
-    let robot = ZenohBus::open(&f, &ZenohMode::Peer { listen: vec![], connect: vec![endpoint] }).unwrap();
+    let (coord, robot) = zenoh_pair(&fleet("zb"));
     let coord_in = coord.listen(Listen::Uplinks).unwrap();
     handshake(&coord_in, &robot, 1);
     let large = 256 << 10;

@@ -178,12 +178,16 @@ impl Bus for ZenohBus {
     fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
         let key = keys::route_key(&self.fleet, route, message.message.kind());
         // a large message in a kept buffer that Zenoh gives back once sent
-        let len = codec::encoded_len(message)?;
-        let bytes: ZBytes = if len >= POOLED_MIN_BYTES {
-            let buf = codec::encode_reusing(message, self.buffers.take(len))?;
+        let large = |len| len >= POOLED_MIN_BYTES;
+        let buf =
+            codec::encode_with(
+                message,
+                |len| if large(len) { self.buffers.take(len) } else { Vec::with_capacity(len) },
+            )?;
+        let bytes: ZBytes = if large(buf.len()) {
             bytes::Bytes::from_owner(Pooled::new(buf, self.buffers.clone())).into()
         } else {
-            codec::encode(message)?.into()
+            buf.into()
         };
         let mut pubs = self.publishers.lock().map_err(|e| BusError::transport(BACKEND, e))?;
         if !pubs.contains_key(&key) {
