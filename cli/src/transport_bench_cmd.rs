@@ -1,9 +1,10 @@
 //! `p2x bench-transport`: map messages of 64 B, 4 KiB, 64 KiB and 1 MiB
 //! between two processes on one host — round-trip latency (p50, p99) and
-//! throughput — over the iceoryx2 bus, the Zenoh bus (both through the
-//! postcard codec) and raw Zenoh puts of the same size (no codec), each
-//! against a child process that echoes; `--json` writes one record per
-//! transport and size.
+//! throughput (a burst of echoed messages, at least `--burst` of them and
+//! at least `--burst-mib` MiB) — over the iceoryx2 bus, the Zenoh bus
+//! (both through the postcard codec) and raw Zenoh puts of the same size
+//! (no codec), each against a child process that echoes; `--json` writes
+//! one record per transport and size.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -30,9 +31,14 @@ pub struct TransportBenchArgs {
     /// Round trips for the latency figures.
     #[arg(long, default_value_t = 200)]
     pub round_trips: usize,
-    /// Messages for the throughput figure.
+    /// Messages for the throughput figure (at least; see `--burst-mib`).
     #[arg(long, default_value_t = 200)]
     pub burst: usize,
+    /// MiB the throughput burst sends at least: small messages are sent in
+    /// more than `--burst` (a burst of 200 messages of 64 B lasts a few
+    /// milliseconds, too short to measure).
+    #[arg(long, default_value_t = 16)]
+    pub burst_mib: usize,
     /// Transports to measure: iceoryx2, zenoh, zenoh-raw.
     #[arg(long, default_value = "iceoryx2,zenoh,zenoh-raw")]
     pub transports: String,
@@ -186,6 +192,12 @@ pub struct TransportRecord {
     pub mib_per_s: f64,
 }
 
+/// Messages of `size` bytes in a throughput burst: `burst`, or more where
+/// that many would carry less than `burst_mib`.
+fn burst_messages(size: usize, burst: usize, burst_mib: usize) -> usize {
+    burst.max((burst_mib << 20).div_ceil(size.max(1)))
+}
+
 fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) -> Result<TransportRecord> {
     let mut out = link.outgoing(size);
     let mut rtt = Vec::with_capacity(round_trips);
@@ -277,7 +289,7 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
         }
         while link.recv(Duration::from_millis(300)).is_some() {}
         for &size in &args.sizes {
-            let r = measure(&link, t, size, args.round_trips, args.burst)?;
+            let r = measure(&link, t, size, args.round_trips, burst_messages(size, args.burst, args.burst_mib))?;
             println!("{:<12}{:>10}{:>14.1}{:>14.1}{:>18.1}", t, size, r.rtt_p50_us, r.rtt_p99_us, r.mib_per_s);
             records.push(r);
         }
@@ -289,6 +301,24 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&records)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
-    println!("(round trip = one message there and back between two processes; throughput counts both directions of {} echoed messages)", args.burst);
+    println!(
+        "(round trip = one message there and back between two processes; throughput counts both directions of \
+         a burst of echoed messages: {} or more, at least {} MiB)",
+        args.burst, args.burst_mib
+    );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_burst_carries_at_least_its_mebibytes() {
+        assert_eq!(burst_messages(1 << 20, 200, 16), 200, "200 MiB already");
+        assert_eq!(burst_messages(64 << 10, 200, 16), 256);
+        assert_eq!(burst_messages(64, 200, 16), 262_144);
+        assert_eq!(burst_messages(100, 10, 1), 10_486, "rounded up");
+        assert_eq!(burst_messages(64, 200, 0), 200, "no minimum");
+    }
 }

@@ -12,6 +12,7 @@
 
 pub mod bus;
 pub mod codec;
+pub mod copy;
 pub mod fuzz;
 pub mod keys;
 pub mod msg;

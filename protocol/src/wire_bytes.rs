@@ -37,7 +37,7 @@ impl WireBytes {
     pub fn into_vec(self) -> Vec<u8> {
         match self.0 {
             Repr::Owned(v) => v,
-            Repr::Held { .. } => self.to_vec(),
+            Repr::Held { .. } => crate::copy::to_vec(&self),
         }
     }
 }
@@ -67,7 +67,7 @@ impl Default for WireBytes {
 
 impl Clone for WireBytes {
     fn clone(&self) -> Self {
-        self.to_vec().into()
+        crate::copy::to_vec(self).into()
     }
 }
 
@@ -100,7 +100,31 @@ impl serde::Serialize for WireBytes {
 
 impl<'de> serde::Deserialize<'de> for WireBytes {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        Ok(serde_bytes::ByteBuf::deserialize(d)?.into_vec().into())
+        d.deserialize_byte_buf(BytesVisitor)
+    }
+}
+
+/// Takes a byte string (postcard's), copied with [`crate::copy`], or a
+/// sequence of bytes (self-describing formats).
+struct BytesVisitor;
+
+impl<'de> serde::de::Visitor<'de> for BytesVisitor {
+    type Value = WireBytes;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a byte string")
+    }
+    fn visit_bytes<E: serde::de::Error>(self, v: &[u8]) -> Result<WireBytes, E> {
+        Ok(crate::copy::to_vec(v).into())
+    }
+    fn visit_byte_buf<E: serde::de::Error>(self, v: Vec<u8>) -> Result<WireBytes, E> {
+        Ok(v.into())
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<WireBytes, A::Error> {
+        let mut v = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 20));
+        while let Some(b) = seq.next_element()? {
+            v.push(b);
+        }
+        Ok(v.into())
     }
 }
 

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use p2x_protocol::bus::iceoryx::IceoryxBus;
 use p2x_protocol::bus::memory::MemoryBus;
-use p2x_protocol::bus::zenoh::{free_loopback_port, ZenohBus, ZenohMode};
+use p2x_protocol::bus::zenoh::{free_loopback_port, ZenohBus, ZenohMode, MAX_DECLARED_KEYS};
 use p2x_protocol::bus::{Bus, Inbox, Listen, Presence, Route};
 use p2x_protocol::msg::*;
 
@@ -206,6 +206,81 @@ fn iceoryx2_backend_conforms() {
     suite("iceoryx2");
 }
 
+/// `n` iceoryx2 buses of `fleet`, each listening to the status.
+fn status_listeners(fleet: &str, n: usize) -> Vec<(IceoryxBus, Inbox)> {
+    (0..n)
+        .map(|_| {
+            let bus = IceoryxBus::open(fleet).unwrap();
+            let inbox = bus.listen(Listen::Status).unwrap();
+            (bus, inbox)
+        })
+        .collect()
+}
+
+/// Open files of this process.
+fn open_files() -> usize {
+    std::fs::read_dir("/proc/self/fd").map(|d| d.count()).unwrap_or(0)
+}
+
+/// Every iceoryx2 notifier holds a connection to each listener of its
+/// event, so a bus keeps none it does not send with: 60 status listeners
+/// (robots, viewers) hold a bounded number of files each, not one per
+/// other listener.
+#[test]
+fn iceoryx2_listeners_hold_a_bounded_number_of_files_each() {
+    let f = fleet("fd");
+    let sender = IceoryxBus::open(&f).unwrap();
+    sender.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: 1 }))).unwrap();
+    let before = open_files();
+    let listeners = status_listeners(&f, 60);
+    let per_listener = open_files().saturating_sub(before) as f64 / 60.0;
+    eprintln!("{per_listener:.1} files per status listener");
+    assert!(per_listener <= 30.0, "{per_listener} files per status listener");
+    sender.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: 2 }))).unwrap();
+    for (_, inbox) in &listeners {
+        assert_eq!(inbox.recv_timeout(WAIT).unwrap().message, Message::Stopping(Stopping { coordinator: 2 }));
+    }
+}
+
+/// iceoryx2 receivers wait without a timeout; a bus that is dropped wakes
+/// its own, which end and close their inboxes, while another bus's
+/// receiver on the same service, woken too, goes on receiving.
+#[test]
+fn iceoryx2_receivers_end_when_their_bus_is_dropped() {
+    let f = fleet("w");
+    let (staying, leaving) = (IceoryxBus::open(&f).unwrap(), IceoryxBus::open(&f).unwrap());
+    let kept = staying.listen(Listen::Uplinks).unwrap();
+    let ended = leaving.listen(Listen::Uplinks).unwrap();
+    let sender = IceoryxBus::open(&f).unwrap();
+    sender.send(Route::Uplink(1), &Envelope::new(1, Message::Bye)).unwrap();
+    assert_eq!(kept.recv_timeout(WAIT).unwrap().message, Message::Bye);
+    assert_eq!(ended.recv_timeout(WAIT).unwrap().message, Message::Bye);
+    drop(leaving);
+    assert_eq!(ended.recv_timeout(WAIT).unwrap_err(), std::sync::mpsc::RecvTimeoutError::Disconnected);
+    sender.send(Route::Uplink(1), &Envelope::new(1, Message::Bye)).unwrap();
+    assert_eq!(kept.recv_timeout(WAIT).unwrap().message, Message::Bye, "the other bus still receives");
+    // buses dropped together each make a notifier to wake their own: the
+    // status service, with 4 senders, takes more than 4 notifiers then
+    let viewers = status_listeners(&f, 8);
+    let _status_senders: Vec<IceoryxBus> = (0..4)
+        .map(|_| {
+            let bus = IceoryxBus::open(&f).unwrap();
+            bus.send(Route::Status, &Envelope::new(0, Message::Stopping(Stopping { coordinator: 1 }))).unwrap();
+            bus
+        })
+        .collect();
+    let (buses, inboxes): (Vec<IceoryxBus>, Vec<Inbox>) = viewers.into_iter().unzip();
+    for inbox in &inboxes {
+        for _ in 0..4 {
+            assert!(matches!(inbox.recv_timeout(WAIT).unwrap().message, Message::Stopping(_)));
+        }
+    }
+    drop(buses);
+    for inbox in &inboxes {
+        assert_eq!(inbox.recv_timeout(WAIT).unwrap_err(), std::sync::mpsc::RecvTimeoutError::Disconnected);
+    }
+}
+
 #[test]
 fn bad_bytes_are_dropped_and_counted() {
     let bus = MemoryBus::new();
@@ -242,6 +317,31 @@ fn zenoh_drops_spoofed_misrouted_and_oversize_messages() {
     assert!(inbox.recv_timeout(Duration::from_millis(300)).is_err());
     let c = coord.counters();
     assert_eq!((c.spoofed, c.wrong_key, c.oversize), (1, 1, 0), "{c:?}: Zenoh dropped the 16 MiB itself");
+    assert_eq!(coord.declared_keys(), 2, "robot 2's hello and bye keys; nothing for the dropped messages");
+}
+
+/// The Zenoh bus declares each concrete key it receives valid messages on
+/// (so Zenoh keeps the key's route instead of matching the wildcard
+/// subscriptions for every message), up to a limit; messages on keys
+/// beyond it still arrive.
+#[test]
+fn zenoh_declares_the_keys_it_receives_on_up_to_a_limit() {
+    let f = fleet("k");
+    let (coord, peer) = zenoh_pair(&f);
+    let inbox = coord.listen(Listen::Uplinks).unwrap();
+    handshake(&inbox, &peer, 1);
+    assert_eq!(coord.declared_keys(), 1, "robot 1's hello key");
+    let robots = MAX_DECLARED_KEYS as u32 + 10;
+    for id in 1..=robots {
+        let bye = p2x_protocol::codec::encode(&Envelope::new(id, Message::Bye)).unwrap();
+        peer.put_raw(&p2x_protocol::keys::robot_key(&f, id, "bye"), bye).unwrap();
+    }
+    for id in 1..=robots {
+        let e = inbox.recv_timeout(WAIT).unwrap_or_else(|_| panic!("bye {id} lost"));
+        assert_eq!((e.robot, e.message), (id, Message::Bye));
+    }
+    assert_eq!(coord.declared_keys(), MAX_DECLARED_KEYS);
+    assert_eq!(peer.declared_keys(), 0, "the sender received nothing");
 }
 
 /// Large Zenoh messages are encoded and joined into kept buffers: tiles of

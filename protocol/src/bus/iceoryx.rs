@@ -7,8 +7,10 @@
 //! until delivered (no overflow), so map data is never lost. Each
 //! publish–subscribe service has an event service beside it (`…/wake`): a
 //! sender notifies after every sample, and a receiver sleeps in the
-//! listener until notified, with no polling (a 50 ms timeout only checks
-//! for shutdown). No presence: the coordinator relies on silence timeouts.
+//! listener until notified, with no polling and no timeout; the event is a
+//! semaphore in shared memory ([`super::wake_service`]), and a bus that
+//! is dropped wakes its own receivers to end them. No presence: the
+//! coordinator relies on silence timeouts.
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -16,8 +18,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use iceoryx2::node::NodeState;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
-use iceoryx2::service::ipc_threadsafe;
 
 use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
 use crate::codec::{self, CounterSnapshot};
@@ -51,7 +53,8 @@ fn limits(route: Route) -> Limits {
     }
 }
 
-type Service = ipc_threadsafe::Service;
+type Service = super::wake_service::WakeService;
+
 type Pub = iceoryx2::port::publisher::Publisher<Service, [u8], ()>;
 type PubSubFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, [u8], ()>;
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Service>;
@@ -64,6 +67,11 @@ pub struct IceoryxBus {
     services: Mutex<HashMap<String, Arc<PubSubFactory>>>,
     events: Mutex<HashMap<String, Arc<EventFactory>>>,
     publishers: Mutex<HashMap<String, (Pub, Notifier)>>,
+    /// The events this bus listens to: dropped, it notifies each once to
+    /// wake its receivers (they wait without a timeout). The notifier is
+    /// made then, not kept: a notifier holds a connection to every
+    /// listener of its event, and the status event has one per robot.
+    listened: Mutex<Vec<Arc<EventFactory>>>,
     counters: SharedCounters,
     stop: Arc<AtomicBool>,
 }
@@ -90,6 +98,7 @@ impl IceoryxBus {
             services: Mutex::new(HashMap::new()),
             events: Mutex::new(HashMap::new()),
             publishers: Mutex::new(HashMap::new()),
+            listened: Mutex::new(Vec::new()),
             counters: SharedCounters::default(),
             stop: Arc::new(AtomicBool::new(false)),
         })
@@ -144,7 +153,8 @@ impl IceoryxBus {
             .node
             .service_builder(&service_name)
             .event()
-            .max_notifiers(limits.publishers)
+            // the senders' notifiers and the wakers of buses being dropped
+            .max_notifiers(limits.publishers + limits.subscribers)
             .max_listeners(limits.subscribers)
             .max_nodes(MAX_ROBOTS + 8)
             .open_or_create()
@@ -199,7 +209,9 @@ impl Bus for IceoryxBus {
         };
         let service = self.service(route)?;
         let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
-        let listener = self.event(route)?.listener_builder().create().map_err(fail)?;
+        let event = self.event(route)?;
+        let listener = event.listener_builder().create().map_err(fail)?;
+        self.listened.lock().map_err(fail)?.push(event);
         let (tx, rx) = inbox();
         let counters = self.counters.clone();
         let stop = self.stop.clone();
@@ -224,9 +236,9 @@ impl Bus for IceoryxBus {
 }
 
 /// Drain the subscriber into the inbox, then sleep in the event listener
-/// until a sender notifies (50 ms at most, to see `stop`). A sample sent
-/// between the last drain and the wait leaves its notification pending, so
-/// the wait returns at once: nothing waits for a timeout.
+/// until a sender notifies (or the bus, dropped, wakes it to see `stop`).
+/// A sample sent between the last drain and the wait leaves its
+/// notification pending, so the wait returns at once.
 fn receive(
     subscriber: iceoryx2::port::subscriber::Subscriber<Service, [u8], ()>,
     listener: iceoryx2::port::listener::Listener<Service>,
@@ -244,7 +256,7 @@ fn receive(
         Listen::Uplinks => None,
     };
     let held = Arc::new(AtomicUsize::new(0));
-    while !stop.load(Ordering::Relaxed) {
+    while !stop.load(Ordering::Acquire) {
         loop {
             match subscriber.receive() {
                 Ok(Some(sample)) => {
@@ -270,9 +282,13 @@ fn receive(
                 }
             }
         }
-        if let Err(e) = listener.timed_wait(|_| {}, Duration::from_millis(50)) {
-            tracing::warn!("iceoryx2 event wait failed: {e:?}");
-            std::thread::sleep(Duration::from_millis(1));
+        match listener.blocking_wait(|_| {}) {
+            // a signal handled on this thread: drain and wait again
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => {
+                tracing::warn!("iceoryx2 event wait failed: {e:?}");
+                std::thread::sleep(Duration::from_millis(1));
+            }
         }
     }
 }
@@ -300,6 +316,15 @@ impl Drop for HeldSample {
 
 impl Drop for IceoryxBus {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
+        self.stop.store(true, Ordering::Release);
+        // wakes every listener of those events, other processes' too: they
+        // find nothing new and wait again
+        if let Ok(listened) = self.listened.lock() {
+            for event in listened.iter() {
+                if let Ok(waker) = event.notifier_builder().create() {
+                    let _ = waker.notify();
+                }
+            }
+        }
     }
 }

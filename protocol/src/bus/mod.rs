@@ -17,6 +17,7 @@ pub mod buffers;
 pub mod iceoryx;
 pub mod inbox;
 pub mod memory;
+mod wake_service;
 pub mod zenoh;
 
 /// Where a message goes.

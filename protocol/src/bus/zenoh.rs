@@ -7,11 +7,13 @@
 //! ([`super::buffers`]), so their memory is not mapped afresh each time.
 
 use std::borrow::Cow;
+use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, RwLock};
 
 use zenoh::bytes::ZBytes;
+use zenoh::key_expr::KeyExpr;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -41,11 +43,80 @@ pub enum ZenohMode {
 
 const BACKEND: &str = "zenoh";
 
+/// Concrete keys a bus has received valid messages on, at most this many,
+/// are declared to its session ([`ReceivedKeys`]).
+pub const MAX_DECLARED_KEYS: usize = 4096;
+
+/// The concrete keys this bus has received valid messages on, each
+/// declared to its session. Zenoh keeps a route for a key only where the
+/// key has a resource of its own; a key that only wildcard subscriptions
+/// match (a robot's uplink at the coordinator, `p2x/<fleet>/robot/*/map`)
+/// is routed afresh for every message otherwise: matched against every
+/// resource and subscription. At most [`MAX_DECLARED_KEYS`] (beyond them,
+/// messages are still delivered, routed each time), and only after a
+/// message on the key decoded and passed the checks, so a peer that sends
+/// garbage on made-up keys declares nothing.
+struct ReceivedKeys {
+    state: RwLock<Declared>,
+}
+
+/// What [`ReceivedKeys`] guards.
+struct Declared {
+    /// The session to declare on; let go when the bus closes, so no
+    /// subscription callback keeps it open.
+    session: Option<Session>,
+    /// The declarations by key, each undeclared when dropped.
+    keys: HashMap<String, KeyExpr<'static>>,
+}
+
+impl ReceivedKeys {
+    fn new(session: &Session) -> Self {
+        Self { state: RwLock::new(Declared { session: Some(session.clone()), keys: HashMap::new() }) }
+    }
+
+    /// Declare `key` unless it is declared already, the limit is reached or
+    /// the bus has closed.
+    fn learn(&self, key: &KeyExpr<'_>) {
+        // every message asks; a new key is rare
+        if self.state.read().map_or(true, |s| s.keys.contains_key(key.as_str())) {
+            return;
+        }
+        let Ok(mut state) = self.state.write() else { return };
+        let Declared { session, keys } = &mut *state;
+        if keys.len() >= MAX_DECLARED_KEYS || keys.contains_key(key.as_str()) {
+            return;
+        }
+        let Some(session) = session else { return };
+        match session.declare_keyexpr(key.as_str().to_string()).wait() {
+            Ok(k) => {
+                keys.insert(key.as_str().to_string(), k);
+            }
+            Err(e) => tracing::debug!("zenoh: declaring {key}: {e}"),
+        }
+    }
+
+    /// Keys declared now.
+    fn len(&self) -> usize {
+        self.state.read().map_or(0, |s| s.keys.len())
+    }
+
+    /// Undeclare every key and let the session go.
+    fn close(&self) {
+        if let Ok(mut state) = self.state.write() {
+            state.keys.clear();
+            state.session = None;
+        }
+    }
+}
+
 /// A bus over one Zenoh session.
 pub struct ZenohBus {
     fleet: String,
     session: Session,
-    publishers: Mutex<HashMap<String, Publisher<'static>>>,
+    /// Keys received on, declared so that Zenoh keeps their routes.
+    received: Arc<ReceivedKeys>,
+    /// A publisher per route and message kind (the two name the key).
+    publishers: Mutex<HashMap<(Route, &'static str), Publisher<'static>>>,
     subscribers: Mutex<Vec<Subscriber<()>>>,
     counters: SharedCounters,
     /// Buffers of large messages, sent and received, kept for reuse.
@@ -75,6 +146,7 @@ impl ZenohBus {
         let session = zenoh::open(config).wait().map_err(fail)?;
         Ok(Self {
             fleet: fleet.to_string(),
+            received: Arc::new(ReceivedKeys::new(&session)),
             session,
             publishers: Mutex::new(HashMap::new()),
             subscribers: Mutex::new(Vec::new()),
@@ -87,6 +159,7 @@ impl ZenohBus {
         let counters = self.counters.clone();
         let fleet = self.fleet.clone();
         let buffers = self.buffers.clone();
+        let received = self.received.clone();
         let sub = self
             .session
             .declare_subscriber(key.to_string())
@@ -104,6 +177,7 @@ impl ZenohBus {
                     counters.accept(&payload.to_bytes(), origin)
                 };
                 if let Ok(e) = decoded {
+                    received.learn(sample.key_expr());
                     let _ = tx.send(e);
                 }
             })
@@ -118,6 +192,12 @@ impl ZenohBus {
     /// Buffers of large messages kept idle for reuse now (encode and join).
     pub fn idle_buffers(&self) -> usize {
         self.buffers.idle()
+    }
+
+    /// Concrete keys received on and declared to the session now (at most
+    /// [`MAX_DECLARED_KEYS`]).
+    pub fn declared_keys(&self) -> usize {
+        self.received.len()
     }
 
     /// Put raw bytes on `key` (under nothing: the whole key expression), as a
@@ -146,7 +226,7 @@ impl HeldPayload {
         }
         let mut joined = pool.take(payload.len());
         for slice in payload.slices() {
-            joined.extend_from_slice(slice);
+            crate::copy::extend(&mut joined, slice);
         }
         Self::Joined(Pooled::new(joined, pool.clone()))
     }
@@ -176,7 +256,6 @@ impl Bus for ZenohBus {
         BACKEND
     }
     fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
-        let key = keys::route_key(&self.fleet, route, message.message.kind());
         // a large message in a kept buffer that Zenoh gives back once sent
         let large = |len| len >= POOLED_MIN_BYTES;
         let buf =
@@ -189,17 +268,18 @@ impl Bus for ZenohBus {
         } else {
             buf.into()
         };
+        let kind = message.message.kind();
         let mut pubs = self.publishers.lock().map_err(|e| BusError::transport(BACKEND, e))?;
-        if !pubs.contains_key(&key) {
-            let p = self
-                .session
-                .declare_publisher(key.clone())
-                .congestion_control(CongestionControl::Block)
-                .wait()
-                .map_err(|e| BusError::transport(BACKEND, e))?;
-            pubs.insert(key.clone(), p);
-        }
-        let publisher = pubs.get(&key).ok_or_else(|| BusError::transport(BACKEND, "publisher vanished"))?;
+        let publisher = match pubs.entry((route, kind)) {
+            Entry::Occupied(p) => p.into_mut(),
+            Entry::Vacant(slot) => slot.insert(
+                self.session
+                    .declare_publisher(keys::route_key(&self.fleet, route, kind))
+                    .congestion_control(CongestionControl::Block)
+                    .wait()
+                    .map_err(|e| BusError::transport(BACKEND, e))?,
+            ),
+        };
         publisher.put(bytes).wait().map_err(|e| BusError::transport(BACKEND, e))
     }
     fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
@@ -259,6 +339,7 @@ impl Drop for ZenohBus {
         if let Ok(mut subs) = self.subscribers.lock() {
             subs.clear();
         }
+        self.received.close();
         let _ = self.session.close().wait();
     }
 }
