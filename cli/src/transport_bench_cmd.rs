@@ -83,12 +83,13 @@ impl Link {
                     zenoh_config: None,
                 };
                 // both sides publish map tiles into the uplink (as robots 1 and
-                // 2) and skip their own: the message type and route map data
-                // takes (Zenoh keys name the kind, not the direction, so a tile
-                // on a downlink would come back to its sender too)
+                // 2), the message type and route map data takes, and each
+                // listens to the other's uplink only: neither hears itself,
+                // as raw puts on two keys do not
                 let bus = args.open()?;
-                let inbox = bus.listen(Listen::Uplinks)?;
-                Ok(Link::Bus { bus, inbox, me: if parent { 1 } else { 2 } })
+                let (me, peer) = if parent { (1, 2) } else { (2, 1) };
+                let inbox = bus.listen(Listen::Uplink(peer))?;
+                Ok(Link::Bus { bus, inbox, me })
             }
             "zenoh-raw" => {
                 let mut c = zenoh::Config::default();
@@ -152,19 +153,13 @@ impl Link {
     /// bus the message itself (an echo sends it back as it came).
     fn recv(&self, within: Duration) -> Option<(usize, Option<Outgoing>)> {
         match self {
-            Link::Bus { inbox, me, .. } => {
-                let deadline = Instant::now() + within;
-                loop {
-                    let e = inbox.recv_timeout(deadline.saturating_duration_since(Instant::now())).ok()?;
-                    if e.robot == *me {
-                        continue;
-                    }
-                    let n = match &e.message {
-                        Message::MapTile(t) => t.packed.len(),
-                        _ => 0,
-                    };
-                    return Some((n, Some(Outgoing::Tile(e))));
-                }
+            Link::Bus { inbox, .. } => {
+                let e = inbox.recv_timeout(within).ok()?;
+                let n = match &e.message {
+                    Message::MapTile(t) => t.packed.len(),
+                    _ => 0,
+                };
+                Some((n, Some(Outgoing::Tile(e))))
             }
             Link::Raw { inbox, .. } => inbox.recv_timeout(within).ok().map(|n| (n, None)),
         }

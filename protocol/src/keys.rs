@@ -38,6 +38,7 @@ pub fn route_key(fleet: &str, route: Route, kind: &str) -> String {
 pub fn listen_keys(fleet: &str, what: Listen) -> Vec<String> {
     match what {
         Listen::Uplinks => UPLINK_KINDS.iter().map(|k| format!("p2x/{fleet}/robot/*/{k}")).collect(),
+        Listen::Uplink(id) => UPLINK_KINDS.iter().map(|k| robot_key(fleet, id, k)).collect(),
         Listen::Downlink(id) => DOWNLINK_KINDS.iter().map(|k| robot_key(fleet, id, k)).collect(),
         Listen::Status => vec![format!("p2x/{fleet}/coordinator/status")],
         Listen::Sensor(id) => vec![robot_key(fleet, id, "scan")],
@@ -77,6 +78,13 @@ mod tests {
         assert_eq!(route_key("lab", Route::Status, "status"), "p2x/lab/coordinator/status");
         assert_eq!(route_key("lab", Route::Downlink(3), "goal"), "p2x/lab/robot/3/goal");
         assert_eq!(listen_keys("lab", Listen::Uplinks).len(), 5);
+        let one = listen_keys("lab", Listen::Uplink(7));
+        assert_eq!(one.len(), 5);
+        assert!(one
+            .iter()
+            .all(|k| origin_of("lab", k).is_some_and(|(id, kind)| id == 7 && UPLINK_KINDS.contains(&kind))));
+        assert!(Listen::Uplink(7).hears(Route::Uplink(7)) && !Listen::Uplink(7).hears(Route::Uplink(8)));
+        assert!(!Listen::Uplink(7).hears(Route::Downlink(7)));
         assert_eq!(alive("lab", 4), "p2x/lab/alive/4");
         assert_eq!(origin_of("lab", "p2x/lab/robot/12/map"), Some((12, "map")));
         assert_eq!(origin_of("lab", "p2x/lab/coordinator/status"), Some((0, "status")));

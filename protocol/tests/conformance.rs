@@ -110,6 +110,7 @@ fn suite(backend: &str) {
     let other_in = robot.listen(Listen::Downlink(2)).unwrap();
     let status_a = robot.listen(Listen::Status).unwrap();
     let status_b = coord.listen(Listen::Status).unwrap();
+    let uplink_3 = robot.listen(Listen::Uplink(3)).unwrap();
     handshake(&coord_in, robot.as_ref(), 1);
 
     // uplink: 2000 tiles, none lost, in order
@@ -165,6 +166,16 @@ fn suite(backend: &str) {
     }
     assert!(coord.counters().received >= 2001);
     assert_eq!(coord.counters().malformed, 0);
+
+    // one robot's uplink: that robot's messages only, the others skipped
+    // uncounted (robot 1's 2000 tiles above too)
+    for id in [4, 3] {
+        coord.send(Route::Uplink(id), &Envelope::new(id, tile(u64::from(id), 64))).unwrap();
+    }
+    let e = uplink_3.recv_timeout(WAIT).unwrap_or_else(|_| panic!("{backend}: robot 3's tile lost"));
+    assert_eq!((e.robot, e.message), (3, tile(3, 64)), "{backend}");
+    assert!(uplink_3.recv_timeout(Duration::from_millis(300)).is_err(), "{backend}: heard another robot");
+    assert_eq!(robot.counters().dropped(), 0, "{backend}");
 
     // presence where the backend has it
     if let Some(events) = coord.presence().unwrap() {

@@ -203,6 +203,7 @@ impl Bus for IceoryxBus {
     fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
         let route = match what {
             Listen::Uplinks => Route::Uplink(0),
+            Listen::Uplink(id) => Route::Uplink(id),
             Listen::Downlink(id) => Route::Downlink(id),
             Listen::Status => Route::Status,
             Listen::Sensor(id) => Route::Sensor(id),
@@ -249,12 +250,14 @@ fn receive(
 ) {
     // a robot's downlink and sensor services carry only its own messages;
     // the uplink is shared, so any local process may speak for any robot
-    // (iceoryx2 trusts the host's users)
+    // (iceoryx2 trusts the host's users); one robot's uplink is the shared
+    // service's messages from that robot
     let robot = match what {
         Listen::Downlink(id) | Listen::Sensor(id) => Some(id),
         Listen::Status => Some(0),
-        Listen::Uplinks => None,
+        Listen::Uplinks | Listen::Uplink(_) => None,
     };
+    let wanted = |e: &Envelope| !matches!(what, Listen::Uplink(id) if e.robot != id);
     let held = Arc::new(AtomicUsize::new(0));
     while !stop.load(Ordering::Acquire) {
         loop {
@@ -269,7 +272,7 @@ fn receive(
                         counters.accept(bytes, origin)
                     };
                     if let Ok(e) = decoded {
-                        if tx.send(e).is_err() {
+                        if wanted(&e) && tx.send(e).is_err() {
                             return;
                         }
                     }

@@ -49,6 +49,9 @@ impl Route {
 pub enum Listen {
     /// Every robot's uplink (the coordinator).
     Uplinks,
+    /// One robot's uplink (an observer of that robot, the transport
+    /// benchmark's two sides, which must not hear themselves).
+    Uplink(RobotId),
     /// One robot's downlink.
     Downlink(RobotId),
     /// The coordinator's status.
@@ -62,7 +65,9 @@ impl Listen {
     pub fn hears(&self, route: Route) -> bool {
         match (self, route) {
             (Listen::Uplinks, Route::Uplink(_)) | (Listen::Status, Route::Status) => true,
-            (Listen::Downlink(a), Route::Downlink(b)) | (Listen::Sensor(a), Route::Sensor(b)) => *a == b,
+            (Listen::Uplink(a), Route::Uplink(b))
+            | (Listen::Downlink(a), Route::Downlink(b))
+            | (Listen::Sensor(a), Route::Sensor(b)) => *a == b,
             _ => false,
         }
     }
