@@ -168,7 +168,7 @@ fn suite(backend: &str) {
     assert_eq!(coord.counters().malformed, 0);
 
     // one robot's uplink: that robot's messages only, the others skipped
-    // uncounted (robot 1's 2000 tiles above too)
+    // and not counted as dropped (robot 1's 2000 tiles above too)
     for id in [4, 3] {
         coord.send(Route::Uplink(id), &Envelope::new(id, tile(u64::from(id), 64))).unwrap();
     }
