@@ -6,10 +6,11 @@
 use std::collections::{BTreeSet, HashMap, VecDeque};
 use std::time::{Duration, Instant};
 
+use p2x_core::explore::Nearest;
 use p2x_core::fleet::{plan_robot, PlanOutcome};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{astar, path_length_m};
-use p2x_core::strategy::{BlacklistDisc, Nearest};
+use p2x_core::plan::BlacklistDisc;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
@@ -465,14 +466,14 @@ pub(crate) fn is_path_in(map: &Grid, route: &[CellPos]) -> bool {
 
 /// Integrate a scan; the sensor's cell, `None` when it is outside the map.
 pub(crate) fn integrate(map: &mut Grid, scan: &Scan) -> Option<CellPos> {
-    let range = p2x_core::scan::RangeScan {
-        sensor: p2x_core::frames::pose(scan.x_m, scan.y_m, scan.yaw_rad),
+    let range = p2x_core::grid::scan::RangeScan {
+        sensor: p2x_core::grid::frames::pose(scan.x_m, scan.y_m, scan.yaw_rad),
         angle_min_rad: scan.angle_min_rad,
         angle_increment_rad: scan.angle_increment_rad,
         range_max_m: scan.range_max_m,
         ranges_m: &scan.ranges_m,
     };
-    p2x_core::scan::integrate_scan(map, &range)
+    p2x_core::grid::scan::integrate_scan(map, &range)
 }
 
 /// What the robot publishes of its map: tiles changed since they were last

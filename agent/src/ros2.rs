@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use nalgebra::{Isometry2, UnitQuaternion};
-use p2x_core::frames::{pose, quaternion_of_yaw, yaw_of, yaw_of_quaternion, MapGeometry};
+use p2x_core::grid::frames::{pose, quaternion_of_yaw, yaw_of, yaw_of_quaternion, MapGeometry};
 use p2x_core::{CellPos, Grid};
 use p2x_protocol::bus::{Bus, BusError, Listen, Route};
 use p2x_protocol::codec::LogLimit;

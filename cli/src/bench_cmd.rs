@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use p2x_core::registry::{StrategyKind, StrategyOptions};
+use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_sim::bench::{parse_manifest, prepare_scene, run_all, summary_table};
 use p2x_sim::render::render_run;
 

@@ -22,15 +22,15 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use p2x_agent::tiles::{frame_of, from_wire, pack_tile, tiles_around};
-use p2x_core::clusters::FrontierClusters;
-use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
+use p2x_core::fleet::{plan_robot_in, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::frontier::clusters::FrontierClusters;
 use p2x_core::frontier::{is_frontier_with, FrontierSet};
-use p2x_core::paircost::PathCostCache;
-use p2x_core::registry::{StrategyKind, StrategyOptions};
-use p2x_core::rooms::{room_of, RoomGraph};
-use p2x_core::segment::SegmentParams;
-use p2x_core::segment_incr::IncrementalSegmentation;
-use p2x_core::strategy::{BlacklistDisc, Strategy};
+use p2x_core::nav::paircost::PathCostCache;
+use p2x_core::plan::{BlacklistDisc, PlanContext, Strategy};
+use p2x_core::rooms::graph::{room_of, RoomGraph};
+use p2x_core::rooms::incremental::IncrementalSegmentation;
+use p2x_core::rooms::segment::SegmentParams;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::msg::{unpack_cells, TILE_CELLS};
@@ -270,7 +270,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
             let (w, h) = frame.tile_size(*tx, *ty);
             let states = unpack_cells(bytes, (w * h) as usize).context("a tile packed here did not unpack")?;
             let cells: Vec<Cell> = states.into_iter().map(from_wire).collect();
-            p2x_core::merge::merge_block(&mut merged, ty * TILE_CELLS, tx * TILE_CELLS, w, h, &cells);
+            p2x_core::grid::merge::merge_block(&mut merged, ty * TILE_CELLS, tx * TILE_CELLS, w, h, &cells);
             tiles_merged += 1;
         }
         mark(&mut stage, &mut lap);

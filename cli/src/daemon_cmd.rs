@@ -5,7 +5,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use p2x_core::segment::{segment_rooms, SegmentParams};
+use p2x_core::rooms::segment::{segment_rooms, SegmentParams};
 use p2x_core::Cell;
 use p2x_sim::render::render_fleet;
 use serde::Serialize;

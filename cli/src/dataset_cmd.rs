@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
-use p2x_core::registry::{StrategyKind, StrategyOptions};
+use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_core::rng::{mix_seed, SplitMix64};
 use p2x_core::Grid;
 use p2x_sim::clutter::{add_clutter, ClutterParams};

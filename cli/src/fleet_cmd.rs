@@ -12,8 +12,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
+use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_core::fleet::PlanParams;
-use p2x_core::registry::{StrategyKind, StrategyOptions};
 use p2x_daemon::coord::CoordinatorConfig;
 use p2x_daemon::lockstep::{run_lockstep, Lockstep};
 use p2x_sim::bench::{parse_manifest, prepare_scene};

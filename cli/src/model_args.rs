@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
+use p2x_core::explore::registry::{PredictorFactory, PredictorSource};
 use p2x_core::predict::{PredictError, Predictor, WINDOW_CELLS};
-use p2x_core::registry::{PredictorFactory, PredictorSource};
 use p2x_onnx::{init_backend, onnxruntime_candidates, Backend, BackendRequest, OnnxPredictor, SessionPool};
 
 /// The committed FPUNet model (`model/fpunet.onnx`), built into the binary

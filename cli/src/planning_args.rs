@@ -2,8 +2,8 @@
 //! struct, flattened into both, so the two never drift apart.
 
 use anyhow::{bail, Result};
+use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_core::fleet::PlanParams;
-use p2x_core::registry::{StrategyKind, StrategyOptions};
 
 use crate::model_args::ModelArgs;
 

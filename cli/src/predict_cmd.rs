@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use p2x_core::frontier::{cluster_frontiers, frontier_cells_with};
 use p2x_core::predict::{predict_map, select_centres, Predictor};
-use p2x_core::segment::{segment_rooms, SegmentParams, NO_ROOM};
+use p2x_core::rooms::segment::{segment_rooms, SegmentParams, NO_ROOM};
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_sim::dataset::read_npy;
 use p2x_sim::render::{auto_scale, fill_cell, render_map, Picture};
@@ -163,7 +163,7 @@ pub fn predict(args: &PredictArgs) -> Result<()> {
     };
     let mut predictor = args.model.load()?;
     let frontier = frontier_cells_with(&observed, true);
-    let fp = p2x_core::strategy::FrontierParams::default();
+    let fp = p2x_core::plan::FrontierParams::default();
     let clusters = cluster_frontiers(&observed, &frontier, fp.link_cells, fp.max_extent_cells);
     let reps: Vec<CellPos> = clusters.iter().map(|c| c.representative).collect();
     let centres = select_centres(&reps, predictor.window_cells() / 4);

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use p2x_core::segment::SegmentParams;
+use p2x_core::rooms::segment::SegmentParams;
 use p2x_sim::segeval::evaluate_map;
 
 /// Arguments of `p2x segment-eval`.
@@ -107,8 +107,8 @@ fn room_colour(id: u32) -> [u8; 3] {
 
 /// Segment one map and draw it.
 pub fn run_segment(args: &SegmentArgs) -> Result<()> {
-    use p2x_core::rooms::RoomGraph;
-    use p2x_core::segment::{segment_rooms, NO_ROOM};
+    use p2x_core::rooms::graph::RoomGraph;
+    use p2x_core::rooms::segment::{segment_rooms, NO_ROOM};
     use p2x_core::Cell;
     use p2x_sim::render::{auto_scale, Picture};
 
@@ -217,6 +217,6 @@ fn petgraph_index(i: u32) -> petgraph::graph::NodeIndex {
     petgraph::graph::NodeIndex::new(i as usize)
 }
 
-fn door_count(seg: &p2x_core::segment::Segmentation) -> usize {
+fn door_count(seg: &p2x_core::rooms::segment::Segmentation) -> usize {
     seg.door_cells.iter().map(|&(_, a, b)| (a, b)).collect::<std::collections::BTreeSet<_>>().len()
 }

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use p2x_core::tsp::tsplib::parse_tsplib;
 use p2x_core::tsp::{solve_open_path, solve_tour, SolverOptions};
-use p2x_core::tsplib::parse_tsplib;
 
 /// Arguments of `p2x tsp`.
 #[derive(Debug, clap::Args)]

@@ -11,7 +11,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use p2x_core::rng::SplitMix64;
-use p2x_core::segment::{segment_rooms, SegmentParams};
+use p2x_core::rooms::segment::{segment_rooms, SegmentParams};
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_daemon::coord::{BlockCells, MapUpdate, ObservedRooms, RoomSegmenter, SegmentRequest};
 use p2x_sim::generate::{generate_building, BuildingParams};

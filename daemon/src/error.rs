@@ -31,7 +31,7 @@ pub enum CoordError {
     },
     /// The strategy or its model could not be set up.
     #[error(transparent)]
-    Strategy(#[from] p2x_core::registry::RegistryError),
+    Strategy(#[from] p2x_core::explore::registry::RegistryError),
     /// The strategy cannot plan for a fleet.
     #[error("strategy {0} has no fleet mode")]
     NoFleetMode(&'static str),

@@ -9,9 +9,10 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use p2x_core::explore::{FrontierTsp, Nearest};
 use p2x_core::nav::{distance_field, COST_DIAGONAL, COST_STRAIGHT};
+use p2x_core::plan::{Candidates, FrontierParams, Strategy};
 use p2x_core::rng::SplitMix64;
-use p2x_core::strategy::{Candidates, FrontierParams, FrontierTsp, Nearest, Strategy};
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_sim::generate::{generate_building, BuildingParams};
 use p2x_sim::lidar::{Lidar, LidarConfig};

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+use p2x_core::explore::registry::{PredictorSource, RegistryError, StrategyKind, StrategyOptions};
 use p2x_core::nav::free_components;
-use p2x_core::registry::{PredictorSource, RegistryError, StrategyKind, StrategyOptions};
 use p2x_core::rng::{hash_str, mix_seed, SplitMix64};
 use p2x_core::{Cell, CellPos};
 use serde::Serialize;

@@ -9,7 +9,8 @@
 use std::io::Write;
 use std::path::Path;
 
-use p2x_core::strategy::{Candidates, Nbv, Strategy};
+use p2x_core::explore::Nbv;
+use p2x_core::plan::{Candidates, Strategy};
 use p2x_core::{CellPos, Grid};
 
 pub use p2x_core::predict::{cell_code, window};

@@ -6,12 +6,12 @@
 
 use std::collections::VecDeque;
 
-use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::fleet::{plan_robot_in, PlanOutcome, PlanParams, SharedPass};
 use p2x_core::frontier::{frontier_cells_with, is_frontier_with};
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::predicted::Prediction;
-use p2x_core::segment::SegmentParams;
-use p2x_core::strategy::{BlacklistDisc, Strategy};
+use p2x_core::plan::{BlacklistDisc, PlanContext, Strategy};
+use p2x_core::predict::Prediction;
+use p2x_core::rooms::segment::SegmentParams;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 
@@ -81,7 +81,7 @@ impl FleetRules {
 }
 
 /// The fleet's one prediction per planning pass, for predictive strategies
-/// (made with [`p2x_core::registry::StrategyOptions::for_fleet`]).
+/// (made with [`p2x_core::explore::registry::StrategyOptions::for_fleet`]).
 pub struct FleetPrediction<'a> {
     /// The pass's predictor (the fleet's one model session).
     pub prediction: &'a mut Prediction,
@@ -222,7 +222,7 @@ pub fn run_fleet(
 mod tests {
     use super::*;
     use crate::lidar::LidarConfig;
-    use p2x_core::strategy::{FrontierTsp, Nearest};
+    use p2x_core::explore::{FrontierTsp, Nearest};
 
     /// Two wings off a central hall.
     fn wings() -> Grid {
@@ -292,7 +292,7 @@ mod tests {
 
     #[test]
     fn a_p2_fleet_plans_on_one_prediction_per_pass() {
-        use p2x_core::registry::{PredictorSource, StrategyKind, StrategyOptions};
+        use p2x_core::explore::registry::{PredictorSource, StrategyKind, StrategyOptions};
         let truth = wings();
         let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
         let starts = spread_starts(&truth, CellPos::new(8, 40), 2);

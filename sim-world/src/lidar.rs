@@ -3,7 +3,7 @@
 //! seen, and a ray stops after the first non-free ground-truth cell. Non-free
 //! ground truth (walls, furniture, outside) is observed as occupied.
 
-use p2x_core::rays::RayTable;
+use p2x_core::grid::rays::RayTable;
 use p2x_core::{Cell, CellPos, Grid};
 
 /// LiDAR settings.

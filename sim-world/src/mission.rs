@@ -12,7 +12,7 @@ use std::time::Instant;
 use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::strategy::{BlacklistDisc, FrontierParams, Strategy};
+use p2x_core::plan::{BlacklistDisc, FrontierParams, Strategy};
 use p2x_core::{Cell, CellPos, Grid};
 use serde::Serialize;
 
@@ -223,7 +223,7 @@ pub fn run_mission(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use p2x_core::strategy::{FrontierTsp, Nbv, Nearest};
+    use p2x_core::explore::{FrontierTsp, Nbv, Nearest};
 
     fn office() -> Grid {
         Grid::from_ascii(

@@ -165,7 +165,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
 mod tests {
     use super::*;
     use crate::mission::{run_mission, MissionConfig};
-    use p2x_core::strategy::Nearest;
+    use p2x_core::explore::Nearest;
 
     #[test]
     fn oracle_covers_everything_and_beats_nearest() {

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
-use p2x_core::segment::{components4, segment_rooms, SegmentParams, NO_ROOM};
+use p2x_core::rooms::segment::{components4, segment_rooms, SegmentParams, NO_ROOM};
 use p2x_core::{Cell, Grid};
 
 use crate::load::{decode_png, LoadError};

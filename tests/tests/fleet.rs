@@ -121,7 +121,7 @@ fn join(maps: &[Grid]) -> Grid {
     let mut out = maps[0].clone();
     for m in &maps[1..] {
         for (o, &c) in out.cells_mut().iter_mut().zip(m.cells()) {
-            *o = p2x_core::merge::merge_cell(*o, c);
+            *o = p2x_core::grid::merge::merge_cell(*o, c);
         }
     }
     out

@@ -135,7 +135,7 @@ fn manifest_start_outside_the_map_names_the_file() {
 #[test]
 fn room_segmentation_matches_ipa_ground_truth_on_office_a() {
     let dir = shared_data().join("ipa_maps/test_maps");
-    let params = p2x_core::segment::SegmentParams::default();
+    let params = p2x_core::rooms::segment::SegmentParams::default();
     for map in ["office_a.png", "office_a_furnitures.png"] {
         let s =
             p2x_sim::segeval::evaluate_map(&dir.join(map), &dir.join("office_a_gt_segmentation.png"), &params).unwrap();

@@ -2,7 +2,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use p2x_core::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
+use p2x_core::explore::{FrontierTsp, Nbv, Nearest};
+use p2x_core::plan::Strategy;
 use p2x_sim::bench::{parse_manifest, prepare_scene, Scene};
 use p2x_sim::mission::{run_mission, MissionConfig, Outcome};
 use p2x_sim::oracle::{run_oracle, OracleConfig};
@@ -54,8 +55,8 @@ fn seeded_missions_on_a_real_scene_cover_it_with_a_bounded_path() {
 
 #[test]
 fn p2_tour_on_the_ground_truth_covers_a_real_scene_and_is_deterministic() {
+    use p2x_core::explore::tour::P2Tour;
     use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
-    use p2x_core::tour::P2Tour;
     let scene = dev_scene("mission-tour");
     let config = MissionConfig { seed: 1, ..Default::default() };
     let run = || {

@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use p2x_core::clusters::FrontierClusters;
+use p2x_core::frontier::clusters::FrontierClusters;
 use p2x_core::frontier::is_frontier_with;
 use p2x_protocol::bus::Route;
 use p2x_protocol::msg::*;

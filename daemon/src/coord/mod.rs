@@ -5,7 +5,7 @@
 //!   refused with the reason) and leaves with `Bye`, when its liveliness
 //!   token disappears (Zenoh), or after `silence_timeout_s` without a
 //!   message. Its goal claim is then released and the others replan.
-//! - Merge: tiles are joined cell by cell (`p2x_core::merge`: occupied >
+//! - Merge: tiles are joined cell by cell (`p2x_core::grid::merge`: occupied >
 //!   free > unknown), so arrival order does not matter. Per-robot sequence
 //!   numbers count lost and out-of-order tiles; a gap that stays open asks
 //!   the robot for a resync.
@@ -41,11 +41,11 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use crate::error::Result;
-use p2x_core::clusters::FrontierClusters;
-use p2x_core::fleet::{plan_robot_in, PlanContext, PlanOutcome, SharedPass};
-use p2x_core::paircost::PathCostCache;
-use p2x_core::predicted::Prediction;
-use p2x_core::strategy::{in_discs, BlacklistDisc};
+use p2x_core::fleet::{plan_robot_in, PlanOutcome, SharedPass};
+use p2x_core::frontier::clusters::FrontierClusters;
+use p2x_core::nav::paircost::PathCostCache;
+use p2x_core::plan::{in_discs, BlacklistDisc, PlanContext};
+use p2x_core::predict::Prediction;
 use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::bus::Route;
@@ -355,7 +355,7 @@ impl Coordinator {
             return;
         };
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
-        p2x_core::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
+        p2x_core::grid::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
         self.derived.merged((t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h));
         if let Some(v) = self.view.as_mut() {
             v.merged(t.tx, t.ty, now);
@@ -547,7 +547,7 @@ impl Coordinator {
                         target: Some(wire(choice.target)),
                         room: rooms
                             .and_then(|r| r.get(merged.index(choice.target)).copied())
-                            .filter(|&l| l != p2x_core::segment::NO_ROOM),
+                            .filter(|&l| l != p2x_core::rooms::segment::NO_ROOM),
                         alternatives: choice
                             .alternatives
                             .iter()

@@ -2,7 +2,7 @@
 //! from pass to pass, and the fleet's one model session.
 
 use crate::error::{CoordError, Result};
-use p2x_core::clusters::FrontierClusters;
+use p2x_core::frontier::clusters::FrontierClusters;
 use p2x_core::frontier::FrontierSet;
 use p2x_core::nav::free_components;
 use p2x_core::Grid;
@@ -135,7 +135,7 @@ impl Coordinator {
         Ok(())
     }
     /// A fresh strategy instance for one robot.
-    pub(crate) fn fleet_strategy(&self) -> Result<Box<dyn p2x_core::strategy::Strategy>> {
+    pub(crate) fn fleet_strategy(&self) -> Result<Box<dyn p2x_core::plan::Strategy>> {
         let kind = self.config.strategy;
         kind.make(&self.config.options, None)?.ok_or(CoordError::NoFleetMode(kind.name()))
     }

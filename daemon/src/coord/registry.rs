@@ -3,7 +3,7 @@
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
-use p2x_core::strategy::Strategy;
+use p2x_core::plan::Strategy;
 use p2x_core::CellPos;
 use p2x_protocol::msg::{Feedback, RobotId};
 

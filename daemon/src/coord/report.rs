@@ -2,8 +2,8 @@
 
 use std::collections::BTreeMap;
 
+use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_core::fleet::PlanParams;
-use p2x_core::registry::{StrategyKind, StrategyOptions};
 use std::time::Duration;
 
 use p2x_core::{Cell, CellPos, Grid};

@@ -10,9 +10,9 @@
 //! them up to date with the blocks merged since the last one: the whole map
 //! is sent once (and again after the map is replaced), not every time.
 
-use p2x_core::rooms::RoomGraph;
-use p2x_core::segment::{SegmentParams, Segmentation};
-use p2x_core::segment_incr::IncrementalSegmentation;
+use p2x_core::rooms::graph::RoomGraph;
+use p2x_core::rooms::incremental::IncrementalSegmentation;
+use p2x_core::rooms::segment::{SegmentParams, Segmentation};
 use p2x_core::{Cell, Grid};
 
 use super::Coordinator;
@@ -79,7 +79,7 @@ pub struct SegmentRequest {
 /// The rooms of a [`SegmentRequest`]'s map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObservedRooms {
-    /// Room per cell ([`p2x_core::segment::NO_ROOM`] outside rooms).
+    /// Room per cell ([`p2x_core::rooms::segment::NO_ROOM`] outside rooms).
     pub room: Vec<u32>,
     /// Rooms with a frontier cell.
     pub open_rooms: u32,
@@ -154,7 +154,7 @@ impl Coordinator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use p2x_core::segment::segment_rooms;
+    use p2x_core::rooms::segment::segment_rooms;
 
     #[test]
     fn a_block_is_copied_out_clipped_and_written_back_in_place() {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::error::{CoordError, Result};
-use p2x_core::strategy::BlacklistDisc;
+use p2x_core::plan::BlacklistDisc;
 use p2x_core::{CellPos, Grid};
 use p2x_protocol::msg::{pack_cells, unpack_cells, MapFrame};
 use serde::{Deserialize, Serialize};

@@ -265,7 +265,7 @@ impl p2x_core::predict::Predictor for Counted {
 
 #[test]
 fn a_pass_predicts_once_whatever_the_number_of_robots() {
-    use p2x_core::registry::{PredictorFactory, PredictorSource, StrategyKind, StrategyOptions};
+    use p2x_core::explore::registry::{PredictorFactory, PredictorSource, StrategyKind, StrategyOptions};
     use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
     use std::sync::Arc;
     let candidates = p2x_onnx::onnxruntime_candidates(None);
@@ -356,7 +356,7 @@ fn tile_at(map: &Grid, tx: u32, ty: u32, seq: u64) -> Message {
 
 #[test]
 fn the_worker_s_rooms_kept_up_to_date_from_merged_blocks_equal_a_full_segmentation() {
-    use p2x_core::segment::{segment_rooms, SegmentParams};
+    use p2x_core::rooms::segment::{segment_rooms, SegmentParams};
     use p2x_sim::generate::{generate_building, BuildingParams};
     // an office of several tiles, revealed a random block at a time, the
     // rest at the end

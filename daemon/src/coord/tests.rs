@@ -240,7 +240,7 @@ fn a_bridged_robot_explores_from_its_own_scans_body() {
 
 fn entry() -> RobotEntry {
     let now = std::time::Instant::now();
-    RobotEntry::new(1, "r".into(), CellPos::new(0, 0), Box::new(p2x_core::strategy::Nearest), now)
+    RobotEntry::new(1, "r".into(), CellPos::new(0, 0), Box::new(p2x_core::explore::Nearest), now)
 }
 
 #[test]

@@ -22,8 +22,8 @@ use foxglove::messages::{
     SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector2, Vector3,
 };
 use foxglove::{Channel, Context, McapWriterHandle, WebSocketServerHandle};
-use p2x_core::frames::{quaternion_of_yaw, MapGeometry};
-use p2x_core::segment::NO_ROOM;
+use p2x_core::grid::frames::{quaternion_of_yaw, MapGeometry};
+use p2x_core::rooms::segment::NO_ROOM;
 use p2x_core::{CellPos, Grid};
 use p2x_protocol::msg::{CoordinatorStatus, RobotId};
 

@@ -10,8 +10,8 @@ use std::collections::VecDeque;
 use std::sync::Mutex;
 use std::time::Instant;
 
-use p2x_core::frames::MapGeometry;
-use p2x_core::segment::NO_ROOM;
+use p2x_core::grid::frames::MapGeometry;
+use p2x_core::rooms::segment::NO_ROOM;
 use p2x_core::{Cell, Grid};
 use p2x_protocol::msg::{CoordinatorStatus, TILE_CELLS};
 use serde::Serialize;

@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use p2x_core::frames::MapGeometry;
+use p2x_core::grid::frames::MapGeometry;
 use p2x_protocol::msg::CoordinatorStatus;
 use p2x_protocol::ros2::cdr::{Header, OccupancyGrid, Pose, Time};
 use p2x_protocol::ros2::{topic_path, Ros2Link, Ros2Node, Ros2Publisher, OCCUPANCY_GRID};
@@ -55,7 +55,7 @@ impl Ros2Observer {
 pub fn occupancy_grid(frame: &ViewFrame<'_>, load_time: Time) -> OccupancyGrid {
     let geo = MapGeometry::of(frame.map);
     let o = geo.origin.translation;
-    let q = p2x_core::frames::quaternion_of_yaw(geo.origin.rotation.angle());
+    let q = p2x_core::grid::frames::quaternion_of_yaw(geo.origin.rotation.angle());
     OccupancyGrid {
         header: Header { stamp: Time::now(), frame_id: "map".into() },
         map_load_time: load_time,

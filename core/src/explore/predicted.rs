@@ -12,123 +12,10 @@
 //! map and counted in `failures`; a predictor that cannot be built at all
 //! never gets here (the caller refuses to start).
 
-use std::borrow::Cow;
-use std::collections::HashMap;
-
-use crate::grid::{Cell, CellPos, Grid};
-use crate::p2::RoomGuidance;
-use crate::predict::{merge_predictions, select_centres, window, Predictor};
-use crate::strategy::{Candidates, Nbv, Strategy, UnknownCounter};
-
-/// How the windows of one decision are chosen and batched.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WindowPlan {
-    /// Windows per inference call.
-    pub batch: usize,
-    /// Frontier representatives closer than this share of the window side
-    /// to a chosen window centre share its window (they keep at least a
-    /// quarter window of predicted context around them at 0.25).
-    pub spacing_of_window: f64,
-}
-
-impl Default for WindowPlan {
-    fn default() -> Self {
-        Self { batch: 16, spacing_of_window: 0.25 }
-    }
-}
-
-/// A predictor with its window plan, a cache and counters.
-///
-/// The cache keeps the previous decision's predictions by window centre and
-/// input content: a window whose centre and every input cell are unchanged
-/// (frontiers far from the robot, whose surroundings it did not scan) gets
-/// the same prediction without running the model again. Results are
-/// identical to predicting every window.
-pub struct Prediction {
-    predictor: Box<dyn Predictor>,
-    /// Window choice and batching.
-    pub plan: WindowPlan,
-    /// Decisions whose inference failed (taken on the observed map).
-    pub failures: u64,
-    /// Windows used so far (predicted or from the cache).
-    pub windows: u64,
-    /// Windows run through the model so far.
-    pub inferred: u64,
-    cache: HashMap<CellPos, (Vec<u8>, Vec<u8>)>,
-}
-
-impl Prediction {
-    /// Wrap `predictor` with the default window plan.
-    pub fn new(predictor: Box<dyn Predictor>) -> Self {
-        Self { predictor, plan: WindowPlan::default(), failures: 0, windows: 0, inferred: 0, cache: HashMap::new() }
-    }
-
-    /// The predictor's description.
-    pub fn describe(&self) -> String {
-        self.predictor.describe()
-    }
-
-    /// Whether the predictor is the ground truth (evaluation only).
-    pub fn is_ground_truth(&self) -> bool {
-        self.predictor.is_ground_truth()
-    }
-
-    /// The predicted global map around the candidates' frontier clusters:
-    /// the one the decision's pass shares when there is one
-    /// ([`crate::fleet::PlanContext::predicted`]), else predicted here (the
-    /// observed map itself when inference fails).
-    pub fn predicted_map<'c>(&mut self, c: &Candidates<'c>) -> Cow<'c, Grid> {
-        if let Some(shared) = c.shared.predicted {
-            return Cow::Borrowed(shared);
-        }
-        let reps: Vec<CellPos> = c.clusters.iter().map(|k| k.representative).collect();
-        Cow::Owned(self.predict_around(c.map, &reps).unwrap_or_else(|| c.map.clone()))
-    }
-
-    /// The predicted global map of `map` around the frontier
-    /// representatives `reps` (Algorithm 1), or `None` when inference
-    /// fails (counted in `failures`; the cache is dropped).
-    pub fn predict_around(&mut self, map: &Grid, reps: &[CellPos]) -> Option<Grid> {
-        let size = self.predictor.window_cells();
-        let spacing = (f64::from(size) * self.plan.spacing_of_window).round() as u32;
-        let centres = select_centres(reps, spacing.max(1));
-        self.windows += centres.len() as u64;
-        let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
-        let mut fresh: HashMap<CellPos, (Vec<u8>, Vec<u8>)> = HashMap::with_capacity(centres.len());
-        let mut todo: Vec<usize> = Vec::new();
-        for (k, (&p, input)) in centres.iter().zip(&inputs).enumerate() {
-            match self.cache.remove(&p).filter(|(cached, _)| cached == input) {
-                Some(hit) => {
-                    fresh.insert(p, hit);
-                }
-                None => todo.push(k),
-            }
-        }
-        let cells = (size * size) as usize;
-        for chunk in todo.chunks(self.plan.batch.max(1)) {
-            let batch: Vec<u8> = chunk.iter().flat_map(|&k| inputs[k].iter().copied()).collect();
-            let at: Vec<CellPos> = chunk.iter().map(|&k| centres[k]).collect();
-            match self.predictor.predict_at(&batch, &at) {
-                Ok(out) if out.len() == chunk.len() * cells => {
-                    self.inferred += chunk.len() as u64;
-                    for (&k, pred) in chunk.iter().zip(out.chunks(cells)) {
-                        fresh.insert(centres[k], (inputs[k].clone(), pred.to_vec()));
-                    }
-                }
-                _ => {
-                    self.failures += 1;
-                    self.cache.clear();
-                    return None;
-                }
-            }
-        }
-        let windows: Vec<(CellPos, &[u8])> =
-            centres.iter().filter_map(|p| fresh.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
-        let out = merge_predictions(map, size, &windows);
-        self.cache = fresh;
-        Some(out)
-    }
-}
+use crate::explore::{Nbv, RoomGuidance, UnknownCounter};
+use crate::grid::{Cell, Grid};
+use crate::plan::{Candidates, Strategy};
+use crate::predict::{Prediction, Predictor};
 
 /// Strategy `p2`: room guidance on the predicted global map.
 pub struct P2 {
@@ -156,7 +43,7 @@ impl Strategy for P2 {
         if let (Some(predicted), Some(rooms)) = (c.shared.predicted, c.shared.rooms) {
             return self.guidance.choose_in(c, predicted, rooms);
         }
-        let predicted = self.prediction.predicted_map(c);
+        let predicted = c.predicted_map(&mut self.prediction);
         self.guidance.choose(c, &predicted)
     }
 }
@@ -195,7 +82,7 @@ impl Strategy for Prebased {
         if c.clusters.is_empty() {
             return None;
         }
-        let predicted = self.prediction.predicted_map(c);
+        let predicted = c.predicted_map(&mut self.prediction);
         let gain = UnknownCounter::new(&predicted_gain_grid(c.map, &predicted), Cell::Free);
         let u = self.nbv.utilities(c, &gain);
         (0..u.len()).max_by(|&a, &b| u[a].total_cmp(&u[b]).then(b.cmp(&a)))
@@ -205,8 +92,9 @@ impl Strategy for Prebased {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::CellPos;
+    use crate::plan::FrontierParams;
     use crate::predict::PredictError;
-    use crate::strategy::FrontierParams;
 
     /// Predicts free everywhere the window is unknown (a test double for
     /// the contract, not FPUNet).
@@ -275,12 +163,12 @@ mod tests {
         let g = corridor();
         let c = Candidates::prepare(&g, CellPos::new(1, 1), &[], &FrontierParams::default(), 0);
         let mut cached = Prediction::new(Box::new(OpenSpace));
-        let first = cached.predicted_map(&c);
-        let second = cached.predicted_map(&c);
+        let first = c.predicted_map(&mut cached);
+        let second = c.predicted_map(&mut cached);
         assert_eq!(first, second);
         assert!(cached.windows >= 2 && cached.inferred == cached.windows / 2, "{} {}", cached.windows, cached.inferred);
         let mut plain = Prediction::new(Box::new(OpenSpace));
-        assert_eq!(plain.predicted_map(&c), second);
+        assert_eq!(c.predicted_map(&mut plain), second);
     }
 
     #[test]

@@ -14,18 +14,21 @@
 //! path costs, one prediction and its rooms and, optionally, a division of
 //! the open rooms among the robots ([`Allotment`]).
 
-use crate::allocate::{allocate_pass, RoomAllocation};
-use crate::clusters::{cluster_frontiers, FrontierCluster, FrontierClusters};
+pub mod allocate;
+
+use crate::frontier::clusters::{cluster_frontiers, FrontierCluster};
 use crate::frontier::frontier_cells_with;
 use crate::grid::{Cell, CellPos, Grid};
-use crate::p2::SharedRooms;
-use crate::paircost::PathCostCache;
-use crate::predicted::Prediction;
-use crate::segment::{SegmentParams, NO_ROOM};
-use crate::strategy::{
-    in_blacklist, in_discs, retain_outside_discs, BlacklistDisc, Candidates, FrontierParams, Strategy,
+use crate::nav::paircost::PathCostCache;
+use crate::plan::{
+    in_blacklist, in_discs, retain_outside_discs, Allotment, BlacklistDisc, Candidates, FrontierParams, PlanContext,
+    Strategy,
 };
+use crate::predict::Prediction;
+use crate::rooms::segment::SegmentParams;
+use crate::rooms::shared::SharedRooms;
 use crate::tsp::SolverOptions;
+use allocate::{allocate_pass, RoomAllocation};
 
 /// Settings of a planning decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,7 +40,7 @@ pub struct PlanParams {
     /// Obstacles grown by this radius (m) for planning; 0 plans on the map itself.
     pub robot_radius_m: f64,
     /// Divide the rooms with frontiers among the robots at every pass
-    /// ([`crate::allocate`]); each robot then picks among its own rooms'
+    /// ([`crate::fleet::allocate`]); each robot then picks among its own rooms'
     /// frontiers first, claims the fallback.
     pub allocate_rooms: bool,
 }
@@ -90,66 +93,6 @@ pub fn plan_robot(
     seed: u64,
 ) -> PlanOutcome {
     plan_robot_in(map, &PlanContext::default(), robot, claimed, blacklist, strategy, params, seed)
-}
-
-/// What the decisions made on one map can share (a coordinator cycle).
-#[derive(Debug, Default, Clone, Copy)]
-pub struct PlanContext<'a> {
-    /// The map's frontier cells, ascending, as `frontier_cells_with(map,
-    /// params.frontier.ignore_wall_holes)` (e.g. from a
-    /// [`crate::frontier::FrontierSet`] kept with the map), so no decision
-    /// scans the whole map.
-    pub frontier: Option<&'a [usize]>,
-    /// Path costs between frontier representatives that earlier decisions
-    /// on this map have found.
-    pub costs: Option<&'a PathCostCache>,
-    /// The predicted map of this pass ([`SharedPass`]: one prediction
-    /// around every frontier cluster, for every robot); strategies that
-    /// plan on a prediction use it instead of predicting themselves.
-    pub predicted: Option<&'a Grid>,
-    /// The rooms of `predicted` (one segmentation and one room graph for
-    /// every robot), for `p2`.
-    pub rooms: Option<&'a SharedRooms>,
-    /// The free cells' connected components of the map
-    /// ([`crate::nav::free_components`]), for strategies that look at the
-    /// nearest clusters only ([`Strategy::nearest_only`]): with them a
-    /// decision reads reachability from the labels and settles its
-    /// distance field only as far as those clusters.
-    pub components: Option<&'a [u32]>,
-    /// The clusters of `frontier` ([`FrontierClusters`], found once for
-    /// the pass with `params.frontier`'s link and extent): each decision
-    /// clusters again only the groups its claims touch.
-    pub clusters: Option<&'a FrontierClusters>,
-    /// `clusters` with exactly this decision's claims (the discs of
-    /// `claim_radius_m` around the goals it is given as claimed) and its
-    /// blacklist left out ([`FrontierClusters::leave_out`]), kept by a
-    /// pass as it hands out goals: the decision then clusters nothing.
-    pub claimed: Option<&'a FrontierClusters>,
-    /// This robot's rooms from the pass's room allocation
-    /// ([`crate::allocate`]): frontiers in other robots' rooms are left out
-    /// of its candidates, and taken back, as claims are, when its own rooms
-    /// leave it nothing. Unlike the rest, it is one robot's.
-    pub allotted: Option<Allotment<'a>>,
-}
-
-/// One robot's share of a room allocation.
-#[derive(Debug, Clone, Copy)]
-pub struct Allotment<'a> {
-    /// Room of every cell of the map planned on (`NO_ROOM` outside rooms).
-    pub room_of_cell: &'a [u32],
-    /// The robot's rooms.
-    pub rooms: &'a [u32],
-}
-
-impl Allotment<'_> {
-    /// Whether the frontier cell `i` is the robot's: in one of its rooms,
-    /// or in no room at all.
-    pub fn allows(&self, i: usize) -> bool {
-        match self.room_of_cell.get(i) {
-            Some(&room) if room != NO_ROOM => self.rooms.contains(&room),
-            _ => true,
-        }
-    }
 }
 
 /// What a planning pass computes once for all its decisions: one
@@ -319,7 +262,8 @@ pub fn plan_robot_in(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::strategy::Nearest;
+    use crate::explore::Nearest;
+    use crate::frontier::clusters::FrontierClusters;
 
     /// A corridor with unexplored ends left and right.
     fn corridor() -> Grid {
@@ -425,7 +369,7 @@ mod tests {
             }
             // a strategy that looks at every cluster, on the pass's clusters
             let ctx = PlanContext { frontier: Some(&frontier), clusters: Some(&clusters), ..Default::default() };
-            let mut tsp = crate::strategy::FrontierTsp::default();
+            let mut tsp = crate::explore::FrontierTsp::default();
             let alone = plan_robot(&map, at, &claimed, &blacklist, &mut tsp.clone(), &params, 1);
             proptest::prop_assert_eq!(plan_robot_in(&map, &ctx, at, &claimed, &blacklist, &mut tsp, &params, 1), alone);
         }
@@ -450,7 +394,7 @@ mod tests {
         let params = PlanParams { claim_radius_m: 0.5, ..Default::default() };
         let mut goals: Vec<CellPos> = Vec::new();
         for (k, at) in [CellPos::new(2, 2), CellPos::new(2, 12), CellPos::new(2, 24)].into_iter().enumerate() {
-            let mut tsp = crate::strategy::FrontierTsp::default();
+            let mut tsp = crate::explore::FrontierTsp::default();
             let alone = plan_robot(&map, at, &goals, &[], &mut tsp.clone(), &params, k as u64);
             let shared = plan_robot_in(&map, &ctx, at, &goals, &[], &mut tsp, &params, k as u64);
             assert_eq!(alone, shared, "robot {k}");
@@ -464,7 +408,7 @@ mod tests {
     /// The three-room floor (truth) and a map of it with the robot's room
     /// seen but for a pocket, and everything right of column 25 unknown.
     fn half_seen() -> (Grid, Grid) {
-        let truth = crate::segment::tests::three_room_floor(|_, _| {});
+        let truth = crate::rooms::segment::tests::three_room_floor(|_, _| {});
         let mut seen = truth.clone();
         for i in 0..seen.len() {
             let p = seen.pos(i);
@@ -477,10 +421,9 @@ mod tests {
 
     #[test]
     fn one_shared_prediction_gives_each_robot_the_decision_it_takes_alone() {
-        use crate::p2::RoomGuidance;
+        use crate::explore::tour::P2Tour;
+        use crate::explore::{Prebased, RoomGuidance, P2};
         use crate::predict::{GroundTruth, Predictor};
-        use crate::predicted::{Prebased, P2};
-        use crate::tour::P2Tour;
         let (truth, map) = half_seen();
         let frontier = crate::frontier::FrontierSet::new(&map, true).cells();
         let params = PlanParams::default();
@@ -497,7 +440,7 @@ mod tests {
             // nothing claimed and every frontier reachable: the robot alone
             // predicts around the same clusters
             let c = Candidates::prepare(&map, at, &[], &params.frontier, 3);
-            assert_eq!(*Prediction::new(gt()).predicted_map(&c), predicted, "at {at:?}");
+            assert_eq!(*c.predicted_map(&mut Prediction::new(gt())), predicted, "at {at:?}");
             let decide = |s: &mut dyn Strategy, shared: bool| match shared {
                 true => plan_robot_in(&map, &ctx, at, &[], &[], s, &params, 3),
                 false => plan_robot(&map, at, &[], &[], s, &params, 3),
@@ -517,10 +460,10 @@ mod tests {
 
     #[test]
     fn a_robot_takes_its_own_rooms_first_and_the_rest_when_they_are_done() {
-        use crate::rooms::room_of;
-        use crate::segment::segment_rooms;
+        use crate::rooms::graph::room_of;
+        use crate::rooms::segment::segment_rooms;
         // unknown pockets in the left and the right room
-        let map = crate::segment::tests::three_room_floor(|r, row| {
+        let map = crate::rooms::segment::tests::three_room_floor(|r, row| {
             if r < 2 {
                 row[2..5].fill('?');
                 row[55..58].fill('?');

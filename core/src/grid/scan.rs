@@ -5,7 +5,7 @@
 
 use nalgebra::{Isometry2, Point2};
 
-use crate::frames::MapGeometry;
+use crate::grid::frames::MapGeometry;
 use crate::grid::{Cell, CellPos, Grid};
 
 /// One planar range scan in the grid's world frame.
@@ -75,7 +75,7 @@ mod tests {
         let (x, y) = g.cell_to_world(CellPos::new(2, 1));
         let ranges = [4.0f32, f32::INFINITY];
         let scan = RangeScan {
-            sensor: crate::frames::pose(x, y, 0.0),
+            sensor: crate::grid::frames::pose(x, y, 0.0),
             angle_min_rad: 0.0,
             angle_increment_rad: std::f64::consts::PI,
             range_max_m: 6.0,
@@ -85,10 +85,12 @@ mod tests {
         let row: String = g.to_ascii().lines().nth(2).unwrap().to_string();
         // +x: free up to the hit at 4 m, occupied there; -x: free to the border (no return)
         assert_eq!(row, ".....#????", "{row}");
-        assert!(integrate_scan(&mut g, &RangeScan { sensor: crate::frames::pose(-5.0, y, 0.0), ..scan }).is_none());
+        assert!(
+            integrate_scan(&mut g, &RangeScan { sensor: crate::grid::frames::pose(-5.0, y, 0.0), ..scan }).is_none()
+        );
         // the same rays from a sensor turned half a turn see the other way
         let mut h = Grid::filled(10, 5, 1.0, Cell::Unknown).unwrap();
-        let turned = RangeScan { sensor: crate::frames::pose(x, y, std::f64::consts::PI), ..scan };
+        let turned = RangeScan { sensor: crate::grid::frames::pose(x, y, std::f64::consts::PI), ..scan };
         integrate_scan(&mut h, &RangeScan { ranges_m: &[f32::INFINITY, 4.0], ..turned });
         assert_eq!(h.to_ascii().lines().nth(2).unwrap(), ".....#????");
     }

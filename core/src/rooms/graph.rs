@@ -11,9 +11,8 @@ use petgraph::algo::dijkstra;
 use petgraph::graph::{NodeIndex, UnGraph};
 use petgraph::visit::EdgeRef;
 
-use crate::frontier::NEIGHBOURS_8;
-use crate::grid::{Cell, CellPos, Grid};
-use crate::segment::{Segmentation, NO_ROOM};
+use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
+use crate::rooms::segment::{Segmentation, NO_ROOM};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// One room of the graph.
@@ -198,12 +197,12 @@ pub fn room_of(seg: &Segmentation, map: &Grid, pos: CellPos) -> Option<u32> {
 mod tests {
     use super::*;
     use crate::frontier::frontier_cells;
-    use crate::segment::{segment_rooms, SegmentParams};
+    use crate::rooms::segment::{segment_rooms, SegmentParams};
 
     /// Three rooms in a row, doors between 0–1 and 1–2; optionally the right
     /// half of the right room unknown.
     fn map(unknown_right: bool) -> Grid {
-        crate::segment::tests::three_room_floor(|_, row| {
+        crate::rooms::segment::tests::three_room_floor(|_, row| {
             if unknown_right {
                 row[50..60].fill('?');
             }

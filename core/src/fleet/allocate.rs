@@ -14,8 +14,8 @@ use petgraph::algo::dijkstra;
 use petgraph::graph::NodeIndex;
 
 use crate::grid::{CellPos, Grid};
-use crate::p2::SharedRooms;
-use crate::rooms::{room_of, RoomGraph};
+use crate::rooms::graph::{room_of, RoomGraph};
+use crate::rooms::shared::SharedRooms;
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// Room-graph distance (m) between rooms in different components.
@@ -141,7 +141,7 @@ fn balance(tours: &mut [Vec<usize>], length: &dyn Fn(usize, &[usize]) -> f64) {
 mod tests {
     use super::*;
     use crate::frontier::frontier_cells;
-    use crate::segment::{segment_rooms, SegmentParams};
+    use crate::rooms::segment::{segment_rooms, SegmentParams};
 
     /// Five rooms in a row joined by doors; every room but the leftmost
     /// has an unknown pocket (a frontier).

@@ -1,7 +1,7 @@
 //! Room segmentation kept from map to map and brought up to date from the
-//! blocks that changed, equal to [`segment_rooms`](crate::segment::segment_rooms) of the new map.
+//! blocks that changed, equal to [`segment_rooms`](crate::rooms::segment::segment_rooms) of the new map.
 //!
-//! [`segment_rooms`](crate::segment::segment_rooms) scans every row of the map for free cells and fills a
+//! [`segment_rooms`](crate::rooms::segment::segment_rooms) scans every row of the map for free cells and fills a
 //! map-sized label array; on a large map that is mostly unknown (the 1 km²
 //! campus: 25 M cells around a few thousand m² seen) those two passes are
 //! most of its time. [`IncrementalSegmentation`] keeps each row's free
@@ -12,7 +12,7 @@
 //! watershed is not local: a change can move a room boundary far away).
 
 use crate::grid::{Cell, Grid};
-use crate::segment::{free_span, SegmentBox, SegmentParams, Segmentation, NO_ROOM};
+use crate::rooms::segment::{free_span, SegmentBox, SegmentParams, Segmentation, NO_ROOM};
 
 /// A map's segmentation, kept up to date from the blocks that change.
 #[derive(Debug, Clone)]
@@ -106,8 +106,8 @@ impl IncrementalSegmentation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::segment::segment_rooms;
-    use crate::segment::tests::three_room_floor;
+    use crate::rooms::segment::segment_rooms;
+    use crate::rooms::segment::tests::three_room_floor;
     use crate::CellPos;
     use proptest::prelude::*;
 

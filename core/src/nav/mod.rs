@@ -5,11 +5,12 @@
 //! Costs are integers in [`COST_STRAIGHT`] units per cell side so that path
 //! extraction is exact; [`cost_to_m`] converts them to metres.
 
+pub mod paircost;
+
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::frontier::NEIGHBOURS_8;
-use crate::grid::{Cell, CellPos, Grid};
+use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
 
 /// Cost of a straight step.
 pub const COST_STRAIGHT: u32 = 70;
@@ -282,7 +283,7 @@ pub fn pairwise_costs(grid: &Grid, cells: &[CellPos]) -> Vec<u32> {
 /// division per step); the costs are those of [`distance_field_within`],
 /// cell for cell.
 pub fn pairwise_costs_within(grid: &Grid, cells: &[CellPos], max_cost: u32) -> Vec<u32> {
-    use crate::paircost::{PaddedFree, PaddedSearch};
+    use crate::nav::paircost::{PaddedFree, PaddedSearch};
     let n = cells.len();
     let padded = PaddedFree::new(grid);
     let idx: Vec<usize> = cells.iter().map(|&p| padded.index(p)).collect();
@@ -376,10 +377,10 @@ pub fn reachable_mask(grid: &Grid, source: CellPos) -> Vec<bool> {
 /// A diagonal move needs both cells beside it free, so the robot's moves
 /// connect exactly the cells that 4-connected steps do: the labels are the
 /// free cells' 4-connected components, found run by run
-/// ([`crate::raster::components4`]).
+/// ([`crate::grid::raster::components4`]).
 pub fn free_components(grid: &Grid) -> (Vec<u32>, Vec<usize>) {
     let cells = grid.cells();
-    crate::raster::components4(grid.width() as usize, grid.height() as usize, |i| cells[i] == Cell::Free)
+    crate::grid::raster::components4(grid.width() as usize, grid.height() as usize, |i| cells[i] == Cell::Free)
 }
 
 /// Length in metres of a cell path (sum of straight and diagonal steps).

@@ -6,13 +6,12 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
+use crate::explore::tour::P2Tour;
+use crate::explore::{FrontierTsp, Nbv, Nearest, P2Observed, Prebased, RoomGuidance, P2};
 use crate::grid::Grid;
-use crate::p2::{P2Observed, RoomGuidance};
-use crate::predict::{GroundTruth, PredictError, Predictor, SharedPredictor, WINDOW_CELLS};
-use crate::predicted::{Prebased, Prediction, P2};
-use crate::segment::SegmentParams;
-use crate::strategy::{FrontierTsp, Nbv, Nearest, Strategy};
-use crate::tour::P2Tour;
+use crate::plan::Strategy;
+use crate::predict::{GroundTruth, PredictError, Prediction, Predictor, SharedPredictor, WINDOW_CELLS};
+use crate::rooms::segment::SegmentParams;
 
 /// Errors naming or building a strategy.
 #[derive(Debug, thiserror::Error)]

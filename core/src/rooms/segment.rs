@@ -19,9 +19,9 @@
 
 use std::collections::BTreeMap;
 
+pub use crate::grid::raster::components4;
+use crate::grid::raster::{capped_squared_distances, runs4, SquaredDistance};
 use crate::grid::{Cell, Grid};
-pub use crate::raster::components4;
-use crate::raster::{capped_squared_distances, runs4, SquaredDistance};
 
 /// Segmentation parameters, in metres so they hold at any resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,7 +45,7 @@ impl Default for SegmentParams {
 }
 
 /// Label of a cell in no room.
-pub const NO_ROOM: u32 = crate::raster::NO_LABEL;
+pub const NO_ROOM: u32 = crate::grid::raster::NO_LABEL;
 
 /// The result: a room id per cell and door cells between rooms.
 #[derive(Debug, Clone, PartialEq)]

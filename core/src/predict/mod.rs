@@ -8,6 +8,10 @@
 //! into the global map, filling only cells that are unknown in the observed
 //! map (Algorithm 1): an observation is never overwritten.
 
+mod prediction;
+
+pub use prediction::{Prediction, WindowPlan};
+
 use crate::grid::{Cell, CellPos, Grid};
 
 /// Window side used by FPUNet (12.8 m at 0.2 m per cell).

@@ -1,6 +1,15 @@
 //! Occupancy grid: three cell states, a resolution and a world origin.
 
+pub mod frames;
+pub mod merge;
+pub mod raster;
+pub mod rays;
+pub mod scan;
+
 use thiserror::Error;
+
+/// The 8 neighbour offsets (row, col).
+pub const NEIGHBOURS_8: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
 
 /// State of one grid cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]

@@ -8,10 +8,12 @@
 //! [`P2Observed`] runs it on the robot's observed map: the paper's ablation
 //! "w/o FPUNet". The full method runs the same pipeline on a predicted map.
 
+use crate::explore::Nearest;
 use crate::grid::Grid;
-use crate::rooms::{room_of, RoomGraph};
-use crate::segment::{segment_rooms, SegmentParams, Segmentation, NO_ROOM};
-use crate::strategy::{Candidates, Nearest, Strategy};
+use crate::plan::{Candidates, Strategy};
+use crate::rooms::graph::{room_of, RoomGraph};
+use crate::rooms::segment::{SegmentParams, NO_ROOM};
+use crate::rooms::shared::SharedRooms;
 use crate::tsp::SolverOptions;
 
 /// Room guidance settings.
@@ -41,26 +43,6 @@ pub struct Guided {
     pub order: Vec<u32>,
     /// The room graph the order came from.
     pub graph: RoomGraph,
-}
-
-/// Rooms of one map (the segmentation and the room graph), built once and
-/// shared by every decision of a pass that plans on that map.
-#[derive(Debug, Clone)]
-pub struct SharedRooms {
-    /// Room per cell.
-    pub seg: Segmentation,
-    /// The room graph, rooms with a cell of `frontier` marked.
-    pub graph: RoomGraph,
-}
-
-impl SharedRooms {
-    /// Segment `map` with `params` and build its room graph, the rooms
-    /// holding a cell of `frontier` (linear indices) marked as open.
-    pub fn build(map: &Grid, params: &SegmentParams, frontier: &[usize]) -> Self {
-        let seg = segment_rooms(map, params);
-        let graph = RoomGraph::build(map, &seg, frontier);
-        Self { seg, graph }
-    }
 }
 
 impl RoomGuidance {
@@ -142,13 +124,13 @@ impl Strategy for P2Observed {
 mod tests {
     use super::*;
     use crate::grid::CellPos;
-    use crate::strategy::FrontierParams;
+    use crate::plan::FrontierParams;
 
     /// Robot in the left room; a small frontier pocket right next to it in the
     /// middle room's far corner and a big unknown room on the right.
     #[test]
     fn frontiers_in_earlier_rooms_cost_less() {
-        let g = crate::segment::tests::three_room_floor(|r, row| {
+        let g = crate::rooms::segment::tests::three_room_floor(|r, row| {
             if r < 2 {
                 row[2..5].fill('?'); // a pocket in the robot's own room
             }

@@ -25,13 +25,12 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::frontier::NEIGHBOURS_8;
-use crate::grid::{Cell, CellPos, Grid};
+use crate::explore::{warm_tour, FrontierTsp};
+use crate::grid::rays::RayTable;
+use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
 use crate::nav::{distance_field, octile, pairwise_costs_within, DistanceField, COST_STRAIGHT, UNREACHABLE};
-use crate::predict::Predictor;
-use crate::predicted::Prediction;
-use crate::rays::RayTable;
-use crate::strategy::{warm_tour, Candidates, FrontierTsp, Strategy};
+use crate::plan::{Candidates, Strategy};
+use crate::predict::{Prediction, Predictor};
 use crate::tsp::{CostMatrix, SolverOptions};
 
 /// A large finite cost for pairs without a path.
@@ -118,7 +117,7 @@ impl Strategy for P2Tour {
             1 => return Some(0),
             _ => {}
         }
-        let predicted = self.prediction.predicted_map(c);
+        let predicted = c.predicted_map(&mut self.prediction);
         let solver = SolverOptions { seed: self.params.solver.seed ^ c.seed, ..self.params.solver };
         let res = c.map.resolution_m();
         if self.rays.as_ref().is_none_or(|(r, _)| *r != res) {
@@ -333,13 +332,13 @@ fn entry_cluster(c: &Candidates<'_>, predicted: &Grid, field: &DistanceField, go
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::FrontierParams;
     use crate::predict::{GroundTruth, WINDOW_CELLS};
-    use crate::strategy::FrontierParams;
 
     /// The three-room floor; the robot has seen the left room but a pocket in
     /// its far corner, and the middle room through the door.
     fn floor_and_partial() -> (Grid, Grid, CellPos) {
-        let truth = crate::segment::tests::three_room_floor(|_, _| {});
+        let truth = crate::rooms::segment::tests::three_room_floor(|_, _| {});
         let mut partial = truth.clone();
         for r in 0..truth.height() {
             for c in 0..truth.width() {
@@ -358,7 +357,7 @@ mod tests {
         let c = Candidates::prepare(&partial, robot, &[], &FrontierParams::default(), 0);
         let mut p = Prediction::new(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)));
         assert!(p.is_ground_truth());
-        let predicted = p.predicted_map(&c);
+        let predicted = c.predicted_map(&mut p);
         assert_eq!(p.failures, 0);
         let mut filled = 0;
         for (i, (&o, &q)) in partial.cells().iter().zip(predicted.cells()).enumerate() {

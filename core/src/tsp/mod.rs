@@ -3,7 +3,7 @@
 //!
 //! - `n <= exact_max_n` (default 12): Held–Karp dynamic programming, exact.
 //! - larger: nearest-neighbour construction (or a given warm start,
-//!   [`crate::warm`]), then iterated local search — the orientation-preserving
+//!   [`crate::tsp::warm`]), then iterated local search — the orientation-preserving
 //!   3-opt segment swap ("or3opt", segments of any length, exact on
 //!   asymmetric costs), Or-opt (segments of 1–3 nodes, kept or reversed) and
 //!   2-opt (with the exact cost of the reversed segment) over 10-long
@@ -14,10 +14,15 @@
 //!   move of the search undoes; the best tour is kept.
 //!
 //! With [`SolverOptions::merge_runs`], several such searches are merged on
-//! the edges they all share (`crate::tsp_merge`).
+//! the edges they all share (`crate::tsp::merge`).
 //!
 //! An open path from `start` is a closed tour on the same costs with every
 //! edge back into `start` set to zero.
+
+mod exact;
+mod merge;
+pub mod tsplib;
+pub mod warm;
 
 use crate::rng::SplitMix64;
 
@@ -76,7 +81,7 @@ pub struct SolverOptions {
     pub kicks_per_node: usize,
     /// Seed for the kicks.
     pub seed: u64,
-    /// Searches merged on their backbone (`crate::tsp_merge`) within the
+    /// Searches merged on their backbone (`crate::tsp::merge`) within the
     /// same kick budget; 0 or 1: one search.
     pub merge_runs: usize,
 }
@@ -106,9 +111,9 @@ pub fn solve_tour(costs: &CostMatrix, opts: &SolverOptions) -> Solution {
         return if b < a { Solution { order: rev, cost: b } } else { Solution { order, cost: a } };
     }
     let mut order = if n <= opts.exact_max_n {
-        held_karp(costs)
+        exact::held_karp(costs)
     } else if opts.merge_runs > 1 && n >= 16 {
-        crate::tsp_merge::merged_search(costs, opts, None, opts.merge_runs)
+        crate::tsp::merge::merged_search(costs, opts, None, opts.merge_runs)
     } else {
         iterated_local_search(costs, opts, None)
     };
@@ -138,62 +143,6 @@ pub fn solve_open_path(costs: &CostMatrix, start: usize, opts: &SolverOptions) -
 /// `start` is a closed tour on these.
 pub(crate) fn open_costs(costs: &CostMatrix, start: usize) -> CostMatrix {
     CostMatrix::from_fn(costs.len(), |i, j| if j == start { 0.0 } else { costs.get(i, j) })
-}
-
-/// Exact Held–Karp over subsets, tour from node 0. O(2ⁿ·n²).
-fn held_karp(costs: &CostMatrix) -> Vec<usize> {
-    let n = costs.len();
-    let m = n - 1; // nodes 1..n are bits 0..m
-    let full = 1usize << m;
-    let mut dp = vec![f64::INFINITY; full * m];
-    let mut parent = vec![u8::MAX; full * m];
-    for j in 0..m {
-        dp[(1 << j) * m + j] = costs.get(0, j + 1);
-    }
-    for mask in 1..full {
-        for j in 0..m {
-            if mask & (1 << j) == 0 {
-                continue;
-            }
-            let here = dp[mask * m + j];
-            if !here.is_finite() {
-                continue;
-            }
-            let mut rest = !mask & (full - 1);
-            while rest != 0 {
-                let k = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                let next = mask | (1 << k);
-                let cand = here + costs.get(j + 1, k + 1);
-                if cand < dp[next * m + k] {
-                    dp[next * m + k] = cand;
-                    parent[next * m + k] = j as u8;
-                }
-            }
-        }
-    }
-    let last_mask = full - 1;
-    let mut best = (f64::INFINITY, 0);
-    for j in 0..m {
-        let c = dp[last_mask * m + j] + costs.get(j + 1, 0);
-        if c < best.0 {
-            best = (c, j);
-        }
-    }
-    let mut order = Vec::with_capacity(n);
-    let (mut mask, mut j) = (last_mask, best.1);
-    loop {
-        order.push(j + 1);
-        let p = parent[mask * m + j];
-        mask &= !(1 << j);
-        if p == u8::MAX {
-            break;
-        }
-        j = p as usize;
-    }
-    order.push(0);
-    order.reverse();
-    order
 }
 
 fn nearest_neighbour(costs: &CostMatrix) -> Vec<usize> {
@@ -615,5 +564,4 @@ pub(crate) fn iterated_local_search(
 }
 
 #[cfg(test)]
-#[path = "tsp_tests.rs"]
 mod tests;

@@ -1,9 +1,8 @@
 //! Frontier cells (free cells 8-adjacent to unknown) and their clusters.
 
-use crate::grid::{Cell, CellPos, Grid};
+pub mod clusters;
 
-/// The 8 neighbour offsets (row, col).
-pub const NEIGHBOURS_8: [(i64, i64); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
 
 /// Whether the cell at `pos` is a frontier: free with an unknown cell among its
 /// 8 neighbours (cells outside the grid count as unknown).
@@ -198,7 +197,7 @@ impl FrontierSet {
     }
 }
 
-pub use crate::clusters::{cluster_frontiers, FrontierCluster};
+pub use clusters::{cluster_frontiers, FrontierCluster};
 
 #[cfg(test)]
 mod tests {

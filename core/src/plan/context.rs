@@ -1,0 +1,68 @@
+//! What the decisions of one planning pass share ([`PlanContext`]), and one
+//! robot's share of a room allocation ([`Allotment`]).
+
+use crate::frontier::clusters::FrontierClusters;
+use crate::grid::Grid;
+use crate::nav::paircost::PathCostCache;
+use crate::rooms::segment::NO_ROOM;
+use crate::rooms::shared::SharedRooms;
+
+/// What the decisions made on one map can share (a coordinator cycle).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct PlanContext<'a> {
+    /// The map's frontier cells, ascending, as `frontier_cells_with(map,
+    /// params.frontier.ignore_wall_holes)` (e.g. from a
+    /// [`crate::frontier::FrontierSet`] kept with the map), so no decision
+    /// scans the whole map.
+    pub frontier: Option<&'a [usize]>,
+    /// Path costs between frontier representatives that earlier decisions
+    /// on this map have found.
+    pub costs: Option<&'a PathCostCache>,
+    /// The predicted map of this pass ([`crate::fleet::SharedPass`]: one prediction
+    /// around every frontier cluster, for every robot); strategies that
+    /// plan on a prediction use it instead of predicting themselves.
+    pub predicted: Option<&'a Grid>,
+    /// The rooms of `predicted` (one segmentation and one room graph for
+    /// every robot), for `p2`.
+    pub rooms: Option<&'a SharedRooms>,
+    /// The free cells' connected components of the map
+    /// ([`crate::nav::free_components`]), for strategies that look at the
+    /// nearest clusters only ([`super::Strategy::nearest_only`]): with them a
+    /// decision reads reachability from the labels and settles its
+    /// distance field only as far as those clusters.
+    pub components: Option<&'a [u32]>,
+    /// The clusters of `frontier` ([`FrontierClusters`], found once for
+    /// the pass with `params.frontier`'s link and extent): each decision
+    /// clusters again only the groups its claims touch.
+    pub clusters: Option<&'a FrontierClusters>,
+    /// `clusters` with exactly this decision's claims (the discs of
+    /// `claim_radius_m` around the goals it is given as claimed) and its
+    /// blacklist left out ([`FrontierClusters::leave_out`]), kept by a
+    /// pass as it hands out goals: the decision then clusters nothing.
+    pub claimed: Option<&'a FrontierClusters>,
+    /// This robot's rooms from the pass's room allocation
+    /// ([`crate::fleet::allocate`]): frontiers in other robots' rooms are left out
+    /// of its candidates, and taken back, as claims are, when its own rooms
+    /// leave it nothing. Unlike the rest, it is one robot's.
+    pub allotted: Option<Allotment<'a>>,
+}
+
+/// One robot's share of a room allocation.
+#[derive(Debug, Clone, Copy)]
+pub struct Allotment<'a> {
+    /// Room of every cell of the map planned on (`NO_ROOM` outside rooms).
+    pub room_of_cell: &'a [u32],
+    /// The robot's rooms.
+    pub rooms: &'a [u32],
+}
+
+impl Allotment<'_> {
+    /// Whether the frontier cell `i` is the robot's: in one of its rooms,
+    /// or in no room at all.
+    pub fn allows(&self, i: usize) -> bool {
+        match self.room_of_cell.get(i) {
+            Some(&room) if room != NO_ROOM => self.rooms.contains(&room),
+            _ => true,
+        }
+    }
+}
