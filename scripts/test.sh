@@ -24,4 +24,4 @@ fi
 # the venv's own python (not resolved: its symlink target is the base interpreter)
 P2X_PYTHON="$(cd "$VENV/bin" && pwd)/python"
 export P2X_PYTHON
-exec cargo test --workspace --release --locked "$@"
+exec cargo test --workspace --release --locked --all-features "$@"

@@ -89,6 +89,7 @@ fn eval(dir: &Path, backend: &str, extra: &[&str]) -> (Output, Option<serde_json
 }
 
 #[test]
+#[cfg_attr(not(feature = "tract"), ignore = "needs the tract feature")]
 fn the_model_gives_the_same_argmax_under_both_backends() {
     let dir = temp("backends");
     tiny_dataset(&dir);
@@ -155,6 +156,7 @@ fn the_int8_model_agrees_with_the_float_model() {
 }
 
 #[test]
+#[cfg_attr(not(feature = "tract"), ignore = "needs the tract feature")]
 fn missing_or_corrupt_models_are_refused_with_the_reason() {
     let dir = temp("bad");
     tiny_dataset(&dir);
@@ -204,6 +206,7 @@ fn p2_and_prebased_explore_a_dev_scene_on_predictions() {
 }
 
 #[test]
+#[cfg_attr(not(feature = "tract"), ignore = "needs the tract feature")]
 fn predict_draws_observed_predicted_and_rooms() {
     let dir = temp("draw");
     // a partial map: the left half of a dev scene
@@ -248,6 +251,7 @@ fn the_main_job_runs_p2_across_processes() {
 }
 
 #[test]
+#[cfg_attr(not(feature = "tract"), ignore = "needs the tract feature")]
 fn p2_tour_explores_a_dev_scene_on_both_backends_and_on_the_ground_truth() {
     let dir = temp("tour");
     let manifest = dev_scene_manifest(&dir);

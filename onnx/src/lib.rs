@@ -5,7 +5,7 @@
 //! Two backends, chosen once per process in [`init_backend`], the only place
 //! that hands `ort` its API table: ONNX Runtime loaded at run time from a
 //! library file (the one the PyPI `onnxruntime` wheel ships), or tract, a
-//! pure-Rust ONNX engine, when no library is found. Both run the same model
+//! pure-Rust ONNX engine (the `tract` feature), when no library is found. Both run the same model
 //! file; the caller logs which one runs.
 //!
 //! [`OnnxPredictor`] feeds batches of windows as one-hot N×3×S×S float
@@ -128,9 +128,15 @@ pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, Predic
     }
     let backend = match chosen {
         Some(b) => b,
-        None if fallback => {
-            ort::set_api(ort_tract::api());
+        None if fallback && cfg!(feature = "tract") => {
+            set_tract_api();
             Backend::Tract
+        }
+        None if matches!(request, BackendRequest::Tract) => {
+            return Err(PredictError::Backend(
+                "this p2x is built without tract: rebuild with `cargo build --release --features tract`, or use ONNX Runtime (--backend onnxruntime)"
+                    .into(),
+            ))
         }
         None if tried.is_empty() => {
             return Err(PredictError::Backend(
@@ -139,8 +145,9 @@ pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, Predic
         }
         None => {
             return Err(PredictError::Backend(format!(
-                "ONNX Runtime did not load ({}); install it (`python3 -m venv .venv && .venv/bin/pip install onnxruntime==1.31.1`, then P2X_PYTHON=.venv/bin/python) or set ORT_DYLIB_PATH",
-                tried.join("; ")
+                "ONNX Runtime did not load ({}){}; install it (`python3 -m venv .venv && .venv/bin/pip install onnxruntime==1.31.1`, then P2X_PYTHON=.venv/bin/python) or set ORT_DYLIB_PATH",
+                tried.join("; "),
+                if fallback { " and this p2x is built without the tract fallback (`--features tract`)" } else { "" },
             )))
         }
     };
@@ -148,6 +155,17 @@ pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, Predic
     let _ = ENVIRONMENT.set(env);
     Ok(BACKEND.get_or_init(|| backend))
 }
+
+/// Hand `ort` tract's API table.
+#[cfg(feature = "tract")]
+fn set_tract_api() {
+    ort::set_api(ort_tract::api());
+}
+
+/// Without the `tract` feature there is no tract to hand over (never
+/// called: [`init_backend`] checks the feature first).
+#[cfg(not(feature = "tract"))]
+fn set_tract_api() {}
 
 /// The backend chosen by [`init_backend`], if any.
 pub fn backend() -> Option<&'static Backend> {
