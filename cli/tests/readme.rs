@@ -10,9 +10,10 @@ use std::process::Command;
 
 /// The `p2x` command lines of the ```sh blocks of a Markdown file: (line
 /// number, the words after `p2x`). `cargo run --release --bin p2x -- ARGS`
-/// counts as `p2x ARGS`; a line ending in `\` continues on the next.
+/// counts as `p2x ARGS`; a line ending in `\` continues on the next, and
+/// a line of bracketed options (`[--seed 7]`) belongs to the one above.
 fn command_lines(markdown: &str) -> Vec<(usize, Vec<String>)> {
-    let mut out = Vec::new();
+    let mut out: Vec<(usize, Vec<String>)> = Vec::new();
     let mut in_sh = false;
     let mut pending: Option<(usize, String)> = None;
     for (i, line) in markdown.lines().enumerate() {
@@ -22,6 +23,14 @@ fn command_lines(markdown: &str) -> Vec<(usize, Vec<String>)> {
             continue;
         }
         if !in_sh {
+            continue;
+        }
+        // an option list wrapped onto lines of their own (`    [--seed 7]`)
+        // belongs to the command line above it
+        if pending.is_none() && trimmed.starts_with("[-") {
+            if let Some((_, words)) = out.last_mut() {
+                words.extend(trimmed.split_whitespace().map(str::to_string));
+            }
             continue;
         }
         let (start, mut text) = match pending.take() {
@@ -104,12 +113,13 @@ fn every_command_line_in_the_docs_names_real_subcommands_and_flags() {
 
 #[test]
 fn the_extractor_reads_continued_lines_comments_and_cargo_run() {
-    let md = "text p2x explore --not-this\n```sh\np2x bench --manifest M \\\n    --json OUT   # a comment --nope\ncargo run --release --bin p2x -- explore\n```\n```json\np2x x --y\n```\n";
+    let md = "text p2x explore --not-this\n```sh\np2x bench --manifest M \\\n    [--threads 2] --json OUT   # a comment --nope\ncargo run --release --bin p2x -- explore\n    [--seed 7] [--out F]\n```\n```json\np2x x --y\n```\n";
     let lines = command_lines(md);
     assert_eq!(lines.len(), 2, "{lines:?}");
     assert_eq!(lines[0].0, 3);
-    assert_eq!(flags(&lines[0].1), ["--manifest", "--json"]);
-    assert_eq!(lines[1].1, ["explore"]);
+    assert_eq!(flags(&lines[0].1), ["--manifest", "--threads", "--json"]);
+    assert_eq!(lines[1].1[0], "explore");
+    assert_eq!(flags(&lines[1].1), ["--seed", "--out"]);
     assert_eq!(flags(&["[--seed".into(), "7]".into(), "--x=1".into()]), ["--seed", "--x"]);
 }
 
