@@ -128,8 +128,9 @@ pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, Predic
     }
     let backend = match chosen {
         Some(b) => b,
-        None if fallback && cfg!(feature = "tract") => {
-            set_tract_api();
+        #[cfg(feature = "tract")]
+        None if fallback => {
+            ort::set_api(ort_tract::api());
             Backend::Tract
         }
         None if matches!(request, BackendRequest::Tract) => {
@@ -155,17 +156,6 @@ pub fn init_backend(request: &BackendRequest) -> Result<&'static Backend, Predic
     let _ = ENVIRONMENT.set(env);
     Ok(BACKEND.get_or_init(|| backend))
 }
-
-/// Hand `ort` tract's API table.
-#[cfg(feature = "tract")]
-fn set_tract_api() {
-    ort::set_api(ort_tract::api());
-}
-
-/// Without the `tract` feature there is no tract to hand over (never
-/// called: [`init_backend`] checks the feature first).
-#[cfg(not(feature = "tract"))]
-fn set_tract_api() {}
 
 /// The backend chosen by [`init_backend`], if any.
 pub fn backend() -> Option<&'static Backend> {
