@@ -60,6 +60,12 @@ pub struct DaemonArgs {
     /// robots left are planned first in the next pass, a tick later.
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 100.0)]
     pub pass_budget_ms: f64,
+    /// What each robot may send: messages and megabytes a second, each with
+    /// a burst of four seconds' worth; beyond it, its messages are dropped
+    /// unread (counted as `over_budget`), so a robot that floods cannot
+    /// starve the others. `0,0` = no limit.
+    #[arg(long, value_parser = parse_robot_budget, default_value = "2000,16")]
+    pub robot_budget: (f64, f64),
     /// Print a progress line at most this often (s); 0 = never.
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 2.0)]
     pub progress_every: f64,
@@ -83,6 +89,31 @@ pub struct Summary<'a> {
     pub makespan_m: f64,
 }
 
+/// `MESSAGES_PER_S,MB_PER_S` of `--robot-budget`.
+fn parse_robot_budget(text: &str) -> std::result::Result<(f64, f64), String> {
+    let parts: Vec<&str> = text.split(',').collect();
+    let [m, mb] = parts[..] else { return Err(format!("`{text}`: expected MESSAGES_PER_S,MB_PER_S (e.g. 2000,16)")) };
+    let num = |t: &str| t.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0);
+    match (num(m), num(mb)) {
+        (Some(m), Some(mb)) if (m == 0.0) == (mb == 0.0) => Ok((m, mb)),
+        (Some(_), Some(_)) => Err(format!("`{text}`: both rates are 0 (no limit) or neither is")),
+        _ => Err(format!("`{text}`: the rates must be finite numbers ≥ 0")),
+    }
+}
+
+impl DaemonArgs {
+    /// The per-robot budget of `--robot-budget` (`None` for `0,0`).
+    fn robot_budget(&self) -> Option<p2x_protocol::codec::SenderBudget> {
+        let (messages_per_s, mb_per_s) = self.robot_budget;
+        (messages_per_s > 0.0).then(|| p2x_protocol::codec::SenderBudget {
+            messages_per_s,
+            message_burst: 4.0 * messages_per_s,
+            bytes_per_s: mb_per_s * 1e6,
+            byte_burst: 4.0 * mb_per_s * 1e6,
+        })
+    }
+}
+
 /// Run the coordinator.
 pub fn run(args: &DaemonArgs) -> Result<()> {
     crate::shell_args::init_logging();
@@ -104,6 +135,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         state_dir: args.state_dir.clone(),
         snapshot_every_s: args.snapshot_every,
         pass_budget_ms: args.pass_budget_ms,
+        robot_budget: args.robot_budget(),
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;

@@ -47,6 +47,14 @@ pub struct LoadtestArgs {
     /// Write the measurements as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// One more robot, registered with its own session, floods its own
+    /// keys (full tiles as fast as the link takes them, malformed frames,
+    /// poses at 10 kHz): the others' latencies show what it costs them (zenoh only).
+    #[arg(long)]
+    pub flood: bool,
+    /// The daemon's `--robot-budget` (messages and MB a second per robot; `0,0` = none).
+    #[arg(long, default_value = "2000,16")]
+    pub robot_budget: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -77,6 +85,10 @@ struct LoadReport {
     daemon_cpu_s: f64,
     daemon_cpu_share: f64,
     daemon_peak_rss_mib: f64,
+    /// Messages the flooding robot sent (`--flood`), and how many the
+    /// daemon dropped unread as over its budget.
+    flood_messages: u64,
+    over_budget_drops: u64,
 }
 
 /// The median and 99th percentile of a series (ms).
@@ -101,6 +113,9 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     crate::shell_args::init_logging();
     if args.agents == 0 {
         bail!("--agents must be at least 1");
+    }
+    if args.flood && args.transport != "zenoh" {
+        bail!("--flood needs --transport zenoh (the flooding robot has a network session of its own)");
     }
     let mut world_args = args.world.clone();
     if world_args.world.is_none() && world_args.building == "office" {
@@ -128,7 +143,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         .args(["--strategy", &args.strategy, "--keep-running", "--progress-every", "0"])
         // stopped by SIGTERM once the agents are done (this is a safety net)
         .args(["--max-runtime", &(args.duration + 120.0).to_string()])
-        .args(["--silence-timeout", "10"])
+        .args(["--silence-timeout", "10", "--robot-budget", &args.robot_budget])
         .arg("--summary-json")
         .arg(&summary)
         .stdout(Stdio::null());
@@ -153,7 +168,20 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     );
     let t0 = Instant::now();
     let mut usage = (0.0, 0.0);
+    let flood_counts = crate::flood::FloodCounts::default();
+    let flooder = if args.flood {
+        let mode = p2x_protocol::bus::zenoh::ZenohMode::Peer { listen: vec![], connect: vec![endpoint.clone()] };
+        Some(p2x_protocol::bus::zenoh::ZenohBus::open(&fleet, &mode)?)
+    } else {
+        None
+    };
+    let frame = p2x_agent::tiles::frame_of(&world.grid);
     std::thread::scope(|s| {
+        if let Some(bus) = &flooder {
+            let (fleet, shutdown, counts) = (&fleet, &shutdown, &flood_counts);
+            let id = args.agents as u32 + 1;
+            s.spawn(move || crate::flood::flood(bus, fleet, id, frame, shutdown, counts));
+        }
         for (k, &start) in starts.iter().enumerate() {
             let (bus, shutdown, sent, world) = (bus.as_ref(), &shutdown, &sent, &world);
             s.spawn(move || {
@@ -204,6 +232,13 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let goals: u64 = s["robots"].as_array().into_iter().flatten().filter_map(|r| r["goals"].as_u64()).sum();
     let wall = s["wall_s"].as_f64().unwrap_or(args.duration);
     let tiles = s["tiles"].as_u64().unwrap_or(0);
+    let honest_lost: u64 = s["robots"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|r| r["name"] != "flood")
+        .filter_map(|r| r["lost_tiles"].as_u64())
+        .sum();
     let report = LoadReport {
         agents: args.agents,
         duration_s: args.duration,
@@ -214,8 +249,9 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         tile_updates_per_s: tiles as f64 / wall,
         goals,
         goals_per_s: goals as f64 / wall,
-        // gaps in sequence numbers, plus anything sent that never arrived
-        lost_updates: s["lost_tiles"].as_u64().unwrap_or(0) + sent.load(Ordering::Relaxed).saturating_sub(tiles),
+        // the honest robots' gaps in sequence numbers, plus anything sent that
+        // never arrived (which the flood's merged tiles would hide: gaps only)
+        lost_updates: honest_lost + if args.flood { 0 } else { sent.load(Ordering::Relaxed).saturating_sub(tiles) },
         out_of_order_updates: s["out_of_order_tiles"].as_u64().unwrap_or(0),
         dropped_messages: s["dropped_messages"].as_u64().unwrap_or(0),
         cycle_p50_ms: percentile(&cycles, 0.5),
@@ -239,6 +275,8 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         daemon_cpu_s: usage.0,
         daemon_cpu_share: usage.0 / wall,
         daemon_peak_rss_mib: usage.1,
+        flood_messages: flood_counts.messages.load(Ordering::Relaxed),
+        over_budget_drops: s["drops"]["over_budget"].as_u64().unwrap_or(0),
     };
     println!("{}", serde_json::to_string_pretty(&report)?);
     if let Some(path) = &args.json {

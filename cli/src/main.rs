@@ -10,6 +10,7 @@ mod daemon_cmd;
 mod dataset_cmd;
 mod explore_cmd;
 mod fleet_cmd;
+mod flood;
 mod fuzz_cmd;
 mod live_args;
 mod loadtest_cmd;

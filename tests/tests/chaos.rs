@@ -1,12 +1,10 @@
 //! `p2x chaos` end to end: a seeded mission over Zenoh with kills,
-//! restarts, a pause past the silence timeout and a hostile peer. The run
-//! must finish at ≥ 99 % coverage with nothing lost, no crash and no spoof
-//! accepted; the command itself exits non-zero otherwise. The `--secure`
-//! mode is measured by hand (README): Zenoh 1.10.2's TLS link shares one
-//! rustls stream between its reader and writer without a lock
-//! (eclipse-zenoh/zenoh#2557), and under chaos load that crashed the daemon
-//! once in CI, so it is not a CI gate until Zenoh fixes it. Every spoof is
-//! still refused in CI by `tests/secure.rs`.
+//! restarts, a pause past the silence timeout and a hostile peer, in the
+//! open and with `--secure` (mutual TLS and access control, every spoof
+//! tried; Zenoh's TLS link patched in `third_party/` for
+//! eclipse-zenoh/zenoh#2557). The run must finish at ≥ 99 % coverage with
+//! nothing lost, no crash and no spoof accepted; the command itself exits
+//! non-zero otherwise.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -25,7 +23,8 @@ fn chaos(extra: &[&str]) -> serde_json::Value {
 
 #[test]
 fn a_mission_survives_kills_pauses_and_a_hostile_peer() {
-    for (mode, extra) in [("open", &[][..])] {
+    // `--duration 1`: the soak's report with one mission in it
+    for (mode, extra) in [("open", &[][..]), ("secure", &["--secure", "--duration", "1"][..])] {
         let r = chaos(extra);
         assert_eq!(r["outcome"], "Complete", "{mode}: {r}");
         assert!(r["coverage"].as_f64().unwrap() >= 0.99, "{mode}: {r}");
@@ -34,9 +33,16 @@ fn a_mission_survives_kills_pauses_and_a_hostile_peer() {
         for kind in ["daemon_kill9", "agent_kill9", "agent_pause", "hostile_garbage", "hostile_header_not_key"] {
             assert!(faults[kind].as_u64().unwrap_or(0) >= 1, "{mode}: no {kind} injected: {r}");
         }
+        let missions = r["missions"].as_array().unwrap();
+        assert_eq!(missions.len(), 1, "{mode}: {r}");
+        assert_eq!(missions[0]["outcome"], "Complete", "{mode}: {r}");
+        let rss = r["daemon_rss_last_mib"].as_f64().unwrap();
+        assert!(rss > 1.0 && rss == r["daemon_rss_first_mib"].as_f64().unwrap(), "{mode}: {r}");
+        assert!(!r["daemon_rss_curve_mib"].as_array().unwrap().is_empty(), "{mode}: {r}");
         if mode == "secure" {
             assert!(r["spoof_attempts"].as_u64().unwrap() > 10, "{r}");
             assert_eq!(r["spoofs_accepted"], 0, "{r}");
+            assert!(faults["spoof_no_certificate"].as_u64().unwrap_or(0) >= 1, "{r}");
         }
     }
 }

@@ -52,6 +52,9 @@ pub struct CoordinatorConfig {
     /// rooms back as `Event::Rooms`) instead of segmenting it inside the
     /// cycle; the run loop sets it.
     pub segment_apart: bool,
+    /// What each robot may send the coordinator's bus before the rest is
+    /// dropped unread (`None` = no limit; the daemon sets one).
+    pub robot_budget: Option<p2x_protocol::codec::SenderBudget>,
 }
 
 impl Default for CoordinatorConfig {
@@ -72,6 +75,7 @@ impl Default for CoordinatorConfig {
             snapshot_every_s: 2.0,
             pass_budget_ms: 0.0,
             segment_apart: false,
+            robot_budget: None,
         }
     }
 }

@@ -57,6 +57,9 @@ async fn run_async(
     observer: Option<&mut dyn Observer>,
 ) -> Result<CoordinatorReport> {
     let instance = p2x_core::rng::mix_seed(&[std::process::id() as u64, now_ns()]);
+    if let Some(budget) = config.robot_budget {
+        bus.set_sender_budget(budget);
+    }
     let inbox = bus.listen(Listen::Uplinks)?;
     let presence = bus.presence()?;
     let t0 = Instant::now();

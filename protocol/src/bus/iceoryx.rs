@@ -231,6 +231,9 @@ impl Bus for IceoryxBus {
     fn counters(&self) -> CounterSnapshot {
         self.counters.snapshot()
     }
+    fn set_sender_budget(&self, budget: crate::codec::SenderBudget) {
+        self.counters.set_budget(budget);
+    }
     fn take_version_mismatches(&self) -> Vec<(RobotId, u16)> {
         self.counters.take_mismatches()
     }

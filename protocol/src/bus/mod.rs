@@ -128,6 +128,9 @@ pub trait Bus: Send + Sync {
     fn presence(&self) -> Result<Option<Inbox<Presence>>, BusError>;
     /// What this side has received so far.
     fn counters(&self) -> CounterSnapshot;
+    /// From now on, drop unread what a robot sends beyond `budget` (each
+    /// robot its own buckets, named by its key; counted as `over_budget`).
+    fn set_sender_budget(&self, budget: crate::codec::SenderBudget);
     /// (robot, version) of messages dropped since the last call because the
     /// sender speaks another protocol version.
     fn take_version_mismatches(&self) -> Vec<(RobotId, u16)>;

@@ -324,6 +324,9 @@ impl Bus for ZenohBus {
     fn counters(&self) -> CounterSnapshot {
         self.counters.snapshot()
     }
+    fn set_sender_budget(&self, budget: crate::codec::SenderBudget) {
+        self.counters.set_budget(budget);
+    }
     fn take_version_mismatches(&self) -> Vec<(RobotId, u16)> {
         self.counters.take_mismatches()
     }

@@ -12,7 +12,9 @@ use crate::validate::{self, Invalid};
 use crate::wire_bytes::{HeldBuffer, WireBytes};
 use crate::PROTOCOL_VERSION;
 
+mod budget;
 mod receive;
+pub use budget::{Budgets, SenderBudget, MAX_SENDERS};
 pub use receive::{CounterSnapshot, Counters, DropCause, LogLimit, Origin};
 
 /// Largest message accepted (bytes): a resync sends tiles one by one, so
@@ -50,6 +52,16 @@ pub enum DecodeError {
         header: RobotId,
         /// Robot id of the key.
         key: RobotId,
+    },
+    /// The sender is over its [`SenderBudget`] (not decoded).
+    #[error("robot {robot} is over its budget of {messages_per_s} messages and {bytes_per_s} bytes a second")]
+    OverBudget {
+        /// The sender (from its key).
+        robot: RobotId,
+        /// Its budget's message rate.
+        messages_per_s: u64,
+        /// Its budget's byte rate.
+        bytes_per_s: u64,
     },
     /// A message kind the key does not carry.
     #[error("a {kind} message came on a key for {key_kind} messages")]

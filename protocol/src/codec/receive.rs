@@ -4,10 +4,10 @@
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use super::{decode, decode_held, DecodeError};
+use super::{decode, decode_held, Budgets, DecodeError, SenderBudget};
 use crate::msg::{Envelope, RobotId};
 use crate::wire_bytes::HeldBuffer;
 
@@ -37,7 +37,12 @@ pub enum DropCause {
     Spoofed,
     /// A message kind the key does not carry.
     WrongKey,
+    /// The sender is over its budget ([`SenderBudget`]).
+    OverBudget,
 }
+
+/// Drop causes, one counter each.
+const CAUSES: usize = 7;
 
 impl DropCause {
     /// Counter name.
@@ -49,6 +54,7 @@ impl DropCause {
             DropCause::Invalid => "invalid",
             DropCause::Spoofed => "spoofed",
             DropCause::WrongKey => "wrong_key",
+            DropCause::OverBudget => "over_budget",
         }
     }
 }
@@ -98,7 +104,9 @@ impl LogLimit {
 #[derive(Debug, Default)]
 pub struct Counters {
     received: AtomicU64,
-    dropped: [AtomicU64; 6],
+    dropped: [AtomicU64; CAUSES],
+    /// Per-sender budgets, once set ([`Counters::set_budget`]).
+    budgets: OnceLock<Budgets>,
     /// (robot, version) of messages from another protocol version, not yet taken.
     mismatches: Mutex<Vec<(RobotId, u16)>>,
     log: LogLimit,
@@ -121,11 +129,13 @@ pub struct CounterSnapshot {
     pub spoofed: u64,
     /// Dropped: a message kind its key does not carry.
     pub wrong_key: u64,
+    /// Dropped unread: the sender was over its budget.
+    pub over_budget: u64,
 }
 
 impl CounterSnapshot {
     /// The drops as (cause name, count), one per [`DropCause`].
-    pub fn by_cause(&self) -> [(&'static str, u64); 6] {
+    pub fn by_cause(&self) -> [(&'static str, u64); CAUSES] {
         [
             (DropCause::Malformed.name(), self.malformed),
             (DropCause::Oversize.name(), self.oversize),
@@ -133,11 +143,18 @@ impl CounterSnapshot {
             (DropCause::Invalid.name(), self.invalid),
             (DropCause::Spoofed.name(), self.spoofed),
             (DropCause::WrongKey.name(), self.wrong_key),
+            (DropCause::OverBudget.name(), self.over_budget),
         ]
     }
     /// Every message dropped, whatever the cause.
     pub fn dropped(&self) -> u64 {
-        self.malformed + self.oversize + self.wrong_version + self.invalid + self.spoofed + self.wrong_key
+        self.malformed
+            + self.oversize
+            + self.wrong_version
+            + self.invalid
+            + self.spoofed
+            + self.wrong_key
+            + self.over_budget
     }
 }
 
@@ -149,6 +166,7 @@ fn cause_of(e: &DecodeError) -> DropCause {
         DecodeError::Invalid(_) => DropCause::Invalid,
         DecodeError::Spoofed { .. } => DropCause::Spoofed,
         DecodeError::WrongKey { .. } => DropCause::WrongKey,
+        DecodeError::OverBudget { .. } => DropCause::OverBudget,
     }
 }
 
@@ -162,14 +180,41 @@ impl Counters {
     /// differs from the origin's (another version's header included), or
     /// whose kind the origin does not carry, is dropped too. Every drop is
     /// counted by cause and logged, at most once a second per cause.
+    /// With a budget set, a sender over it is dropped before decoding.
     pub fn accept(&self, bytes: &[u8], origin: Origin<'_>) -> Result<Envelope, DecodeError> {
-        self.judge(decode(bytes), origin)
+        match self.over_budget(bytes.len(), origin) {
+            Some(e) => self.judge(Err(e), origin),
+            None => self.judge(decode(bytes), origin),
+        }
     }
 
     /// [`Counters::accept`] through [`decode_held`]: a large map tile keeps
     /// borrowing `buffer` instead of a copy.
     pub fn accept_held(&self, buffer: Box<dyn HeldBuffer>, origin: Origin<'_>) -> Result<Envelope, DecodeError> {
-        self.judge(decode_held(buffer), origin)
+        match self.over_budget(buffer.bytes().len(), origin) {
+            Some(e) => self.judge(Err(e), origin),
+            None => self.judge(decode_held(buffer), origin),
+        }
+    }
+
+    /// From now on, hold every robot that a key names to `budget`
+    /// (the first budget set stays; the coordinator sets it on its uplinks).
+    pub fn set_budget(&self, budget: SenderBudget) {
+        let _ = self.budgets.set(Budgets::new(budget));
+    }
+
+    /// The error for `bytes` from `origin` if its robot is over budget.
+    fn over_budget(&self, bytes: usize, origin: Origin<'_>) -> Option<DecodeError> {
+        let (budgets, robot) = (self.budgets.get()?, origin.robot?);
+        if budgets.admit(robot, bytes, Instant::now()) {
+            return None;
+        }
+        let l = budgets.limits();
+        Some(DecodeError::OverBudget {
+            robot,
+            messages_per_s: l.messages_per_s as u64,
+            bytes_per_s: l.bytes_per_s as u64,
+        })
     }
 
     /// The origin checks and the counting of [`Counters::accept`].
@@ -230,6 +275,7 @@ impl Counters {
             invalid: n(DropCause::Invalid),
             spoofed: n(DropCause::Spoofed),
             wrong_key: n(DropCause::WrongKey),
+            over_budget: n(DropCause::OverBudget),
         }
     }
 }

@@ -6,27 +6,28 @@
 //! robot than their key, on every key. With `--secure` the fleet runs with
 //! mutual TLS and access control, and the hostile peer also tries every
 //! spoof: with no certificate, and with another robot's certificate (tiles,
-//! `Bye`, `Hello` and `Refused` as another robot).
+//! `Bye`, `Hello` and `Refused` as another robot). With `--duration` it is
+//! a soak: missions back to back, each a fresh fleet with faults of its own,
+//! and the daemon's memory sampled throughout.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use p2x_protocol::bus::zenoh::{free_loopback_port, ZenohBus, ZenohMode};
-use p2x_protocol::bus::Bus;
-use p2x_protocol::codec::encode;
-use p2x_protocol::fuzz::{self, FuzzRng};
-use p2x_protocol::keys::{robot_key, DOWNLINK_KINDS, UPLINK_KINDS};
-use p2x_protocol::msg::*;
+use p2x_protocol::bus::zenoh::{free_loopback_port, ZenohMode};
+use p2x_protocol::fuzz::FuzzRng;
 use rustix::process::{kill_process, Pid, Signal};
 use serde::Serialize;
 
-use crate::certs_cmd::{write_fleet, FleetFiles};
+mod hostile;
+
+use crate::certs_cmd::write_fleet;
 use crate::shell_args::WorldArgs;
+use hostile::{hostile_peer, Hostile};
 
 /// Arguments of `p2x chaos`.
 #[derive(Debug, clap::Args)]
@@ -37,9 +38,11 @@ pub struct ChaosArgs {
     /// Seed of the fault schedule and of the hostile peer.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Give the mission at most this long (s).
-    #[arg(long, value_parser = crate::bounds::positive_seconds, default_value_t = 240.0)]
-    pub duration: f64,
+    /// Run missions back to back for this long (s), each a fresh fleet with
+    /// faults of its own (seeds S, S+1, …), and report them all (a soak).
+    /// Without it, one mission.
+    #[arg(long, value_parser = crate::bounds::positive_seconds)]
+    pub duration: Option<f64>,
     /// Mutual TLS and access control (certificates from `p2x certs`), and every spoof tried.
     #[arg(long)]
     pub secure: bool,
@@ -49,6 +52,11 @@ pub struct ChaosArgs {
     /// Write the report as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// One more robot (with `--secure`, its own valid certificate) floods
+    /// its own keys the whole mission: full tiles as fast as the link
+    /// takes them, malformed frames, poses at 10 kHz.
+    #[arg(long)]
+    pub flood: bool,
     /// Explore this world file instead of a generated building.
     #[arg(long)]
     pub world: Option<PathBuf>,
@@ -66,12 +74,16 @@ impl ChaosArgs {
     }
 }
 
-/// The chaos run's report.
+/// Longest one mission may run (s).
+const MISSION_CAP_S: f64 = 240.0;
+
+/// The chaos run's report: the whole run, summed over its missions (a
+/// coverage is the lowest), then each mission.
 #[derive(Debug, Serialize)]
 pub struct ChaosReport {
-    /// `Complete` when the mission finished with coverage ≥ 99 %, nothing lost, no crash and no spoof accepted.
+    /// `Complete` when every mission finished with coverage ≥ 99 %, nothing lost, no crash and no spoof accepted.
     pub outcome: String,
-    /// Share of the reachable free area in the final daemon's merged map.
+    /// Share of the reachable free area in the final daemon's merged map (the lowest of the missions).
     pub coverage: f64,
     /// Tiles the final daemon never received.
     pub tiles_lost: u64,
@@ -93,6 +105,49 @@ pub struct ChaosReport {
     pub secure: bool,
     /// Wall time (s).
     pub wall_s: f64,
+    /// Each mission, in order.
+    pub missions: Vec<MissionReport>,
+    /// The daemon's resident memory (MiB) at the end of the first mission and of the last.
+    pub daemon_rss_first_mib: f64,
+    /// See `daemon_rss_first_mib`.
+    pub daemon_rss_last_mib: f64,
+    /// The daemon's resident memory sampled every 5 s: `[t_s, MiB]`.
+    pub daemon_rss_curve_mib: Vec<[f64; 2]>,
+}
+
+/// One mission of a chaos run.
+#[derive(Debug, Clone, Serialize)]
+pub struct MissionReport {
+    /// Seed of its faults and of its hostile peer.
+    pub seed: u64,
+    /// `Complete`, `Degraded` (finished, a check failed) or `Incomplete`.
+    pub outcome: String,
+    /// Share of the reachable free area covered.
+    pub coverage: f64,
+    /// Tiles its final daemon never received.
+    pub tiles_lost: u64,
+    /// Processes that died without being killed.
+    pub crashes: u64,
+    /// Spoofs that got through.
+    pub spoofs_accepted: u64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// The daemon's resident memory (MiB) last seen before the mission ended.
+    pub daemon_end_rss_mib: f64,
+    /// Goal latency of its final daemon (ms): median and 99th percentile.
+    pub goal_latency_p50_ms: f64,
+    /// See `goal_latency_p50_ms`.
+    pub goal_latency_p99_ms: f64,
+    /// Messages the flooding robot sent (`--flood`).
+    pub flood_messages: u64,
+}
+
+/// Resident memory of process `pid` (MiB), from `/proc`.
+fn rss_mib(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kib: f64 =
+        status.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 /// A child process and how to start it again.
@@ -174,153 +229,131 @@ fn schedule(rng: &mut FuzzRng, robots: usize, silence_s: f64) -> Vec<(f64, Fault
     s
 }
 
-/// Counts shared with the hostile peer's thread.
-#[derive(Default)]
-struct Hostile {
-    sent: Mutex<BTreeMap<String, u64>>,
-    spoofs: Mutex<u64>,
+/// What one mission adds to the run's report.
+struct Mission {
+    report: MissionReport,
+    faults: BTreeMap<String, u64>,
+    drops: BTreeMap<String, u64>,
+    spoof_attempts: u64,
+    /// Where its logs are.
+    dir: PathBuf,
 }
 
-impl Hostile {
-    fn count(&self, kind: &str) {
-        if let Ok(mut m) = self.sent.lock() {
-            *m.entry(format!("hostile_{kind}")).or_default() += 1;
+/// The daemon's memory, sampled for the report.
+struct RssSampler {
+    t0: Instant,
+    curve: Vec<[f64; 2]>,
+    next_s: f64,
+}
+
+impl RssSampler {
+    /// Sample `daemon` (every 5 s into the curve); the last value seen.
+    fn sample(&mut self, daemon: &Proc, last: &mut f64) {
+        let Some(mib) = daemon.child.as_ref().and_then(|c| rss_mib(c.id())) else { return };
+        *last = mib;
+        let t = self.t0.elapsed().as_secs_f64();
+        if t >= self.next_s {
+            self.curve.push([t, mib]);
+            self.next_s = t + 5.0;
         }
     }
 }
 
-/// The hostile peer: what any peer on the network can send, and with
-/// `secure` the spoofs a stolen robot certificate allows.
-#[allow(clippy::too_many_arguments)]
-fn hostile_peer(
-    fleet: &str,
-    endpoint: &str,
-    mode: ZenohMode,
-    secure: Option<&FleetFiles>,
-    robots: u32,
-    seed: u64,
-    stop: &AtomicBool,
-    out: &Hostile,
-) {
-    let mut rng = FuzzRng::new(seed ^ 0x5eed);
-    let Ok(peer) = ZenohBus::open(fleet, &mode) else { return };
-    let any_key = |rng: &mut FuzzRng| {
-        let id = 1 + rng.below(u64::from(robots) + 1) as u32;
-        let kinds: Vec<&str> = UPLINK_KINDS.iter().chain(DOWNLINK_KINDS.iter()).copied().collect();
-        if rng.chance(10) {
-            format!("p2x/{fleet}/coordinator/status")
-        } else {
-            robot_key(fleet, id, kinds[rng.below(kinds.len() as u64) as usize])
-        }
-    };
-    let mut last_nocert = Instant::now();
-    while !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(20 + rng.below(80)));
-        let key = any_key(&mut rng);
-        match rng.below(10) {
-            0..=3 => {
-                let len = rng.below(200) as usize;
-                let _ = peer.put_raw(&key, (0..len).map(|_| rng.next_u64() as u8).collect());
-                out.count("garbage");
-            }
-            4 if rng.chance(20) => {
-                let _ = peer.put_raw(&key, vec![0x50; 8 << 20]);
-                out.count("oversize");
-            }
-            5 => {
-                let id = 1 + rng.below(u64::from(robots)) as u32;
-                let frame = match rng.below(3) {
-                    0 => MapFrame { width: 0, height: 10, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 },
-                    1 => MapFrame { width: 10, height: 10, resolution_m: f64::NAN, origin_x_m: 0.0, origin_y_m: 0.0 },
-                    _ => MapFrame {
-                        width: u32::MAX,
-                        height: u32::MAX,
-                        resolution_m: 0.2,
-                        origin_x_m: 0.0,
-                        origin_y_m: 0.0,
-                    },
-                };
-                let hello = Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 0, col: 0 } };
-                if let Ok(b) = encode(&Envelope::new(id, Message::Hello(hello))) {
-                    let _ = peer.put_raw(&robot_key(fleet, id, "hello"), b);
-                }
-                out.count("bad_hello");
-            }
-            6 | 7 => {
-                // a message whose header names another robot than its key
-                let key_id = 1 + rng.below(u64::from(robots)) as u32;
-                let other = key_id % robots + 1;
-                let e = fuzz::envelope(&mut rng, 1);
-                let e = Envelope::new(other, e.message);
-                if let Ok(b) = encode(&e) {
-                    let _ = peer.put_raw(&robot_key(fleet, key_id, e.message.kind()), b);
-                }
-                out.count("header_not_key");
-            }
-            _ => {
-                let Some(files) = secure else { continue };
-                spoof(fleet, &peer, &mut rng, robots, out);
-                if last_nocert.elapsed() > Duration::from_secs(2) {
-                    last_nocert = Instant::now();
-                    no_certificate(fleet, files, endpoint, out);
-                }
-            }
-        }
-    }
-}
-
-/// With robot 1's certificate (the peer's session), speak as another robot on its keys.
-fn spoof(fleet: &str, peer: &ZenohBus, rng: &mut FuzzRng, robots: u32, out: &Hostile) {
-    let victim = 2 + rng.below(u64::from(robots.max(2) - 1)) as u32;
-    let wall = vec![WireState::Occupied; (TILE_CELLS * TILE_CELLS) as usize];
-    let frame = MapFrame { width: 64, height: 64, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
-    let (kind, message) = match rng.below(4) {
-        0 => ("map", Message::MapTile(MapTile { seq: 1, tx: 0, ty: 0, packed: pack_cells(&wall).into() })),
-        1 => ("bye", Message::Bye),
-        2 => ("hello", Message::Hello(Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 1, col: 1 } })),
-        _ => ("control", Message::Refused(Refused { reason: "chaos-spoof".into() })),
-    };
-    if let Ok(b) = encode(&Envelope::new(victim, message)) {
-        let _ = peer.put_raw(&robot_key(fleet, victim, kind), b);
-        out.count(&format!("spoof_{kind}"));
-        if let Ok(mut n) = out.spoofs.lock() {
-            *n += 1;
-        }
-    }
-}
-
-/// A session with the fleet's CA but no certificate of its own: it must not get in.
-fn no_certificate(fleet: &str, files: &FleetFiles, endpoint: &str, out: &Hostile) {
-    let ca = files.dir.join("ca.pem");
-    let config = format!(
-        "{{ mode: \"client\", connect: {{ endpoints: [\"{endpoint}\"], timeout_ms: 500, exit_on_failure: true }},\n\
-         transport: {{ link: {{ tls: {{ root_ca_certificate: {:?} }} }} }} }}",
-        ca.display().to_string()
-    );
-    let path = files.dir.join("chaos-nocert.json5");
-    if std::fs::write(&path, config).is_ok() {
-        if let Ok(intruder) = ZenohBus::open(fleet, &ZenohMode::ConfigFile(path)) {
-            let _ = intruder.send(p2x_protocol::bus::Route::Uplink(2), &Envelope::new(2, Message::Bye));
-        }
-        out.count("spoof_no_certificate");
-        if let Ok(mut n) = out.spoofs.lock() {
-            *n += 1;
-        }
-    }
-}
-
-/// Run the chaos mission.
+/// Run `p2x chaos`: one mission, or missions back to back for `--duration`.
 pub fn run(args: &ChaosArgs) -> Result<()> {
     crate::shell_args::init_logging_at("error");
     if args.robots == 0 || args.robots > 32 {
         bail!("--robots must be between 1 and 32, got {}", args.robots);
     }
+    let exe = std::env::current_exe().context("locating the p2x binary")?;
+    let t0 = Instant::now();
+    let mut rss = RssSampler { t0, curve: Vec::new(), next_s: 0.0 };
+    let mut missions: Vec<Mission> = Vec::new();
+    loop {
+        let seed = args.seed + missions.len() as u64;
+        let m = mission(args, seed, &exe, &mut rss)?;
+        let r = &m.report;
+        if args.duration.is_some() {
+            eprintln!(
+                "chaos: mission {} (seed {seed}) {} in {:.0} s: coverage {:.3}, {} lost, {} crashes, daemon {:.1} MiB",
+                missions.len() + 1,
+                r.outcome,
+                r.wall_s,
+                r.coverage,
+                r.tiles_lost,
+                r.crashes,
+                r.daemon_end_rss_mib
+            );
+        }
+        missions.push(m);
+        let longest_s = missions.iter().map(|m| m.report.wall_s).fold(0.0, f64::max);
+        match args.duration {
+            Some(d) if t0.elapsed().as_secs_f64() + 1.5 * longest_s <= d => continue,
+            _ => break,
+        }
+    }
+    let mut faults: BTreeMap<String, u64> = BTreeMap::new();
+    let mut drops: BTreeMap<String, u64> = BTreeMap::new();
+    for m in &missions {
+        for (into, from) in [(&mut faults, &m.faults), (&mut drops, &m.drops)] {
+            for (k, v) in from {
+                *into.entry(k.clone()).or_default() += v;
+            }
+        }
+    }
+    let reports: Vec<MissionReport> = missions.iter().map(|m| m.report.clone()).collect();
+    let sum = |f: fn(&MissionReport) -> u64| reports.iter().map(f).fold(0u64, u64::saturating_add);
+    let ok = reports.iter().all(|r| r.outcome == "Complete");
+    let report = ChaosReport {
+        outcome: if ok {
+            "Complete".into()
+        } else {
+            reports.iter().find(|r| r.outcome != "Complete").map(|r| r.outcome.clone()).unwrap_or_default()
+        },
+        coverage: reports.iter().map(|r| r.coverage).fold(1.0, f64::min),
+        tiles_lost: sum(|r| r.tiles_lost),
+        crashes: sum(|r| r.crashes),
+        faults_injected: faults,
+        drops,
+        spoof_attempts: missions.iter().map(|m| m.spoof_attempts).sum(),
+        spoofs_accepted: sum(|r| r.spoofs_accepted),
+        seed: args.seed,
+        robots: args.robots,
+        secure: args.secure,
+        wall_s: t0.elapsed().as_secs_f64(),
+        daemon_rss_first_mib: reports.first().map_or(0.0, |r| r.daemon_end_rss_mib),
+        daemon_rss_last_mib: reports.last().map_or(0.0, |r| r.daemon_end_rss_mib),
+        daemon_rss_curve_mib: rss.curve,
+        missions: reports,
+    };
+    let text = serde_json::to_string_pretty(&report)?;
+    println!("{text}");
+    if let Some(path) = &args.json {
+        std::fs::write(path, &text).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !ok {
+        let dirs: Vec<String> =
+            missions.iter().filter(|m| m.report.outcome != "Complete").map(|m| m.dir.display().to_string()).collect();
+        bail!(
+            "chaos run {}: coverage {:.3}, {} tiles lost, {} crashes, {} spoofs accepted (logs in {})",
+            report.outcome,
+            report.coverage,
+            report.tiles_lost,
+            report.crashes,
+            report.spoofs_accepted,
+            dirs.join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// One mission: a fresh fleet (certificates, daemon, agents, hostile peer) and its faults.
+fn mission(args: &ChaosArgs, seed: u64, exe: &Path, rss: &mut RssSampler) -> Result<Mission> {
     let world_args = args.world_args();
     let world = world_args.load()?;
     let start = p2x_sim::bench::random_start(&world, world_args.seed).context("the world has no free cell")?;
     let starts = p2x_sim::fleet::spread_starts(&world.grid, start, args.robots as usize);
-    let exe = std::env::current_exe().context("locating the p2x binary")?;
-    let fleet = format!("chaos{}s{}", std::process::id(), args.seed);
+    let fleet = format!("chaos{}s{seed}", std::process::id());
     let dir = std::env::temp_dir().join(&fleet);
     std::fs::create_dir_all(&dir)?;
     let port = free_loopback_port()?;
@@ -328,7 +361,7 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
     let endpoint = format!("{scheme}/127.0.0.1:{port}");
     let files = if args.secure {
         let hosts = ["localhost".to_string(), "127.0.0.1".to_string()];
-        Some(write_fleet(&fleet, args.robots, &dir.join("certs"), &hosts, &endpoint)?)
+        Some(write_fleet(&fleet, args.robots + u32::from(args.flood), &dir.join("certs"), &hosts, &endpoint)?)
     } else {
         None
     };
@@ -341,7 +374,7 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
     }
     daemon_args.extend(world_args.to_args());
     daemon_args.extend(["--evaluate", "--progress-every", "0", "--silence-timeout"].map(String::from));
-    daemon_args.extend([silence_s.to_string(), "--max-runtime".into(), args.duration.to_string()]);
+    daemon_args.extend([silence_s.to_string(), "--max-runtime".into(), MISSION_CAP_S.to_string()]);
     daemon_args.extend(["--summary-json".into(), summary.display().to_string()]);
     let mut daemon =
         Proc { name: "daemon".into(), args: daemon_args, child: None, last_exit: None, log: dir.join("daemon.log") };
@@ -367,11 +400,11 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
         })
         .collect();
     let t0 = Instant::now();
-    daemon.start(&exe)?;
+    daemon.start(exe)?;
     for a in &mut agents {
-        a.start(&exe)?;
+        a.start(exe)?;
     }
-    let mut rng = FuzzRng::new(args.seed);
+    let mut rng = FuzzRng::new(seed);
     let mut plan = schedule(&mut rng, agents.len(), silence_s).into_iter().peekable();
     let mut faults: BTreeMap<String, u64> = BTreeMap::new();
     let mut crashes = 0u64;
@@ -382,10 +415,25 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
         None => ZenohMode::Peer { listen: vec![], connect: vec![endpoint.clone()] },
     };
     let mut finished = false;
+    let mut daemon_rss = 0.0;
+    let flood_counts = crate::flood::FloodCounts::default();
+    let frame = p2x_agent::tiles::frame_of(&world.grid);
     std::thread::scope(|s| -> Result<()> {
         let (fleet, endpoint, files, hostile, stop) = (&fleet, &endpoint, files.as_ref(), &hostile, &stop);
-        s.spawn(move || hostile_peer(fleet, endpoint, peer_mode, files, args.robots, args.seed, stop, hostile));
-        let deadline = Duration::from_secs_f64(args.duration + 30.0);
+        s.spawn(move || hostile_peer(fleet, endpoint, peer_mode, files, args.robots, seed, stop, hostile));
+        if args.flood {
+            let id = args.robots + 1;
+            let mode = match files {
+                Some(f) => ZenohMode::ConfigFile(f.robot_config(id)),
+                None => ZenohMode::Peer { listen: vec![], connect: vec![endpoint.clone()] },
+            };
+            let counts = &flood_counts;
+            s.spawn(move || match p2x_protocol::bus::zenoh::ZenohBus::open(fleet, &mode) {
+                Ok(bus) => crate::flood::flood(&bus, fleet, id, frame, stop, counts),
+                Err(e) => eprintln!("chaos: the flooding robot could not open its session: {e}"),
+            });
+        }
+        let deadline = Duration::from_secs_f64(MISSION_CAP_S + 30.0);
         let mut daemon_down = false;
         while t0.elapsed() < deadline {
             let now_s = t0.elapsed().as_secs_f64();
@@ -398,7 +446,7 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
                         "daemon_kill9"
                     }
                     Fault::RestartDaemon => {
-                        daemon.start(&exe)?;
+                        daemon.start(exe)?;
                         daemon_down = false;
                         "daemon_restart"
                     }
@@ -407,7 +455,7 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
                         "agent_kill9"
                     }
                     Fault::RestartAgent(k) => {
-                        agents[k].start(&exe)?;
+                        agents[k].start(exe)?;
                         "agent_restart"
                     }
                     Fault::Pause(k) => {
@@ -422,6 +470,7 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
                 *faults.entry(name.into()).or_default() += 1;
             }
             if !daemon_down {
+                rss.sample(&daemon, &mut daemon_rss);
                 match daemon.exited() {
                     Some(true) => {
                         finished = true;
@@ -430,7 +479,7 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
                     Some(false) => {
                         crashes += 1;
                         tracing::error!("the daemon died without being killed; restarting it");
-                        daemon.start(&exe)?;
+                        daemon.start(exe)?;
                     }
                     None => {}
                 }
@@ -473,35 +522,33 @@ pub fn run(args: &ChaosArgs) -> Result<()> {
     let spoofs_accepted = robots_named_by_spoofs + byes.saturating_sub(u64::from(args.robots));
     let coverage = s["coverage"].as_f64().unwrap_or(0.0);
     let tiles_lost = s["lost_tiles"].as_u64().unwrap_or(u64::MAX);
+    let latency: Vec<f64> =
+        s["goal_latency_ms"].as_array().into_iter().flatten().filter_map(serde_json::Value::as_f64).collect();
     let ok = finished && coverage >= 0.99 && tiles_lost == 0 && crashes == 0 && spoofs_accepted == 0;
-    let report = ChaosReport {
-        outcome: if ok {
-            "Complete"
-        } else if finished {
-            "Degraded"
-        } else {
-            "Incomplete"
-        }
-        .into(),
-        coverage,
-        tiles_lost,
-        crashes,
-        faults_injected: faults,
+    let outcome = if ok {
+        "Complete"
+    } else if finished {
+        "Degraded"
+    } else {
+        "Incomplete"
+    };
+    Ok(Mission {
+        report: MissionReport {
+            seed,
+            outcome: outcome.into(),
+            coverage,
+            tiles_lost,
+            crashes,
+            spoofs_accepted,
+            wall_s: t0.elapsed().as_secs_f64(),
+            daemon_end_rss_mib: daemon_rss,
+            goal_latency_p50_ms: crate::explore_cmd::percentile(&latency, 0.5),
+            goal_latency_p99_ms: crate::explore_cmd::percentile(&latency, 0.99),
+            flood_messages: flood_counts.messages.load(std::sync::atomic::Ordering::Relaxed),
+        },
+        faults,
         drops: serde_json::from_value(s["drops"].clone()).unwrap_or_default(),
         spoof_attempts: hostile.spoofs.lock().map_or(0, |n| *n),
-        spoofs_accepted,
-        seed: args.seed,
-        robots: args.robots,
-        secure: args.secure,
-        wall_s: t0.elapsed().as_secs_f64(),
-    };
-    let text = serde_json::to_string_pretty(&report)?;
-    println!("{text}");
-    if let Some(path) = &args.json {
-        std::fs::write(path, &text).with_context(|| format!("writing {}", path.display()))?;
-    }
-    if !ok {
-        bail!("chaos run {}: coverage {:.3}, {tiles_lost} tiles lost, {crashes} crashes, {spoofs_accepted} spoofs accepted (logs in {})", report.outcome, coverage, dir.display());
-    }
-    Ok(())
+        dir,
+    })
 }
