@@ -5,6 +5,12 @@
 //! (`coordinator.json5`), or a standalone router with the same access control
 //! (`router.json5`) and the coordinator as its client
 //! (`coordinator-client.json5`); each robot a client (`robot-K.json5`).
+//! Certificates end: each is valid for `--valid-days` from `--valid-from`;
+//! `--renew K` issues robot K a new one from the fleet's CA, and
+//! `--revoke K` removes robot K from the fleet (its files deleted, the
+//! access control regenerated: a revoked robot may only say hello, and the
+//! coordinator answers with a refusal that names the revocation). What the
+//! fleet is lives in `fleet.json` beside the files.
 
 use std::path::{Path, PathBuf};
 
@@ -13,17 +19,19 @@ use rcgen::{
     BasicConstraints, CertificateParams, DistinguishedName, DnType, ExtendedKeyUsagePurpose, IsCa, KeyPair,
     KeyUsagePurpose,
 };
+use serde::{Deserialize, Serialize};
 
 /// Arguments of `p2x certs`.
 #[derive(Debug, clap::Args)]
 pub struct CertsArgs {
-    /// Fleet name (the key prefix `p2x/<fleet>/`).
+    /// Fleet name (the key prefix `p2x/<fleet>/`); needed to make a fleet.
     #[arg(long)]
-    pub fleet: String,
-    /// Robots: ids 1..=N get a certificate each.
+    pub fleet: Option<String>,
+    /// Robots: ids 1..=N get a certificate each; needed to make a fleet.
     #[arg(long)]
-    pub robots: u32,
-    /// Directory to write into (created; existing files are replaced).
+    pub robots: Option<u32>,
+    /// Directory to write into (created; existing files are replaced), or
+    /// the fleet's directory for `--renew` and `--revoke`.
     #[arg(long)]
     pub out: PathBuf,
     /// Host names or addresses the coordinator is reached at (its certificate's names).
@@ -32,6 +40,90 @@ pub struct CertsArgs {
     /// Endpoint the coordinator listens on and robots connect to.
     #[arg(long, default_value = "tls/127.0.0.1:7448")]
     pub endpoint: String,
+    /// Certificates are valid for this many days (the CA for ten years).
+    #[arg(long, default_value_t = 365)]
+    pub valid_days: u32,
+    /// First day of validity, YYYY-MM-DD (UTC); default: now.
+    #[arg(long, value_parser = parse_day)]
+    pub valid_from: Option<time::OffsetDateTime>,
+    /// Issue these robots (ids, comma-separated) new keys and certificates
+    /// from the fleet's CA in `--out`, valid from `--valid-from` for `--valid-days`.
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["fleet", "robots", "revoke"])]
+    pub renew: Vec<u32>,
+    /// Remove these robots (ids, comma-separated) from the fleet in `--out`:
+    /// their files are deleted and the access control regenerated.
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["fleet", "robots"])]
+    pub revoke: Vec<u32>,
+}
+
+/// `YYYY-MM-DD` as midnight UTC.
+fn parse_day(text: &str) -> std::result::Result<time::OffsetDateTime, String> {
+    let bad = || format!("`{text}`: expected a day as YYYY-MM-DD");
+    let parts: Vec<&str> = text.split('-').collect();
+    let [y, m, d] = parts[..] else { return Err(bad()) };
+    let (y, m, d): (i32, u8, u8) =
+        (y.parse().map_err(|_| bad())?, m.parse().map_err(|_| bad())?, d.parse().map_err(|_| bad())?);
+    let month = time::Month::try_from(m).map_err(|_| bad())?;
+    let date = time::Date::from_calendar_date(y, month, d).map_err(|e| format!("`{text}`: {e}"))?;
+    Ok(date.midnight().assume_utc())
+}
+
+/// When certificates are valid.
+#[derive(Debug, Clone, Copy)]
+pub struct Validity {
+    /// From.
+    pub not_before: time::OffsetDateTime,
+    /// For this many days.
+    pub days: u32,
+}
+
+impl Validity {
+    /// From now, for a year.
+    pub fn year_from_now() -> Self {
+        Self { not_before: time::OffsetDateTime::now_utc(), days: 365 }
+    }
+    fn apply(&self, p: &mut CertificateParams, days: u32) {
+        p.not_before = self.not_before;
+        p.not_after = self.not_before + time::Duration::days(i64::from(days));
+    }
+}
+
+/// What a fleet is (`fleet.json` beside its files).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FleetSpec {
+    /// Fleet name.
+    pub fleet: String,
+    /// Robots in the fleet.
+    pub robots: Vec<u32>,
+    /// Robots removed from it (`--revoke`).
+    pub revoked: Vec<u32>,
+    /// The coordinator's endpoint.
+    pub endpoint: String,
+    /// The coordinator's host names.
+    pub hosts: Vec<String>,
+}
+
+/// The fleet description's file name.
+pub const FLEET_FILE: &str = "fleet.json";
+
+/// Prefix of a revoked robot's access-control policy id (`revoked<K>`).
+const REVOKED_POLICY: &str = "revoked";
+
+/// Robots that the access control of the Zenoh config at `path` names as
+/// revoked (the coordinator refuses their hellos with the reason).
+pub fn revoked_in_config(path: &Path) -> Result<std::collections::BTreeSet<u32>> {
+    let config = zenoh::Config::from_file(path).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
+    let acl: serde_json::Value = config
+        .get_json("access_control")
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok())
+        .unwrap_or(serde_json::Value::Null);
+    Ok(acl["policies"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|p| p["id"].as_str()?.strip_prefix(REVOKED_POLICY)?.parse().ok())
+        .collect())
 }
 
 /// Most robots one `p2x certs` call makes certificates for.
@@ -61,6 +153,7 @@ fn issue(
     names: &[String],
     ca: &rcgen::Certificate,
     ca_key: &KeyPair,
+    validity: Validity,
 ) -> Result<(rcgen::Certificate, KeyPair)> {
     let key = KeyPair::generate().context("generating a key")?;
     let mut p = CertificateParams::new(names.to_vec()).context("certificate names")?;
@@ -69,6 +162,7 @@ fn issue(
     p.distinguished_name = dn;
     p.key_usages = vec![KeyUsagePurpose::DigitalSignature, KeyUsagePurpose::KeyEncipherment];
     p.extended_key_usages = vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth];
+    validity.apply(&mut p, validity.days);
     let cert = p.signed_by(&key, ca, ca_key).context("signing a certificate")?;
     Ok((cert, key))
 }
@@ -85,8 +179,9 @@ fn quoted(p: &Path) -> String {
 
 /// The coordinator's access control: default deny; robot K may publish and
 /// hold its token only under its own keys and read only its own keys and
-/// the status.
-fn access_control(fleet: &str, robots: u32, coordinator_is_client: bool) -> serde_json::Value {
+/// the status; a revoked robot may only say hello and hear the refusal.
+fn access_control(spec: &FleetSpec, coordinator_is_client: bool) -> serde_json::Value {
+    let fleet = &spec.fleet;
     let mut rules = Vec::new();
     let mut subjects = Vec::new();
     let mut policies = Vec::new();
@@ -111,7 +206,37 @@ fn access_control(fleet: &str, robots: u32, coordinator_is_client: bool) -> serd
         policies
             .push(serde_json::json!({ "id": "coordinator", "rules": ["coordinator"], "subjects": ["coordinator"] }));
     }
-    for k in 1..=robots {
+    for &k in &spec.revoked {
+        // its hello, and the refusal back; the status tells it a coordinator
+        // is up (a robot says hello again when it hears one)
+        let (hello, control) = (format!("p2x/{fleet}/robot/{k}/hello"), format!("p2x/{fleet}/robot/{k}/control"));
+        let status = format!("p2x/{fleet}/coordinator/status");
+        rules.push(serde_json::json!({
+            "id": format!("x{k}-in"), "flows": ["ingress"], "permission": "allow",
+            "messages": ["put"], "key_exprs": [hello],
+        }));
+        rules.push(serde_json::json!({
+            "id": format!("x{k}-sub"), "flows": ["ingress"], "permission": "allow",
+            // (a publisher's interest in the subscribers of its key counts as one)
+            "messages": ["declare_subscriber"], "key_exprs": [hello.clone(), control.clone(), status.clone()],
+        }));
+        rules.push(serde_json::json!({
+            "id": format!("x{k}-out"), "flows": ["egress"], "permission": "allow",
+            "messages": ["put"], "key_exprs": [control, status],
+        }));
+        // the coordinator's subscriptions, so that its hello is sent at all
+        rules.push(serde_json::json!({
+            "id": format!("x{k}-interest"), "flows": ["egress"], "permission": "allow",
+            "messages": ["declare_subscriber"], "key_exprs": [format!("p2x/{fleet}/**")],
+        }));
+        subjects.push(serde_json::json!({ "id": format!("revoked{k}"), "cert_common_names": [k.to_string()] }));
+        policies.push(serde_json::json!({
+            "id": format!("{REVOKED_POLICY}{k}"),
+            "rules": [format!("x{k}-in"), format!("x{k}-sub"), format!("x{k}-out"), format!("x{k}-interest")],
+            "subjects": [format!("revoked{k}")],
+        }));
+    }
+    for &k in &spec.robots {
         let own = format!("p2x/{fleet}/robot/{k}/**");
         let status = format!("p2x/{fleet}/coordinator/status");
         rules.push(serde_json::json!({
@@ -179,78 +304,191 @@ fn client_config(fleet: &str, who: &str, endpoint: &str, ca: &Path, cert: &Path,
     )
 }
 
-/// Write the CA, the certificates and the Zenoh configs of a fleet to `dir`.
+/// Write the CA, the certificates and the Zenoh configs of a fleet to `dir`,
+/// valid for a year from now.
 pub fn write_fleet(fleet: &str, robots: u32, dir: &Path, hosts: &[String], endpoint: &str) -> Result<FleetFiles> {
-    if robots == 0 || robots > MAX_ROBOTS {
-        bail!("--robots must be between 1 and {MAX_ROBOTS}, got {robots}");
-    }
+    write_fleet_valid(fleet, robots, dir, hosts, endpoint, Validity::year_from_now())
+}
+
+fn check_name(fleet: &str, endpoint: &str) -> Result<()> {
     if fleet.is_empty() || !fleet.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
         bail!("--fleet `{fleet}` must be letters, digits, `-` or `_`");
     }
     if !endpoint.starts_with("tls/") {
         bail!("--endpoint `{endpoint}` must be a TLS endpoint (tls/HOST:PORT)");
     }
+    Ok(())
+}
+
+/// The fleet CA's parameters (the same every time, so that the CA can be
+/// rebuilt from its key to sign a renewal).
+fn ca_params(fleet: &str, validity: Validity) -> Result<CertificateParams> {
+    let mut p = CertificateParams::new(Vec::<String>::new()).context("CA parameters")?;
+    p.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let mut dn = DistinguishedName::new();
+    dn.push(DnType::CommonName, format!("p2x fleet {fleet} CA"));
+    p.distinguished_name = dn;
+    p.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
+    validity.apply(&mut p, 3650);
+    Ok(p)
+}
+
+/// [`write_fleet`] with certificates valid as `validity` says.
+pub fn write_fleet_valid(
+    fleet: &str,
+    robots: u32,
+    dir: &Path,
+    hosts: &[String],
+    endpoint: &str,
+    validity: Validity,
+) -> Result<FleetFiles> {
+    if robots == 0 || robots > MAX_ROBOTS {
+        bail!("--robots must be between 1 and {MAX_ROBOTS}, got {robots}");
+    }
+    check_name(fleet, endpoint)?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let dir = dir.canonicalize().with_context(|| format!("resolving {}", dir.display()))?;
     let ca_key = KeyPair::generate().context("generating the CA key")?;
-    let mut ca_params = CertificateParams::new(Vec::<String>::new()).context("CA parameters")?;
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    let mut dn = DistinguishedName::new();
-    dn.push(DnType::CommonName, format!("p2x fleet {fleet} CA"));
-    ca_params.distinguished_name = dn;
-    ca_params.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
-    let ca = ca_params.self_signed(&ca_key).context("self-signing the CA")?;
-    let ca_pem = write(&dir, "ca.pem", &ca.pem())?;
+    let ca = ca_params(fleet, validity)?.self_signed(&ca_key).context("self-signing the CA")?;
+    write(&dir, "ca.pem", &ca.pem())?;
     write(&dir, "ca.key", &ca_key.serialize_pem())?;
-    let (cert, key) = issue(COORDINATOR_CN, hosts, &ca, &ca_key)?;
-    let c_pem = write(&dir, "coordinator.pem", &cert.pem())?;
-    let c_key = write(&dir, "coordinator.key", &key.serialize_pem())?;
-    let coordinator = router_config(
-        &format!(
-            "p2x fleet `{fleet}`: the coordinator as a Zenoh router with mutual TLS and access control.\n\
-             // Made by `p2x certs`; run `p2x daemon --transport zenoh --fleet {fleet} --zenoh-config <this file>`."
-        ),
-        endpoint,
-        (&ca_pem, &c_pem, &c_key),
-        &access_control(fleet, robots, false),
-    )?;
-    let coordinator_config = write(&dir, "coordinator.json5", &coordinator)?;
-    // the other topology: a standalone router (zenohd or `p2x router`) with the
-    // same access control, the coordinator one of its clients
-    let (cert, key) = issue("router", hosts, &ca, &ca_key)?;
-    let (r_pem, r_key) = (write(&dir, "router.pem", &cert.pem())?, write(&dir, "router.key", &key.serialize_pem())?);
-    let router = router_config(
-        &format!(
-            "p2x fleet `{fleet}`: a standalone Zenoh router with mutual TLS and access control.\n\
-             // Made by `p2x certs`; run `zenohd -c <this file>` or `p2x router --zenoh-config <this file>`."
-        ),
-        endpoint,
-        (&ca_pem, &r_pem, &r_key),
-        &access_control(fleet, robots, true),
-    )?;
-    write(&dir, "router.json5", &router)?;
-    write(
-        &dir,
-        "coordinator-client.json5",
-        &client_config(fleet, "the coordinator", endpoint, &ca_pem, &c_pem, &c_key),
-    )?;
+    let (cert, key) = issue(COORDINATOR_CN, hosts, &ca, &ca_key, validity)?;
+    write(&dir, "coordinator.pem", &cert.pem())?;
+    write(&dir, "coordinator.key", &key.serialize_pem())?;
+    let (cert, key) = issue("router", hosts, &ca, &ca_key, validity)?;
+    write(&dir, "router.pem", &cert.pem())?;
+    write(&dir, "router.key", &key.serialize_pem())?;
+    let spec = FleetSpec {
+        fleet: fleet.to_string(),
+        robots: (1..=robots).collect(),
+        revoked: vec![],
+        endpoint: endpoint.to_string(),
+        hosts: hosts.to_vec(),
+    };
+    write_configs(&dir, &spec)?;
+    let c = (dir.join("ca.pem"), dir.join("coordinator.pem"), dir.join("coordinator.key"));
+    write(&dir, "coordinator-client.json5", &client_config(fleet, "the coordinator", endpoint, &c.0, &c.1, &c.2))?;
     for k in 1..=robots {
-        let (cert, key) = issue(&k.to_string(), &[format!("robot-{k}")], &ca, &ca_key)?;
-        let pem = write(&dir, &format!("robot-{k}.pem"), &cert.pem())?;
-        let key = write(&dir, &format!("robot-{k}.key"), &key.serialize_pem())?;
-        let robot = client_config(fleet, &format!("robot {k}"), endpoint, &ca_pem, &pem, &key);
-        write(&dir, &format!("robot-{k}.json5"), &robot)?;
+        issue_robot(&dir, &spec, k, &ca, &ca_key, validity)?;
     }
-    Ok(FleetFiles { coordinator_config, dir })
+    Ok(FleetFiles { coordinator_config: dir.join("coordinator.json5"), dir })
+}
+
+/// Robot `k`'s key, certificate and Zenoh config.
+fn issue_robot(
+    dir: &Path,
+    spec: &FleetSpec,
+    k: u32,
+    ca: &rcgen::Certificate,
+    ca_key: &KeyPair,
+    validity: Validity,
+) -> Result<()> {
+    let (cert, key) = issue(&k.to_string(), &[format!("robot-{k}")], ca, ca_key, validity)?;
+    let pem = write(dir, &format!("robot-{k}.pem"), &cert.pem())?;
+    let key = write(dir, &format!("robot-{k}.key"), &key.serialize_pem())?;
+    let robot = client_config(&spec.fleet, &format!("robot {k}"), &spec.endpoint, &dir.join("ca.pem"), &pem, &key);
+    write(dir, &format!("robot-{k}.json5"), &robot)?;
+    Ok(())
+}
+
+/// The router configs (their access control names the robots) and `fleet.json`.
+fn write_configs(dir: &Path, spec: &FleetSpec) -> Result<()> {
+    let ca = dir.join("ca.pem");
+    let fleet = &spec.fleet;
+    for (file, who, client, run) in [
+        (
+            "coordinator.json5",
+            "coordinator",
+            false,
+            "run `p2x daemon --transport zenoh --fleet FLEET --zenoh-config <this file>`",
+        ),
+        ("router.json5", "router", true, "run `zenohd -c <this file>` or `p2x router --zenoh-config <this file>`"),
+    ] {
+        let title = if client {
+            format!("p2x fleet `{fleet}`: a standalone Zenoh router with mutual TLS and access control.")
+        } else {
+            format!("p2x fleet `{fleet}`: the coordinator as a Zenoh router with mutual TLS and access control.")
+        };
+        let title = format!("{title}\n// Made by `p2x certs`; {}.", run.replace("FLEET", fleet));
+        let tls = (&ca as &Path, &dir.join(format!("{who}.pem")) as &Path, &dir.join(format!("{who}.key")) as &Path);
+        write(dir, file, &router_config(&title, &spec.endpoint, tls, &access_control(spec, client))?)?;
+    }
+    write(dir, FLEET_FILE, &serde_json::to_string_pretty(spec)?)?;
+    Ok(())
+}
+
+/// The fleet in `dir` and its CA (rebuilt from its key: same name, same key).
+fn open_fleet(dir: &Path) -> Result<(FleetSpec, rcgen::Certificate, KeyPair)> {
+    let path = dir.join(FLEET_FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("reading {} (is {} a fleet made by `p2x certs`?)", path.display(), dir.display()))?;
+    let spec: FleetSpec = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let key_path = dir.join("ca.key");
+    let pem = std::fs::read_to_string(&key_path).with_context(|| format!("reading {}", key_path.display()))?;
+    let ca_key = KeyPair::from_pem(&pem).with_context(|| format!("parsing {}", key_path.display()))?;
+    let ca = ca_params(&spec.fleet, Validity::year_from_now())?.self_signed(&ca_key).context("rebuilding the CA")?;
+    Ok((spec, ca, ca_key))
+}
+
+/// `--renew`: new keys and certificates for `ids`.
+fn renew(dir: &Path, ids: &[u32], validity: Validity) -> Result<()> {
+    let (spec, ca, ca_key) = open_fleet(dir)?;
+    for &k in ids {
+        if spec.revoked.contains(&k) {
+            bail!("robot {k} is revoked from fleet `{}`: it gets no new certificate", spec.fleet);
+        }
+        if !spec.robots.contains(&k) {
+            bail!("robot {k} is not in fleet `{}` (robots {:?})", spec.fleet, spec.robots);
+        }
+        issue_robot(dir, &spec, k, &ca, &ca_key, validity)?;
+        println!("robot {k}: a new certificate, valid {} days from {}", validity.days, validity.not_before.date());
+    }
+    Ok(())
+}
+
+/// `--revoke`: `ids` out of the fleet.
+fn revoke(dir: &Path, ids: &[u32]) -> Result<()> {
+    let (mut spec, _, _) = open_fleet(dir)?;
+    for &k in ids {
+        if !spec.robots.contains(&k) {
+            bail!("robot {k} is not in fleet `{}` (robots {:?})", spec.fleet, spec.robots);
+        }
+        spec.robots.retain(|&r| r != k);
+        spec.revoked.push(k);
+        for ext in ["pem", "key", "json5"] {
+            let path = dir.join(format!("robot-{k}.{ext}"));
+            if path.exists() {
+                std::fs::remove_file(&path).with_context(|| format!("removing {}", path.display()))?;
+            }
+        }
+    }
+    write_configs(dir, &spec)?;
+    println!(
+        "fleet `{}`: revoked {ids:?}; restart the coordinator (or router) with its regenerated config",
+        spec.fleet
+    );
+    Ok(())
 }
 
 /// Run `p2x certs`.
 pub fn run(args: &CertsArgs) -> Result<()> {
-    let files = write_fleet(&args.fleet, args.robots, &args.out, &args.coordinator_host, &args.endpoint)?;
+    let validity =
+        Validity { not_before: args.valid_from.unwrap_or_else(time::OffsetDateTime::now_utc), days: args.valid_days };
+    if args.valid_days == 0 {
+        bail!("--valid-days must be at least 1");
+    }
+    if !args.revoke.is_empty() {
+        return revoke(&args.out, &args.revoke);
+    }
+    if !args.renew.is_empty() {
+        return renew(&args.out, &args.renew, validity);
+    }
+    let (Some(fleet), Some(robots)) = (&args.fleet, args.robots) else {
+        bail!("making a fleet needs --fleet and --robots (or --renew / --revoke on an existing one)");
+    };
+    let files = write_fleet_valid(fleet, robots, &args.out, &args.coordinator_host, &args.endpoint, validity)?;
     println!(
-        "fleet `{}`: CA, coordinator and {} robot certificates and Zenoh configs in {}",
-        args.fleet,
-        args.robots,
+        "fleet `{fleet}`: CA, coordinator and {robots} robot certificates and Zenoh configs in {}",
         files.dir.display()
     );
     println!("coordinator: {}", files.coordinator_config.display());

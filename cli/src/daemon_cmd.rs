@@ -121,6 +121,13 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     let truth = if args.evaluate { Some(args.world.load()?) } else { None };
     let options = args.planning.options()?;
     strategy.make(&options, None)?; // a predictor that cannot run here fails before anything starts
+    let revoked = match &args.transport.zenoh_config {
+        Some(path) => crate::certs_cmd::revoked_in_config(path)?,
+        None => Default::default(),
+    };
+    if !revoked.is_empty() {
+        tracing::info!("robots revoked from the fleet, refused: {revoked:?}");
+    }
     let bus = args.transport.open()?;
     tracing::info!("coordinator on {} (fleet `{}`), strategy {}", bus.name(), args.transport.fleet, strategy.label());
     let config = CoordinatorConfig {
@@ -136,6 +143,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         snapshot_every_s: args.snapshot_every,
         pass_budget_ms: args.pass_budget_ms,
         robot_budget: args.robot_budget(),
+        revoked,
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;

@@ -269,6 +269,12 @@ impl Coordinator {
     }
 
     fn hello(&mut self, out: &mut Outbox, id: RobotId, h: Hello, now: Instant) -> Result<()> {
+        if self.config.revoked.contains(&id) {
+            let reason = format!("robot {id} is revoked from this fleet (`p2x certs --revoke {id}`)");
+            self.drop_message("revoked", || format!("refused robot {id}: {reason}"));
+            out.push((Route::Downlink(id), Envelope::new(id, Message::Refused(Refused { reason }))));
+            return Ok(());
+        }
         // a robot saying hello again is alive, whatever its old token said
         self.token_gone.remove(&id);
         let frame = *self.frame.get_or_insert(h.frame);

@@ -55,6 +55,9 @@ pub struct CoordinatorConfig {
     /// What each robot may send the coordinator's bus before the rest is
     /// dropped unread (`None` = no limit; the daemon sets one).
     pub robot_budget: Option<p2x_protocol::codec::SenderBudget>,
+    /// Robots removed from the fleet (`p2x certs --revoke`): their hellos
+    /// are refused with the reason.
+    pub revoked: std::collections::BTreeSet<RobotId>,
 }
 
 impl Default for CoordinatorConfig {
@@ -76,6 +79,7 @@ impl Default for CoordinatorConfig {
             pass_budget_ms: 0.0,
             segment_apart: false,
             robot_budget: None,
+            revoked: Default::default(),
         }
     }
 }

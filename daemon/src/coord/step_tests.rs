@@ -124,6 +124,23 @@ fn another_protocol_version_is_refused_with_the_reason_at_most_once_a_second() {
 }
 
 #[test]
+fn a_revoked_robot_is_refused_with_the_reason_and_leaves_no_trace() {
+    let revoked = [3].into_iter().collect();
+    let mut k = Clocked::new(CoordinatorConfig { revoked, ..config() });
+    let map = corridor(false, false);
+    let out = k.join(3, &map, cell_at(3, 18));
+    match to(&out, 3)[..] {
+        [Message::Refused(r)] => assert!(r.reason.contains("revoked"), "{}", r.reason),
+        ref other => panic!("{other:?}"),
+    }
+    assert!(k.c.robots.is_empty(), "a revoked robot is not registered");
+    assert!(k.c.merged.is_none(), "a revoked robot's hello sets no frame and its tile merges nothing");
+    // the others are welcomed as ever
+    let out = k.join(1, &map, cell_at(3, 18));
+    assert!(matches!(to(&out, 1)[0], Message::Welcome(_)));
+}
+
+#[test]
 fn a_tile_gap_that_stays_open_for_a_second_asks_for_a_resync() {
     let map = corridor(false, false);
     let mut k = Clocked::new(config());

@@ -17,6 +17,8 @@ pub mod buffers;
 pub mod iceoryx;
 pub mod inbox;
 pub mod memory;
+pub mod tls_check;
+pub mod tls_probe;
 mod wake_service;
 pub mod zenoh;
 

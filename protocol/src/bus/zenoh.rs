@@ -121,6 +121,38 @@ pub struct ZenohBus {
     counters: SharedCounters,
     /// Buffers of large messages, sent and received, kept for reuse.
     buffers: Arc<BufferPool>,
+    /// Stops the TLS probe's thread (a client config with mutual TLS) when dropped.
+    _probe: Option<ProbeGuard>,
+}
+
+/// Set when the bus goes: the probe thread ends.
+struct ProbeGuard(Arc<std::sync::atomic::AtomicBool>);
+
+impl Drop for ProbeGuard {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// Probe `target` until the coordinator answers: a refused handshake is
+/// logged once as an error with the reason (Zenoh keeps retrying).
+fn spawn_probe(target: super::tls_probe::ProbeTarget) -> Option<ProbeGuard> {
+    use super::tls_probe::{probe, Probe};
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    let spawned = std::thread::Builder::new().name("p2x-tls-probe".into()).spawn(move || {
+        while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+            match probe(&target, std::time::Duration::from_secs(2)) {
+                Probe::Accepted => return,
+                Probe::Refused(reason) => {
+                    tracing::error!("zenoh: tls/{}: {reason}", target.address);
+                    return;
+                }
+                Probe::Unreachable => std::thread::sleep(std::time::Duration::from_secs(2)),
+            }
+        }
+    });
+    spawned.ok().map(|_| ProbeGuard(stop))
 }
 
 impl ZenohBus {
@@ -128,8 +160,13 @@ impl ZenohBus {
     pub fn open(fleet: &str, mode: &ZenohMode) -> Result<Self, BusError> {
         let fail = |e: zenoh::Error| BusError::transport(BACKEND, e);
         let mut config = match mode {
-            ZenohMode::ConfigFile(path) => zenoh::Config::from_file(path)
-                .map_err(|e| BusError::transport(BACKEND, format!("config {}: {e}", path.display())))?,
+            ZenohMode::ConfigFile(path) => {
+                let config = zenoh::Config::from_file(path)
+                    .map_err(|e| BusError::transport(BACKEND, format!("config {}: {e}", path.display())))?;
+                super::tls_check::check_own_certificates(&config, x509_parser::time::ASN1Time::now())
+                    .map_err(|e| BusError::transport(BACKEND, format!("config {}: {e}", path.display())))?;
+                config
+            }
             ZenohMode::Peer { listen, connect } => {
                 let mut c = zenoh::Config::default();
                 let list = |v: &[String]| serde_json_list(v);
@@ -143,6 +180,7 @@ impl ZenohBus {
         // refuse oversize messages while they are reassembled, not after
         let limit = (codec::MAX_MESSAGE_BYTES + (64 << 10)).to_string();
         config.insert_json5("transport/link/rx/max_message_size", &limit).map_err(fail)?;
+        let probe = super::tls_probe::target_of(&config).and_then(spawn_probe);
         let session = zenoh::open(config).wait().map_err(fail)?;
         Ok(Self {
             fleet: fleet.to_string(),
@@ -152,6 +190,7 @@ impl ZenohBus {
             subscribers: Mutex::new(Vec::new()),
             counters: SharedCounters::default(),
             buffers: Arc::default(),
+            _probe: probe,
         })
     }
 
