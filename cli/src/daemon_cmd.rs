@@ -105,7 +105,7 @@ impl DaemonArgs {
     /// The per-robot budget of `--robot-budget` (`None` for `0,0`).
     fn robot_budget(&self) -> Option<p2x_protocol::codec::SenderBudget> {
         let (messages_per_s, mb_per_s) = self.robot_budget;
-        (messages_per_s > 0.0).then(|| p2x_protocol::codec::SenderBudget {
+        (messages_per_s > 0.0).then_some(p2x_protocol::codec::SenderBudget {
             messages_per_s,
             message_burst: 4.0 * messages_per_s,
             bytes_per_s: mb_per_s * 1e6,
