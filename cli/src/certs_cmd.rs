@@ -206,7 +206,10 @@ fn access_control(spec: &FleetSpec, coordinator_is_client: bool) -> serde_json::
         policies
             .push(serde_json::json!({ "id": "coordinator", "rules": ["coordinator"], "subjects": ["coordinator"] }));
     }
-    for &k in &spec.revoked {
+    // a revoked robot may say hello to the coordinator that refuses it; a
+    // standalone router does not know to, so there it may do nothing at all
+    let revoked = if coordinator_is_client { &[][..] } else { &spec.revoked[..] };
+    for &k in revoked {
         // its hello, and the refusal back; the status tells it a coordinator
         // is up (a robot says hello again when it hears one)
         let (hello, control) = (format!("p2x/{fleet}/robot/{k}/hello"), format!("p2x/{fleet}/robot/{k}/control"));
