@@ -498,3 +498,43 @@ pub fn run(args: &CertsArgs) -> Result<()> {
     println!("robot 1:     {}", files.robot_config(1).display());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn policies(acl: &serde_json::Value) -> Vec<String> {
+        acl["policies"].as_array().unwrap().iter().map(|p| p["id"].as_str().unwrap().to_string()).collect()
+    }
+
+    #[test]
+    fn a_revoked_robot_may_only_say_hello_to_the_coordinator_and_nothing_through_a_router() {
+        let spec = FleetSpec {
+            fleet: "f".into(),
+            robots: vec![1, 2],
+            revoked: vec![3],
+            endpoint: "tls/127.0.0.1:7448".into(),
+            hosts: vec![],
+        };
+        let coordinator = access_control(&spec, false);
+        assert_eq!(policies(&coordinator), ["revoked3", "robot1", "robot2"]);
+        let puts: Vec<&serde_json::Value> = coordinator["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["id"].as_str().unwrap().starts_with("x3") && r["flows"][0] == "ingress")
+            .filter(|r| r["messages"].as_array().unwrap().iter().any(|m| m == "put"))
+            .collect();
+        assert_eq!(puts.len(), 1);
+        assert_eq!(puts[0]["key_exprs"], serde_json::json!(["p2x/f/robot/3/hello"]));
+        assert_eq!(policies(&access_control(&spec, true)), ["coordinator", "robot1", "robot2"]);
+    }
+
+    #[test]
+    fn days_parse_and_bad_ones_are_refused() {
+        assert_eq!(parse_day("2020-02-29").unwrap().unix_timestamp(), 1_582_934_400);
+        for bad in ["2021-02-29", "2020-13-01", "20200101", "2020-1-x", ""] {
+            assert!(parse_day(bad).is_err(), "{bad}");
+        }
+    }
+}
