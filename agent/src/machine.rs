@@ -346,7 +346,7 @@ impl<'a> Agent<'a> {
     fn tick(&mut self, send: &mut Vec<Envelope>, now: Instant) -> Result<bool, AgentError> {
         let (id, cfg) = (self.config.id, &self.config);
         if self.welcomed.is_none() && self.last_hello.is_none_or(|t| now - t >= duration_s(cfg.hello_every_s)) {
-            let hello = Hello { name: cfg.name.clone(), frame: self.frame, at: wire(self.at) };
+            let hello = Hello { name: cfg.name.clone(), frame: self.frame, at: wire(self.at), map_seq: self.tiles.seq };
             send.push(Envelope::new(id, Message::Hello(hello)));
             self.last_hello = Some(now);
         }

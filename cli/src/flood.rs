@@ -35,7 +35,8 @@ pub fn flood(bus: &ZenohBus, fleet: &str, id: RobotId, frame: MapFrame, stop: &A
         counts.messages.fetch_add(1, Ordering::Relaxed);
         counts.bytes.fetch_add(bytes as u64, Ordering::Relaxed);
     };
-    let hello = Hello { name: "flood".into(), frame, at: WireCell { row: frame.height / 2, col: frame.width / 2 } };
+    let hello =
+        Hello { name: "flood".into(), frame, at: WireCell { row: frame.height / 2, col: frame.width / 2 }, map_seq: 0 };
     let _ = bus.send(Route::Uplink(id), &Envelope::new(id, Message::Hello(hello)));
     let tiles_x = frame.width.div_ceil(TILE_CELLS).max(1);
     let tiles_y = frame.height.div_ceil(TILE_CELLS).max(1);

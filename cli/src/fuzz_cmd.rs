@@ -90,7 +90,7 @@ pub fn run(args: &FuzzArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut coordinator = Coordinator::new(cfg, 1, t0);
     for id in 0..ROBOTS {
-        let hello = Hello { name: format!("fuzz{id}"), frame: frame(), at: WireCell { row: 2, col: 2 } };
+        let hello = Hello { name: format!("fuzz{id}"), frame: frame(), at: WireCell { row: 2, col: 2 }, map_seq: 0 };
         coordinator.step(Event::Message(Envelope::new(id, Message::Hello(hello))), t0)?;
     }
     let agent_bus = MemoryBus::new();

@@ -21,5 +21,6 @@ pub mod validate;
 pub mod wire_bytes;
 
 /// Version every wire message carries; peers with another version are refused.
-/// Version 2 added the [`codec::MAGIC`] header bytes and the message bounds.
-pub const PROTOCOL_VERSION: u16 = 2;
+/// Version 2 added the [`codec::MAGIC`] header bytes and the message bounds;
+/// version 3 the map sequence number in `Hello`.
+pub const PROTOCOL_VERSION: u16 = 3;

@@ -58,6 +58,10 @@ pub struct Hello {
     pub frame: MapFrame,
     /// Where the robot stands.
     pub at: WireCell,
+    /// The sequence number of the last map tile it sent (0 for none): a
+    /// restarted robot numbers from 0 again, so the coordinator counts its
+    /// tiles from here.
+    pub map_seq: u64,
 }
 
 /// The coordinator's answer to [`Hello`]: registered.

@@ -231,7 +231,7 @@ mod tests {
             expiry_ms: 0,
         });
         assert!(matches!(check(&goal), Err(Invalid::TooLong { what: "goal route", .. })));
-        let name = Message::Hello(Hello { name: "x".repeat(MAX_TEXT_BYTES + 1), frame: frame(), at });
+        let name = Message::Hello(Hello { name: "x".repeat(MAX_TEXT_BYTES + 1), frame: frame(), at, map_seq: 0 });
         assert_eq!(check(&name).map_err(|e| e.cause()), Err("too_long"));
     }
 }

@@ -57,7 +57,10 @@ fn tile(seq: u64, bytes: usize) -> Message {
 /// drop what is sent in their first moments): the readiness handshake.
 fn handshake(coord_in: &Inbox, robot: &dyn Bus, id: RobotId) {
     let frame = MapFrame { width: 10, height: 10, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
-    let hello = Envelope::new(id, Message::Hello(Hello { name: "r".into(), frame, at: WireCell { row: 1, col: 1 } }));
+    let hello = Envelope::new(
+        id,
+        Message::Hello(Hello { name: "r".into(), frame, at: WireCell { row: 1, col: 1 }, map_seq: 0 }),
+    );
     let t0 = Instant::now();
     loop {
         robot.send(Route::Uplink(id), &hello).unwrap();

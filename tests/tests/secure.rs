@@ -31,7 +31,10 @@ fn frame() -> MapFrame {
 }
 
 fn hello(id: RobotId) -> Envelope {
-    Envelope::new(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame(), at: WireCell { row: 1, col: 1 } }))
+    Envelope::new(
+        id,
+        Message::Hello(Hello { name: format!("r{id}"), frame: frame(), at: WireCell { row: 1, col: 1 }, map_seq: 0 }),
+    )
 }
 
 fn setup(tag: &str) -> Fleet {

@@ -83,7 +83,7 @@ pub(super) fn hostile_peer(
                         origin_y_m: 0.0,
                     },
                 };
-                let hello = Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 0, col: 0 } };
+                let hello = Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 0, col: 0 }, map_seq: 0 };
                 if let Ok(b) = encode(&Envelope::new(id, Message::Hello(hello))) {
                     let _ = peer.put_raw(&robot_key(fleet, id, "hello"), b);
                 }
@@ -120,7 +120,10 @@ fn spoof(fleet: &str, peer: &ZenohBus, rng: &mut FuzzRng, robots: u32, out: &Hos
     let (kind, message) = match rng.below(4) {
         0 => ("map", Message::MapTile(MapTile { seq: 1, tx: 0, ty: 0, packed: pack_cells(&wall).into() })),
         1 => ("bye", Message::Bye),
-        2 => ("hello", Message::Hello(Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 1, col: 1 } })),
+        2 => (
+            "hello",
+            Message::Hello(Hello { name: "chaos-spoof".into(), frame, at: WireCell { row: 1, col: 1 }, map_seq: 0 }),
+        ),
         _ => ("control", Message::Refused(Refused { reason: "chaos-spoof".into() })),
     };
     if let Ok(b) = encode(&Envelope::new(victim, message)) {

@@ -22,7 +22,7 @@ fn frame() -> MapFrame {
 }
 
 fn hello_with(frame: MapFrame) -> Message {
-    Message::Hello(Hello { name: "t".into(), frame, at: WireCell { row: 1, col: 1 } })
+    Message::Hello(Hello { name: "t".into(), frame, at: WireCell { row: 1, col: 1 }, map_seq: 0 })
 }
 
 /// A coordinator on a fresh memory bus; stop it and take its report with [`Fleet::stop`].

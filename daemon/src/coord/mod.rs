@@ -330,12 +330,12 @@ impl Coordinator {
         let Some(r) = self.robots.get_mut(&id) else { return Ok(()) };
         out.push((Route::Downlink(id), Envelope::new(id, Message::Welcome(Welcome { coordinator: self.instance }))));
         if r.resync_sent.is_none_or(|t| now - t > Duration::from_secs(1)) {
+            // new, restarted (numbering from 0 again) or back from a
+            // partition: its tiles are counted from its hello on, and it
+            // sends every tile it holds again after that number
             r.resync_sent = Some(now);
-            r.reset_sequence();
-            r.resync_requested();
-            // what it sent after the last tile in order (everything, for a new robot)
-            let since = r.contiguous_seq();
-            out.push((Route::Downlink(id), Envelope::new(id, Message::ResyncSince(since))));
+            r.restart_sequence(h.map_seq);
+            out.push((Route::Downlink(id), Envelope::new(id, Message::ResyncSince(0))));
         }
         Ok(())
     }

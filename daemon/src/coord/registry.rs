@@ -203,9 +203,18 @@ impl RobotEntry {
         self.contiguous.max(self.reported_seq).max(self.ahead.last().copied().unwrap_or(0))
     }
 
-    /// Forget sequence state (the robot restarts its numbering or resyncs).
-    pub fn reset_sequence(&mut self) {
+    /// The robot said hello with its numbering at `map_seq` and is asked
+    /// for every tile it holds: they come again numbered after `map_seq`, so
+    /// the count starts there (what came before is merged already or is sent
+    /// again). Tiles skipped earlier are recovered once it has reported a map
+    /// past `map_seq` and every tile up to that report arrived, whether the
+    /// process lived on or restarted and numbers from 0 again.
+    pub fn restart_sequence(&mut self, map_seq: u64) {
+        self.contiguous = map_seq;
+        self.reported_seq = map_seq;
+        self.ahead.clear();
         self.gap_since = None;
+        self.resync_from = Some(map_seq);
     }
 
     /// A resync was asked for: every tile the robot has comes again after

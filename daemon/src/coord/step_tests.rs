@@ -41,7 +41,8 @@ impl Clocked {
     /// Robot `id` joins at `at` with `map` (its first tile and a pose that
     /// reports it).
     fn join(&mut self, id: RobotId, map: &Grid, at: WireCell) -> Outputs {
-        let mut out = self.send(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame_of(map), at }));
+        let mut out =
+            self.send(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame_of(map), at, map_seq: 0 }));
         out.send.extend(self.send(id, tile(map, 1)).send);
         out.send.extend(self.send(id, pose(at, 1)).send);
         out
@@ -95,7 +96,12 @@ fn a_robot_that_joins_is_welcomed_and_asked_for_its_whole_map() {
     let mut k = Clocked::new(config());
     let out = k.send(
         1,
-        Message::Hello(Hello { name: "a".into(), frame: frame_of(&corridor(false, false)), at: cell_at(3, 18) }),
+        Message::Hello(Hello {
+            name: "a".into(),
+            frame: frame_of(&corridor(false, false)),
+            at: cell_at(3, 18),
+            map_seq: 0,
+        }),
     );
     let sent = to(&out, 1);
     assert!(matches!(sent[0], Message::Welcome(Welcome { coordinator: 42 })), "{sent:?}");
@@ -103,7 +109,12 @@ fn a_robot_that_joins_is_welcomed_and_asked_for_its_whole_map() {
     // a hello repeated at once is welcomed, not asked again
     let again = k.at(0.1).send(
         1,
-        Message::Hello(Hello { name: "a".into(), frame: frame_of(&corridor(false, false)), at: cell_at(3, 18) }),
+        Message::Hello(Hello {
+            name: "a".into(),
+            frame: frame_of(&corridor(false, false)),
+            at: cell_at(3, 18),
+            map_seq: 0,
+        }),
     );
     assert_eq!(to(&again, 1).len(), 1);
     assert_eq!(k.c.robots.len(), 1);
@@ -161,6 +172,30 @@ fn a_tile_gap_that_stays_open_for_a_second_asks_for_a_resync() {
     k.at(1.5).send(1, tile(&map, 4));
     k.send(1, pose(cell_at(3, 18), 4));
     assert_eq!((k.c.robots[&1].unrecovered(), k.c.robots[&1].recovered()), (0, 1));
+}
+
+#[test]
+fn a_restarted_robot_numbering_from_zero_again_loses_nothing() {
+    let map = corridor(false, false);
+    let mut k = Clocked::new(config());
+    k.join(1, &map, cell_at(3, 18));
+    for seq in 2..=40 {
+        k.at(0.1).send(1, tile(&map, seq));
+    }
+    k.send(1, pose(cell_at(3, 18), 45)); // 41..45 went to nowhere
+    k.at(1.3).tick();
+    assert_eq!(k.c.robots[&1].unrecovered(), 5, "skipped after a second");
+    // killed before it sent them again; the new process says hello with its count
+    let hello = Hello { name: "r1".into(), frame: frame_of(&map), at: cell_at(3, 18), map_seq: 2 };
+    let out = k.at(2.5).send(1, Message::Hello(hello));
+    assert!(to(&out, 1).iter().any(|m| matches!(m, Message::ResyncSince(0))), "asked for all it holds");
+    // all it holds comes after its count, then a pose names the last
+    k.send(1, tile(&map, 3));
+    k.send(1, pose(cell_at(3, 18), 3));
+    let r = &k.c.robots[&1];
+    assert_eq!((r.unrecovered(), r.recovered()), (0, 5), "recovered by the new process's resend");
+    k.at(4.0).tick();
+    assert_eq!(k.c.robots[&1].unrecovered(), 0, "and no gap below its count");
 }
 
 #[test]

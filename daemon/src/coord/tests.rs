@@ -36,7 +36,7 @@ fn frame(width: u32) -> MapFrame {
 }
 
 fn hello(width: u32) -> Message {
-    Message::Hello(Hello { name: "t".into(), frame: frame(width), at: WireCell { row: 1, col: 1 } })
+    Message::Hello(Hello { name: "t".into(), frame: frame(width), at: WireCell { row: 1, col: 1 }, map_seq: 0 })
 }
 
 /// Run a coordinator on `bus` in a thread until `stop` is set.
@@ -293,6 +293,34 @@ fn tiles_skipped_then_resent_by_a_resync_are_not_lost() {
     r.report_seq(545, t0);
     assert_eq!(r.stale_gap(t0 + Duration::from_secs(4)), Some(5));
     assert_eq!(r.summary(true).lost_tiles, 5);
+}
+
+#[test]
+fn a_robot_restarted_during_a_resync_recovers_by_its_hello() {
+    let t0 = std::time::Instant::now();
+    let mut r = entry();
+    for seq in 1..=300 {
+        r.sequence(seq, t0);
+    }
+    // the tiles after 300 were sent to a coordinator that died
+    r.report_seq(315, t0);
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(2)), Some(15));
+    r.resync_requested();
+    // the robot is killed before it sent them again; its new process numbers
+    // from 0, says hello with its count, and sends all it holds after it
+    r.restart_sequence(4);
+    for seq in 5..=40 {
+        assert!(matches!(r.sequence(seq, t0), registry::SeqEvent::InOrder), "{seq}");
+    }
+    assert_eq!(r.unrecovered(), 15, "not until it reports past its hello");
+    r.report_seq(40, t0);
+    assert_eq!((r.unrecovered(), r.recovered()), (0, 15));
+    assert!(r.has_map());
+    // a process that lived on (numbering at 900) is counted from its hello too
+    r.restart_sequence(900);
+    assert!(matches!(r.sequence(901, t0), registry::SeqEvent::InOrder));
+    r.report_seq(901, t0);
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(9)), None, "no gap below its hello");
 }
 
 #[test]

@@ -273,7 +273,7 @@ mod tests {
         let at = WireCell { row: 3, col: 4 };
         let frame = MapFrame { width: 100, height: 70, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
         let messages = vec![
-            Message::Hello(Hello { name: "r7".into(), frame, at }),
+            Message::Hello(Hello { name: "r7".into(), frame, at, map_seq: 0 }),
             Message::Welcome(Welcome { coordinator: 9 }),
             Message::Refused(Refused { reason: "no".into() }),
             Message::ResyncRequest,
@@ -401,8 +401,10 @@ mod tests {
     fn out_of_bounds_messages_are_invalid() {
         let c = Counters::default();
         let frame = MapFrame { width: 0, height: 10, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 };
-        let hello =
-            Envelope::new(1, Message::Hello(Hello { name: "r".into(), frame, at: WireCell { row: 0, col: 0 } }));
+        let hello = Envelope::new(
+            1,
+            Message::Hello(Hello { name: "r".into(), frame, at: WireCell { row: 0, col: 0 }, map_seq: 0 }),
+        );
         assert!(matches!(c.decode(&encode(&hello).unwrap()), Err(DecodeError::Invalid(_))));
         assert_eq!(c.snapshot().invalid, 1);
     }
