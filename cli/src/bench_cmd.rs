@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_sim::bench::{parse_manifest, prepare_scene, run_all, summary_table};
-use p2x_sim::render::render_run;
+use p2x_sim::render::{render_run, run_thumbnail};
 
 use crate::progress::{fmt_duration, ProgressBar};
 
@@ -32,6 +32,11 @@ pub struct BenchArgs {
     /// Write a PNG per run (ground truth, explored map, path) into this folder.
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// Write an HTML report into this folder (`DIR/index.html`: Table II,
+    /// explored area against path length, path per scene, every floor with
+    /// every path; self-contained, no script).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -83,6 +88,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     if let Some(dir) = &args.render {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    if let Some(dir) = &args.report {
+        crate::report::prepare_dir(dir)?;
+    }
+    let thumbnails = std::sync::Mutex::new(crate::report::Thumbnails::new());
     let config = crate::mission_config(args.seed, args.robot_radius)?;
     let bar = ProgressBar::new("bench", scenes.len() * kinds.len());
     let render_errors = std::sync::Mutex::new(Vec::new());
@@ -93,6 +102,21 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             if let Err(e) = render_run(&scene.world.grid, &result.observed, &result.path, &dir.join(name)) {
                 if let Ok(mut v) = render_errors.lock() {
                     v.push(e.to_string());
+                }
+            }
+        }
+        if args.report.is_some() {
+            let pic = run_thumbnail(&scene.world.grid, &result.observed, &result.path, 360);
+            match pic.png() {
+                Ok(png) => {
+                    if let Ok(mut t) = thumbnails.lock() {
+                        t.insert((scene.world.name.clone(), kind.label().to_string()), png);
+                    }
+                }
+                Err(e) => {
+                    if let Ok(mut v) = render_errors.lock() {
+                        v.push(e);
+                    }
                 }
             }
         }
@@ -121,6 +145,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         });
         std::fs::write(path, serde_json::to_string_pretty(&doc)?)
             .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(dir) = &args.report {
+        let thumbnails = thumbnails.into_inner().unwrap_or_default();
+        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let report = crate::report::BenchReport { command, records: &records, kinds: &kinds, thumbnails: &thumbnails };
+        let path = crate::report::write_bench(dir, &report)?;
         println!("wrote {}", path.display());
     }
     let errors = render_errors.into_inner().unwrap_or_default();

@@ -18,6 +18,7 @@ mod model_args;
 mod planning_args;
 mod predict_cmd;
 mod progress;
+mod report;
 mod router_cmd;
 mod segment_cmd;
 mod shell_args;

@@ -259,6 +259,10 @@ pub struct RunRecord {
     pub wall_s: f64,
     /// Goals blacklisted.
     pub blacklisted: usize,
+    /// Explored free area (m²) against path length (m) along the run:
+    /// `[path_m, explored_m2]`, from 0 m to the path's end (at most
+    /// [`crate::mission::CURVE_POINTS`] samples).
+    pub explored_curve: Vec<[f64; 2]>,
 }
 
 impl RunRecord {
@@ -282,6 +286,7 @@ impl RunRecord {
             plan_max_ms: r.plan_max_s() * 1e3,
             wall_s: r.wall_s,
             blacklisted: r.blacklisted,
+            explored_curve: r.explored_curve.clone(),
         }
     }
 }
@@ -355,53 +360,119 @@ fn report_label(kind: StrategyKind, records: &[RunRecord]) -> String {
     }
 }
 
-/// The per-size-class table: mean ± sd path length, mean and minimum
-/// coverage, failures, and the ratios of mean path to the oracle's and to
-/// `tsp`'s (when they ran).
-pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
-    use std::fmt::Write;
-    let mut out = String::new();
-    let labels: Vec<String> = kinds.iter().map(|&k| report_label(k, records)).collect();
-    let width = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0).max(20);
+/// One strategy's line of one size class in the summary.
+#[derive(Debug, Clone)]
+pub struct SummaryRow {
+    /// The strategy.
+    pub strategy: StrategyKind,
+    /// Its label (with `[ground truth, eval only]` where so).
+    pub label: String,
+    /// Runs in the class.
+    pub runs: usize,
+    /// Mean path length (m; NaN without runs).
+    pub mean_path_m: f64,
+    /// Its standard deviation (m).
+    pub sd_path_m: f64,
+    /// Mean coverage.
+    pub coverage_mean: f64,
+    /// Lowest coverage.
+    pub coverage_min: f64,
+    /// Runs that did not complete.
+    pub failures: usize,
+    /// Mean path over the oracle's, when it ran.
+    pub x_oracle: Option<f64>,
+    /// Mean path over `tsp`'s, when it ran.
+    pub x_tsp: Option<f64>,
+    /// Median over runs of each run's median planning time (ms).
+    pub plan_median_ms: f64,
+}
+
+/// The summary of one size class (`None`: every scene).
+#[derive(Debug, Clone)]
+pub struct SummaryClass {
+    /// The class, `None` for all scenes.
+    pub class: Option<SizeClass>,
+    /// Its label ("small", …, "all scenes").
+    pub label: &'static str,
+    /// Scenes in it.
+    pub scenes: usize,
+    /// One row per strategy, in the order asked for.
+    pub rows: Vec<SummaryRow>,
+}
+
+/// The per-size-class summary behind [`summary_table`] and the HTML report;
+/// classes without scenes are left out.
+pub fn summary(records: &[RunRecord], kinds: &[StrategyKind]) -> Vec<SummaryClass> {
+    let mut out = Vec::new();
     for class in [Some(SizeClass::Small), Some(SizeClass::Medium), Some(SizeClass::Large), None] {
         let in_class: Vec<&RunRecord> = records.iter().filter(|r| class.is_none_or(|c| r.size_class == c)).collect();
         let scenes = in_class.iter().map(|r| &r.file).collect::<std::collections::BTreeSet<_>>().len();
         if scenes == 0 {
             continue;
         }
-        let label = class.map_or("all scenes", SizeClass::label);
-        let _ = writeln!(out, "\n{label}: {scenes} scenes");
+        let mean_of = |pick: &dyn Fn(&RunRecord) -> bool| {
+            mean_sd(&in_class.iter().filter(|r| pick(r)).map(|r| r.path_length_m).collect::<Vec<_>>()).0
+        };
+        let oracle_mean = mean_of(&|r| r.oracle);
+        let tsp_mean = mean_of(&|r| r.strategy == StrategyKind::Tsp);
+        let rows = kinds
+            .iter()
+            .map(|&k| {
+                let runs: Vec<&&RunRecord> = in_class.iter().filter(|r| r.strategy == k).collect();
+                let paths: Vec<f64> = runs.iter().map(|r| r.path_length_m).collect();
+                let covs: Vec<f64> = runs.iter().map(|r| r.coverage).collect();
+                let plan: Vec<f64> = runs.iter().map(|r| r.plan_median_ms).collect();
+                let (m, sd) = mean_sd(&paths);
+                let ratio = |base: f64| (base.is_finite() && base > 0.0).then_some(m / base);
+                SummaryRow {
+                    strategy: k,
+                    label: report_label(k, records),
+                    runs: runs.len(),
+                    mean_path_m: m,
+                    sd_path_m: sd,
+                    coverage_mean: mean_sd(&covs).0,
+                    coverage_min: covs.iter().copied().fold(f64::INFINITY, f64::min),
+                    failures: runs.iter().filter(|r| r.outcome != Outcome::Complete).count(),
+                    x_oracle: ratio(oracle_mean),
+                    x_tsp: ratio(tsp_mean),
+                    plan_median_ms: crate::mission::median(&plan),
+                }
+            })
+            .collect();
+        out.push(SummaryClass { class, label: class.map_or("all scenes", SizeClass::label), scenes, rows });
+    }
+    out
+}
+
+/// The per-size-class table: mean ± sd path length, mean and minimum
+/// coverage, failures, and the ratios of mean path to the oracle's and to
+/// `tsp`'s (when they ran).
+pub fn summary_table(records: &[RunRecord], kinds: &[StrategyKind]) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let classes = summary(records, kinds);
+    let width = classes.iter().flat_map(|c| c.rows.iter().map(|r| r.label.chars().count())).max().unwrap_or(0).max(20);
+    for c in &classes {
+        let _ = writeln!(out, "\n{}: {} scenes", c.label, c.scenes);
         let _ = writeln!(
             out,
             "  {:<width$} {:>10} {:>9} {:>9} {:>9} {:>6} {:>9} {:>9} {:>10}",
             "strategy", "path m", "sd", "cov mean", "cov min", "fail", "x oracle", "x tsp", "plan ms"
         );
-        let oracle_mean = mean_sd(&in_class.iter().filter(|r| r.oracle).map(|r| r.path_length_m).collect::<Vec<_>>()).0;
-        let tsp_mean = mean_sd(
-            &in_class.iter().filter(|r| r.strategy == StrategyKind::Tsp).map(|r| r.path_length_m).collect::<Vec<_>>(),
-        )
-        .0;
-        for (&k, label) in kinds.iter().zip(&labels) {
-            let runs: Vec<&&RunRecord> = in_class.iter().filter(|r| r.strategy == k).collect();
-            let paths: Vec<f64> = runs.iter().map(|r| r.path_length_m).collect();
-            let covs: Vec<f64> = runs.iter().map(|r| r.coverage).collect();
-            let plan: Vec<f64> = runs.iter().map(|r| r.plan_median_ms).collect();
-            let (m, sd) = mean_sd(&paths);
-            let fails = runs.iter().filter(|r| r.outcome != Outcome::Complete).count();
-            let ratio =
-                |base: f64| if base.is_finite() && base > 0.0 { format!("{:.3}", m / base) } else { "-".into() };
+        let ratio = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.3}"));
+        for r in &c.rows {
             let _ = writeln!(
                 out,
                 "  {:<width$} {:>10.1} {:>9.1} {:>9.4} {:>9.4} {:>6} {:>9} {:>9} {:>10.2}",
-                label,
-                m,
-                sd,
-                mean_sd(&covs).0,
-                covs.iter().copied().fold(f64::INFINITY, f64::min),
-                fails,
-                ratio(oracle_mean),
-                ratio(tsp_mean),
-                crate::mission::median(&plan)
+                r.label,
+                r.mean_path_m,
+                r.sd_path_m,
+                r.coverage_mean,
+                r.coverage_min,
+                r.failures,
+                ratio(r.x_oracle),
+                ratio(r.x_tsp),
+                r.plan_median_ms
             );
         }
     }

@@ -89,6 +89,69 @@ pub struct MissionResult {
     pub path: Vec<CellPos>,
     /// The robot's final map.
     pub observed: Grid,
+    /// Explored free area (m²) against path length (m), sampled along the
+    /// path: `[path_m, explored_m2]` (see [`ExploredCurve`]).
+    pub explored_curve: Vec<[f64; 2]>,
+}
+
+/// Most samples an [`ExploredCurve`] keeps.
+pub const CURVE_POINTS: usize = 512;
+
+/// Explored free area sampled along a path, every metre at first; when
+/// [`CURVE_POINTS`] samples are reached every other one is dropped and the
+/// spacing doubles, so a long path keeps 256–512 evenly spaced samples. The
+/// first sample is at 0 m and the last at the path's end.
+#[derive(Debug, Clone)]
+pub struct ExploredCurve {
+    resolution_m: f64,
+    step_m: f64,
+    next_m: f64,
+    length_m: f64,
+    at: CellPos,
+    points: Vec<[f64; 2]>,
+}
+
+impl ExploredCurve {
+    /// A curve starting at `start` with `known_free_cells` already seen.
+    pub fn new(resolution_m: f64, start: CellPos, known_free_cells: usize) -> Self {
+        let cell_m2 = resolution_m * resolution_m;
+        Self {
+            resolution_m,
+            step_m: 1.0,
+            next_m: 1.0,
+            length_m: 0.0,
+            at: start,
+            points: vec![[0.0, known_free_cells as f64 * cell_m2]],
+        }
+    }
+
+    /// The robot moved to the neighbouring cell `to` and has seen
+    /// `known_free_cells` free cells in all.
+    pub fn step(&mut self, to: CellPos, known_free_cells: usize) {
+        self.length_m += path_length_m(&[self.at, to], self.resolution_m);
+        self.at = to;
+        if self.length_m >= self.next_m {
+            self.points.push([self.length_m, known_free_cells as f64 * self.resolution_m * self.resolution_m]);
+            self.next_m = self.length_m + self.step_m;
+            if self.points.len() >= CURVE_POINTS {
+                let kept: Vec<[f64; 2]> = self.points.iter().step_by(2).copied().collect();
+                self.points = kept;
+                self.step_m *= 2.0;
+            }
+        }
+    }
+
+    /// The samples, ending at the path's end with `known_free_cells` seen.
+    pub fn finish(mut self, known_free_cells: usize) -> Vec<[f64; 2]> {
+        let end = [self.length_m, known_free_cells as f64 * self.resolution_m * self.resolution_m];
+        if self.points.last() != Some(&end) {
+            if self.points.last().is_some_and(|p| p[0] == end[0]) {
+                self.points.pop();
+            }
+            self.points.push(end);
+        }
+        self.points
+    }
 }
 
 impl MissionResult {
@@ -166,6 +229,7 @@ pub fn run_mission(
     let mut path = vec![start];
     let mut robot = start;
     let mut known = lidar.scan(truth, &mut observed, robot);
+    let mut curve = ExploredCurve::new(res, robot, known);
     let mut blacklist: Vec<BlacklistDisc> = Vec::new();
     let mut plan_times_s = Vec::new();
     let mut decisions = 0usize;
@@ -191,6 +255,7 @@ pub fn run_mission(
             robot = next;
             path.push(next);
             known += lidar.scan(truth, &mut observed, robot);
+            curve.step(robot, known);
             if !is_frontier_with(&observed, goal, config.frontier.ignore_wall_holes) || path.len() > step_cap {
                 break;
             }
@@ -217,6 +282,7 @@ pub fn run_mission(
         blacklisted: blacklist.len(),
         path,
         observed,
+        explored_curve: curve.finish(known),
     }
 }
 
@@ -283,6 +349,32 @@ mod tests {
         let b = run_mission(&truth, CellPos::new(2, 2), &mut FrontierTsp::default(), &cfg, &mut |_| {});
         assert_eq!(a.path, b.path);
         assert_eq!(a.observed, b.observed);
+    }
+
+    #[test]
+    fn the_explored_curve_rises_along_the_path_to_what_was_seen() {
+        let truth = office();
+        let cfg = MissionConfig { lidar: LidarConfig { range_m: 2.0, rays: 360 }, ..Default::default() };
+        let r = run_mission(&truth, CellPos::new(2, 2), &mut Nearest, &cfg, &mut |_| {});
+        let c = &r.explored_curve;
+        assert_eq!(c[0][0], 0.0);
+        assert!((c[c.len() - 1][0] - r.path_length_m).abs() < 1e-6, "{c:?}");
+        assert!(c.windows(2).all(|w| w[1][0] > w[0][0] && w[1][1] >= w[0][1]), "{c:?}");
+        let seen_m2 = r.observed.count(Cell::Free) as f64 * 0.04;
+        assert!((c[c.len() - 1][1] - seen_m2).abs() < 1e-9, "{} vs {seen_m2}", c[c.len() - 1][1]);
+    }
+
+    #[test]
+    fn a_long_curve_keeps_at_most_its_sample_budget() {
+        let mut c = ExploredCurve::new(1.0, CellPos::new(0, 0), 0);
+        for k in 1..=5000u32 {
+            c.step(CellPos::new(0, k), k as usize);
+        }
+        let points = c.finish(5000);
+        assert!(points.len() <= CURVE_POINTS && points.len() >= CURVE_POINTS / 2, "{}", points.len());
+        assert_eq!(points[points.len() - 1], [5000.0, 5000.0]);
+        let gaps: Vec<f64> = points.windows(2).map(|w| w[1][0] - w[0][0]).collect();
+        assert!(gaps.iter().all(|&g| g > 0.0 && g <= 16.0), "{gaps:?}");
     }
 
     #[test]

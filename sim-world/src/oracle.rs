@@ -125,7 +125,8 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
 
     let mut observed = blank_like(truth);
     let mut path = vec![start];
-    lidar.scan(truth, &mut observed, start);
+    let mut known = lidar.scan(truth, &mut observed, start);
+    let mut curve = crate::mission::ExploredCurve::new(res, start, known);
     let mut stamp = vec![0u32; truth.len()];
     let mut footprint = Vec::new();
     for (mark, &v) in order.iter().skip(1).enumerate() {
@@ -141,7 +142,10 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
         // drive towards the viewpoint until what it would show has been seen
         for &cell in &leg[1..] {
             path.push(cell);
-            if lidar.scan(truth, &mut observed, cell) > 0 && all_seen(&observed) {
+            let seen = lidar.scan(truth, &mut observed, cell);
+            known += seen;
+            curve.step(cell, known);
+            if seen > 0 && all_seen(&observed) {
                 break;
             }
         }
@@ -158,6 +162,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
         blacklisted: 0,
         path,
         observed,
+        explored_curve: curve.finish(known),
     }
 }
 

@@ -47,14 +47,20 @@ impl Picture {
 
     /// Write as PNG.
     pub fn save(&self, path: &Path) -> Result<(), RenderError> {
-        let file =
-            std::fs::File::create(path).map_err(|source| RenderError::Io { path: path.to_path_buf(), source })?;
-        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+        let bytes = self.png().map_err(|reason| RenderError::Encode { path: path.to_path_buf(), reason })?;
+        std::fs::write(path, bytes).map_err(|source| RenderError::Io { path: path.to_path_buf(), source })
+    }
+
+    /// Encode as PNG.
+    pub fn png(&self) -> Result<Vec<u8>, String> {
+        let mut out = Vec::new();
+        let mut enc = png::Encoder::new(&mut out, self.width, self.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let bad = |e: png::EncodingError| RenderError::Encode { path: path.to_path_buf(), reason: e.to_string() };
-        let mut writer = enc.write_header().map_err(bad)?;
-        writer.write_image_data(&self.rgb).map_err(bad)
+        let mut writer = enc.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(&self.rgb).map_err(|e| e.to_string())?;
+        writer.finish().map_err(|e| e.to_string())?;
+        Ok(out)
     }
 }
 
@@ -118,10 +124,53 @@ pub fn draw_path(pic: &mut Picture, path: &[CellPos], scale: u32, colour: [u8; 3
 
 /// Ground truth, explored map and path in one picture, written to `path`.
 pub fn render_run(truth: &Grid, observed: &Grid, robot_path: &[CellPos], out: &Path) -> Result<(), RenderError> {
-    let scale = auto_scale(truth, 900);
+    run_picture(truth, observed, robot_path, 900).save(out)
+}
+
+/// Ground truth, explored map and path in one picture about `target_px` on
+/// its long side (at least one pixel a cell).
+pub fn run_picture(truth: &Grid, observed: &Grid, robot_path: &[CellPos], target_px: u32) -> Picture {
+    let scale = auto_scale(truth, target_px);
     let mut pic = render_map(truth, Some(observed), scale);
     draw_path(&mut pic, robot_path, scale, [220, 30, 30]);
-    pic.save(out)
+    pic
+}
+
+/// [`run_picture`] at most `max_px` on its long side: a floor larger than
+/// that is drawn at one pixel a cell and shrunk, each pixel showing the most telling one of its block
+/// (start and end, then the path, seen walls, unseen walls, explored free).
+pub fn run_thumbnail(truth: &Grid, observed: &Grid, robot_path: &[CellPos], max_px: u32) -> Picture {
+    if truth.width().max(truth.height()) <= max_px {
+        return run_picture(truth, observed, robot_path, max_px); // small floors drawn larger
+    }
+    let full = run_picture(truth, observed, robot_path, 1);
+    let k = full.width.max(full.height).div_ceil(max_px.max(1)).max(1);
+    let rank = |c: &[u8]| match c {
+        [0, 170, 0] | [0, 60, 220] => 6,
+        [220, 30, 30] => 5,
+        [0, 0, 0] => 4,
+        [110, 110, 110] => 3,
+        [255, 255, 255] => 2,
+        _ => 1,
+    };
+    let (w, h) = (full.width.div_ceil(k), full.height.div_ceil(k));
+    let mut pic = Picture { width: w, height: h, rgb: vec![0; w as usize * h as usize * 3] };
+    for row in 0..h {
+        for col in 0..w {
+            let mut best: (i32, [u8; 3]) = (0, [0; 3]);
+            for r in row * k..((row + 1) * k).min(full.height) {
+                for c in col * k..((col + 1) * k).min(full.width) {
+                    let i = (r as usize * full.width as usize + c as usize) * 3;
+                    let px = &full.rgb[i..i + 3];
+                    if rank(px) > best.0 {
+                        best = (rank(px), [px[0], px[1], px[2]]);
+                    }
+                }
+            }
+            pic.put(row as i64, col as i64, best.1);
+        }
+    }
+    pic
 }
 
 /// Colour of robot `k` in fleet pictures.
@@ -191,4 +240,25 @@ pub fn render_fleet(
         draw_polyline(&mut pic, trail, scale, robot_colour(k));
     }
     pic.save(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_thumbnail_fits_its_size_and_keeps_the_path() {
+        let row = format!("#{}#", ".".repeat(998));
+        let truth = Grid::from_ascii(&[row.as_str(); 6].join("\n"), 0.2).unwrap();
+        let path: Vec<CellPos> = (1..999).map(|c| CellPos::new(3, c)).collect();
+        let pic = run_thumbnail(&truth, &truth, &path, 300);
+        assert!(pic.width <= 300 && pic.height >= 1, "{}x{}", pic.width, pic.height);
+        let red = pic.rgb.chunks(3).filter(|p| p == &[220, 30, 30]).count();
+        assert!(red * 2 > pic.width as usize, "the path survives the shrink: {red} red pixels");
+        assert!(pic.png().is_ok_and(|png| png.starts_with(b"\x89PNG")));
+        // a small floor is drawn larger, up to the size
+        let small = Grid::from_ascii("#....#\n#....#", 0.2).unwrap();
+        let pic = run_thumbnail(&small, &small, &[CellPos::new(0, 1)], 300);
+        assert!(pic.width > 6 && pic.width <= 300, "{}", pic.width);
+    }
 }

@@ -74,3 +74,42 @@ pub fn wait(child: &mut std::process::Child, limit: std::time::Duration) -> std:
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+/// Debian's headless Chromium, or `$P2X_CHROMIUM`; panics with how to get it.
+pub fn chromium() -> PathBuf {
+    let exe = std::env::var_os("P2X_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| "/usr/bin/chromium".into());
+    assert!(
+        exe.is_file(),
+        "{} is missing: install Debian's chromium (`apt-get install chromium`, as scripts/test.sh does) or set P2X_CHROMIUM",
+        exe.display()
+    );
+    exe
+}
+
+/// A headless-Chromium screenshot of `url` in a `window` (width, height)
+/// after `budget_ms` of the page's (virtual) time; panics when it fails.
+pub fn screenshot(url: &str, out: &std::path::Path, profile: &std::path::Path, window: (u32, u32), budget_ms: u32) {
+    #[allow(clippy::expect_used)]
+    let status = std::process::Command::new(chromium())
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--hide-scrollbars",
+        ])
+        .arg(format!("--window-size={},{}", window.0, window.1))
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--virtual-time-budget={budget_ms}"))
+        .arg(format!("--screenshot={}", out.display()))
+        .arg(url)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .expect("starting chromium");
+    assert!(status.success() && out.is_file(), "chromium failed ({status}) on {url}");
+}

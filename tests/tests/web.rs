@@ -12,43 +12,12 @@
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
-
-fn chromium() -> PathBuf {
-    let exe = std::env::var_os("P2X_CHROMIUM").map(PathBuf::from).unwrap_or_else(|| "/usr/bin/chromium".into());
-    assert!(
-        exe.is_file(),
-        "{} is missing: install Debian's chromium (`apt-get install chromium`, as .ci/run does) or set P2X_CHROMIUM",
-        exe.display()
-    );
-    exe
-}
 
 /// A screenshot of `url` after `budget_ms` of the page's (virtual) time.
 fn screenshot(url: &str, out: &Path, profile: &Path, budget_ms: u32) {
-    let status = Command::new(chromium())
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--hide-scrollbars",
-            "--window-size=1000,700",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(format!("--virtual-time-budget={budget_ms}"))
-        .arg(format!("--screenshot={}", out.display()))
-        .arg(url)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success() && out.is_file(), "chromium failed ({status}) on {url}");
+    p2x_tests::screenshot(url, out, profile, (1000, 700), budget_ms);
 }
 
 /// Pixel counts of a screenshot's map area (left of the side panel, below the bar).
