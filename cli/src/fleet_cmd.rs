@@ -35,7 +35,8 @@ pub struct FleetBenchArgs {
     #[arg(long, default_value = "1,2,4")]
     pub robots: String,
     /// Strategy of every robot (nearest, nbv, tsp, p2-observed, and on one
-    /// prediction per planning pass p2, prebased, p2-tour).
+    /// prediction per planning pass p2, prebased, p2-tour); comma-separated
+    /// for several, each run on every scene and fleet size.
     #[arg(long, default_value = "tsp")]
     pub strategy: String,
     /// Frontiers within this distance (m) of another robot's goal are left to it.
@@ -58,6 +59,10 @@ pub struct FleetBenchArgs {
     /// Write every run to this JSON file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write an HTML report into this folder (`DIR/index.html`: makespan and
+    /// gain against the number of robots, per strategy and per scene).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
     /// in-process (one shared map, no messages: idealised) or coordinator
@@ -75,14 +80,23 @@ pub enum Engine {
     InProcess,
 }
 
+/// One fleet mission as written to JSON and the report.
 #[derive(Debug, Clone, Serialize)]
-struct FleetRun {
-    scene: String,
-    robots: usize,
-    makespan_m: f64,
-    total_m: f64,
-    coverage: f64,
-    complete: bool,
+pub struct FleetRun {
+    /// Scene name.
+    pub scene: String,
+    /// The robots' strategy.
+    pub strategy: StrategyKind,
+    /// Fleet size.
+    pub robots: usize,
+    /// Longest robot path (m).
+    pub makespan_m: f64,
+    /// Sum of the robots' paths (m).
+    pub total_m: f64,
+    /// Explored share of the reachable free area.
+    pub coverage: f64,
+    /// The fleet finished before the cap.
+    pub complete: bool,
 }
 
 /// Run the fleet benchmark.
@@ -96,12 +110,18 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     if sizes.is_empty() {
         bail!("--robots names no fleet size");
     }
-    let kind = StrategyKind::parse(&args.strategy)?;
-    if kind == StrategyKind::Oracle {
+    let kinds = StrategyKind::parse_list(&args.strategy)?;
+    if kinds.is_empty() {
+        bail!("--strategy names no strategy");
+    }
+    if kinds.contains(&StrategyKind::Oracle) {
         bail!("the oracle is evaluation-only and has no fleet mode");
     }
+    if let Some(dir) = &args.report {
+        crate::report::prepare_dir(dir)?;
+    }
     let threads = args.threads.unwrap_or_else(crate::cores);
-    let predictor = if kind.needs_model() { Some(args.model.source(threads)?) } else { None };
+    let predictor = if kinds.iter().any(|k| k.needs_model()) { Some(args.model.source(threads)?) } else { None };
     let options = StrategyOptions { predictor, ..StrategyOptions::default() };
     let rows = parse_manifest(&args.manifest)?;
     let loading = ProgressBar::new("loading", rows.len());
@@ -122,7 +142,12 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         );
     }
     let config = crate::mission_config(args.seed, 0.0)?;
-    let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|s| sizes.iter().map(move |&n| (s, n))).collect();
+    let mut jobs: Vec<(usize, StrategyKind, usize)> = Vec::new();
+    for si in 0..scenes.len() {
+        for &k in &kinds {
+            jobs.extend(sizes.iter().map(|&n| (si, k, n)));
+        }
+    }
     let bar = ProgressBar::new("fleet", jobs.len());
     let next = AtomicUsize::new(0);
     let out = Mutex::new(Vec::new());
@@ -130,7 +155,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     std::thread::scope(|s| {
         for _ in 0..threads.max(1) {
             s.spawn(|| {
-                while let Some(&(si, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
+                while let Some(&(si, kind, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
                     let r = match args.engine {
@@ -140,13 +165,14 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                     let r = match r {
                         Ok(r) => r,
                         Err(e) => {
-                            bar.inc(&format!("{} x{n}: failed: {e:#}", scene.world.name));
+                            bar.inc(&format!("{} {} x{n}: failed: {e:#}", scene.world.name, kind.label()));
                             continue;
                         }
                     };
-                    bar.inc(&format!("{} x{n}: {:.1} m", scene.world.name, r.makespan_m));
+                    bar.inc(&format!("{} {} x{n}: {:.1} m", scene.world.name, kind.label(), r.makespan_m));
                     let run = FleetRun {
                         scene: scene.world.name.clone(),
+                        strategy: kind,
                         robots: n,
                         makespan_m: r.makespan_m,
                         total_m: r.path_m.iter().sum(),
@@ -161,17 +187,25 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         }
     });
     let mut runs = out.into_inner().unwrap_or_else(|e| e.into_inner());
-    runs.sort_by_key(|(si, r)| (*si, r.robots));
+    runs.sort_by_key(|(si, r)| (*si, kinds.iter().position(|&k| k == r.strategy), r.robots));
     let runs: Vec<FleetRun> = runs.into_iter().map(|(_, r)| r).collect();
-    print!("{}", table(&runs, &sizes));
+    let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
+    let label = |kind: StrategyKind| match ground_truth && kind.needs_model() {
+        true => format!("{} [ground truth, eval only]", kind.label()),
+        false => kind.label().to_string(),
+    };
+    for &kind in &kinds {
+        if kinds.len() > 1 {
+            println!("\n{}:", label(kind));
+        }
+        let of_kind: Vec<FleetRun> = runs.iter().filter(|r| r.strategy == kind).cloned().collect();
+        print!("{}", table(&of_kind, &sizes));
+    }
     println!(
         "\n{} runs on {} scenes ({} strategy, claim radius {} m, {} engine), {} threads, wall time {}",
         runs.len(),
         scenes.len(),
-        match options.predictor.as_ref().is_some_and(|p| p.is_ground_truth()) {
-            true => format!("{} [ground truth, eval only]", kind.label()),
-            false => kind.label().to_string(),
-        },
+        kinds.iter().map(|&k| label(k)).collect::<Vec<_>>().join(", "),
         args.claim_radius,
         match args.engine {
             Engine::Coordinator => "coordinator",
@@ -184,6 +218,17 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&runs)?)
             .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
+    }
+    if let Some(dir) = &args.report {
+        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let names: Vec<String> = kinds.iter().map(|&k| label(k)).collect();
+        let report =
+            crate::report::fleet::FleetReport { command, runs: &runs, kinds: &kinds, names: &names, sizes: &sizes };
+        let path = crate::report::fleet::write(dir, &report)?;
+        println!("wrote {}", path.display());
+    }
+    if runs.len() < jobs.len() {
+        bail!("{} of {} fleet runs failed (see above)", jobs.len() - runs.len(), jobs.len());
     }
     if runs.iter().any(|r| !r.complete) {
         bail!("some fleet runs hit the step cap");

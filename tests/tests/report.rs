@@ -135,3 +135,47 @@ fn bad_report_input_is_a_clear_error_before_anything_runs() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(started.elapsed().as_secs() < 20, "refused before the scenes ran");
 }
+
+#[test]
+fn the_fleet_report_shows_the_json_gains() {
+    let dir = p2x_tests::temp_dir("fleet-report");
+    let (report, json) = (dir.join("out"), dir.join("fleet.json"));
+    let out = p2x_tests::p2x()
+        .args(["fleet-bench", "--largest", "2", "--robots", "1,2", "--strategy", "tsp,nearest"])
+        .args(["--engine", "coordinator", "--threads", "2", "--manifest"])
+        .arg(manifest())
+        .arg("--report")
+        .arg(&report)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = runs.as_array().unwrap();
+    assert_eq!(runs.len(), 2 * 2 * 2, "two scenes, two strategies, two fleet sizes");
+    let svgs: Vec<&str> = html.split("<svg").skip(1).map(|s| s.split("</svg>").next().unwrap()).collect();
+    assert_eq!(svgs.len(), 2 + 2, "makespan and gain, one chart a scene");
+    for body in &svgs {
+        roxmltree::Document::parse(&format!("<svg{body}</svg>")).unwrap();
+    }
+    // the mean per-scene gain of each strategy, as the table gives it
+    let gains: Vec<String> =
+        html.split("data-gain=\"").skip(1).map(|s| s.split('"').next().unwrap().to_string()).collect();
+    let expected: Vec<String> = ["tsp", "nearest"]
+        .iter()
+        .map(|strategy| {
+            let span = |scene: &str, n: u64| {
+                runs.iter().find(|r| r["strategy"] == *strategy && r["scene"] == scene && r["robots"] == n).unwrap()
+                    ["makespan_m"]
+                    .as_f64()
+                    .unwrap()
+            };
+            let scenes: std::collections::BTreeSet<&str> = runs.iter().map(|r| r["scene"].as_str().unwrap()).collect();
+            let g = scenes.iter().map(|s| span(s, 1) / span(s, 2)).sum::<f64>() / scenes.len() as f64;
+            format!("{g:.2}")
+        })
+        .collect();
+    assert_eq!(gains, expected);
+}

@@ -12,6 +12,7 @@ use p2x_sim::bench::{summary, RunRecord, SizeClass};
 use p2x_sim::mission::Outcome;
 
 pub mod charts;
+pub mod fleet;
 
 use charts::{Bar, Series};
 
@@ -57,7 +58,7 @@ fn label(kind: StrategyKind, records: &[RunRecord]) -> String {
     }
 }
 
-const STYLE: &str = "body{font-family:sans-serif;margin:24px;color:#222;max-width:1400px}\
+pub(crate) const STYLE: &str = "body{font-family:sans-serif;margin:24px;color:#222;max-width:1400px}\
 table{border-collapse:collapse;margin:8px 0 20px}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}\
 th{background:#f2f2f2}td:first-child,th:first-child{text-align:left}.missing{background:#fde2e2}\
 .grid{display:flex;flex-wrap:wrap;gap:10px}figure{margin:0;border:1px solid #ddd;padding:4px}\
