@@ -82,6 +82,10 @@ pub struct BenchCycleArgs {
     /// Write the stage statistics to this JSON file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Write an HTML report into this folder (`DIR/index.html`: p50 and p99
+    /// per stage, the costliest stages cycle by cycle).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// The model of the predictive strategies.
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
@@ -187,6 +191,9 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let kind = StrategyKind::parse(&args.strategy)?;
     if kind == StrategyKind::Oracle {
         bail!("the oracle is evaluation-only and has no fleet mode");
+    }
+    if let Some(dir) = &args.report {
+        crate::report::prepare_dir(dir)?;
     }
     let search_threads = crate::shared_cores(args.search_threads, 1);
     let options = StrategyOptions {
@@ -419,6 +426,27 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(dir) = &args.report {
+        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let about = format!(
+            "{} ({}×{} cells, {:.0} m²), {} robots, {}: {} cycles, {} decisions",
+            report.floor,
+            report.width_cells,
+            report.height_cells,
+            report.area_m2,
+            report.robots,
+            report.strategy,
+            report.cycles,
+            report.decisions
+        );
+        let stages: Vec<crate::report::perf::StageTimes> = STAGES
+            .iter()
+            .zip(&times)
+            .map(|(stage, v)| crate::report::perf::StageTimes { stage, samples_ms: v })
+            .collect();
+        let path = crate::report::perf::write_cycle(dir, &command, &about, &stages, &totals)?;
+        println!("wrote {}", path.display());
     }
     Ok(())
 }

@@ -55,6 +55,11 @@ pub struct LoadtestArgs {
     /// The daemon's `--robot-budget` (messages and MB a second per robot; `0,0` = none).
     #[arg(long, default_value = "2000,16")]
     pub robot_budget: String,
+    /// Write an HTML report into this folder (`DIR/index.html`: this run's
+    /// latency distributions, and p50 / p99 against agents over every run
+    /// reported into the folder, kept in `DIR/loadtest-runs.json`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
 #[derive(Debug, Serialize)]
@@ -116,6 +121,9 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     }
     if args.flood && args.transport != "zenoh" {
         bail!("--flood needs --transport zenoh (the flooding robot has a network session of its own)");
+    }
+    if let Some(dir) = &args.report {
+        crate::report::prepare_dir(dir)?;
     }
     let mut world_args = args.world.clone();
     if world_args.world.is_none() && world_args.building == "office" {
@@ -281,6 +289,21 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     println!("{}", serde_json::to_string_pretty(&report)?);
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+    }
+    if let Some(dir) = &args.report {
+        let point = crate::report::perf::LoadPoint {
+            agents: report.agents,
+            transport: report.transport.clone(),
+            goal_latency_p50_ms: report.goal_latency_p50_ms,
+            goal_latency_p99_ms: report.goal_latency_p99_ms,
+            cycle_p50_ms: report.cycle_p50_ms,
+            cycle_p99_ms: report.cycle_p99_ms,
+            daemon_peak_rss_mib: report.daemon_peak_rss_mib,
+        };
+        let command = std::env::args().collect::<Vec<_>>().join(" ");
+        let samples = [("goal latency", &latency[..]), ("planning cycle", &cycles[..]), ("decision", &decisions[..])];
+        let path = crate::report::perf::write_load(dir, &command, point, &samples)?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }

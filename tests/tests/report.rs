@@ -179,3 +179,48 @@ fn the_fleet_report_shows_the_json_gains() {
         .collect();
     assert_eq!(gains, expected);
 }
+
+/// Every `<svg>` of `html` parses as XML; how many there are.
+fn parsed_svgs(html: &str) -> usize {
+    let svgs: Vec<&str> = html.split("<svg").skip(1).map(|s| s.split("</svg>").next().unwrap()).collect();
+    for body in &svgs {
+        roxmltree::Document::parse(&format!("<svg{body}</svg>")).unwrap();
+    }
+    svgs.len()
+}
+
+#[test]
+fn the_cycle_and_load_reports_draw_their_runs() {
+    let dir = p2x_tests::temp_dir("perf-report");
+    let (cycle, json) = (dir.join("cycle"), dir.join("cycle.json"));
+    let out = p2x_tests::p2x()
+        .args(["bench-cycle", "--robots", "2", "--cycles", "6", "--report"])
+        .arg(&cycle)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let html = std::fs::read_to_string(cycle.join("index.html")).unwrap();
+    assert_eq!(parsed_svgs(&html), 2, "the stage bars and the cycle by cycle");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let p50 = report["cycle"]["p50_ms"].as_f64().unwrap();
+    assert!(html.contains(&format!("data-stage=\"cycle\" data-p50-ms=\"{p50:.2}\"")), "{p50}: {html}");
+    // two load tests into one folder: both in its table, by agents
+    let load = dir.join("load");
+    for agents in ["4", "2"] {
+        let out = p2x_tests::p2x()
+            .args(["loadtest", "--agents", agents, "--duration", "3", "--report"])
+            .arg(&load)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let html = std::fs::read_to_string(load.join("index.html")).unwrap();
+    assert_eq!(parsed_svgs(&html), 3 + 2, "three distributions, two curves against agents");
+    let runs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(load.join("loadtest-runs.json")).unwrap()).unwrap();
+    assert_eq!(runs.as_array().map(Vec::len), Some(2));
+    let (two, four) = (html.find("<tr><td>2</td>").unwrap(), html.find("<tr><td>4</td>").unwrap());
+    assert!(two < four, "sorted by agents");
+}

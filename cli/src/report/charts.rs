@@ -86,16 +86,28 @@ pub fn lines(title: &str, x_desc: &str, y_desc: &str, series: &[Series], size: (
     Ok(svg)
 }
 
-/// Grouped bars: for each group (a scene, labelled by its number), one bar
-/// per series (a strategy). `values[group][series]`. A missing run leaves
-/// a gap with a red cross at the bottom; a failed run is outlined red.
+/// Grouped bars: for each group (a scene, a stage) one bar per series (a
+/// strategy, a percentile), `values[group][series]`, the groups labelled
+/// by `groups`. A missing value is a red stub at the bottom; a failed run
+/// is outlined red.
 pub fn grouped_bars(
     title: &str,
-    y_desc: &str,
+    axes: (&str, &str),
+    groups: &[String],
     names: &[String],
     values: &[Vec<Bar>],
     size: (u32, u32),
 ) -> Result<String> {
+    let ((x_desc, y_desc), labels) = (axes, groups);
+    let label_of = |x: &f64| -> String {
+        // groups sit on whole numbers; other ticks stay blank
+        let k = x.round();
+        if k >= 0.0 && (x - k).abs() < 1e-6 {
+            labels.get(k as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
     let groups = values.len().max(1);
     let per = names.len().max(1);
     let y_max = values.iter().flatten().filter_map(|b| b.value).filter(|v| v.is_finite()).fold(0.0, f64::max);
@@ -114,17 +126,10 @@ pub fn grouped_bars(
         chart
             .configure_mesh()
             .disable_x_mesh()
-            .x_desc("scene (numbered as in the table below)")
+            .x_desc(x_desc)
             .y_desc(y_desc)
             .x_labels(groups.min(40))
-            .x_label_formatter(&|x| {
-                // groups sit on whole numbers; other ticks stay blank
-                if *x >= 0.0 && (x - x.round()).abs() < 1e-6 {
-                    format!("{}", x.round() as usize + 1)
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&label_of)
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(drawing)?;
@@ -175,7 +180,8 @@ mod tests {
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{svg}");
         assert!(svg.contains("<text") && svg.contains("tsp") && svg.contains("explored"), "{svg}");
         let bars = vec![vec![Bar { value: Some(3.0), failed: false }, Bar { value: None, failed: true }]];
-        let svg = grouped_bars("path", "m", &["tsp".into(), "p2-tour".into()], &bars, (400, 300)).unwrap();
+        let names = ["tsp".to_string(), "p2-tour".to_string()];
+        let svg = grouped_bars("path", ("scene", "m"), &["1".into()], &names, &bars, (400, 300)).unwrap();
         assert!(svg.contains("<rect") && svg.contains("p2-tour"), "{svg}");
     }
 
@@ -183,6 +189,6 @@ mod tests {
     fn empty_or_non_finite_data_draws_an_empty_chart() {
         let s = [Series { name: "x".into(), points: vec![(f64::NAN, 1.0)] }];
         assert!(lines("t", "x", "y", &s, (200, 150)).is_ok());
-        assert!(grouped_bars("t", "y", &[], &[], (200, 150)).is_ok());
+        assert!(grouped_bars("t", ("x", "y"), &[], &[], &[], (200, 150)).is_ok());
     }
 }

@@ -13,6 +13,7 @@ use p2x_sim::mission::Outcome;
 
 pub mod charts;
 pub mod fleet;
+pub mod perf;
 
 use charts::{Bar, Series};
 
@@ -114,7 +115,9 @@ pub fn write_bench(dir: &Path, report: &BenchReport) -> Result<PathBuf> {
         })
         .collect();
     let width = (120 + 26 * scenes.len() * names.len().max(1)).clamp(600, 2400) as u32;
-    html.push_str(&charts::grouped_bars("path length per scene", "path (m)", &names, &bars, (width, 340))?);
+    let numbers: Vec<String> = (1..=scenes.len()).map(|n| n.to_string()).collect();
+    let axes = ("scene (numbered as in the table above)", "path (m)");
+    html.push_str(&charts::grouped_bars("path length per scene", axes, &numbers, &names, &bars, (width, 340))?);
     html.push_str("\n<div class=\"grid\">\n");
     for scene in &scenes {
         let series = report
