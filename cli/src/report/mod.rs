@@ -87,15 +87,9 @@ pub fn write_bench(dir: &Path, report: &BenchReport) -> Result<PathBuf> {
         if runs.is_empty() {
             continue;
         }
-        let series = report
-            .kinds
-            .iter()
-            .zip(&names)
-            .map(|(&k, name)| Series {
-                name: name.clone(),
-                points: mean_share_curve(&runs.iter().copied().filter(|r| r.strategy == k).collect::<Vec<_>>()),
-            })
-            .collect::<Vec<_>>();
+        let series = per_strategy(report.kinds, &names, |k| {
+            mean_share_curve(&runs.iter().copied().filter(|r| r.strategy == k).collect::<Vec<_>>())
+        });
         let scenes_in = runs.iter().map(|r| &r.scene).collect::<std::collections::BTreeSet<_>>().len();
         let title = format!("{} ({scenes_in} scenes)", class.label());
         html.push_str(&charts::lines(&title, "path length (m)", "explored (%)", &series, (460, 320))?);
@@ -120,17 +114,11 @@ pub fn write_bench(dir: &Path, report: &BenchReport) -> Result<PathBuf> {
     html.push_str(&charts::grouped_bars("path length per scene", axes, &numbers, &names, &bars, (width, 340))?);
     html.push_str("\n<div class=\"grid\">\n");
     for scene in &scenes {
-        let series = report
-            .kinds
-            .iter()
-            .zip(&names)
-            .map(|(&k, name)| Series {
-                name: name.clone(),
-                points: find(report.records, scene, k)
-                    .map(|r| r.explored_curve.iter().map(|p| (p[0], p[1])).collect())
-                    .unwrap_or_default(),
-            })
-            .collect::<Vec<_>>();
+        let series = per_strategy(report.kinds, &names, |k| {
+            find(report.records, scene, k)
+                .map(|r| r.explored_curve.iter().map(|p| (p[0], p[1])).collect())
+                .unwrap_or_default()
+        });
         html.push_str(&charts::lines(scene, "path length (m)", "explored (m²)", &series, (340, 240))?);
     }
     html.push_str("</div>\n<h2>Floors and paths</h2>\n<p>Explored free white, unexplored free grey, walls black (grey where unseen), the path red from green to blue.</p>\n");
@@ -148,6 +136,15 @@ fn class_key(class: SizeClass) -> &'static str {
         SizeClass::Medium => "medium",
         SizeClass::Large => "large",
     }
+}
+
+/// One series a strategy, named by `names`, its points from `points`.
+fn per_strategy(
+    kinds: &[StrategyKind],
+    names: &[String],
+    points: impl Fn(StrategyKind) -> Vec<(f64, f64)>,
+) -> Vec<Series> {
+    kinds.iter().zip(names).map(|(&k, name)| Series { name: name.clone(), points: points(k) }).collect()
 }
 
 /// Scene names in the order they first appear.
