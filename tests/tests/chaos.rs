@@ -42,7 +42,7 @@ fn a_mission_survives_kills_pauses_and_a_hostile_peer() {
         if mode == "secure" {
             assert!(r["spoof_attempts"].as_u64().unwrap() > 10, "{r}");
             assert_eq!(r["spoofs_accepted"], 0, "{r}");
-            assert!(faults["spoof_no_certificate"].as_u64().unwrap_or(0) >= 1, "{r}");
+            assert!(faults["hostile_spoof_no_certificate"].as_u64().unwrap_or(0) >= 1, "{r}");
         }
     }
 }
