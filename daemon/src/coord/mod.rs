@@ -334,7 +334,7 @@ impl Coordinator {
             // partition: its tiles are counted from its hello on, and it
             // sends every tile it holds again after that number
             r.resync_sent = Some(now);
-            r.restart_sequence(h.map_seq);
+            r.restart_sequence(h.map_seq, now);
             out.push((Route::Downlink(id), Envelope::new(id, Message::ResyncSince(0))));
         }
         Ok(())

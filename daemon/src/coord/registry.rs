@@ -205,15 +205,27 @@ impl RobotEntry {
 
     /// The robot said hello with its numbering at `map_seq` and is asked
     /// for every tile it holds: they come again numbered after `map_seq`, so
-    /// the count starts there (what came before is merged already or is sent
-    /// again). Tiles skipped earlier are recovered once it has reported a map
-    /// past `map_seq` and every tile up to that report arrived, whether the
-    /// process lived on or restarted and numbers from 0 again.
-    pub fn restart_sequence(&mut self, map_seq: u64) {
+    /// the count starts there. Tiles it sent that never arrived (lost on the
+    /// way, or, for a process that restarted and numbers from 0 again, left
+    /// missing by the old one) are counted as skipped, and recovered once it
+    /// has reported a map past `map_seq` and every tile up to that report
+    /// arrived.
+    pub fn restart_sequence(&mut self, map_seq: u64, now: Instant) {
+        let lived_on = map_seq >= self.contiguous;
+        let top = if lived_on { map_seq } else { self.highest_seq() };
+        let arrived = self.ahead.iter().filter(|&&q| q <= top).count() as u64;
+        self.unrecovered += top.saturating_sub(self.contiguous + arrived);
+        if lived_on {
+            self.ahead.retain(|&q| q > map_seq);
+        } else {
+            self.ahead.clear();
+        }
         self.contiguous = map_seq;
+        while self.ahead.remove(&(self.contiguous + 1)) {
+            self.contiguous += 1;
+        }
         self.reported_seq = map_seq;
-        self.ahead.clear();
-        self.gap_since = None;
+        self.gap_since = if self.ahead.is_empty() { None } else { Some(self.gap_since.unwrap_or(now)) };
         self.resync_from = Some(map_seq);
     }
 

@@ -308,7 +308,7 @@ fn a_robot_restarted_during_a_resync_recovers_by_its_hello() {
     r.resync_requested();
     // the robot is killed before it sent them again; its new process numbers
     // from 0, says hello with its count, and sends all it holds after it
-    r.restart_sequence(4);
+    r.restart_sequence(4, t0);
     for seq in 5..=40 {
         assert!(matches!(r.sequence(seq, t0), registry::SeqEvent::InOrder), "{seq}");
     }
@@ -316,10 +316,13 @@ fn a_robot_restarted_during_a_resync_recovers_by_its_hello() {
     r.report_seq(40, t0);
     assert_eq!((r.unrecovered(), r.recovered()), (0, 15));
     assert!(r.has_map());
-    // a process that lived on (numbering at 900) is counted from its hello too
-    r.restart_sequence(900);
+    // a process that lived on through a partition (numbering at 900): the
+    // tiles it sent meanwhile count as skipped until its resend has come
+    r.restart_sequence(900, t0);
+    assert_eq!(r.unrecovered(), 860);
     assert!(matches!(r.sequence(901, t0), registry::SeqEvent::InOrder));
     r.report_seq(901, t0);
+    assert_eq!((r.unrecovered(), r.recovered()), (0, 875));
     assert_eq!(r.stale_gap(t0 + Duration::from_secs(9)), None, "no gap below its hello");
 }
 
