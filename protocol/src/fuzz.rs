@@ -100,7 +100,12 @@ fn states(r: &mut FuzzRng, n: usize) -> Vec<u8> {
 /// One message of a random kind, with edge-case fields.
 pub fn message(r: &mut FuzzRng) -> Message {
     match r.below(13) {
-        0 => Message::Hello(Hello { name: text(r), frame: frame(r), at: cell(r), map_seq: r.below(1 << 20) }),
+        0 => Message::Hello(Hello {
+            name: text(r),
+            frame: frame(r),
+            at: cell(r),
+            map_seq: if r.below(8) == 0 { u64::MAX - r.below(2) } else { r.below(1 << 20) },
+        }),
         1 => Message::Welcome(Welcome { coordinator: r.u64(4) }),
         2 => Message::Refused(Refused { reason: text(r) }),
         3 => {

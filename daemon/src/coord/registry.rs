@@ -214,19 +214,25 @@ impl RobotEntry {
         let lived_on = map_seq >= self.contiguous;
         let top = if lived_on { map_seq } else { self.highest_seq() };
         let arrived = self.ahead.iter().filter(|&&q| q <= top).count() as u64;
-        self.unrecovered += top.saturating_sub(self.contiguous + arrived);
+        self.unrecovered += top.saturating_sub(self.contiguous.saturating_add(arrived));
         if lived_on {
             self.ahead.retain(|&q| q > map_seq);
         } else {
             self.ahead.clear();
         }
         self.contiguous = map_seq;
-        while self.ahead.remove(&(self.contiguous + 1)) {
-            self.contiguous += 1;
-        }
+        self.advance();
         self.reported_seq = map_seq;
         self.gap_since = if self.ahead.is_empty() { None } else { Some(self.gap_since.unwrap_or(now)) };
         self.resync_from = Some(map_seq);
+    }
+
+    /// Move `contiguous` over the numbers received ahead of it (a robot's
+    /// numbers come from the network: no overflow at `u64::MAX`).
+    fn advance(&mut self) {
+        while let Some(next) = self.contiguous.checked_add(1).filter(|n| self.ahead.remove(n)) {
+            self.contiguous = next;
+        }
     }
 
     /// A resync was asked for: every tile the robot has comes again after
@@ -273,9 +279,7 @@ impl RobotEntry {
         }
         if seq == self.contiguous + 1 {
             self.contiguous = seq;
-            while self.ahead.remove(&(self.contiguous + 1)) {
-                self.contiguous += 1;
-            }
+            self.advance();
             let was_missing = self.gap_since.is_some();
             if self.ahead.is_empty() && self.contiguous >= self.reported_seq {
                 self.gap_since = None;
@@ -298,7 +302,7 @@ impl RobotEntry {
             return None;
         }
         let top = self.ahead.last().copied().unwrap_or(0).max(self.reported_seq);
-        let lost = top.saturating_sub(self.contiguous + self.ahead.len() as u64);
+        let lost = top.saturating_sub(self.contiguous.saturating_add(self.ahead.len() as u64));
         self.contiguous = top;
         self.ahead.clear();
         self.gap_since = None;

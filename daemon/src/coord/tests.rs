@@ -327,6 +327,18 @@ fn a_robot_restarted_during_a_resync_recovers_by_its_hello() {
 }
 
 #[test]
+fn sequence_numbers_at_the_top_of_the_range_do_not_overflow() {
+    let t0 = std::time::Instant::now();
+    let mut r = entry();
+    r.restart_sequence(u64::MAX - 1, t0);
+    assert!(matches!(r.sequence(u64::MAX, t0), registry::SeqEvent::InOrder));
+    r.restart_sequence(u64::MAX, t0);
+    r.report_seq(u64::MAX, t0);
+    assert!(matches!(r.sequence(u64::MAX, t0), registry::SeqEvent::Late));
+    assert_eq!(r.stale_gap(t0 + Duration::from_secs(9)), None);
+}
+
+#[test]
 fn a_rejoining_robot_continues_its_path_and_counters() {
     let mut before = entry();
     before.assign(1, CellPos::new(1, 1));
