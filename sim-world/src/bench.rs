@@ -353,7 +353,7 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
 
 /// A strategy's name in reports: predictive strategies run on the ground
 /// truth are marked as evaluation only, like the oracle.
-fn report_label(kind: StrategyKind, records: &[RunRecord]) -> String {
+pub fn report_label(kind: StrategyKind, records: &[RunRecord]) -> String {
     match records.iter().find(|r| r.strategy == kind) {
         Some(r) if r.ground_truth => format!("{} [ground truth, eval only]", kind.label()),
         _ => kind.label().to_string(),

@@ -19,20 +19,25 @@ fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
     tag[start..].split('"').next()
 }
 
+/// Run `cmd`; panics with its stderr when it fails.
+fn succeeds(cmd: &mut std::process::Command) {
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
 #[test]
 fn the_bench_report_opens_in_chromium_with_the_json_numbers() {
     let dir = p2x_tests::temp_dir("report");
     let (report, json) = (dir.join("out"), dir.join("bench.json"));
-    let out = p2x_tests::p2x()
-        .args(["bench", "--strategy", "tsp,p2-tour", "--threads", "2", "--manifest"])
-        .arg(manifest())
-        .arg("--report")
-        .arg(&report)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    succeeds(
+        p2x_tests::p2x()
+            .args(["bench", "--strategy", "tsp,p2-tour", "--threads", "2", "--manifest"])
+            .arg(manifest())
+            .arg("--report")
+            .arg(&report)
+            .arg("--json")
+            .arg(&json),
+    );
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
     let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let runs = runs["runs"].as_array().unwrap();
@@ -48,12 +53,8 @@ fn the_bench_report_opens_in_chromium_with_the_json_numbers() {
         assert!(!html.contains(fetches), "the page holds {fetches}");
     }
     // every figure is well-formed SVG
-    let svgs: Vec<&str> = html.split("<svg").skip(1).map(|s| s.split("</svg>").next().unwrap()).collect();
-    assert!(svgs.len() >= 3 + 1 + 3, "a curve per class, the bars, a curve per scene: {}", svgs.len());
-    for body in &svgs {
-        let doc = format!("<svg{body}</svg>");
-        roxmltree::Document::parse(&doc).unwrap_or_else(|e| panic!("an SVG does not parse: {e}"));
-    }
+    let svgs = parsed_svgs(&html);
+    assert!(svgs >= 3 + 1 + 3, "a curve per class, the bars, a curve per scene: {svgs}");
     // Table II: each cell's mean path is the JSON's mean of that class
     let mut cells = 0;
     for tag in html.split("<td").skip(1).map(|t| t.split('>').next().unwrap()) {
@@ -140,26 +141,21 @@ fn bad_report_input_is_a_clear_error_before_anything_runs() {
 fn the_fleet_report_shows_the_json_gains() {
     let dir = p2x_tests::temp_dir("fleet-report");
     let (report, json) = (dir.join("out"), dir.join("fleet.json"));
-    let out = p2x_tests::p2x()
-        .args(["fleet-bench", "--largest", "2", "--robots", "1,2", "--strategy", "tsp,nearest"])
-        .args(["--engine", "coordinator", "--threads", "2", "--manifest"])
-        .arg(manifest())
-        .arg("--report")
-        .arg(&report)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    succeeds(
+        p2x_tests::p2x()
+            .args(["fleet-bench", "--largest", "2", "--robots", "1,2", "--strategy", "tsp,nearest"])
+            .args(["--engine", "coordinator", "--threads", "2", "--manifest"])
+            .arg(manifest())
+            .arg("--report")
+            .arg(&report)
+            .arg("--json")
+            .arg(&json),
+    );
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
     let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let runs = runs.as_array().unwrap();
     assert_eq!(runs.len(), 2 * 2 * 2, "two scenes, two strategies, two fleet sizes");
-    let svgs: Vec<&str> = html.split("<svg").skip(1).map(|s| s.split("</svg>").next().unwrap()).collect();
-    assert_eq!(svgs.len(), 2 + 2, "makespan and gain, one chart a scene");
-    for body in &svgs {
-        roxmltree::Document::parse(&format!("<svg{body}</svg>")).unwrap();
-    }
+    assert_eq!(parsed_svgs(&html), 2 + 2, "makespan and gain, one chart a scene");
     // the mean per-scene gain of each strategy, as the table gives it
     let gains: Vec<String> =
         html.split("data-gain=\"").skip(1).map(|s| s.split('"').next().unwrap().to_string()).collect();
@@ -184,7 +180,8 @@ fn the_fleet_report_shows_the_json_gains() {
 fn parsed_svgs(html: &str) -> usize {
     let svgs: Vec<&str> = html.split("<svg").skip(1).map(|s| s.split("</svg>").next().unwrap()).collect();
     for body in &svgs {
-        roxmltree::Document::parse(&format!("<svg{body}</svg>")).unwrap();
+        let doc = format!("<svg{body}</svg>");
+        roxmltree::Document::parse(&doc).unwrap_or_else(|e| panic!("an SVG does not parse: {e}"));
     }
     svgs.len()
 }
@@ -193,14 +190,13 @@ fn parsed_svgs(html: &str) -> usize {
 fn the_cycle_and_load_reports_draw_their_runs() {
     let dir = p2x_tests::temp_dir("perf-report");
     let (cycle, json) = (dir.join("cycle"), dir.join("cycle.json"));
-    let out = p2x_tests::p2x()
-        .args(["bench-cycle", "--robots", "2", "--cycles", "6", "--report"])
-        .arg(&cycle)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    succeeds(
+        p2x_tests::p2x()
+            .args(["bench-cycle", "--robots", "2", "--cycles", "6", "--report"])
+            .arg(&cycle)
+            .arg("--json")
+            .arg(&json),
+    );
     let html = std::fs::read_to_string(cycle.join("index.html")).unwrap();
     assert_eq!(parsed_svgs(&html), 2, "the stage bars and the cycle by cycle");
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -209,12 +205,7 @@ fn the_cycle_and_load_reports_draw_their_runs() {
     // two load tests into one folder: both in its table, by agents
     let load = dir.join("load");
     for agents in ["4", "2"] {
-        let out = p2x_tests::p2x()
-            .args(["loadtest", "--agents", agents, "--duration", "3", "--report"])
-            .arg(&load)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        succeeds(p2x_tests::p2x().args(["loadtest", "--agents", agents, "--duration", "3", "--report"]).arg(&load));
     }
     let html = std::fs::read_to_string(load.join("index.html")).unwrap();
     assert_eq!(parsed_svgs(&html), 3 + 2, "three distributions, two curves against agents");

@@ -45,6 +45,22 @@ fn drawing<E: std::fmt::Display>(e: E) -> anyhow::Error {
 /// A chart of ours: SVG, metres or milliseconds on both axes.
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// A titled chart on `root` over `x` and `0..y_max`, room left for the axes' labels.
+fn frame<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    x: std::ops::Range<f64>,
+    y_max: f64,
+) -> Result<Chart<'a, 'b>> {
+    ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 15))
+        .margin(8)
+        .x_label_area_size(34)
+        .y_label_area_size(52)
+        .build_cartesian_2d(x, 0f64..y_max)
+        .map_err(drawing)
+}
+
 /// The series' legend at `at`, on a light box.
 fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, at: SeriesLabelPosition) -> Result<()> {
     chart
@@ -66,13 +82,7 @@ pub fn lines(title: &str, x_desc: &str, y_desc: &str, series: &[Series], size: (
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(drawing)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 15))
-            .margin(8)
-            .x_label_area_size(34)
-            .y_label_area_size(52)
-            .build_cartesian_2d(0f64..x_max, 0f64..y_max)
-            .map_err(drawing)?;
+        let mut chart = frame(&root, title, 0f64..x_max, y_max)?;
         chart
             .configure_mesh()
             .x_desc(x_desc)
@@ -125,13 +135,7 @@ pub fn grouped_bars(
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(drawing)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 15))
-            .margin(8)
-            .x_label_area_size(34)
-            .y_label_area_size(52)
-            .build_cartesian_2d(-0.5f64..groups as f64 - 0.5, 0f64..y_max)
-            .map_err(drawing)?;
+        let mut chart = frame(&root, title, -0.5f64..groups as f64 - 0.5, y_max)?;
         chart
             .configure_mesh()
             .disable_x_mesh()

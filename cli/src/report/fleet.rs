@@ -27,13 +27,7 @@ pub struct FleetReport<'a> {
 
 impl FleetReport<'_> {
     fn scenes(&self) -> Vec<String> {
-        let mut out: Vec<String> = Vec::new();
-        for r in self.runs {
-            if !out.contains(&r.scene) {
-                out.push(r.scene.clone());
-            }
-        }
-        out
+        super::first_seen(self.runs.iter().map(|r| r.scene.as_str()))
     }
 
     fn makespan(&self, scene: &str, kind: StrategyKind, robots: usize) -> Option<&FleetRun> {

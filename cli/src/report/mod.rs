@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use p2x_core::explore::registry::StrategyKind;
-use p2x_sim::bench::{summary, RunRecord, SizeClass};
+use p2x_sim::bench::{report_label, summary, RunRecord, SizeClass};
 use p2x_sim::mission::Outcome;
 
 pub mod charts;
@@ -47,16 +47,20 @@ pub fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// The strategy's name as the bench JSON writes it (`p2_tour`).
-fn json_name(kind: StrategyKind) -> String {
-    serde_json::to_value(kind).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_else(|| kind.label().into())
+/// A value's name as the bench JSON writes it (`p2_tour`, `small`).
+fn json_name(value: impl serde::Serialize) -> String {
+    serde_json::to_value(value).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
 }
 
-fn label(kind: StrategyKind, records: &[RunRecord]) -> String {
-    match records.iter().find(|r| r.strategy == kind) {
-        Some(r) if r.ground_truth => format!("{} [ground truth]", kind.label()),
-        _ => kind.label().to_string(),
+/// Names in the order they first appear, each once.
+pub(crate) fn first_seen<'a>(names: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for name in names {
+        if !out.iter().any(|n| n == name) {
+            out.push(name.to_string());
+        }
     }
+    out
 }
 
 pub(crate) const STYLE: &str = "body{font-family:sans-serif;margin:24px;color:#222;max-width:1400px}\
@@ -77,10 +81,10 @@ pub fn write_bench(dir: &Path, report: &BenchReport) -> Result<PathBuf> {
          <style>{STYLE}</style></head><body>\n<h1>p2x bench</h1>\n<p><code>{}</code></p>\n",
         escape(&report.command)
     );
-    let scenes = scene_order(report.records);
+    let scenes = first_seen(report.records.iter().map(|r| r.scene.as_str()));
     let _ = writeln!(html, "<p>{} runs on {} scenes.</p>", report.records.len(), scenes.len());
-    table(&mut html, report);
-    let names: Vec<String> = report.kinds.iter().map(|&k| label(k, report.records)).collect();
+    table(&mut html, report, &scenes);
+    let names: Vec<String> = report.kinds.iter().map(|&k| report_label(k, report.records)).collect();
     html.push_str("<h2>Explored area against path length</h2>\n<p>Mean over the scenes of each size class of the share of the reachable free area explored; a finished run keeps its final share.</p>\n<div class=\"grid\">\n");
     for class in [SizeClass::Small, SizeClass::Medium, SizeClass::Large] {
         let runs: Vec<&RunRecord> = report.records.iter().filter(|r| r.size_class == class).collect();
@@ -129,15 +133,6 @@ pub fn write_bench(dir: &Path, report: &BenchReport) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// A size class as the bench JSON names it (`small`, `medium`, `large`).
-fn class_key(class: SizeClass) -> &'static str {
-    match class {
-        SizeClass::Small => "small",
-        SizeClass::Medium => "medium",
-        SizeClass::Large => "large",
-    }
-}
-
 /// One series a strategy, named by `names`, its points from `points`.
 fn per_strategy(
     kinds: &[StrategyKind],
@@ -145,17 +140,6 @@ fn per_strategy(
     points: impl Fn(StrategyKind) -> Vec<(f64, f64)>,
 ) -> Vec<Series> {
     kinds.iter().zip(names).map(|(&k, name)| Series { name: name.clone(), points: points(k) }).collect()
-}
-
-/// Scene names in the order they first appear.
-fn scene_order(records: &[RunRecord]) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for r in records {
-        if !out.contains(&r.scene) {
-            out.push(r.scene.clone());
-        }
-    }
-    out
 }
 
 fn find<'a>(records: &'a [RunRecord], scene: &str, kind: StrategyKind) -> Option<&'a RunRecord> {
@@ -166,7 +150,7 @@ fn find<'a>(records: &'a [RunRecord], scene: &str, kind: StrategyKind) -> Option
 /// carries its numbers as `data-` attributes (for scripts and the tests;
 /// `data-strategy` and `data-class` as the bench JSON names them, `all` for
 /// every scene).
-fn table(html: &mut String, report: &BenchReport) {
+fn table(html: &mut String, report: &BenchReport, scenes: &[String]) {
     let classes = summary(report.records, report.kinds);
     html.push_str("<h2>Table II</h2>\n<p>Mean path (m) · ratio to <code>tsp</code> · ratio to the oracle, per size class of reachable free area; coverage is the lowest of the class.</p>\n<table id=\"table-ii\"><tr><th>strategy</th>");
     for c in &classes {
@@ -174,7 +158,7 @@ fn table(html: &mut String, report: &BenchReport) {
     }
     html.push_str("</tr>\n");
     for (k, &kind) in report.kinds.iter().enumerate() {
-        let _ = write!(html, "<tr><td>{}</td>", escape(&label(kind, report.records)));
+        let _ = write!(html, "<tr><td>{}</td>", escape(&report_label(kind, report.records)));
         for c in &classes {
             let Some(row) = c.rows.get(k) else { continue };
             let ratio = |v: Option<f64>| v.map_or_else(|| "–".to_string(), |v| format!("{v:.3}"));
@@ -184,7 +168,7 @@ fn table(html: &mut String, report: &BenchReport) {
                 "<td{} data-strategy=\"{}\" data-class=\"{}\" data-runs=\"{}\" data-failures=\"{}\" data-mean-path-m=\"{:.1}\" data-coverage-min=\"{:.4}\">",
                 if missing { " class=\"missing\"" } else { "" },
                 json_name(kind),
-                c.class.map_or("all", class_key),
+                c.class.map_or_else(|| "all".to_string(), json_name),
                 row.runs,
                 row.failures,
                 row.mean_path_m,
@@ -214,10 +198,10 @@ fn table(html: &mut String, report: &BenchReport) {
     }
     html.push_str("</table>\n<table id=\"scenes\"><tr><th>#</th><th>scene</th><th>class</th><th>reachable m²</th>");
     for &kind in report.kinds {
-        let _ = write!(html, "<th>{} path m</th>", escape(&label(kind, report.records)));
+        let _ = write!(html, "<th>{} path m</th>", escape(&report_label(kind, report.records)));
     }
     html.push_str("</tr>\n");
-    for (n, scene) in scene_order(report.records).iter().enumerate() {
+    for (n, scene) in scenes.iter().enumerate() {
         let Some(first) = report.records.iter().find(|r| &r.scene == scene) else { continue };
         let _ = write!(
             html,

@@ -9,6 +9,7 @@ use anyhow::{bail, Context, Result};
 
 use super::charts::{self, Bar, Series};
 use super::{escape, STYLE};
+use crate::explore_cmd::percentile;
 
 /// One stage of the planning cycle: its name and its time in every cycle (ms).
 pub struct StageTimes<'a> {
@@ -32,16 +33,6 @@ fn save(dir: &Path, mut html: String) -> Result<PathBuf> {
     let path = dir.join("index.html");
     std::fs::write(&path, html).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
-}
-
-/// The `q` quantile of `v` (0 for none).
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if s.is_empty() {
-        return 0.0;
-    }
-    s.sort_by(f64::total_cmp);
-    s[((s.len() - 1) as f64 * q).round() as usize]
 }
 
 /// The share (%) of samples at or below each value, at most 300 points.
@@ -75,7 +66,7 @@ pub fn write_cycle(
     let all = stages.iter().map(|s| (s.stage, s.samples_ms)).chain([("cycle", totals_ms)]);
     for (stage, v) in all.clone() {
         let max = v.iter().copied().fold(0.0, f64::max);
-        let (p50, p99) = (quantile(v, 0.5), quantile(v, 0.99));
+        let (p50, p99) = (percentile(v, 0.5), percentile(v, 0.99));
         let _ = writeln!(
             html,
             "<tr><td>{}</td><td data-stage=\"{0}\" data-p50-ms=\"{p50:.2}\">{p50:.2}</td><td>{p99:.2}</td><td>{max:.2}</td></tr>",
@@ -86,7 +77,7 @@ pub fn write_cycle(
     let groups: Vec<String> = all.clone().map(|(s, _)| s.to_string()).collect();
     let values: Vec<Vec<Bar>> = all
         .map(|(_, v)| {
-            [0.5, 0.99].iter().map(|&q| Bar { value: Some(quantile(v, q)), failed: false }).collect::<Vec<_>>()
+            [0.5, 0.99].iter().map(|&q| Bar { value: Some(percentile(v, q)), failed: false }).collect::<Vec<_>>()
         })
         .collect();
     let names = ["p50".to_string(), "p99".to_string()];
@@ -143,7 +134,7 @@ pub fn write_load(dir: &Path, command: &str, point: LoadPoint, samples: &[(&str,
     html.push_str("<h2>This run</h2>\n<div class=\"grid\">\n");
     for (name, v) in samples {
         let title =
-            format!("{name}: {} samples, p50 {:.1} ms, p99 {:.1} ms", v.len(), quantile(v, 0.5), quantile(v, 0.99));
+            format!("{name}: {} samples, p50 {:.1} ms, p99 {:.1} ms", v.len(), percentile(v, 0.5), percentile(v, 0.99));
         html.push_str(&charts::lines(
             &title,
             "ms",
