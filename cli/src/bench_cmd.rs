@@ -72,6 +72,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         lambda: args.lambda,
         predictor: if kinds.iter().any(|k| k.needs_model()) { Some(args.model.source(threads)?) } else { None },
         search_threads: crate::shared_cores(args.search_threads, threads),
+        ..Default::default()
     };
     let rows = parse_manifest(&args.manifest)?;
     if rows.is_empty() {

@@ -200,6 +200,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         lambda: 0.08,
         predictor: if kind.needs_model() { Some(args.model.source(1)?) } else { None },
         search_threads,
+        ..Default::default()
     };
     let world = floor(args)?;
     let truth = &world.grid;

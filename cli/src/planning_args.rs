@@ -55,6 +55,7 @@ impl PlanningArgs {
             lambda: self.lambda,
             predictor,
             search_threads: crate::shared_cores(self.search_threads, 1),
+            ..Default::default()
         })
     }
 

@@ -263,6 +263,9 @@ pub struct RunRecord {
     /// `[path_m, explored_m2]`, from 0 m to the path's end (at most
     /// [`crate::mission::CURVE_POINTS`] samples).
     pub explored_curve: Vec<[f64; 2]>,
+    /// Why each decision's goal ended (plans: reached, seen, blocked,
+    /// unknown; cluster goals: cleared).
+    pub replans: crate::mission::Replans,
 }
 
 impl RunRecord {
@@ -287,6 +290,7 @@ impl RunRecord {
             wall_s: r.wall_s,
             blacklisted: r.blacklisted,
             explored_curve: r.explored_curve.clone(),
+            replans: r.replans,
         }
     }
 }

@@ -6,13 +6,21 @@
 //! it). The mission ends when no reachable frontier is left. Goals that are
 //! reached but stay frontiers are blacklisted with a radius, and a step cap
 //! ends a run that still goes wrong (reported, never hidden).
+//!
+//! A strategy that plans beyond the frontier gives a [`Viewpoint`] plan
+//! instead: the robot follows its route through cells *as they are observed
+//! free* ([`follow_plan`]), and decides again when the viewpoint is reached,
+//! when everything it was for has been seen, or at once when the next cell
+//! of the route is still unknown or turns out blocked ([`Replans`] counts
+//! each cause). A plan whose first step cannot be taken is driven as its
+//! cluster goal instead, so every decision moves the robot or clears a goal.
 
 use std::time::Instant;
 
 use p2x_core::fleet::{plan_robot, PlanOutcome, PlanParams};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::plan::{BlacklistDisc, FrontierParams, Strategy};
+use p2x_core::plan::{BlacklistDisc, FrontierParams, Strategy, Viewpoint};
 use p2x_core::{Cell, CellPos, Grid};
 use serde::Serialize;
 
@@ -92,6 +100,81 @@ pub struct MissionResult {
     /// Explored free area (m²) against path length (m), sampled along the
     /// path: `[path_m, explored_m2]` (see [`ExploredCurve`]).
     pub explored_curve: Vec<[f64; 2]>,
+    /// Why each decision's goal ended.
+    pub replans: Replans,
+}
+
+/// Why goals ended, one count per decision that moved on: the reasons a
+/// [`Viewpoint`] plan ends, and `cleared` for a cluster goal that stopped
+/// being a frontier (or was reached).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Replans {
+    /// The plan's viewpoint was reached.
+    pub reached: u64,
+    /// Everything the viewpoint was for had been seen on the way.
+    pub seen: u64,
+    /// The next cell of the route was observed not free.
+    pub blocked: u64,
+    /// The next cell of the route was still unknown.
+    pub unknown: u64,
+    /// A cluster goal stopped being a frontier.
+    pub cleared: u64,
+}
+
+impl Replans {
+    /// Add `other`'s counts.
+    pub fn add(&mut self, other: &Replans) {
+        self.reached += other.reached;
+        self.seen += other.seen;
+        self.blocked += other.blocked;
+        self.unknown += other.unknown;
+        self.cleared += other.cleared;
+    }
+}
+
+/// How following a [`Viewpoint`] plan ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanEnd {
+    /// At the viewpoint.
+    Reached,
+    /// Every target observed on the way.
+    Seen,
+    /// The next cell is observed occupied.
+    Blocked,
+    /// The next cell is not observed yet.
+    Unknown,
+    /// The step budget ran out.
+    Budget,
+}
+
+/// Follow `plan`'s route from its first cell (the robot's), stepping onto a
+/// cell only when `observed` shows it free, calling `step` after every move
+/// (which moves the robot and updates `observed`) until the plan ends, at
+/// most `budget` moves. Returns how it ended and the moves made.
+pub fn follow_plan(
+    plan: &Viewpoint,
+    observed: &mut Grid,
+    budget: usize,
+    step: &mut dyn FnMut(CellPos, &mut Grid),
+) -> (PlanEnd, usize) {
+    let seen = |observed: &Grid| plan.targets.iter().all(|&i| observed.cells().get(i as usize) != Some(&Cell::Unknown));
+    let mut moves = 0;
+    for &next in plan.route.iter().skip(1) {
+        if moves >= budget {
+            return (PlanEnd::Budget, moves);
+        }
+        match observed.get(next) {
+            Some(Cell::Free) => {}
+            Some(Cell::Unknown) => return (PlanEnd::Unknown, moves),
+            _ => return (PlanEnd::Blocked, moves),
+        }
+        step(next, observed);
+        moves += 1;
+        if seen(observed) {
+            return (PlanEnd::Seen, moves);
+        }
+    }
+    (PlanEnd::Reached, moves)
 }
 
 /// Most samples an [`ExploredCurve`] keeps.
@@ -233,6 +316,7 @@ pub fn run_mission(
     let mut blacklist: Vec<BlacklistDisc> = Vec::new();
     let mut plan_times_s = Vec::new();
     let mut decisions = 0usize;
+    let mut replans = Replans::default();
     let outcome = loop {
         if path.len() > step_cap {
             break Outcome::StepCap;
@@ -242,8 +326,8 @@ pub fn run_mission(
         let outcome = plan_robot(&observed, robot, &[], &blacklist, strategy, &config.plan_params(), seed);
         plan_times_s.push(tp.elapsed().as_secs_f64());
         decisions += 1;
-        let (goal, route) = match outcome {
-            PlanOutcome::Goal(choice) => (choice.target, choice.route),
+        let (goal, route, viewpoint) = match outcome {
+            PlanOutcome::Goal(choice) => (choice.target, choice.route, choice.viewpoint),
             PlanOutcome::NoPath(target) => {
                 // chosen but no path: should not happen, never loop on it
                 blacklist.push(BlacklistDisc { centre: target, radius_cells: config.blacklist_radius_m / res });
@@ -251,17 +335,35 @@ pub fn run_mission(
             }
             PlanOutcome::Done => break Outcome::Complete,
         };
-        for &next in &route[1..] {
-            robot = next;
-            path.push(next);
-            known += lidar.scan(truth, &mut observed, robot);
-            curve.step(robot, known);
-            if !is_frontier_with(&observed, goal, config.frontier.ignore_wall_holes) || path.len() > step_cap {
-                break;
-            }
-        }
-        if is_frontier_with(&observed, goal, config.frontier.ignore_wall_holes) && robot == goal {
-            blacklist.push(BlacklistDisc { centre: goal, radius_cells: config.blacklist_radius_m / res });
+        // a plan beyond the frontier, through cells as they are observed free
+        // (on the map itself: a grown map is not what the plan was made on)
+        let followed = viewpoint.filter(|_| config.robot_radius_m <= 0.0).map(|plan| {
+            let budget = (step_cap + 1).saturating_sub(path.len());
+            follow_plan(&plan, &mut observed, budget, &mut |next, observed| {
+                robot = next;
+                path.push(next);
+                known += lidar.scan(truth, observed, robot);
+                curve.step(robot, known);
+            })
+        });
+        *match followed.map(|(end, _)| end) {
+            Some(PlanEnd::Reached) => &mut replans.reached,
+            Some(PlanEnd::Seen) => &mut replans.seen,
+            Some(PlanEnd::Blocked) => &mut replans.blocked,
+            Some(PlanEnd::Unknown) => &mut replans.unknown,
+            Some(PlanEnd::Budget) | None => &mut replans.cleared,
+        } += 1;
+        if followed.is_none_or(|(_, moves)| moves == 0) {
+            // a cluster goal, or a plan that could not take one step: drive to the cluster
+            let mut state = DriveState {
+                robot: &mut robot,
+                path: &mut path,
+                known: &mut known,
+                curve: &mut curve,
+                observed: &mut observed,
+                blacklist: &mut blacklist,
+            };
+            drive_to_cluster(&mut state, truth, &lidar, goal, &route, config, step_cap);
         }
         progress(Progress {
             decisions,
@@ -283,6 +385,45 @@ pub fn run_mission(
         path,
         observed,
         explored_curve: curve.finish(known),
+        replans,
+    }
+}
+
+/// What driving to a goal moves and updates.
+struct DriveState<'a> {
+    robot: &'a mut CellPos,
+    path: &'a mut Vec<CellPos>,
+    known: &'a mut usize,
+    curve: &'a mut ExploredCurve,
+    observed: &'a mut Grid,
+    blacklist: &'a mut Vec<BlacklistDisc>,
+}
+
+/// Drive along `route` to the cluster goal `goal` until it stops being a
+/// frontier (or the step cap); a goal reached that stays a frontier is
+/// blacklisted.
+fn drive_to_cluster(
+    s: &mut DriveState<'_>,
+    truth: &Grid,
+    lidar: &Lidar,
+    goal: CellPos,
+    route: &[CellPos],
+    config: &MissionConfig,
+    step_cap: usize,
+) {
+    let ignore = config.frontier.ignore_wall_holes;
+    for &next in route.iter().skip(1) {
+        *s.robot = next;
+        s.path.push(next);
+        *s.known += lidar.scan(truth, s.observed, next);
+        s.curve.step(next, *s.known);
+        if !is_frontier_with(s.observed, goal, ignore) || s.path.len() > step_cap {
+            break;
+        }
+    }
+    if is_frontier_with(s.observed, goal, ignore) && *s.robot == goal {
+        s.blacklist
+            .push(BlacklistDisc { centre: goal, radius_cells: config.blacklist_radius_m / truth.resolution_m() });
     }
 }
 
@@ -375,6 +516,113 @@ mod tests {
         assert_eq!(points[points.len() - 1], [5000.0, 5000.0]);
         let gaps: Vec<f64> = points.windows(2).map(|w| w[1][0] - w[0][0]).collect();
         assert!(gaps.iter().all(|&g| g > 0.0 && g <= 16.0), "{gaps:?}");
+    }
+
+    proptest::proptest! {
+        /// On random worlds with random plans (routes through any cells,
+        /// random targets), the robot steps only onto neighbouring cells its
+        /// map shows free at that moment, and the plan ends for the reason
+        /// it gives.
+        #[test]
+        fn a_plan_is_followed_only_through_cells_observed_free(seed in 0u64..1_000_000) {
+            let mut rng = p2x_core::rng::SplitMix64::new(seed);
+            let (w, h) = (24u32, 18u32);
+            let cells = (0..w * h).map(|_| if rng.below(4) == 0 { Cell::Occupied } else { Cell::Free }).collect();
+            let mut truth = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let start = CellPos::new(9, 12);
+            truth.set(start, Cell::Free);
+            let lidar = Lidar::new(LidarConfig { range_m: 1.0 + rng.unit_f64() * 2.0, rays: 90 }, 0.2);
+            let mut observed = blank_like(&truth);
+            lidar.scan(&truth, &mut observed, start);
+            let mut route = vec![start];
+            for _ in 0..rng.below(40) {
+                let p = route[route.len() - 1];
+                let (dr, dc) = p2x_core::grid::NEIGHBOURS_8[rng.below(8) as usize];
+                let (r, c) = (i64::from(p.row) + dr, i64::from(p.col) + dc);
+                if truth.contains(r, c) {
+                    route.push(CellPos::new(r as u32, c as u32));
+                }
+            }
+            let targets = (0..rng.below(5)).map(|_| rng.below(u64::from(w * h)) as u32).collect();
+            let plan = Viewpoint { cell: route[route.len() - 1], route: route.clone(), targets, tour: Vec::new() };
+            let mut at = start;
+            let (end, moves) = follow_plan(&plan, &mut observed, 1000, &mut |next, observed| {
+                assert_eq!(observed.get(next), Some(Cell::Free), "stepped onto {next:?}, not observed free");
+                assert!(p2x_core::nav::adjacent(at, next));
+                at = next;
+                lidar.scan(&truth, observed, next);
+            });
+            proptest::prop_assert_eq!(at, route[moves]);
+            match end {
+                PlanEnd::Reached => proptest::prop_assert_eq!(moves, route.len() - 1),
+                PlanEnd::Blocked => proptest::prop_assert!(matches!(observed.get(route[moves + 1]), Some(Cell::Occupied))),
+                PlanEnd::Unknown => proptest::prop_assert_eq!(observed.get(route[moves + 1]), Some(Cell::Unknown)),
+                PlanEnd::Seen => proptest::prop_assert!(plan.targets.iter().all(|&i| observed.cells()[i as usize] != Cell::Unknown)),
+                PlanEnd::Budget => proptest::prop_assert!(false, "a budget of 1000 moves"),
+            }
+        }
+    }
+
+    /// The mission runner as it was before plans (every goal a cluster,
+    /// driven until it stops being a frontier): the reference today's
+    /// strategies are checked against. Returns the path.
+    fn cluster_only_mission(
+        truth: &Grid,
+        start: CellPos,
+        strategy: &mut dyn Strategy,
+        config: &MissionConfig,
+    ) -> Vec<CellPos> {
+        let lidar = Lidar::new(config.lidar, truth.resolution_m());
+        let mut observed = blank_like(truth);
+        let mut path = vec![start];
+        let mut robot = start;
+        lidar.scan(truth, &mut observed, robot);
+        let mut blacklist: Vec<BlacklistDisc> = Vec::new();
+        let ignore = config.frontier.ignore_wall_holes;
+        for decisions in 0u64.. {
+            assert!(path.len() < 100_000, "runaway reference mission");
+            let seed = p2x_core::rng::mix_seed(&[config.seed, decisions]);
+            let (goal, route) =
+                match plan_robot(&observed, robot, &[], &blacklist, strategy, &config.plan_params(), seed) {
+                    PlanOutcome::Goal(choice) => (choice.target, choice.route),
+                    PlanOutcome::NoPath(target) => {
+                        blacklist.push(BlacklistDisc { centre: target, radius_cells: config.blacklist_radius_m / 0.2 });
+                        continue;
+                    }
+                    PlanOutcome::Done => break,
+                };
+            for &next in &route[1..] {
+                robot = next;
+                path.push(next);
+                lidar.scan(truth, &mut observed, robot);
+                if !is_frontier_with(&observed, goal, ignore) {
+                    break;
+                }
+            }
+            if is_frontier_with(&observed, goal, ignore) && robot == goal {
+                blacklist.push(BlacklistDisc { centre: goal, radius_cells: config.blacklist_radius_m / 0.2 });
+            }
+        }
+        path
+    }
+
+    #[test]
+    fn strategies_that_pick_clusters_drive_as_before_plans() {
+        let building = crate::generate::generate_building(&crate::generate::BuildingParams::sized(30.0, 20.0), 3);
+        let start =
+            (0..building.len()).map(|i| building.pos(i)).find(|&p| building.get(p) == Some(Cell::Free)).unwrap();
+        let worlds = [(office(), CellPos::new(2, 2)), (building, start)];
+        for (truth, start) in &worlds {
+            let cfg = MissionConfig { lidar: LidarConfig { range_m: 4.0, rays: 180 }, seed: 5, ..Default::default() };
+            let strategies: Vec<fn() -> Box<dyn Strategy>> =
+                vec![|| Box::new(Nearest), || Box::new(Nbv::default()), || Box::new(FrontierTsp::default())];
+            for make in strategies {
+                let now = run_mission(truth, *start, make().as_mut(), &cfg, &mut |_| {});
+                let before = cluster_only_mission(truth, *start, make().as_mut(), &cfg);
+                assert_eq!(now.path, before, "{}", make().name());
+                assert_eq!(now.replans.cleared as usize, now.decisions - 1, "every goal a cluster");
+            }
+        }
     }
 
     #[test]

@@ -163,6 +163,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
         path,
         observed,
         explored_curve: curve.finish(known),
+        replans: Default::default(),
     }
 }
 

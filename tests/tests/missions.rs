@@ -11,8 +11,14 @@ use p2x_tests::{shared_data, temp_dir};
 
 /// A medium dev scene with its seeded start, through a manifest in `dir_name`.
 fn dev_scene(dir_name: &str) -> Scene {
+    dev_scene_of(dir_name, "0510040942_A-40.png")
+}
+
+/// The dev scene `file` (of `p2explore_kth/cluttered`) with its seeded start
+/// (seed 1, as `p2x bench` gives it), through a manifest in `dir_name`.
+fn dev_scene_of(dir_name: &str, file: &str) -> Scene {
     let dir = temp_dir(dir_name);
-    let scene = shared_data().join("p2explore_kth/cluttered/0510040942_A-40.png").canonicalize().unwrap();
+    let scene = shared_data().join("p2explore_kth/cluttered").join(file).canonicalize().unwrap();
     let manifest = dir.join("m.tsv");
     std::fs::write(&manifest, format!("file\trow\tcol\n{}\t-1\t-1\n", scene.display())).unwrap();
     prepare_scene(&parse_manifest(&manifest).unwrap()[0], 0.2, 1, None).unwrap()
@@ -70,4 +76,25 @@ fn p2_tour_on_the_ground_truth_covers_a_real_scene_and_is_deterministic() {
     assert!(a.coverage >= 0.99, "coverage {}", a.coverage);
     let b = run();
     assert_eq!(a.path, b.path, "the same seed gives the same mission");
+}
+
+/// A planner that knows the map drives the oracle's tour: `p2-tour` with the
+/// ground truth as its predictor, on a small dev floor, within 5 % of the
+/// oracle's path (1.18 × when a strategy could only pick a frontier
+/// cluster), every goal a viewpoint plan.
+#[test]
+fn p2_tour_on_the_ground_truth_is_within_five_percent_of_the_oracle() {
+    use p2x_core::explore::tour::P2Tour;
+    use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
+    let scene = dev_scene_of("mission-oracle", "0510034880_A-40.png");
+    let config = MissionConfig { seed: 1, ..Default::default() };
+    let oracle = run_oracle(&scene.world.grid, scene.start, &OracleConfig::default());
+    let mut s = P2Tour::new(Box::new(GroundTruth::new(scene.world.grid.clone(), WINDOW_CELLS)));
+    let tour = run_mission(&scene.world.grid, scene.start, &mut s, &config, &mut |_| {});
+    assert_eq!(tour.outcome, Outcome::Complete);
+    assert!(tour.coverage >= 0.99, "coverage {}", tour.coverage);
+    let ratio = tour.path_length_m / oracle.path_length_m;
+    assert!(ratio <= 1.05, "p2-tour {:.1} m, oracle {:.1} m: {ratio:.3} ×", tour.path_length_m, oracle.path_length_m);
+    let r = tour.replans;
+    assert!(r.seen + r.reached > r.cleared, "plans followed, not clusters: {r:?}");
 }

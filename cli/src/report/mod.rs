@@ -315,6 +315,7 @@ mod tests {
             wall_s: 0.1,
             blacklisted: 0,
             explored_curve: vec![[0.0, 10.0], [path_m / 2.0, 60.0], [path_m, 100.0]],
+            replans: Default::default(),
         }
     }
 

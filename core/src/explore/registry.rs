@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use crate::explore::tour::P2Tour;
+use crate::explore::tour::{P2Tour, TourParams};
 use crate::explore::{FrontierTsp, Nbv, Nearest, P2Observed, Prebased, RoomGuidance, P2};
 use crate::grid::Grid;
 use crate::plan::Strategy;
@@ -59,11 +59,13 @@ pub struct StrategyOptions {
     /// Path-cost searches run at once by the tour strategies and a fleet's
     /// planning pass (1: one after another; the costs are the same).
     pub search_threads: usize,
+    /// Settings of `p2-tour`.
+    pub tour: TourParams,
 }
 
 impl Default for StrategyOptions {
     fn default() -> Self {
-        Self { lambda: 0.08, predictor: None, search_threads: 1 }
+        Self { lambda: 0.08, predictor: None, search_threads: 1, tour: TourParams::default() }
     }
 }
 
@@ -210,7 +212,7 @@ impl StrategyKind {
             Self::P2Observed => Some(Box::new(P2Observed { guidance })),
             Self::P2 => Some(Box::new(P2::new(guidance, predictor()?))),
             Self::Prebased => Some(Box::new(Prebased::new(predictor()?))),
-            Self::P2Tour => Some(Box::new(P2Tour::new(predictor()?))),
+            Self::P2Tour => Some(Box::new(P2Tour::with_params(predictor()?, options.tour.clone()))),
             Self::Oracle => None,
         })
     }

@@ -1,37 +1,45 @@
-//! `p2-tour`: a predictive planner that keeps the tour.
+//! `p2-tour`: a predictive planner that plans beyond the frontier and
+//! keeps its tour.
 //!
 //! The paper's rule (`p2`) makes one greedy choice per decision; the
 //! frontier TSP (`tsp`) optimises the whole remaining tour but knows nothing
-//! of what lies behind a frontier. `p2-tour` tours *with* the predicted
-//! floor plan (FPUNet around every frontier cluster, merged by Algorithm 1):
-//! it runs the oracle's viewpoint cover on the predicted map.
-//! Targets are the cells unknown in the observed map and predicted free,
-//! plus the unknown neighbours of every frontier cell (they must be seen for
-//! the frontier to clear). Candidate viewpoints are the cluster
-//! representatives and a lattice over the predicted-free unknown space; a
-//! greedy set cover picks those whose rays (cast on the predicted map) see
-//! the targets, and the open tour from the robot runs over them with path
-//! costs on the predicted map. The goal is the frontier cluster through
-//! which the tour's first viewpoint is entered. It falls back to the plain
-//! frontier tour when the prediction gives it nothing to cover.
+//! of what lies behind a frontier. `p2-tour` runs the oracle's plan on the
+//! predicted floor plan (by default the whole floor, tiled with windows:
+//! [`Prediction::predict_floor`]). Targets are the cells unknown in the
+//! observed map and predicted free, plus the unknown neighbours of every
+//! frontier cell (they must be seen for the frontier to clear). Candidate
+//! viewpoints are the cluster representatives and a lattice over the
+//! reachable predicted-free space; a greedy set cover picks those whose
+//! rays (cast on the predicted map) see the targets, and the open tour from
+//! the robot runs over them with path costs on the predicted map.
+//!
+//! The tour is kept from decision to decision: viewpoints with nothing left
+//! to show leave it, the kept ones cover first and new ones join where they
+//! lengthen it least; a tour planned afresh replaces it only when shorter by
+//! `replace_margin`. Each decision is a plan ([`Viewpoint`]): the tour's
+//! first viewpoint, the predicted route to it and the targets it is for,
+//! with the cluster through which the route leaves the observed map for
+//! executors that drive to clusters. It falls back to the plain frontier
+//! tour when the prediction gives it nothing to cover.
 //!
 //! Two other ways of touring with the prediction were measured on the 119
 //! dev scenes and dropped because even with the ground truth as predictor
-//! they were no shorter than `tsp` (README, "Prediction with the tour"): the
-//! paper's room order followed by a tour of the first room's clusters
-//! (1.24 × `tsp`), and the frontier tour with the predicted hidden depth
-//! behind each cluster as a service cost (1.01 × `tsp`).
+//! they were no shorter than `tsp` (docs/tried.md): the paper's room order
+//! followed by a tour of the first room's clusters (1.24 × `tsp`), and the
+//! frontier tour with the predicted hidden depth behind each cluster as a
+//! service cost (1.01 × `tsp`).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::explore::{warm_tour, FrontierTsp};
+use crate::explore::FrontierTsp;
 use crate::grid::rays::RayTable;
 use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
-use crate::nav::{distance_field, octile, pairwise_costs_within, DistanceField, COST_STRAIGHT, UNREACHABLE};
-use crate::plan::{Candidates, Strategy};
+use crate::nav::{distance_field, octile, pairwise_costs_within, COST_STRAIGHT, UNREACHABLE};
+use crate::plan::{Candidates, Choice, Strategy, Viewpoint};
 use crate::predict::{Prediction, Predictor};
-use crate::tsp::{CostMatrix, SolverOptions};
+use crate::tsp::warm::{solve_open_path_from, warm_order};
+use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// A large finite cost for pairs without a path.
 const NO_PATH: f64 = 1e12;
@@ -43,17 +51,34 @@ pub struct TourParams {
     pub sensor_range_m: f64,
     /// Rays per footprint.
     pub rays: u32,
-    /// Spacing (m) of the lattice of viewpoints in predicted space (0: no
-    /// lattice, the representatives only).
+    /// Spacing (m) of the lattice of viewpoints (0: no lattice, the
+    /// representatives only).
     pub viewpoint_spacing_m: f64,
-    /// A viewpoint inside the predicted space is chosen only while it sees at
-    /// least this many new targets (a frontier representative for any).
+    /// Lattice viewpoints also on observed free cells (else only on unknown
+    /// ones predicted free).
+    pub lattice_on_observed: bool,
+    /// A lattice viewpoint is chosen only while it sees at least this many
+    /// new targets (a frontier representative for any).
     pub min_gain_cells: usize,
-    /// Keep heading for the last chosen viewpoint inside the predicted space
-    /// while it still sees `min_gain_cells` targets.
-    pub commit: bool,
+    /// Predict the whole floor (else windows around the frontier clusters).
+    pub whole_floor: bool,
+    /// Keep the tour where its plans are followed: a tour planned afresh
+    /// replaces the kept one only when shorter by this share (negative:
+    /// plan afresh every decision).
+    pub replace_margin: f64,
     /// Predicted-free targets count only where a path on the predicted map reaches them.
     pub reachable_targets_only: bool,
+    /// Trust predicted walls to close frontiers (set for each decision from
+    /// the predictor: its [`Prediction::wall_confidence`] at least
+    /// `min_wall_confidence`): a frontier whose unknown neighbours are all
+    /// predicted occupied then needs no visit, and the mission may end with
+    /// such frontiers left.
+    pub trust_walls: bool,
+    /// The wall confidence from which predicted walls are trusted.
+    pub min_wall_confidence: f64,
+    /// Give executors the viewpoint plan (else only its entry cluster,
+    /// decided again when that cluster clears) only when walls are trusted.
+    pub plans_only_when_trusted: bool,
     /// Tour path costs are exact between viewpoints up to this far apart
     /// (m, on the predicted map); further pairs are estimated (infinite:
     /// every pair exact).
@@ -68,9 +93,14 @@ impl Default for TourParams {
             sensor_range_m: 12.0,
             rays: 180,
             viewpoint_spacing_m: 2.0,
+            lattice_on_observed: false,
             min_gain_cells: 10,
-            commit: true,
+            whole_floor: true,
+            replace_margin: 0.1,
             reachable_targets_only: true,
+            trust_walls: false,
+            min_wall_confidence: 0.95,
+            plans_only_when_trusted: true,
             exact_cost_radius_m: 24.0,
             solver: SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() },
         }
@@ -84,9 +114,8 @@ pub struct P2Tour {
     /// The floor-plan predictor.
     pub prediction: Prediction,
     rays: Option<(f64, RayTable)>,
-    committed: Option<CellPos>,
-    /// The last viewpoint tour (without the robot), the next one's warm start.
-    previous: Vec<CellPos>,
+    /// The kept tour and what the last plans showed.
+    memory: TourMemory,
     /// The plain frontier tour, kept so that it starts from its last tour too.
     fallback: FrontierTsp,
 }
@@ -94,16 +123,13 @@ pub struct P2Tour {
 impl P2Tour {
     /// `p2-tour` with default settings on `predictor`.
     pub fn new(predictor: Box<dyn Predictor>) -> Self {
-        let params = TourParams::default();
+        Self::with_params(predictor, TourParams::default())
+    }
+
+    /// `p2-tour` with `params` on `predictor`.
+    pub fn with_params(predictor: Box<dyn Predictor>, params: TourParams) -> Self {
         let fallback = FrontierTsp::with_solver(params.solver);
-        Self {
-            params,
-            prediction: Prediction::new(predictor),
-            rays: None,
-            committed: None,
-            previous: Vec::new(),
-            fallback,
-        }
+        Self { params, prediction: Prediction::new(predictor), rays: None, memory: TourMemory::default(), fallback }
     }
 }
 
@@ -112,50 +138,84 @@ impl Strategy for P2Tour {
         "p2-tour"
     }
     fn choose(&mut self, c: &Candidates<'_>) -> Option<usize> {
-        match c.clusters.len() {
-            0 => return None,
-            1 => return Some(0),
-            _ => {}
+        self.plan(c).map(|choice| choice.cluster)
+    }
+    fn plan(&mut self, c: &Candidates<'_>) -> Option<Choice> {
+        if c.clusters.is_empty() {
+            self.memory.tour.clear();
+            return None;
         }
-        let predicted = c.predicted_map(&mut self.prediction);
+        let predicted = match self.params.whole_floor {
+            true => c.predicted_floor(&mut self.prediction),
+            false => c.predicted_map(&mut self.prediction),
+        };
+        self.params.trust_walls = self.prediction.wall_confidence() >= self.params.min_wall_confidence;
         let solver = SolverOptions { seed: self.params.solver.seed ^ c.seed, ..self.params.solver };
         let res = c.map.resolution_m();
         if self.rays.as_ref().is_none_or(|(r, _)| *r != res) {
             self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
         }
         let choice = match &self.rays {
-            Some((_, rays)) => {
-                let keep = Kept { committed: &mut self.committed, previous: &mut self.previous };
-                coverage_choice(c, &predicted, rays, &self.params, &solver, keep)
-            }
+            Some((_, rays)) => coverage_plan(c, &predicted, rays, &self.params, &solver, &mut self.memory),
             None => None,
+        };
+        if choice.is_none() {
+            self.memory.tour.clear();
+            // nothing left to see: the frontiers the prediction closes need no visit
+            if self.params.trust_walls && c.clusters.iter().all(|cl| predicted_closed(c.map, &predicted, &cl.cells)) {
+                return None;
+            }
+        }
+        let choice = match choice {
+            Some(ch) if self.params.plans_only_when_trusted && !self.params.trust_walls => {
+                Some(Choice::cluster(ch.cluster))
+            }
+            other => other,
         };
         // (the fallback mixes in the decision's seed itself)
         self.fallback.solver = self.params.solver;
-        choice.or_else(|| self.fallback.choose(c))
+        choice.or_else(|| self.fallback.choose(c).map(Choice::cluster))
     }
 }
 
 /// Cells that must be seen: unknown in the observed map and predicted free,
-/// and the unknown 8-neighbours of every frontier cell.
-pub fn coverage_targets(c: &Candidates<'_>, predicted: &Grid) -> Vec<bool> {
+/// and the unknown 8-neighbours of every frontier cell, those predicted
+/// occupied only when the predictor's walls are not trusted
+/// (`trust_walls`: the LiDAR may never see into a wall, so a frontier that
+/// trusted walls close needs no visit).
+pub fn coverage_targets(c: &Candidates<'_>, predicted: &Grid, trust_walls: bool) -> Vec<bool> {
     let (obs, pred) = (c.map.cells(), predicted.cells());
     let mut target: Vec<bool> = obs.iter().zip(pred).map(|(&o, &p)| o == Cell::Unknown && p == Cell::Free).collect();
     for cl in &c.clusters {
-        for &i in &cl.cells {
-            let p = c.map.pos(i);
-            for (dr, dc) in NEIGHBOURS_8 {
-                let (r, col) = (i64::from(p.row) + dr, i64::from(p.col) + dc);
-                if c.map.contains(r, col) {
-                    let j = r as usize * c.map.width() as usize + col as usize;
-                    if obs[j] == Cell::Unknown {
-                        target[j] = true;
-                    }
+        for_unknown_neighbours(c.map, &cl.cells, |j| target[j] |= !trust_walls || pred[j] != Cell::Occupied);
+    }
+    target
+}
+
+/// Whether the prediction closes cluster `cells`: every unknown neighbour
+/// of its cells predicted occupied.
+pub fn predicted_closed(map: &Grid, predicted: &Grid, cells: &[usize]) -> bool {
+    let mut closed = true;
+    for_unknown_neighbours(map, cells, |j| closed &= predicted.cells()[j] == Cell::Occupied);
+    closed
+}
+
+/// Call `f` with every 8-neighbour of `cells` unknown in `map` (once per
+/// cell it neighbours).
+fn for_unknown_neighbours(map: &Grid, cells: &[usize], mut f: impl FnMut(usize)) {
+    let obs = map.cells();
+    for &i in cells {
+        let p = map.pos(i);
+        for (dr, dc) in NEIGHBOURS_8 {
+            let (r, col) = (i64::from(p.row) + dr, i64::from(p.col) + dc);
+            if map.contains(r, col) {
+                let j = r as usize * map.width() as usize + col as usize;
+                if obs[j] == Cell::Unknown {
+                    f(j);
                 }
             }
         }
     }
-    target
 }
 
 /// Greedy set cover (lazy gains): indices of the chosen `sets` in the order
@@ -187,24 +247,15 @@ pub fn greedy_cover(sets: &[Vec<u32>], targets: usize, min_gain: impl Fn(usize) 
     chosen
 }
 
-/// The open tour from `nodes[0]` over `nodes` with path costs on `map`;
-/// returns the order without the start. Path costs are exact up to
-/// `exact_cost`; a pair further apart costs its octile distance × 1.4 (at
-/// least `exact_cost`): a far pair's exact cost barely moves the first steps
-/// of the tour, and the searches stay local.
-///
-/// The tour starts from `previous` (the last one) as well, which it
-/// replaces ([`warm_tour`]).
-fn open_tour(
-    map: &Grid,
-    nodes: &[CellPos],
-    exact_cost: u32,
-    solver: &SolverOptions,
-    previous: &mut Vec<CellPos>,
-) -> Vec<usize> {
+/// Path costs on `map` between `nodes` (node 0 the robot; returning to it
+/// is free, which makes the tour open). Exact up to `exact_cost`; a pair
+/// further apart costs its octile distance × 1.4 (at least `exact_cost`): a
+/// far pair's exact cost barely moves the first steps of the tour, and the
+/// searches stay local.
+fn tour_costs(map: &Grid, nodes: &[CellPos], exact_cost: u32) -> CostMatrix {
     let n = nodes.len();
     let pair = pairwise_costs_within(map, nodes, exact_cost);
-    let costs = CostMatrix::from_fn(n, |a, b| match (a, b) {
+    CostMatrix::from_fn(n, |a, b| match (a, b) {
         (_, 0) => 0.0,
         _ if pair[a * n + b] == UNREACHABLE => {
             if exact_cost == u32::MAX {
@@ -214,30 +265,33 @@ fn open_tour(
             }
         }
         _ => f64::from(pair[a * n + b]),
-    });
-    warm_tour(&costs, nodes, map.resolution_m(), previous, solver).into_iter().skip(1).collect()
+    })
 }
 
-/// What `p2-tour` keeps from one decision to the next.
-pub struct Kept<'a> {
-    /// The viewpoint it heads for, while it still has enough to show.
-    pub committed: &'a mut Option<CellPos>,
-    /// The last viewpoint tour (without the robot), the next one's warm start.
-    pub previous: &'a mut Vec<CellPos>,
+/// The open tour from `nodes[0]` over `nodes`: (order without the start,
+/// cost). With `warm` (an order of every node from 0) the search starts
+/// from it as well and keeps the shorter ([`solve_open_path_from`]).
+fn open_tour(costs: &CostMatrix, warm: Option<&[usize]>, solver: &SolverOptions) -> (Vec<usize>, f64) {
+    let s = match warm {
+        Some(warm) => solve_open_path_from(costs, 0, warm, solver),
+        None => solve_open_path(costs, 0, solver),
+    };
+    (s.order.into_iter().skip(1).collect(), s.cost)
 }
 
-/// The cluster `p2-tour` heads for, `None` when no viewpoint
-/// sees enough (the caller falls back to the frontier tour).
-pub fn coverage_choice(
+/// The plan `p2-tour` follows, `None` when no viewpoint sees enough (the
+/// caller falls back to the frontier tour). `tour` is the kept tour, which
+/// it replaces.
+pub fn coverage_plan(
     c: &Candidates<'_>,
     predicted: &Grid,
     rays: &RayTable,
     params: &TourParams,
     solver: &SolverOptions,
-    kept: Kept<'_>,
-) -> Option<usize> {
-    let Kept { committed, previous } = kept;
-    let mut target = coverage_targets(c, predicted);
+    memory: &mut TourMemory,
+) -> Option<Choice> {
+    let mut target = coverage_targets(c, predicted, params.trust_walls);
+    let tour = &mut memory.tour;
     let field = distance_field(predicted, c.robot, &[]);
     if params.reachable_targets_only {
         // predicted-free cells no predicted path reaches are noise, not rooms
@@ -248,51 +302,116 @@ pub fn coverage_choice(
         }
     }
     let obs = c.map.cells();
-    let min_gain = params.min_gain_cells;
-    // keep heading for the viewpoint chosen last time while it still has
-    // enough to show (no replanning churn between near-equal tours)
-    if let Some(v) = committed.take() {
-        let i = predicted.index(v);
-        if params.commit && obs[i] == Cell::Unknown && field.cost(i) != UNREACHABLE {
-            let mut stamp = vec![u32::MAX; predicted.len()];
-            if footprint(predicted, rays, v, &target, &mut stamp, 0).len() >= min_gain.max(1) {
-                *committed = Some(v);
-                return Some(entry_cluster(c, predicted, &field, v));
-            }
-        }
-    }
+    let pred = predicted.cells();
+    let min_gain = params.min_gain_cells.max(1);
+    let n = c.clusters.len();
+    // candidates: the representatives, the lattice, then the kept tour's viewpoints
     let k = ((params.viewpoint_spacing_m / c.map.resolution_m()).round() as u32).max(1);
     let mut viewpoints: Vec<CellPos> = c.clusters.iter().map(|cl| cl.representative).collect();
     viewpoints.extend((0..predicted.len()).filter_map(|i| {
         let p = predicted.pos(i);
         let on_lattice = p.row.is_multiple_of(k) && p.col.is_multiple_of(k);
-        (params.viewpoint_spacing_m > 0.0 && on_lattice && obs[i] == Cell::Unknown && field.cost(i) != UNREACHABLE)
+        let open = obs[i] == Cell::Unknown || (params.lattice_on_observed && obs[i] == Cell::Free);
+        (params.viewpoint_spacing_m > 0.0
+            && on_lattice
+            && open
+            && pred[i] == Cell::Free
+            && field.cost(i) != UNREACHABLE)
             .then_some(p)
     }));
+    let kept_from = viewpoints.len();
+    viewpoints.extend(tour.iter().copied().filter(|&v| field.cost_at(v).is_some_and(|f| f != UNREACHABLE)));
     let mut stamp = vec![u32::MAX; predicted.len()];
     let sets: Vec<Vec<u32>> = viewpoints
         .iter()
         .enumerate()
         .map(|(v, &p)| footprint(predicted, rays, p, &target, &mut stamp, v as u32))
         .collect();
-    // a frontier is worth its visit for any target; a viewpoint inside the
-    // predicted space only for `min_gain` of them
-    let n = c.clusters.len();
-    let chosen = greedy_cover(&sets, predicted.len(), |j| if j < n { 1 } else { min_gain });
-    if chosen.is_empty() {
-        return None;
-    }
-    let nodes: Vec<CellPos> = std::iter::once(c.robot).chain(chosen.iter().map(|&j| viewpoints[j])).collect();
+    // a frontier is worth its visit for any target; any other viewpoint only for `min_gain` of them
+    let gain_of = |j: usize| if j < n { 1 } else { min_gain };
     let exact_cost = match params.exact_cost_radius_m {
         r if r.is_finite() => (r / c.map.resolution_m() * f64::from(COST_STRAIGHT)).min(f64::from(u32::MAX - 1)) as u32,
         _ => u32::MAX,
     };
-    let first = chosen[*open_tour(predicted, &nodes, exact_cost, solver, previous).first()? - 1];
-    if first < c.clusters.len() {
-        return Some(first);
+    let plan_tour = |chosen: &[usize], kept: Option<usize>| {
+        let nodes: Vec<CellPos> = std::iter::once(c.robot).chain(chosen.iter().map(|&j| viewpoints[j])).collect();
+        let costs = tour_costs(predicted, &nodes, exact_cost);
+        // the kept viewpoints (nodes 1..=kept) in their order, the others inserted
+        let warm = kept.map(|kept| warm_order(&nodes[1..=kept.min(nodes.len() - 1)], &nodes, &costs, 0));
+        let (order, cost) = open_tour(&costs, warm.as_deref(), solver);
+        (order.into_iter().map(|o| chosen[o - 1]).collect::<Vec<usize>>(), cost)
+    };
+    // afresh: the greedy cover of the representatives and the lattice
+    let fresh = greedy_cover(&sets[..kept_from], predicted.len(), gain_of);
+    // kept: the kept viewpoints that still show enough first, in their order
+    let kept_order: Vec<usize> = (kept_from..viewpoints.len()).collect();
+    // the tour is kept only where it is followed (an executor that drives to
+    // clusters decides again at each of them, and a fresh tour is shorter there)
+    let followed = params.trust_walls || !params.plans_only_when_trusted;
+    let keep = followed && params.replace_margin >= 0.0 && !kept_order.is_empty();
+    let best = match (fresh.is_empty(), keep) {
+        (true, false) => return None,
+        (false, false) => plan_tour(&fresh, None),
+        (_, true) => {
+            let kept = sticky_cover(&sets, kept_from, predicted.len(), gain_of);
+            let sticky = plan_tour(&kept.0, Some(kept.1));
+            if fresh.is_empty() {
+                sticky
+            } else {
+                let again = plan_tour(&fresh, None);
+                if again.1 < sticky.1 * (1.0 - params.replace_margin) {
+                    again
+                } else {
+                    sticky
+                }
+            }
+        }
+    };
+    if best.0.is_empty() {
+        return None;
     }
-    *committed = Some(viewpoints[first]);
-    Some(entry_cluster(c, predicted, &field, viewpoints[first]))
+    let first = best.0[0];
+    let goal = viewpoints[first];
+    let route = field.path_to(predicted, goal)?;
+    *tour = best.0.iter().map(|&j| viewpoints[j]).collect();
+    let cluster = if first < n { first } else { entry_cluster(c, &route) };
+    let targets = sets[first].clone();
+    Some(Choice { cluster, viewpoint: Some(Viewpoint { cell: goal, route, targets, tour: tour[1..].to_vec() }) })
+}
+
+/// What `p2-tour` keeps from one decision to the next.
+#[derive(Debug, Clone, Default)]
+pub struct TourMemory {
+    /// The kept tour: its viewpoints in order, the next one first.
+    pub tour: Vec<CellPos>,
+}
+
+/// The cover that starts from the kept tour: the kept viewpoints (sets
+/// `kept_from..`, in tour order) that still see `gain_of` new targets, then
+/// the greedy cover of the rest by the others. Returns the chosen sets and
+/// how many of them are kept ones (they come first).
+fn sticky_cover(
+    sets: &[Vec<u32>],
+    kept_from: usize,
+    targets: usize,
+    gain_of: impl Fn(usize) -> usize,
+) -> (Vec<usize>, usize) {
+    let mut covered = vec![false; targets];
+    let mut chosen = Vec::new();
+    for (j, set) in sets.iter().enumerate().skip(kept_from) {
+        if set.iter().filter(|&&i| !covered[i as usize]).count() >= gain_of(j) {
+            chosen.push(j);
+            for &i in set {
+                covered[i as usize] = true;
+            }
+        }
+    }
+    let kept = chosen.len();
+    // the others only for what the kept ones leave unseen
+    let rest: Vec<Vec<u32>> =
+        sets[..kept_from].iter().map(|s| s.iter().copied().filter(|&i| !covered[i as usize]).collect()).collect();
+    chosen.extend(greedy_cover(&rest, targets, gain_of));
+    (chosen, kept)
 }
 
 /// The targets a scan from `pos` on the predicted map sees, each once
@@ -315,13 +434,12 @@ fn footprint(
     seen
 }
 
-/// The cluster through which the shortest path on the predicted map from
-/// the robot to `goal` leaves the observed map (the nearest cluster to the
-/// last observed cell on that path).
-fn entry_cluster(c: &Candidates<'_>, predicted: &Grid, field: &DistanceField, goal: CellPos) -> usize {
-    let path = field.path_to(predicted, goal).unwrap_or_default();
+/// The cluster through which `route` (from the robot, on the predicted
+/// map) leaves the observed map: the one holding the last observed cell on
+/// it, else the nearest to that cell.
+fn entry_cluster(c: &Candidates<'_>, route: &[CellPos]) -> usize {
     let obs = c.map.cells();
-    let entry = path.iter().take_while(|&&p| obs[c.map.index(p)] != Cell::Unknown).last().copied().unwrap_or(c.robot);
+    let entry = route.iter().take_while(|&&p| obs[c.map.index(p)] != Cell::Unknown).last().copied().unwrap_or(c.robot);
     let i = c.map.index(entry);
     if let Some(k) = c.clusters.iter().position(|cl| cl.cells.binary_search(&i).is_ok()) {
         return k;
@@ -385,6 +503,48 @@ mod tests {
         let rep = c.clusters[k].representative;
         assert!(rep.col < 20, "the pocket in the robot's own room first, got {rep:?}");
         assert_eq!(s.choose(&c), Some(k), "the same choice for the same input");
+    }
+
+    #[test]
+    fn p2_tour_plans_a_viewpoint_with_its_route_and_targets_and_keeps_it() {
+        let (truth, partial, robot) = floor_and_partial();
+        let c = Candidates::prepare(&partial, robot, &[], &FrontierParams::default(), 0);
+        let mut s = P2Tour::new(Box::new(GroundTruth::new(truth, WINDOW_CELLS)));
+        let choice = s.plan(&c).unwrap();
+        let v = choice.viewpoint.clone().expect("a plan beyond the frontier");
+        assert_eq!(v.route.first(), Some(&robot));
+        assert_eq!(v.route.last(), Some(&v.cell));
+        assert!(v.route.windows(2).all(|w| crate::nav::adjacent(w[0], w[1])));
+        assert!(!v.targets.is_empty());
+        assert!(v.targets.iter().all(|&t| partial.cells()[t as usize] == Cell::Unknown), "targets are unseen cells");
+        assert_eq!(s.plan(&c), Some(choice), "the same input keeps the same plan");
+    }
+
+    /// The ground truth, but as unsure of its walls as a model's argmax.
+    struct Unsure(GroundTruth);
+    impl Predictor for Unsure {
+        fn describe(&self) -> String {
+            "unsure".into()
+        }
+        fn predict(&mut self, w: &[u8], n: usize) -> Result<Vec<u8>, crate::predict::PredictError> {
+            self.0.predict(w, n)
+        }
+        fn predict_at(&mut self, w: &[u8], at: &[CellPos]) -> Result<Vec<u8>, crate::predict::PredictError> {
+            self.0.predict_at(w, at)
+        }
+    }
+
+    #[test]
+    fn a_predictor_not_sure_of_its_walls_gives_clusters_not_plans() {
+        let (truth, partial, robot) = floor_and_partial();
+        let c = Candidates::prepare(&partial, robot, &[], &FrontierParams::default(), 0);
+        let mut unsure = P2Tour::new(Box::new(Unsure(GroundTruth::new(truth.clone(), WINDOW_CELLS))));
+        let choice = unsure.plan(&c).unwrap();
+        assert!(choice.viewpoint.is_none());
+        assert!(!unsure.params.trust_walls);
+        let mut sure = P2Tour::new(Box::new(GroundTruth::new(truth, WINDOW_CELLS)));
+        assert!(sure.plan(&c).unwrap().viewpoint.is_some());
+        assert!(sure.params.trust_walls);
     }
 
     #[test]

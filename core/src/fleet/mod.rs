@@ -22,7 +22,7 @@ use crate::grid::{Cell, CellPos, Grid};
 use crate::nav::paircost::PathCostCache;
 use crate::plan::{
     in_blacklist, in_discs, retain_outside_discs, Allotment, BlacklistDisc, Candidates, FrontierParams, PlanContext,
-    Strategy,
+    Strategy, Viewpoint,
 };
 use crate::predict::Prediction;
 use crate::rooms::segment::SegmentParams;
@@ -64,6 +64,10 @@ pub struct GoalChoice {
     pub alternatives: Vec<(CellPos, f64)>,
     /// Whether it was chosen ignoring other robots' claims (all were claimed).
     pub shares_claim: bool,
+    /// The strategy's plan beyond the frontier ([`Viewpoint`]), for
+    /// executors that follow plans; `target` and `route` are the cluster
+    /// through which it leaves the observed map, for those that do not.
+    pub viewpoint: Option<Viewpoint>,
 }
 
 /// What one decision gives.
@@ -245,10 +249,13 @@ pub fn plan_robot_in(
         shares_claim = true;
     }
     cand.shared = ctx;
-    let Some(k) = strategy.choose(&cand) else {
+    let Some(choice) = strategy.plan(&cand) else {
         return PlanOutcome::Done;
     };
-    let target = cand.clusters[k].representative;
+    let k = choice.cluster;
+    let Some(target) = cand.clusters.get(k).map(|cl| cl.representative) else {
+        return PlanOutcome::Done;
+    };
     let Some(route) = cand.field.path_to(plan_map, target) else {
         return PlanOutcome::NoPath(target);
     };
@@ -256,7 +263,14 @@ pub fn plan_robot_in(
     order.sort_by_key(|&j| (cand.robot_cost[j], j));
     let alternatives =
         order.iter().take(ALTERNATIVES).map(|&j| (cand.clusters[j].representative, cand.robot_cost_m(j))).collect();
-    PlanOutcome::Goal(GoalChoice { target, cost_m: cand.robot_cost_m(k), route, alternatives, shares_claim })
+    PlanOutcome::Goal(GoalChoice {
+        target,
+        cost_m: cand.robot_cost_m(k),
+        route,
+        alternatives,
+        shares_claim,
+        viewpoint: choice.viewpoint,
+    })
 }
 
 #[cfg(test)]
@@ -452,7 +466,10 @@ mod tests {
             let (mut alone, mut shared) = (Prebased::new(gt()), Prebased::new(gt()));
             assert_eq!(decide(&mut alone, false), decide(&mut shared, true), "prebased at {at:?}");
             assert_eq!(shared.prediction.windows, 0);
-            let (mut alone, mut shared) = (P2Tour::new(gt()), P2Tour::new(gt()));
+            // (the pass predicts around the clusters: p2-tour alone the same, not the whole floor)
+            let windows = crate::explore::tour::TourParams { whole_floor: false, ..Default::default() };
+            let (mut alone, mut shared) =
+                (P2Tour::with_params(gt(), windows.clone()), P2Tour::with_params(gt(), windows));
             assert_eq!(decide(&mut alone, false), decide(&mut shared, true), "p2-tour at {at:?}");
             assert_eq!(shared.prediction.windows, 0);
         }

@@ -230,6 +230,16 @@ impl<'a> Candidates<'a> {
         let reps: Vec<CellPos> = self.clusters.iter().map(|k| k.representative).collect();
         Cow::Owned(prediction.predict_around(self.map, &reps).unwrap_or_else(|| self.map.clone()))
     }
+
+    /// The predicted map of the whole floor ([`Prediction::predict_floor`]):
+    /// the pass's when there is one, else predicted here (the observed map
+    /// itself when inference fails).
+    pub fn predicted_floor(&self, prediction: &mut Prediction) -> Cow<'a, Grid> {
+        if let Some(shared) = self.shared.predicted {
+            return Cow::Borrowed(shared);
+        }
+        Cow::Owned(prediction.predict_floor(self.map).unwrap_or_else(|| self.map.clone()))
+    }
 }
 
 #[cfg(test)]

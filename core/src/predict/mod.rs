@@ -89,6 +89,12 @@ pub trait Predictor: Send {
     fn is_ground_truth(&self) -> bool {
         false
     }
+    /// How sure its occupied calls on unknown cells are (0–1): the share
+    /// of them that are walls. 0 (the default) where it is not known, as
+    /// for a model's argmax; the ground truth is sure (1).
+    fn wall_confidence(&self) -> f64 {
+        0.0
+    }
 }
 
 /// One predictor used through many handles, each call under a lock: one
@@ -123,6 +129,9 @@ impl Predictor for SharedPredictor {
     }
     fn is_ground_truth(&self) -> bool {
         self.with(|p| p.is_ground_truth()).unwrap_or(false)
+    }
+    fn wall_confidence(&self) -> f64 {
+        self.with(|p| p.wall_confidence()).unwrap_or(0.0)
     }
 }
 
@@ -177,6 +186,9 @@ impl Predictor for GroundTruth {
     fn is_ground_truth(&self) -> bool {
         true
     }
+    fn wall_confidence(&self) -> f64 {
+        1.0
+    }
 }
 
 /// Window centres for the frontier representatives `reps`: a greedy cover.
@@ -227,6 +239,72 @@ pub fn merge_predictions(observed: &Grid, size: u32, windows: &[(CellPos, &[u8])
         let (r0, c0) = (i64::from(centre.row) - half, i64::from(centre.col) - half);
         for r in r0.max(0)..(r0 + i64::from(size)).min(h) {
             for c in c0.max(0)..(c0 + i64::from(size)).min(w) {
+                let code = pred[((r - r0) * i64::from(size) + (c - c0)) as usize];
+                let pos = CellPos::new(r as u32, c as u32);
+                if code != 0 && observed.get(pos) == Some(Cell::Unknown) {
+                    out.set(pos, code_cell(code));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Window centres that tile the whole floor of `map`: on a lattice of
+/// half a window (fixed to the map, so that a window keeps its centre from
+/// map to map and its cached prediction), every centre whose
+/// half-window tile ([`merge_tiles`]) lies within one window of an
+/// observed cell, and whose window holds an observed cell. Row-major order.
+pub fn floor_centres(map: &Grid, size: u32) -> Vec<CellPos> {
+    let stride = (size / 2).max(1);
+    let (w, h) = (map.width(), map.height());
+    // the observed cells' bounding box
+    let (mut r0, mut r1, mut c0, mut c1) = (u32::MAX, 0u32, u32::MAX, 0u32);
+    for (i, &cell) in map.cells().iter().enumerate() {
+        if cell != Cell::Unknown {
+            let p = map.pos(i);
+            (r0, r1, c0, c1) = (r0.min(p.row), r1.max(p.row), c0.min(p.col), c1.max(p.col));
+        }
+    }
+    if r0 > r1 {
+        return Vec::new();
+    }
+    // tile k of a row or column spans [k·stride, (k+1)·stride), its centre
+    // in the middle; the tiles within one window of the box
+    let tiles = |lo: u32, hi: u32, len: u32| {
+        let (lo, hi) = (lo.saturating_sub(size), hi.saturating_add(size).min(len.saturating_sub(1)));
+        (lo / stride..=hi / stride).map(move |k| k * stride + stride / 2)
+    };
+    let half = i64::from(size / 2);
+    let holds_observed = |r: i64, c: i64| {
+        (r - half..r + half).any(|rr| (c - half..c + half).any(|cc| map.get_signed(rr, cc) != Cell::Unknown))
+    };
+    let mut out = Vec::new();
+    for row in tiles(r0, r1, h) {
+        for col in tiles(c0, c1, w) {
+            if holds_observed(i64::from(row), i64::from(col)) {
+                out.push(CellPos::new(row, col));
+            }
+        }
+    }
+    out
+}
+
+/// The whole-floor predicted map: `observed` with every unknown cell that a
+/// window's tile holds set to that window's prediction, a window's tile being
+/// the cells nearer its centre than half the lattice step (`size / 4` on
+/// each side, so each cell is taken from the window that sees most around
+/// it). Observed cells never change.
+pub fn merge_tiles(observed: &Grid, size: u32, windows: &[(CellPos, &[u8])]) -> Grid {
+    let mut out = observed.clone();
+    let stride = i64::from((size / 2).max(1));
+    let half = i64::from(size / 2);
+    let (h, w) = (i64::from(observed.height()), i64::from(observed.width()));
+    for &(centre, pred) in windows {
+        let (cr, cc) = (i64::from(centre.row), i64::from(centre.col));
+        let (r0, c0) = (cr - half, cc - half);
+        for r in (cr - stride / 2).max(0)..(cr - stride / 2 + stride).min(h) {
+            for c in (cc - stride / 2).max(0)..(cc - stride / 2 + stride).min(w) {
                 let code = pred[((r - r0) * i64::from(size) + (c - c0)) as usize];
                 let pos = CellPos::new(r as u32, c as u32);
                 if code != 0 && observed.get(pos) == Some(Cell::Unknown) {
@@ -301,6 +379,52 @@ mod tests {
         let row = [CellPos::new(0, 0), CellPos::new(0, 20), CellPos::new(0, 40)];
         assert_eq!(select_centres(&row, 32), vec![CellPos::new(0, 20)]);
         assert!(select_centres(&[], 32).is_empty());
+    }
+
+    #[test]
+    fn the_floor_tiles_cover_every_cell_within_a_window_of_the_observed_ones() {
+        // 8-cell windows, tiles of 4: a 40 × 40 map with one observed cell at (20, 20)
+        let mut g = Grid::filled(40, 40, 0.2, Cell::Unknown).unwrap();
+        g.set(CellPos::new(20, 20), Cell::Free);
+        let centres = floor_centres(&g, 8);
+        assert_eq!(centres.len(), 4, "{centres:?}");
+        // every cell in a tile whose window holds the observed cell, each once
+        for r in 16..24u32 {
+            for c in 16..24u32 {
+                let in_tile = |x: u32, centre: u32| x + 2 >= centre && x < centre + 2;
+                let tiles = centres.iter().filter(|p| in_tile(r, p.row) && in_tile(c, p.col)).count();
+                assert_eq!(tiles, 1, "cell ({r}, {c}) in {tiles} tiles of {centres:?}");
+            }
+        }
+        // and every window holds the observed cell
+        let holds = |centre: u32| centre > 16 && centre <= 24;
+        assert!(centres.iter().all(|p| holds(p.row) && holds(p.col)), "{centres:?}");
+        assert!(floor_centres(&Grid::filled(9, 9, 0.2, Cell::Unknown).unwrap(), 8).is_empty(), "nothing observed");
+    }
+
+    #[test]
+    fn the_whole_floor_comes_from_the_ground_truth_around_what_was_seen() {
+        let truth = Grid::from_ascii(
+            "
+            ##########
+            #........#
+            #..####..#
+            #........#
+            ##########",
+            0.2,
+        )
+        .unwrap();
+        let mut seen = Grid::filled(truth.width(), truth.height(), 0.2, Cell::Unknown).unwrap();
+        for (r, c) in [(1, 1), (3, 1), (3, 8)] {
+            seen.set(CellPos::new(r, c), Cell::Free);
+        }
+        seen.set(CellPos::new(0, 0), Cell::Occupied);
+        let mut p = super::prediction::Prediction::new(Box::new(GroundTruth::new(truth.clone(), 8)));
+        let floor = p.predict_floor(&seen).unwrap();
+        assert_eq!(floor, truth, "every cell within a window of the seen ones is the truth");
+        let inferred = p.inferred;
+        assert_eq!(p.predict_floor(&seen).unwrap(), truth);
+        assert_eq!(p.inferred, inferred, "unchanged windows come from the cache");
     }
 
     /// Predicts occupied everywhere (a test double for the contract, not FPUNet).

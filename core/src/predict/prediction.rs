@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 
-use super::{merge_predictions, select_centres, window, Predictor};
+use super::{floor_centres, merge_predictions, merge_tiles, select_centres, window, Predictor};
 use crate::grid::{CellPos, Grid};
 
 /// How the windows of one decision are chosen and batched.
@@ -60,6 +60,11 @@ impl Prediction {
         self.predictor.is_ground_truth()
     }
 
+    /// How sure the predictor's occupied calls are ([`Predictor::wall_confidence`]).
+    pub fn wall_confidence(&self) -> f64 {
+        self.predictor.wall_confidence()
+    }
+
     /// The predicted global map of `map` around the frontier
     /// representatives `reps` (Algorithm 1), or `None` when inference
     /// fails (counted in `failures`; the cache is dropped).
@@ -67,6 +72,31 @@ impl Prediction {
         let size = self.predictor.window_cells();
         let spacing = (f64::from(size) * self.plan.spacing_of_window).round() as u32;
         let centres = select_centres(reps, spacing.max(1));
+        self.infer(map, &centres)?;
+        let windows: Vec<(CellPos, &[u8])> =
+            centres.iter().filter_map(|p| self.cache.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
+        Some(merge_predictions(map, size, &windows))
+    }
+
+    /// The predicted map of the whole floor: every unknown cell within one
+    /// window of an observed one, tiled with windows overlapping by half
+    /// ([`floor_centres`]), each cell taken from the window whose centre
+    /// is nearest ([`merge_tiles`]). Windows whose input is unchanged come
+    /// from the cache; `None` when inference fails (counted in `failures`).
+    pub fn predict_floor(&mut self, map: &Grid) -> Option<Grid> {
+        let size = self.predictor.window_cells();
+        let centres = floor_centres(map, size);
+        self.infer(map, &centres)?;
+        let windows: Vec<(CellPos, &[u8])> =
+            centres.iter().filter_map(|p| self.cache.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
+        Some(merge_tiles(map, size, &windows))
+    }
+
+    /// Predictions of the windows at `centres` into the cache (which then
+    /// holds those alone), the model run only on windows whose input
+    /// changed.
+    fn infer(&mut self, map: &Grid, centres: &[CellPos]) -> Option<()> {
+        let size = self.predictor.window_cells();
         self.windows += centres.len() as u64;
         let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
         let mut fresh: HashMap<CellPos, (Vec<u8>, Vec<u8>)> = HashMap::with_capacity(centres.len());
@@ -97,10 +127,7 @@ impl Prediction {
                 }
             }
         }
-        let windows: Vec<(CellPos, &[u8])> =
-            centres.iter().filter_map(|p| fresh.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
-        let out = merge_predictions(map, size, &windows);
         self.cache = fresh;
-        Some(out)
+        Some(())
     }
 }
