@@ -80,8 +80,8 @@ fn p2_tour_on_the_ground_truth_covers_a_real_scene_and_is_deterministic() {
 
 /// A planner that knows the map drives the oracle's tour: `p2-tour` with the
 /// ground truth as its predictor, on a small dev floor, within 5 % of the
-/// oracle's path (1.18 × when a strategy could only pick a frontier
-/// cluster), every goal a viewpoint plan.
+/// oracle's path (1.105 × when a strategy could only pick a frontier
+/// cluster), its goals viewpoint plans.
 #[test]
 fn p2_tour_on_the_ground_truth_is_within_five_percent_of_the_oracle() {
     use p2x_core::explore::tour::P2Tour;

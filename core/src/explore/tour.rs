@@ -159,11 +159,19 @@ impl Strategy for P2Tour {
             Some((_, rays)) => coverage_plan(c, &predicted, rays, &self.params, &solver, &mut self.memory),
             None => None,
         };
+        let mut open_only = None;
         if choice.is_none() {
             self.memory.tour.clear();
-            // nothing left to see: the frontiers the prediction closes need no visit
-            if self.params.trust_walls && c.clusters.iter().all(|cl| predicted_closed(c.map, &predicted, &cl.cells)) {
-                return None;
+            if self.params.trust_walls {
+                // nothing left to see: the frontiers the prediction closes need no visit
+                let open: Vec<_> =
+                    c.clusters.iter().filter(|cl| !predicted_closed(c.map, &predicted, &cl.cells)).cloned().collect();
+                if open.is_empty() {
+                    return None;
+                }
+                if open.len() < c.clusters.len() {
+                    open_only = Some(Candidates::from_clusters(c.map, open, c.robot, c.seed));
+                }
             }
         }
         let choice = match choice {
@@ -174,7 +182,14 @@ impl Strategy for P2Tour {
         };
         // (the fallback mixes in the decision's seed itself)
         self.fallback.solver = self.params.solver;
-        choice.or_else(|| self.fallback.choose(c).map(Choice::cluster))
+        choice.or_else(|| match &open_only {
+            // the frontier tour over the frontiers the prediction leaves open
+            Some(open) => {
+                let rep = open.clusters.get(self.fallback.choose(open)?)?.representative;
+                c.clusters.iter().position(|cl| cl.representative == rep).map(Choice::cluster)
+            }
+            None => self.fallback.choose(c).map(Choice::cluster),
+        })
     }
 }
 
