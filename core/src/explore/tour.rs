@@ -7,7 +7,9 @@
 //! predicted floor plan (by default the whole floor, tiled with windows:
 //! [`Prediction::predict_floor`]). Targets are the cells unknown in the
 //! observed map and predicted free, plus the unknown neighbours of every
-//! frontier cell (they must be seen for the frontier to clear). Candidate
+//! frontier cell (they must be seen for the frontier to clear), but for
+//! those a predictor sure of its walls calls walls: the LiDAR never sees
+//! into a wall, and the ground truth is what the oracle drives by. Candidate
 //! viewpoints are the cluster representatives and a lattice over the
 //! reachable predicted-free space; a greedy set cover picks those whose
 //! rays (cast on the predicted map) see the targets, and the open tour from
@@ -19,8 +21,9 @@
 //! `replace_margin`. Each decision is a plan ([`Viewpoint`]): the tour's
 //! first viewpoint, the predicted route to it and the targets it is for,
 //! with the cluster through which the route leaves the observed map for
-//! executors that drive to clusters. It falls back to the plain frontier
-//! tour when the prediction gives it nothing to cover.
+//! executors that drive to clusters (a predictor not sure of its walls, as
+//! FPUNet's argmax, gives the cluster alone). It falls back to the plain
+//! frontier tour when the prediction gives it nothing to cover.
 //!
 //! Two other ways of touring with the prediction were measured on the 119
 //! dev scenes and dropped because even with the ground truth as predictor
@@ -114,8 +117,8 @@ pub struct P2Tour {
     /// The floor-plan predictor.
     pub prediction: Prediction,
     rays: Option<(f64, RayTable)>,
-    /// The kept tour and what the last plans showed.
-    memory: TourMemory,
+    /// The kept tour: its viewpoints in order, the next one first.
+    tour: Vec<CellPos>,
     /// The plain frontier tour, kept so that it starts from its last tour too.
     fallback: FrontierTsp,
 }
@@ -129,7 +132,7 @@ impl P2Tour {
     /// `p2-tour` with `params` on `predictor`.
     pub fn with_params(predictor: Box<dyn Predictor>, params: TourParams) -> Self {
         let fallback = FrontierTsp::with_solver(params.solver);
-        Self { params, prediction: Prediction::new(predictor), rays: None, memory: TourMemory::default(), fallback }
+        Self { params, prediction: Prediction::new(predictor), rays: None, tour: Vec::new(), fallback }
     }
 }
 
@@ -142,7 +145,7 @@ impl Strategy for P2Tour {
     }
     fn plan(&mut self, c: &Candidates<'_>) -> Option<Choice> {
         if c.clusters.is_empty() {
-            self.memory.tour.clear();
+            self.tour.clear();
             return None;
         }
         let predicted = match self.params.whole_floor {
@@ -156,12 +159,12 @@ impl Strategy for P2Tour {
             self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
         }
         let choice = match &self.rays {
-            Some((_, rays)) => coverage_plan(c, &predicted, rays, &self.params, &solver, &mut self.memory),
+            Some((_, rays)) => coverage_plan(c, &predicted, rays, &self.params, &solver, &mut self.tour),
             None => None,
         };
         let mut open_only = None;
         if choice.is_none() {
-            self.memory.tour.clear();
+            self.tour.clear();
             if self.params.trust_walls {
                 // nothing left to see: the frontiers the prediction closes need no visit
                 let open: Vec<_> =
@@ -303,10 +306,9 @@ pub fn coverage_plan(
     rays: &RayTable,
     params: &TourParams,
     solver: &SolverOptions,
-    memory: &mut TourMemory,
+    tour: &mut Vec<CellPos>,
 ) -> Option<Choice> {
     let mut target = coverage_targets(c, predicted, params.trust_walls);
-    let tour = &mut memory.tour;
     let field = distance_field(predicted, c.robot, &[]);
     if params.reachable_targets_only {
         // predicted-free cells no predicted path reaches are noise, not rooms
@@ -392,13 +394,6 @@ pub fn coverage_plan(
     let cluster = if first < n { first } else { entry_cluster(c, &route) };
     let targets = sets[first].clone();
     Some(Choice { cluster, viewpoint: Some(Viewpoint { cell: goal, route, targets, tour: tour[1..].to_vec() }) })
-}
-
-/// What `p2-tour` keeps from one decision to the next.
-#[derive(Debug, Clone, Default)]
-pub struct TourMemory {
-    /// The kept tour: its viewpoints in order, the next one first.
-    pub tour: Vec<CellPos>,
 }
 
 /// The cover that starts from the kept tour: the kept viewpoints (sets
