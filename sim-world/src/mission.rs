@@ -121,17 +121,6 @@ pub struct Replans {
     pub cleared: u64,
 }
 
-impl Replans {
-    /// Add `other`'s counts.
-    pub fn add(&mut self, other: &Replans) {
-        self.reached += other.reached;
-        self.seen += other.seen;
-        self.blocked += other.blocked;
-        self.unknown += other.unknown;
-        self.cleared += other.cleared;
-    }
-}
-
 /// How following a [`Viewpoint`] plan ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlanEnd {

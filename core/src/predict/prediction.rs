@@ -72,9 +72,7 @@ impl Prediction {
         let size = self.predictor.window_cells();
         let spacing = (f64::from(size) * self.plan.spacing_of_window).round() as u32;
         let centres = select_centres(reps, spacing.max(1));
-        self.infer(map, &centres)?;
-        let windows: Vec<(CellPos, &[u8])> =
-            centres.iter().filter_map(|p| self.cache.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
+        let windows = self.infer(map, &centres)?;
         Some(merge_predictions(map, size, &windows))
     }
 
@@ -86,16 +84,14 @@ impl Prediction {
     pub fn predict_floor(&mut self, map: &Grid) -> Option<Grid> {
         let size = self.predictor.window_cells();
         let centres = floor_centres(map, size);
-        self.infer(map, &centres)?;
-        let windows: Vec<(CellPos, &[u8])> =
-            centres.iter().filter_map(|p| self.cache.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect();
+        let windows = self.infer(map, &centres)?;
         Some(merge_tiles(map, size, &windows))
     }
 
     /// Predictions of the windows at `centres` into the cache (which then
     /// holds those alone), the model run only on windows whose input
-    /// changed.
-    fn infer(&mut self, map: &Grid, centres: &[CellPos]) -> Option<()> {
+    /// changed; returns each centre with its prediction.
+    fn infer(&mut self, map: &Grid, centres: &[CellPos]) -> Option<Vec<(CellPos, &[u8])>> {
         let size = self.predictor.window_cells();
         self.windows += centres.len() as u64;
         let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
@@ -128,6 +124,6 @@ impl Prediction {
             }
         }
         self.cache = fresh;
-        Some(())
+        Some(centres.iter().filter_map(|p| self.cache.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect())
     }
 }
