@@ -328,8 +328,8 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         let planning = robots.iter().any(|r| r.goal.is_none() && (!r.done || changed));
         let mut pass = match prediction.as_mut().filter(|_| planning) {
             Some(prediction) => {
-                let rooms = kind.pass_rooms(&options);
-                SharedPass::predict(&merged, &frontier, &blacklist, &plan, prediction, rooms.as_ref())
+                let spec = kind.pass_spec(&options);
+                SharedPass::predict(&merged, &frontier, &blacklist, &plan, prediction, &spec)
             }
             None => SharedPass::default(),
         };

@@ -287,8 +287,8 @@ fn in_process(
     let mut strategies: Vec<_> =
         (0..starts.len()).filter_map(|_| kind.make(&fleet, Some(truth)).ok().flatten()).collect();
     let rules = FleetRules { claim_radius_m: args.claim_radius, allocate_rooms: args.room_allocation };
-    let rooms = kind.pass_rooms(options);
-    let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, rooms });
+    let spec = kind.pass_spec(options);
+    let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, spec });
     let r = run_fleet(truth, starts, &mut strategies, config, &rules, shared);
     let complete = r.outcome == p2x_sim::mission::Outcome::Complete;
     Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete })

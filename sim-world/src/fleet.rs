@@ -6,7 +6,7 @@
 
 use std::collections::VecDeque;
 
-use p2x_core::fleet::{plan_robot_in, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::fleet::{plan_robot_in, PassSpec, PlanOutcome, PlanParams, SharedPass};
 use p2x_core::frontier::{frontier_cells_with, is_frontier_with};
 use p2x_core::nav::{path_length_m, reachable_mask};
 use p2x_core::plan::{BlacklistDisc, PlanContext, Strategy};
@@ -85,8 +85,9 @@ impl FleetRules {
 pub struct FleetPrediction<'a> {
     /// The pass's predictor (the fleet's one model session).
     pub prediction: &'a mut Prediction,
-    /// Segment the prediction into rooms with these (for `p2`).
-    pub rooms: Option<SegmentParams>,
+    /// What the pass predicts for the strategy (rooms for `p2`, the whole
+    /// floor for `p2-tour`).
+    pub spec: PassSpec,
 }
 
 struct Robot {
@@ -139,7 +140,7 @@ pub fn run_fleet(
             if pass_work { frontier_cells_with(&observed, params.frontier.ignore_wall_holes) } else { Vec::new() };
         let mut pass = match shared.as_mut().filter(|_| pass_work) {
             // one prediction of the shared map for every robot planned now
-            Some(s) => SharedPass::predict(&observed, &frontier, &blacklist, &params, s.prediction, s.rooms.as_ref()),
+            Some(s) => SharedPass::predict(&observed, &frontier, &blacklist, &params, s.prediction, &s.spec),
             None => SharedPass::default(),
         };
         if pass_work && params.allocate_rooms {
@@ -301,7 +302,10 @@ mod tests {
         let mut prediction = prediction.unwrap();
         let mut strategies: Vec<Box<dyn Strategy>> =
             (0..2).map(|_| StrategyKind::P2.make(&fleet, Some(&truth)).unwrap().unwrap()).collect();
-        let shared = FleetPrediction { prediction: &mut prediction, rooms: Some(SegmentParams::default()) };
+        let shared = FleetPrediction {
+            prediction: &mut prediction,
+            spec: PassSpec { rooms: Some(SegmentParams::default()), whole_floor: false },
+        };
         let r = run_fleet(&truth, &starts, &mut strategies, &cfg, &FleetRules::claims(2.0), Some(shared));
         assert_eq!(r.outcome, Outcome::Complete);
         assert!(r.coverage > 0.999, "coverage {}", r.coverage);

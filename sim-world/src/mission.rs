@@ -533,7 +533,7 @@ mod tests {
                 }
             }
             let targets = (0..rng.below(5)).map(|_| rng.below(u64::from(w * h)) as u32).collect();
-            let plan = Viewpoint { cell: route[route.len() - 1], route: route.clone(), targets, tour: Vec::new() };
+            let plan = Viewpoint { cell: route[route.len() - 1], route: route.clone(), targets };
             let mut at = start;
             let (end, moves) = follow_plan(&plan, &mut observed, 1000, &mut |next, observed| {
                 assert_eq!(observed.get(next), Some(Cell::Free), "stepped onto {next:?}, not observed free");

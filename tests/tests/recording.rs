@@ -2,7 +2,8 @@
 //! reader (the Python `mcap` package, with `mcap-protobuf-support` to
 //! decode the map from the schema embedded in the file): the channels,
 //! their schemas and encodings, the message counts, and the final map.
-//! The mission runs `p2`, so the predicted rooms are there too.
+//! The mission runs `p2`, so the predicted rooms and the predicted floor
+//! are there too, and each robot's route on `/plan`.
 //! Needs `$P2X_PYTHON` with those packages (`scripts/test.sh` makes it).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -46,6 +47,8 @@ fn a_recorded_mission_reads_back_in_an_independent_mcap_reader() {
         ("/rooms/observed", "foxglove.SceneUpdate"),
         ("/rooms/predicted", "foxglove.SceneUpdate"),
         ("/goals", "foxglove.SceneUpdate"),
+        ("/plan", "foxglove.SceneUpdate"),
+        ("/map/predicted", "foxglove.Grid"),
         ("/robot1/pose", "foxglove.PoseInFrame"),
         ("/robot1/path", "foxglove.PosesInFrame"),
         ("/robot2/pose", "foxglove.PoseInFrame"),
@@ -64,6 +67,14 @@ fn a_recorded_mission_reads_back_in_an_independent_mcap_reader() {
     assert!(count("/rooms/observed") >= 1 && count("/robot1/path") >= 2, "{r}");
     // p2 segments FPUNet's prediction once per pass: its rooms are recorded too
     assert!(count("/rooms/predicted") >= 1, "{r}");
+    // and the predicted floor, a grid of the map's frame and size
+    assert!(count("/map/predicted") >= 1 && count("/plan") >= 20, "{r}");
+    let (m, p) = (&r["last_map"], &r["last_predicted"]);
+    assert_eq!((&p["column_count"], &p["rows"], &p["origin"]), (&m["column_count"], &m["rows"], &m["origin"]), "{r}");
+    let values: Vec<&String> = p["values"].as_object().unwrap().keys().collect();
+    assert!(values.iter().all(|v| ["-1", "0", "100"].contains(&v.as_str())), "{p}");
+    // every robot's route went out, more than its two ends
+    assert!(r["plan"]["routes"].as_u64() == Some(2) && r["plan"]["route_points"].as_u64() > Some(2), "{r}");
     // the last map is the final merged map: its free area is the one the daemon reports
     let m = &r["last_map"];
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();

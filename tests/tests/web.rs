@@ -163,3 +163,72 @@ fn the_live_page_draws_the_growing_map_and_its_robot_in_chromium() {
         }
     }
 }
+
+/// Pixels of a screenshot's map area in the plan's colours: the tour's
+/// magenta, and the predicted floor's free cells over the unknown grey.
+fn plan_pixels(path: &Path) -> (usize, usize) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    let (w, h) = (info.width as usize, info.height as usize);
+    let (mut tour, mut predicted) = (0, 0);
+    for y in 40..h {
+        for x in 0..w.saturating_sub(270) {
+            let i = (y * w + x) * channels;
+            let (r, g, b) = (buf[i] as i32, buf[i + 1] as i32, buf[i + 2] as i32);
+            if r > 200 && g < 60 && b > 200 {
+                tour += 1;
+            } else if (r - 110).abs() < 12 && (g - 135).abs() < 12 && (b - 176).abs() < 12 {
+                predicted += 1;
+            }
+        }
+    }
+    (tour, predicted)
+}
+
+#[test]
+fn the_live_page_draws_the_predicted_floor_and_the_tour_as_toggled() {
+    let dir = p2x_tests::temp_dir("web-plan");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let addr = format!("127.0.0.1:{port}");
+    let t0 = Instant::now();
+    let mut explore = p2x_tests::p2x()
+        .args(["explore", "--building", "small-office", "--robots", "2", "--strategy", "p2-tour"])
+        .args(["--step-hz", "6", "--linger", "1", "--http", &addr])
+        .arg("--out")
+        .arg(dir.join("explore.png"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(explore.stdout.take().unwrap()).lines();
+    let url = loop {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no web view URL printed");
+        let line = lines.next().expect("explore ended before printing the web view's URL").unwrap();
+        if let Some(url) = line.strip_prefix("web view on ") {
+            break url.trim().to_string();
+        }
+    };
+    let printed = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    // the robots under way, with a prediction and a tour
+    std::thread::sleep(Duration::from_secs(6));
+    let profile = dir.join("chromium-profile");
+    let (on, off) = (dir.join("web-plan.png"), dir.join("web-plan-off.png"));
+    p2x_tests::screenshot(&format!("{url}?showRooms=0"), &on, &profile, (1400, 900), 1500);
+    p2x_tests::screenshot(&format!("{url}?showRooms=0&showFloor=0&showPlan=0"), &off, &profile, (1400, 900), 1500);
+    let (a, b) = (plan_pixels(&on), plan_pixels(&off));
+    println!("tour and predicted-floor pixels: shown {a:?}, hidden {b:?}");
+    assert!(a.0 > 100, "no tour drawn: {a:?}");
+    assert!(a.1 > 1_000, "no predicted floor drawn: {a:?}");
+    assert!(b.0 == 0 && b.1 < a.1 / 20, "hidden layers drawn: {b:?} (shown {a:?})");
+    let status = p2x_tests::wait(&mut explore, Duration::from_secs(300));
+    let out = printed.join().unwrap().join("\n");
+    assert!(status.success() && out.contains("outcome          Complete"), "explore failed ({status}):\n{out}");
+    if let Some(keep) = std::env::var_os("P2X_WEB_SHOTS") {
+        let keep = PathBuf::from(keep);
+        std::fs::create_dir_all(&keep).unwrap();
+        std::fs::copy(&on, keep.join("web-plan.png")).unwrap();
+    }
+}

@@ -4,7 +4,7 @@
 use crate::grid::CellPos;
 use crate::nav::paircost::PathCostCache;
 use crate::nav::{pairwise_costs, UNREACHABLE};
-use crate::plan::{Candidates, Strategy};
+use crate::plan::{Candidates, Choice, Strategy};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 /// Frontier TSP: the shortest open tour from the robot over all frontier
@@ -122,6 +122,15 @@ impl Strategy for FrontierTsp {
                 order.get(1).map(|&k| k - 1)
             }
         }
+    }
+    fn plan(&mut self, c: &Candidates<'_>) -> Option<Choice> {
+        let k = self.choose(c)?;
+        // (one cluster is no tour, and leaves the last one for the warm start)
+        let tour = match c.clusters.as_slice() {
+            [one] => vec![one.representative],
+            _ => self.previous.clone(),
+        };
+        Some(Choice::cluster(k).with_tour(tour))
     }
 }
 

@@ -8,10 +8,10 @@ use serde::Serialize;
 
 use crate::explore::tour::{P2Tour, TourParams};
 use crate::explore::{FrontierTsp, Nbv, Nearest, P2Observed, Prebased, RoomGuidance, P2};
+use crate::fleet::PassSpec;
 use crate::grid::Grid;
 use crate::plan::Strategy;
 use crate::predict::{GroundTruth, PredictError, Prediction, Predictor, SharedPredictor, WINDOW_CELLS};
-use crate::rooms::segment::SegmentParams;
 
 /// Errors naming or building a strategy.
 #[derive(Debug, thiserror::Error)]
@@ -188,10 +188,14 @@ impl StrategyKind {
         matches!(self, Self::P2 | Self::Prebased | Self::P2Tour)
     }
 
-    /// How a planning pass segments its shared prediction into rooms for
-    /// this strategy: `p2`'s room guidance only (the others use no rooms).
-    pub fn pass_rooms(self, options: &StrategyOptions) -> Option<SegmentParams> {
-        (self == Self::P2).then(|| options.guidance().segment)
+    /// What a planning pass predicts for this strategy: the rooms of the
+    /// prediction for `p2`'s room guidance (the others use no rooms), the
+    /// whole floor for `p2-tour` (as it predicts alone).
+    pub fn pass_spec(self, options: &StrategyOptions) -> PassSpec {
+        PassSpec {
+            rooms: (self == Self::P2).then(|| options.guidance().segment),
+            whole_floor: self == Self::P2Tour && options.tour.whole_floor,
+        }
     }
 
     /// A fresh strategy object (`None` for the oracle, which is not one).

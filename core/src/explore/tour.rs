@@ -179,20 +179,25 @@ impl Strategy for P2Tour {
         }
         let choice = match choice {
             Some(ch) if self.params.plans_only_when_trusted && !self.params.trust_walls => {
-                Some(Choice::cluster(ch.cluster))
+                Some(Choice { viewpoint: None, ..ch })
             }
             other => other,
         };
+        if choice.is_some() {
+            return choice;
+        }
         // (the fallback mixes in the decision's seed itself)
         self.fallback.solver = self.params.solver;
-        choice.or_else(|| match &open_only {
+        match &open_only {
             // the frontier tour over the frontiers the prediction leaves open
             Some(open) => {
-                let rep = open.clusters.get(self.fallback.choose(open)?)?.representative;
-                c.clusters.iter().position(|cl| cl.representative == rep).map(Choice::cluster)
+                let ch = self.fallback.plan(open)?;
+                let rep = open.clusters.get(ch.cluster)?.representative;
+                let cluster = c.clusters.iter().position(|cl| cl.representative == rep)?;
+                Some(Choice { cluster, ..ch })
             }
-            None => self.fallback.choose(c).map(Choice::cluster),
-        })
+            None => self.fallback.plan(c),
+        }
     }
 }
 
@@ -393,7 +398,7 @@ pub fn coverage_plan(
     *tour = best.0.iter().map(|&j| viewpoints[j]).collect();
     let cluster = if first < n { first } else { entry_cluster(c, &route) };
     let targets = sets[first].clone();
-    Some(Choice { cluster, viewpoint: Some(Viewpoint { cell: goal, route, targets, tour: tour[1..].to_vec() }) })
+    Some(Choice { cluster, viewpoint: Some(Viewpoint { cell: goal, route, targets }), tour: tour.clone() })
 }
 
 /// The cover that starts from the kept tour: the kept viewpoints (sets

@@ -68,6 +68,9 @@ pub struct GoalChoice {
     /// executors that follow plans; `target` and `route` are the cluster
     /// through which it leaves the observed map, for those that do not.
     pub viewpoint: Option<Viewpoint>,
+    /// The strategy's tour after this decision, the next stop first
+    /// ([`crate::plan::Choice::tour`]).
+    pub tour: Vec<CellPos>,
 }
 
 /// What one decision gives.
@@ -99,6 +102,17 @@ pub fn plan_robot(
     plan_robot_in(map, &PlanContext::default(), robot, claimed, blacklist, strategy, params, seed)
 }
 
+/// What a planning pass predicts for a strategy
+/// ([`crate::explore::StrategyKind::pass_spec`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PassSpec {
+    /// Segment the prediction into rooms with these (`p2`).
+    pub rooms: Option<SegmentParams>,
+    /// Predict the whole floor ([`Prediction::predict_floor`], `p2-tour`),
+    /// else the windows around the frontier clusters.
+    pub whole_floor: bool,
+}
+
 /// What a planning pass computes once for all its decisions: one
 /// prediction, rooms, and the room allocation.
 #[derive(Debug, Clone, Default)]
@@ -117,21 +131,27 @@ pub struct SharedPass {
 impl SharedPass {
     /// The pass's frontier clusters on `map` (blacklisted cells left out, as
     /// every decision leaves them out before its own claims), FPUNet's
-    /// windows around each merged into `map` (Algorithm 1), and with
-    /// `segment` the rooms of that prediction (the clusters' rooms open).
+    /// windows around each merged into `map` (Algorithm 1) or, with
+    /// `spec.whole_floor`, the whole floor predicted, and with
+    /// `spec.rooms` the rooms of that prediction (the clusters' rooms open).
     pub fn predict(
         map: &Grid,
         frontier: &[usize],
         blacklist: &[BlacklistDisc],
         params: &PlanParams,
         prediction: &mut Prediction,
-        segment: Option<&SegmentParams>,
+        spec: &PassSpec,
     ) -> Self {
         let open: Vec<usize> = frontier.iter().copied().filter(|&i| !in_blacklist(map.pos(i), blacklist)).collect();
         let clusters = cluster_frontiers(map, &open, params.frontier.link_cells, params.frontier.max_extent_cells);
-        let reps: Vec<CellPos> = clusters.iter().map(|c| c.representative).collect();
-        let predicted = prediction.predict_around(map, &reps);
-        let rooms = segment.zip(predicted.as_ref()).map(|(segment, p)| {
+        let predicted = match spec.whole_floor {
+            true => prediction.predict_floor(map),
+            false => {
+                let reps: Vec<CellPos> = clusters.iter().map(|c| c.representative).collect();
+                prediction.predict_around(map, &reps)
+            }
+        };
+        let rooms = spec.rooms.as_ref().zip(predicted.as_ref()).map(|(segment, p)| {
             let cells: Vec<usize> = clusters.iter().flat_map(|c| c.cells.iter().copied()).collect();
             SharedRooms::build(p, segment, &cells)
         });
@@ -270,6 +290,7 @@ pub fn plan_robot_in(
         alternatives,
         shares_claim,
         viewpoint: choice.viewpoint,
+        tour: choice.tour,
     })
 }
 
@@ -443,8 +464,8 @@ mod tests {
         let params = PlanParams::default();
         let gt = || Box::new(GroundTruth::new(truth.clone(), 32)) as Box<dyn Predictor>;
         let mut prediction = Prediction::new(gt());
-        let pass =
-            SharedPass::predict(&map, &frontier, &[], &params, &mut prediction, Some(&RoomGuidance::default().segment));
+        let spec = PassSpec { rooms: Some(RoomGuidance::default().segment), whole_floor: false };
+        let pass = SharedPass::predict(&map, &frontier, &[], &params, &mut prediction, &spec);
         let predicted = pass.predicted.clone().unwrap();
         assert!(predicted.count(Cell::Unknown) < map.count(Cell::Unknown), "the pass predicted nothing");
         assert!(pass.rooms.as_ref().unwrap().seg.rooms >= 2);
@@ -472,6 +493,27 @@ mod tests {
                 (P2Tour::with_params(gt(), windows.clone()), P2Tour::with_params(gt(), windows));
             assert_eq!(decide(&mut alone, false), decide(&mut shared, true), "p2-tour at {at:?}");
             assert_eq!(shared.prediction.windows, 0);
+        }
+        // a pass that predicts the whole floor: p2-tour (whole floor by default) decides as alone
+        let spec = PassSpec { rooms: None, whole_floor: true };
+        let pass = SharedPass::predict(&map, &frontier, &[], &params, &mut Prediction::new(gt()), &spec);
+        assert_eq!(
+            pass.predicted.as_ref(),
+            Some(
+                &*Candidates::prepare(&map, CellPos::new(10, 5), &[], &params.frontier, 3)
+                    .predicted_floor(&mut Prediction::new(gt()))
+            )
+        );
+        let ctx = pass.context(&frontier, Some(&costs));
+        for at in [CellPos::new(10, 5), CellPos::new(18, 22)] {
+            let (mut alone, mut shared) = (P2Tour::new(gt()), P2Tour::new(gt()));
+            let alone_plan = plan_robot(&map, at, &[], &[], &mut alone, &params, 3);
+            assert_eq!(
+                alone_plan,
+                plan_robot_in(&map, &ctx, at, &[], &[], &mut shared, &params, 3),
+                "p2-tour at {at:?}"
+            );
+            assert_eq!((alone.prediction.windows > 0, shared.prediction.windows), (true, 0));
         }
     }
 

@@ -25,8 +25,6 @@ pub struct Viewpoint {
     /// Linear indices of the cells this viewpoint is for: the plan ends
     /// when every one of them is observed (or `cell` is reached).
     pub targets: Vec<u32>,
-    /// The rest of the tour, after `cell`, in order.
-    pub tour: Vec<CellPos>,
 }
 
 /// What a strategy decides: the frontier cluster to drive to and, for a
@@ -39,12 +37,22 @@ pub struct Choice {
     pub cluster: usize,
     /// The plan beyond the frontier, when the strategy makes one.
     pub viewpoint: Option<Viewpoint>,
+    /// The strategy's tour as it stands after this decision, the next stop
+    /// first (viewpoints for `p2-tour`, cluster representatives for
+    /// `tsp`; empty for a strategy that keeps none): what the live views
+    /// draw, whether or not executors are handed the viewpoint.
+    pub tour: Vec<CellPos>,
 }
 
 impl Choice {
     /// A choice of cluster `k` alone.
     pub fn cluster(k: usize) -> Self {
-        Self { cluster: k, viewpoint: None }
+        Self { cluster: k, viewpoint: None, tour: Vec::new() }
+    }
+
+    /// This choice with `tour` as its tour.
+    pub fn with_tour(self, tour: Vec<CellPos>) -> Self {
+        Self { tour, ..self }
     }
 }
 

@@ -452,9 +452,9 @@ impl Coordinator {
         let t0 = Instant::now();
         let mut pass = match self.prediction.as_mut().filter(|_| planning) {
             Some(prediction) => {
-                let rooms = self.config.strategy.pass_rooms(&self.config.options);
+                let spec = self.config.strategy.pass_spec(&self.config.options);
                 let (blacklist, plan) = (&self.blacklist, &self.config.plan);
-                let pass = SharedPass::predict(merged, &frontier, blacklist, plan, prediction, rooms.as_ref());
+                let pass = SharedPass::predict(merged, &frontier, blacklist, plan, prediction, &spec);
                 self.report.pass_prediction_ms.push(ms(t0.elapsed()));
                 self.report.prediction_windows = (prediction.windows, prediction.inferred);
                 pass
@@ -469,8 +469,13 @@ impl Coordinator {
             let segment = self.config.options.guidance().segment;
             pass.allocate(merged, &frontier, &self.blacklist, &segment, &at, &SolverOptions::default());
         }
-        if let (Some(v), Some(rooms)) = (self.view.as_mut(), pass.rooms.as_ref()) {
-            v.predicted(&rooms.seg.room);
+        if let Some(v) = self.view.as_mut() {
+            if let Some(rooms) = pass.rooms.as_ref() {
+                v.predicted(&rooms.seg.room);
+            }
+            if let Some(predicted) = pass.predicted.as_ref() {
+                v.predicted_map(predicted);
+            }
         }
         // the frontier's clusters (each decision reclusters only what its
         // claims touch) and, when the strategy looks at the nearest clusters
@@ -563,7 +568,7 @@ impl Coordinator {
                         expiry_ms: 120_000,
                     };
                     out.push((Route::Downlink(id), Envelope::new(id, Message::Goal(goal))));
-                    r.assign(plan_id, choice.target);
+                    r.assign(plan_id, choice.target, choice.route, choice.tour);
                     leave_out(&mut claimed_clusters, claim(choice.target));
                     if let Some(at) = r.freed_at.take() {
                         // the time since the feedback, planning included

@@ -18,6 +18,10 @@ pub struct SentGoal {
     pub target: CellPos,
     /// A cancel was sent: another robot cleared the target.
     pub cancelled: bool,
+    /// The route sent with it (the robot's cell first).
+    pub route: Vec<CellPos>,
+    /// The strategy's tour when it was chosen, the next stop first.
+    pub tour: Vec<CellPos>,
 }
 
 /// A registered robot.
@@ -180,9 +184,9 @@ impl RobotEntry {
         self.path_m = self.path_base_m + path_m;
     }
 
-    /// Record a goal sent.
-    pub fn assign(&mut self, plan_id: u64, target: CellPos) {
-        self.goal = Some(SentGoal { plan_id, target, cancelled: false });
+    /// Record a goal sent, with its route and the tour it was chosen from.
+    pub fn assign(&mut self, plan_id: u64, target: CellPos, route: Vec<CellPos>, tour: Vec<CellPos>) {
+        self.goal = Some(SentGoal { plan_id, target, cancelled: false, route, tour });
         self.goals += 1;
         self.done = false;
     }

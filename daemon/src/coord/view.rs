@@ -23,6 +23,9 @@ pub(crate) struct ViewLog {
     /// Rooms of the last pass's prediction, and their version.
     predicted_rooms: Option<Vec<u32>>,
     predicted_version: u64,
+    /// The last pass's predicted map, and its version (bumped when it changes).
+    predicted_map: Option<Grid>,
+    predicted_map_version: u64,
 }
 
 impl ViewLog {
@@ -34,6 +37,12 @@ impl ViewLog {
     pub(crate) fn predicted(&mut self, rooms: &[u32]) {
         self.predicted_rooms = Some(rooms.to_vec());
         self.predicted_version += 1;
+    }
+    pub(crate) fn predicted_map(&mut self, map: &Grid) {
+        if self.predicted_map.as_ref() != Some(map) {
+            self.predicted_map = Some(map.clone());
+            self.predicted_map_version += 1;
+        }
     }
 }
 
@@ -50,6 +59,11 @@ pub struct RobotView<'a> {
     pub trail: &'a [CellPos],
     /// Its current goal's target.
     pub goal: Option<CellPos>,
+    /// The route sent with that goal (empty without one).
+    pub route: &'a [CellPos],
+    /// The tour that goal was chosen from, the next stop first (empty
+    /// without one, or for a strategy that keeps no tour).
+    pub tour: &'a [CellPos],
     /// Path it reported (m).
     pub path_m: f64,
 }
@@ -68,6 +82,8 @@ pub struct ViewFrame<'a> {
     pub rooms: Option<(u64, &'a [u32])>,
     /// Room per cell of the last pass's predicted map (`p2`), versioned.
     pub predicted_rooms: Option<(u64, &'a [u32])>,
+    /// The last pass's predicted map (strategies that predict), versioned.
+    pub predicted: Option<(u64, &'a Grid)>,
     /// Frontier cells (indices into the map).
     pub frontier: Vec<usize>,
     /// Registered robots.
@@ -100,6 +116,8 @@ impl Coordinator {
                 at: r.at,
                 trail: &r.trail,
                 goal: r.goal.as_ref().map(|g| g.target),
+                route: r.goal.as_ref().map_or(&[], |g| &g.route),
+                tour: r.goal.as_ref().map_or(&[], |g| &g.tour),
                 path_m: r.path_m,
             })
             .collect();
@@ -109,6 +127,7 @@ impl Coordinator {
             merged_tiles,
             rooms: self.rooms.as_deref().map(|r| (rooms_version, r)),
             predicted_rooms: log.and_then(|v| v.predicted_rooms.as_deref().map(|r| (v.predicted_version, r))),
+            predicted: log.and_then(|v| v.predicted_map.as_ref().map(|m| (v.predicted_map_version, m))),
             frontier: self.derived.frontier_cells(),
             robots,
             finished: self.finished,

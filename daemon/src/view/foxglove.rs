@@ -5,8 +5,10 @@
 //! | topic | schema | when |
 //! |---|---|---|
 //! | `/map` | `foxglove.Grid` (`occupancy`: int8, −1 / 0 / 100) | changed, ≤ 1 Hz, and at the end |
+//! | `/map/predicted` | `foxglove.Grid` (the last pass's predicted floor, as `/map`) | predicted again, ≤ 1 Hz |
 //! | `/rooms/observed`, `/rooms/predicted` | `foxglove.SceneUpdate` (a labelled cube per room) | re-segmented, ≤ 1 Hz |
 //! | `/goals` | `foxglove.SceneUpdate` (a sphere per goal, a line from its robot) | every frame |
+//! | `/plan` | `foxglove.SceneUpdate` (per robot its route, and its tour: a line through the stops, a sphere at each) | every frame |
 //! | `/robot<N>/pose` | `foxglove.PoseInFrame` | every frame |
 //! | `/robot<N>/path` | `foxglove.PosesInFrame` | ≤ 1 Hz |
 
@@ -39,13 +41,16 @@ const SLOW_EVERY: StdDuration = StdDuration::from_secs(1);
 pub struct FoxgloveObserver {
     ctx: Arc<Context>,
     map: Channel<FoxGrid>,
+    predicted: Channel<FoxGrid>,
     rooms: [Channel<SceneUpdate>; 2],
     goals: Channel<SceneUpdate>,
+    plan: Channel<SceneUpdate>,
     robots: BTreeMap<RobotId, (Channel<PoseInFrame>, Channel<PosesInFrame>)>,
     server: Option<WebSocketServerHandle>,
     mcap: Option<McapWriterHandle<std::io::BufWriter<std::fs::File>>>,
     map_pacing: MapPacing,
     rooms_sent: [Option<u64>; 2],
+    predicted_sent: Option<u64>,
     slow_sent: Option<Instant>,
 }
 
@@ -79,14 +84,17 @@ impl FoxgloveObserver {
         let channel = |topic: &str| ctx.channel_builder(topic).build::<SceneUpdate>();
         Ok(Self {
             map: ctx.channel_builder("/map").build(),
+            predicted: ctx.channel_builder("/map/predicted").build(),
             rooms: [channel("/rooms/observed"), channel("/rooms/predicted")],
             goals: channel("/goals"),
+            plan: channel("/plan"),
             ctx,
             robots: BTreeMap::new(),
             server,
             mcap,
             map_pacing: MapPacing::new(SLOW_EVERY, None),
             rooms_sent: [None, None],
+            predicted_sent: None,
             slow_sent: None,
         })
     }
@@ -103,6 +111,11 @@ impl FoxgloveObserver {
         if self.map_pacing.due(!frame.merged_tiles.is_empty(), at_the_end) {
             self.map.log(&grid_message(frame.map, &geo, now));
         }
+        if let Some((version, predicted)) = frame.predicted.filter(|(v, _)| slow_due && self.predicted_sent != Some(*v))
+        {
+            self.predicted_sent = Some(version);
+            self.predicted.log(&grid_message(predicted, &MapGeometry::of(predicted), now));
+        }
         for (slot, rooms) in [frame.rooms, frame.predicted_rooms].into_iter().enumerate() {
             if let Some((version, rooms)) = rooms.filter(|(v, _)| slow_due && self.rooms_sent[slot] != Some(*v)) {
                 self.rooms_sent[slot] = Some(version);
@@ -111,6 +124,7 @@ impl FoxgloveObserver {
             }
         }
         let mut goals = SceneUpdate::default();
+        let mut plan = SceneUpdate::default();
         for r in &frame.robots {
             let ctx = &self.ctx;
             let (pose, path) = self.robots.entry(r.id).or_insert_with(|| {
@@ -129,6 +143,9 @@ impl FoxgloveObserver {
             if slow_due {
                 let poses = r.trail.iter().map(|&c| pose_at(&geo, c, 0.0)).collect();
                 path.log(&PosesInFrame { timestamp: Some(now), frame_id: FRAME_ID.into(), poses });
+            }
+            if !r.route.is_empty() || !r.tour.is_empty() {
+                plan.entities.push(plan_entity(&geo, r, now));
             }
             if let Some(g) = r.goal {
                 let (from, to) = (geo.cell_centre(r.at), geo.cell_centre(g));
@@ -153,6 +170,7 @@ impl FoxgloveObserver {
             }
         }
         self.goals.log(&goals);
+        self.plan.log(&plan);
         if slow_due {
             self.slow_sent = Some(Instant::now());
         }
@@ -173,6 +191,49 @@ impl Observer for FoxgloveObserver {
                 tracing::warn!("closing the MCAP recording: {e}");
             }
         }
+    }
+}
+
+/// A robot's plan: its route (a thick line strip), and its tour from the
+/// robot through the stops (a thin one) with a sphere at each stop.
+fn plan_entity(geo: &MapGeometry, r: &super::RobotView<'_>, now: Timestamp) -> SceneEntity {
+    let point = |c: CellPos| {
+        let p = geo.cell_centre(c);
+        Point3 { x: p.x, y: p.y, z: 0.05 }
+    };
+    let hue = (f64::from(r.id) * 0.618_034) % 1.0;
+    let colour = Color { r: 0.2 + 0.6 * hue, g: 0.9 - 0.6 * hue, b: 1.0, a: 1.0 };
+    let mut lines = Vec::new();
+    if !r.route.is_empty() {
+        let points = r.route.iter().map(|&c| point(c)).collect();
+        lines.push(LinePrimitive { thickness: 0.12, points, color: Some(colour), ..Default::default() });
+    }
+    if !r.tour.is_empty() {
+        let points = std::iter::once(r.at).chain(r.tour.iter().copied()).map(point).collect();
+        let colour = Color { a: 0.7, ..colour };
+        lines.push(LinePrimitive { thickness: 0.04, points, color: Some(colour), ..Default::default() });
+    }
+    let spheres = r
+        .tour
+        .iter()
+        .enumerate()
+        .map(|(k, &c)| {
+            let d = if k == 0 { 0.5 } else { 0.3 };
+            SpherePrimitive {
+                pose: Some(pose_at(geo, c, 0.0)),
+                size: Some(Vector3 { x: d, y: d, z: d }),
+                color: Some(colour),
+            }
+        })
+        .collect();
+    SceneEntity {
+        timestamp: Some(now),
+        frame_id: FRAME_ID.into(),
+        id: format!("plan{}", r.id),
+        lifetime: Some(foxglove::messages::Duration::new(1, 0)),
+        lines,
+        spheres,
+        ..Default::default()
     }
 }
 
@@ -282,6 +343,7 @@ mod tests {
             merged_tiles: tiles,
             rooms: None,
             predicted_rooms: None,
+            predicted: None,
             frontier: vec![],
             robots: vec![],
             finished: false,

@@ -1,5 +1,6 @@
 //! The web view's shared state: the merged map cut into the protocol's
-//! tiles, three layers per tile (cells, observed rooms, predicted rooms),
+//! tiles, four layers per tile (cells, observed rooms, predicted rooms,
+//! the predicted floor's cells where the map is still unknown),
 //! each with the version of the frame that last changed it, and the
 //! overlay (robots, goals, frontiers, statistics) as JSON. A client that
 //! has seen version `v` asks for what changed since, so each one gets
@@ -22,11 +23,16 @@ use super::ViewFrame;
 const MAX_SAMPLES: usize = 100_000;
 /// Frontier cells sent at most (a sample of them beyond).
 const MAX_FRONTIER_CELLS: usize = 20_000;
-/// Trail points sent per robot at most (evenly thinned beyond).
+/// Trail (and route) points sent per robot at most (evenly thinned beyond).
 const MAX_TRAIL_POINTS: usize = 4_000;
+/// Tour stops sent per robot at most (the first ones).
+const MAX_TOUR_STOPS: usize = 2_000;
 
-/// Layers of a tile, in the order of their tag on the wire.
-const LAYERS: usize = 3;
+/// Layers of a tile, in the order of their tag on the wire: cells,
+/// observed rooms, predicted rooms, predicted cells.
+const LAYERS: usize = 4;
+/// The tag of the predicted cells' layer.
+const PREDICTED: usize = 3;
 
 #[derive(Debug, Default, Clone)]
 struct Layer {
@@ -45,6 +51,7 @@ struct State {
     tiles_y: u32,
     tiles: Vec<[Layer; LAYERS]>,
     rooms_seen: [Option<u64>; 2],
+    predicted_seen: Option<u64>,
     overlay: String,
     overlay_version: u64,
     latency_ms: VecDeque<f64>,
@@ -127,9 +134,12 @@ impl WebHub {
         let geometry = MapGeometry::of(frame.map);
         let (tiles_x, tiles_y) = (geometry.width.div_ceil(TILE_CELLS), geometry.height.div_ceil(TILE_CELLS));
         // what the hub holds, under a brief lock (the coordinator is its only writer)
-        let Ok((fresh, rooms_seen)) = self.state.lock().map(|st| {
+        let Ok((fresh, rooms_seen, predicted_seen)) = self.state.lock().map(|st| {
             let same = st.geometry.is_some_and(|g| g.width == geometry.width && g.height == geometry.height);
-            (!same, if same { st.rooms_seen } else { [None, None] })
+            match same {
+                true => (false, st.rooms_seen, st.predicted_seen),
+                false => (true, [None, None], None),
+            }
         }) else {
             return;
         };
@@ -153,6 +163,19 @@ impl WebHub {
                 (slot, v, every_tile().map(|(tx, ty)| rooms_of(frame.map, rooms, tx, ty)).collect())
             })
             .collect();
+        // the predicted cells: every tile of a new prediction, else those merged since
+        let predicted =
+            frame.predicted.filter(|(_, p)| p.width() == frame.map.width() && p.height() == frame.map.height());
+        let predicted_tiles: Vec<(usize, Vec<u8>)> = match predicted {
+            Some((v, p)) if predicted_seen != Some(v) => {
+                every_tile().enumerate().map(|(k, (tx, ty))| (k, predicted_of(frame.map, p, tx, ty))).collect()
+            }
+            Some((_, p)) => merged
+                .iter()
+                .map(|&(k, _, _)| (k, predicted_of(frame.map, p, k as u32 % tiles_x, k as u32 / tiles_x)))
+                .collect(),
+            None => vec![],
+        };
         let overlay = overlay_json(frame, status, &geometry);
 
         let Ok(mut st) = self.state.lock() else { return };
@@ -163,9 +186,14 @@ impl WebHub {
             (st.tiles_x, st.tiles_y) = (tiles_x, tiles_y);
             st.tiles = all_cells
                 .into_iter()
-                .map(|bytes| [Layer { version, merged_at: None, bytes }, Layer::default(), Layer::default()])
+                .map(|bytes| {
+                    let mut layers: [Layer; LAYERS] = Default::default();
+                    layers[0] = Layer { version, merged_at: None, bytes };
+                    layers
+                })
                 .collect();
             st.rooms_seen = [None, None];
+            st.predicted_seen = None;
             changed = true;
         }
         for (k, at, bytes) in merged {
@@ -187,6 +215,14 @@ impl WebHub {
                     *layer = Layer { version, merged_at: None, bytes };
                     changed = true;
                 }
+            }
+        }
+        st.predicted_seen = predicted.map(|(v, _)| v);
+        for (k, bytes) in predicted_tiles {
+            let layer = &mut st.tiles[k][PREDICTED];
+            if layer.bytes != bytes {
+                *layer = Layer { version, merged_at: None, bytes };
+                changed = true;
             }
         }
         if overlay != st.overlay {
@@ -293,6 +329,19 @@ fn cells_of(map: &Grid, tx: u32, ty: u32) -> Vec<u8> {
         .collect()
 }
 
+/// The predicted cells of tile (tx, ty) where `map` is still unknown: 0
+/// none (observed, or not predicted), 1 predicted free, 2 predicted
+/// occupied, row by row.
+fn predicted_of(map: &Grid, predicted: &Grid, tx: u32, ty: u32) -> Vec<u8> {
+    tile_cells(map, tx, ty)
+        .map(|i| match (map.cells()[i], predicted.cells()[i]) {
+            (Cell::Unknown, Cell::Free) => 1,
+            (Cell::Unknown, Cell::Occupied) => 2,
+            _ => 0,
+        })
+        .collect()
+}
+
 /// The rooms of tile (tx, ty): room + 1 as u16 little-endian (0 = none;
 /// ids beyond 65534 wrap, which only changes a colour).
 fn rooms_of(map: &Grid, rooms: &[u32], tx: u32, ty: u32) -> Vec<u8> {
@@ -326,6 +375,10 @@ struct RobotJson<'a> {
     trail: Vec<u32>,
     goal: Option<[u32; 2]>,
     goal_m: Option<[f64; 2]>,
+    /// What is left of its goal's route, from its cell: [row, col, ...]
+    route: Vec<u32>,
+    /// The tour its goal was chosen from, next stop first: [row, col, ...]
+    tour: Vec<u32>,
 }
 
 #[derive(Serialize)]
@@ -339,6 +392,17 @@ struct OverlayJson<'a> {
     status: Option<&'a CoordinatorStatus>,
 }
 
+/// `cells` as [row, col, ...], evenly thinned to [`MAX_TRAIL_POINTS`]
+/// (the last one kept).
+fn thinned(cells: &[p2x_core::CellPos]) -> Vec<u32> {
+    let stride = cells.len().div_ceil(MAX_TRAIL_POINTS).max(1);
+    let mut out: Vec<u32> = cells.iter().step_by(stride).flat_map(|c| [c.row, c.col]).collect();
+    if let Some(last) = cells.last().filter(|_| stride > 1) {
+        out.extend([last.row, last.col]);
+    }
+    out
+}
+
 fn overlay_json(frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>, geo: &MapGeometry) -> String {
     let xy = |c: p2x_core::CellPos| {
         let p = geo.cell_centre(c);
@@ -348,20 +412,19 @@ fn overlay_json(frame: &ViewFrame<'_>, status: Option<&CoordinatorStatus>, geo: 
         .robots
         .iter()
         .map(|r| {
-            let stride = r.trail.len().div_ceil(MAX_TRAIL_POINTS).max(1);
-            let mut trail: Vec<u32> = r.trail.iter().step_by(stride).flat_map(|c| [c.row, c.col]).collect();
-            if let Some(last) = r.trail.last().filter(|_| stride > 1) {
-                trail.extend([last.row, last.col]);
-            }
+            // the route from where the robot is on it (all of it if it is off it)
+            let on_route = r.route.iter().rposition(|&c| c == r.at).unwrap_or(0);
             RobotJson {
                 id: r.id,
                 name: r.name,
                 at: [r.at.row, r.at.col],
                 at_m: xy(r.at),
                 path_m: r.path_m,
-                trail,
+                trail: thinned(r.trail),
                 goal: r.goal.map(|g| [g.row, g.col]),
                 goal_m: r.goal.map(xy),
+                route: thinned(&r.route[on_route..]),
+                tour: r.tour.iter().take(MAX_TOUR_STOPS).flat_map(|c| [c.row, c.col]).collect(),
             }
         })
         .collect();

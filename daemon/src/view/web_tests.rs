@@ -14,7 +14,7 @@ use p2x_protocol::msg::TILE_CELLS;
 use tokio_tungstenite::tungstenite::Message as WsMessage;
 
 use super::*;
-use crate::view::ViewFrame;
+use crate::view::{RobotView, ViewFrame};
 
 /// A frame where every tile of `map` was just merged.
 fn everything_merged(map: &Grid, now: Instant) -> ViewFrame<'_> {
@@ -25,6 +25,7 @@ fn everything_merged(map: &Grid, now: Instant) -> ViewFrame<'_> {
         merged_tiles: (0..ty).flat_map(|y| (0..tx).map(move |x| (x, y, now))).collect(),
         rooms: None,
         predicted_rooms: None,
+        predicted: None,
         frontier: vec![],
         robots: vec![],
         finished: false,
@@ -101,4 +102,75 @@ fn clients_that_never_read_or_send_garbage_hold_up_neither_the_updates_nor_an_ho
     // an update never waits for a client (it copies under a lock held only for copies)
     assert!(slowest < Duration::from_secs(1), "an update took {slowest:?}");
     assert!(updates >= 40, "{updates} updates in 6 s");
+}
+
+/// A tile of a hub frame: (tag, tx, ty, bytes).
+type Tile = (u8, u16, u16, Vec<u8>);
+
+/// The tiles of a hub frame, and its JSON head.
+fn decode(frame: &[u8]) -> (serde_json::Value, Vec<Tile>) {
+    assert_eq!(&frame[..4], b"P2XV");
+    let json_len = u32::from_le_bytes(frame[4..8].try_into().unwrap()) as usize;
+    let head = serde_json::from_slice(&frame[8..8 + json_len]).unwrap();
+    let mut off = 8 + json_len;
+    let count = u32::from_le_bytes(frame[off..off + 4].try_into().unwrap());
+    off += 4;
+    let u16_at = |o: usize| u16::from_le_bytes([frame[o], frame[o + 1]]);
+    let mut tiles = Vec::new();
+    for _ in 0..count {
+        let (tag, tx, ty, w, h) = (frame[off], u16_at(off + 1), u16_at(off + 3), u16_at(off + 5), u16_at(off + 7));
+        let len = usize::from(w) * usize::from(h) * if tag == 1 || tag == 2 { 2 } else { 1 };
+        tiles.push((tag, tx, ty, frame[off + 9..off + 9 + len].to_vec()));
+        off += 9 + len;
+    }
+    assert_eq!(off, frame.len(), "bytes after the last tile");
+    (head, tiles)
+}
+
+#[test]
+fn the_page_gets_the_predicted_floor_where_the_map_is_unknown_and_each_robots_route_and_tour() {
+    use p2x_core::CellPos;
+    // a corridor seen on its left half, predicted (free, a wall at its end) on its right
+    let mut map = Grid::from_ascii("######\n..????\n######\n", 0.2).unwrap();
+    let predicted = Grid::from_ascii("######\n.....#\n######\n", 0.2).unwrap();
+    let (route, tour) = ([CellPos::new(1, 0), CellPos::new(1, 1), CellPos::new(1, 2)], [CellPos::new(1, 3)]);
+    let trail = [CellPos::new(1, 0), CellPos::new(1, 1)];
+    let hub = WebHub::new();
+    let now = Instant::now();
+    fn frame<'a>(map: &'a Grid, predicted: &'a Grid, plan: [&'a [CellPos]; 3], now: Instant) -> ViewFrame<'a> {
+        let [trail, route, tour] = plan;
+        let robot = RobotView {
+            id: 1,
+            name: "r1",
+            at: CellPos::new(1, 1),
+            trail,
+            goal: Some(CellPos::new(1, 2)),
+            route,
+            tour,
+            path_m: 0.2,
+        };
+        ViewFrame { predicted: Some((1, predicted)), robots: vec![robot], ..everything_merged(map, now) }
+    }
+    let plan = [&trail[..], &route[..], &tour[..]];
+    hub.update(&frame(&map, &predicted, plan, now), None);
+    let (head, tiles) = decode(&hub.frame_since(0).unwrap().bytes);
+    let layer = |tiles: &[Tile], tag| tiles.iter().find(|t| t.0 == tag).map(|t| t.3.clone());
+    // row 1: two observed cells (none), three predicted free, one predicted wall
+    assert_eq!(layer(&tiles, 3).unwrap(), [0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 2, 0, 0, 0, 0, 0, 0]);
+    let robot = &head["overlay"]["robots"][0];
+    // the route from where the robot is on it, and the tour
+    assert_eq!(robot["route"], serde_json::json!([1, 1, 1, 2]), "{robot}");
+    assert_eq!(robot["tour"], serde_json::json!([1, 3]), "{robot}");
+    // the robot sees further: the predicted cells it saw leave the layer
+    let v = hub.frame_since(0).unwrap().version;
+    map.set(CellPos::new(1, 2), Cell::Free);
+    map.set(CellPos::new(1, 3), Cell::Free);
+    hub.update(&frame(&map, &predicted, plan, now), None);
+    let (_, tiles) = decode(&hub.frame_since(v).unwrap().bytes);
+    assert_eq!(layer(&tiles, 3).unwrap(), [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 2, 0, 0, 0, 0, 0, 0]);
+    assert_eq!(layer(&tiles, 0).unwrap()[6..12], [1, 1, 1, 1, 0, 0]);
+    // a map without a prediction sends no predicted layer
+    let hub = WebHub::new();
+    hub.update(&everything_merged(&map, now), None);
+    assert!(layer(&decode(&hub.frame_since(0).unwrap().bytes).1, 3).is_none());
 }
