@@ -4,8 +4,9 @@
 
 The file is self-contained (weights inside, no `.onnx.data`), takes
 `window` N×3×128×128 float32 (one-hot, channel k = code k) with a dynamic
-batch axis and returns `logits` N×3×128×128; the argmax over dim 1 is the
-predicted code (0 unknown, 1 free, 2 occupied).
+batch axis and returns `logits` N×3×128×128 (the argmax over dim 1 is the
+predicted code: 0 unknown, 1 free, 2 occupied) and `probabilities`, their
+softmax over dim 1 (the per-cell class probabilities).
 """
 
 from __future__ import annotations
@@ -22,6 +23,18 @@ import nets
 OPSET = 17
 
 
+class WithProbabilities(torch.nn.Module):
+    """The net's logits and their softmax over the class axis."""
+
+    def __init__(self, net: torch.nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits = self.net(x)
+        return logits, torch.softmax(logits, dim=1)
+
+
 def export_onnx(model: torch.nn.Module, path: Path, size: int = 128, fuse: bool = True) -> None:
     """Write `model` (eval mode) to one self-contained ONNX file; with
     `fuse`, FPUNet's anisotropic blocks in their fused form (same outputs,
@@ -31,12 +44,12 @@ def export_onnx(model: torch.nn.Module, path: Path, size: int = 128, fuse: bool 
         model = nets.fuse_for_inference(copy.deepcopy(model)).eval()
     dummy = torch.zeros(1, 3, size, size)
     torch.onnx.export(
-        model,
+        WithProbabilities(model).eval(),
         (dummy,),
         str(path),
         input_names=["window"],
-        output_names=["logits"],
-        dynamic_axes={"window": {0: "batch"}, "logits": {0: "batch"}},
+        output_names=["logits", "probabilities"],
+        dynamic_axes={"window": {0: "batch"}, "logits": {0: "batch"}, "probabilities": {0: "batch"}},
         opset_version=OPSET,
         dynamo=False,
     )

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import onnx
 import onnxruntime as ort
 from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
 from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -93,6 +94,8 @@ def main() -> None:
         per_channel=True,
         weight_type=QuantType.QInt8,
         activation_type=QuantType.QUInt8,
+        # the probabilities stay a float softmax of the dequantized logits
+        nodes_to_exclude=[n.name for n in onnx.load(str(prepped)).graph.node if n.op_type == "Softmax"],
     )
     prepped.unlink()
     print(f"wrote {args.out} ({args.out.stat().st_size} bytes; float {args.model.stat().st_size})", flush=True)

@@ -7,7 +7,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use p2x_core::frontier::{cluster_frontiers, frontier_cells_with};
-use p2x_core::predict::{predict_map, select_centres, Predictor};
+use p2x_core::predict::calibration::Reliability;
+use p2x_core::predict::{predict_map, select_centres, Predicted, Predictor};
 use p2x_core::rooms::segment::{segment_rooms, SegmentParams, NO_ROOM};
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_sim::dataset::read_npy;
@@ -66,6 +67,30 @@ impl WallCounts {
     }
 }
 
+/// Count the cells unknown in `input` into the reliability tables: their
+/// P(occupied) against the label being a wall, and the probability of the
+/// predicted code against its being the label. `probs` holds three planes
+/// of `cells` per window.
+fn calibrate(
+    input: &[u8],
+    label: &[u8],
+    pred: &[u8],
+    probs: &[f32],
+    cells: usize,
+    wall: &mut Reliability,
+    top: &mut Reliability,
+) {
+    for (w, window) in input.chunks(cells).enumerate() {
+        let planes = &probs[w * 3 * cells..(w + 1) * 3 * cells];
+        for (i, _) in window.iter().enumerate().filter(|(_, &code)| code == 0) {
+            let j = w * cells + i;
+            wall.add(planes[2 * cells + i], label[j] == 2);
+            let code = usize::from(pred[j].min(2));
+            top.add(planes[code * cells + i], pred[j] == label[j]);
+        }
+    }
+}
+
 /// FNV-1a over bytes, to compare predictions across backends.
 fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
     bytes.iter().fold(hash, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
@@ -89,15 +114,23 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
     let n = if args.limit > 0 { args.limit.min(x.n) } else { x.n };
     let cells = (x.size * x.size) as usize;
     let (mut unknown, mut whole) = (WallCounts::default(), WallCounts::default());
+    // calibration on the cells unknown in the input: P(occupied) against
+    // walls, and the argmax's probability against its being right
+    let (mut wall_cal, mut top_cal) = (Reliability::default(), Reliability::default());
+    let mut has_probabilities = true;
     let mut checksum = 0xcbf2_9ce4_8422_2325u64;
     let bar = ProgressBar::new("predict-eval batches", n.div_ceil(args.batch.max(1)));
     let t0 = Instant::now();
     for start in (0..n).step_by(args.batch.max(1)) {
         let k = args.batch.max(1).min(n - start);
         let input = &x.data[start * cells..(start + k) * cells];
-        let pred = predictor.predict(input, k)?;
+        let Predicted { codes: pred, probabilities } = predictor.predict_probabilities(input, k)?;
         checksum = fnv1a(checksum, &pred);
         let label = &y.data[start * cells..(start + k) * cells];
+        match probabilities.filter(|p| p.len() == 3 * k * cells) {
+            Some(probs) => calibrate(input, label, &pred, &probs, cells, &mut wall_cal, &mut top_cal),
+            None => has_probabilities = false,
+        }
         for ((&i, &l), &p) in input.iter().zip(label).zip(&pred) {
             let (t, w) = (l == 2, p == 2);
             whole.add(t, w);
@@ -109,6 +142,13 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
     }
     let wall_s = t0.elapsed().as_secs_f64();
     let backend = p2x_onnx::backend().map(ToString::to_string).unwrap_or_default();
+    let table = |r: &Reliability| serde_json::json!({"ece": r.ece(), "cells": r.count(), "bins": r.table()});
+    let calibration = has_probabilities.then(|| {
+        serde_json::json!({
+            "wall_unknown_cells": table(&wall_cal),
+            "top_class_unknown_cells": table(&top_cal),
+        })
+    });
     let doc = serde_json::json!({
         "dataset": args.dataset.display().to_string(),
         "split": args.split,
@@ -117,6 +157,7 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
         "windows": n,
         "unknown_cells": unknown.scores(),
         "whole_window": whole.scores(),
+        "calibration": calibration,
         "prediction_checksum": format!("{checksum:016x}"),
         "wall_s": wall_s,
     });
@@ -129,6 +170,23 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
             s["recall"].as_f64().unwrap_or(0.0),
             s["f1"].as_f64().unwrap_or(0.0)
         );
+    }
+    match has_probabilities {
+        true => {
+            println!(
+                "calibration on cells unknown in the input: ECE of P(wall) {:.4}, of the argmax's probability {:.4}",
+                wall_cal.ece(),
+                top_cal.ece()
+            );
+            println!("  P(wall)      cells   mean P(wall)  walls");
+            for b in wall_cal.table() {
+                println!(
+                    "  {:.1}–{:.1} {:>10} {:>14.3} {:>6.3}",
+                    b.from, b.to, b.count, b.mean_probability, b.observed
+                );
+            }
+        }
+        false => println!("calibration: not available (the model gives no `probabilities` output)"),
     }
     println!("  {:.1} windows/s, checksum {checksum:016x}", n as f64 / wall_s.max(1e-9));
     if let Some(path) = &args.json {

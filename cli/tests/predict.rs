@@ -105,6 +105,60 @@ fn the_model_gives_the_same_argmax_under_both_backends() {
     assert_eq!(tract["whole_window"], ort["whole_window"]);
     // the model predicts walls in what it has not seen
     assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
+    // and both engines give it the same probabilities: the same calibration
+    for key in ["wall_unknown_cells", "top_class_unknown_cells"] {
+        let (t, o) = (&tract["calibration"][key], &ort["calibration"][key]);
+        assert!(o["cells"].as_u64().unwrap() > 0 && t["cells"] == o["cells"], "{key}: {t} vs {o}");
+        let gap = (t["ece"].as_f64().unwrap() - o["ece"].as_f64().unwrap()).abs();
+        assert!(gap < 1e-4, "{key}: ECE {t} vs {o}");
+        for (a, b) in t["bins"].as_array().unwrap().iter().zip(o["bins"].as_array().unwrap()) {
+            let gap = (a["mean_probability"].as_f64().unwrap() - b["mean_probability"].as_f64().unwrap()).abs();
+            assert!(gap < 1e-4, "{key}: bins {a} vs {b}");
+        }
+    }
+}
+
+/// The committed models give per-cell probabilities (`model/probabilities.py`):
+/// three planes a window that sum to 1 in every cell, whose argmax is the
+/// predicted code (the float model; the int8 one on ≥ 99.9 % of the cells),
+/// the same from a pool of sessions as from one.
+#[test]
+fn the_committed_models_probabilities_sum_to_one_and_give_the_prediction() {
+    use p2x_core::predict::Predicted;
+    let x = tiny_windows_on_onnxruntime("probabilities");
+    let cells = 128 * 128;
+    for (file, agreement) in [("fpunet.onnx", 1.0), ("fpunet.int8.onnx", 0.999), ("unet.onnx", 1.0)] {
+        let bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model").join(file)).unwrap();
+        let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, file, 128, 1).unwrap();
+        let Predicted { codes, probabilities } = one.predict_probabilities(&x.data, x.n).unwrap();
+        let p = probabilities.unwrap_or_else(|| panic!("{file} gives no probabilities"));
+        assert_eq!((codes.len(), p.len()), (x.n * cells, 3 * x.n * cells));
+        assert_eq!(codes, one.predict(&x.data, x.n).unwrap(), "{file}");
+        let mut same = 0;
+        for w in 0..x.n {
+            let planes = &p[w * 3 * cells..(w + 1) * 3 * cells];
+            for i in 0..cells {
+                let (a, b, c) = (planes[i], planes[cells + i], planes[2 * cells + i]);
+                assert!([a, b, c].iter().all(|v| (0.0..=1.0).contains(v)), "{file}: {a} {b} {c}");
+                assert!((a + b + c - 1.0).abs() < 1e-5, "{file}: window {w} cell {i} sums to {}", a + b + c);
+                let best = if a >= b && a >= c {
+                    0
+                } else if b >= c {
+                    1
+                } else {
+                    2
+                };
+                same += usize::from(best == codes[w * cells + i]);
+            }
+        }
+        let share = same as f64 / codes.len() as f64;
+        assert!(share >= agreement, "{file}: the probabilities' argmax is the code on {share:.5} of the cells");
+        let mut pool = p2x_onnx::SessionPool::from_bytes(&bytes, file, 128, 2, 1).unwrap();
+        let pooled = pool.predict_probabilities(&x.data, x.n).unwrap();
+        let pooled_p = pooled.probabilities.unwrap_or_else(|| panic!("{file}: a pool gives no probabilities"));
+        let gap = p.iter().zip(&pooled_p).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(pooled.codes == codes && pooled_p.len() == p.len() && gap < 1e-5, "{file}: a pool differs by {gap}");
+    }
 }
 
 /// Sessions side by side (`--inference-sessions`) give the codes one

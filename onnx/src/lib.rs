@@ -19,7 +19,7 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::session::Session;
 use ort::value::Tensor;
 
-use p2x_core::predict::{PredictError, Predictor};
+use p2x_core::predict::{PredictError, Predicted, Predictor};
 
 mod pool;
 pub use pool::SessionPool;
@@ -205,6 +205,13 @@ impl OnnxPredictor {
 
     /// Raw logits for `n` windows (N×3×S×S, row-major).
     pub fn logits(&mut self, windows: &[u8], n: usize) -> Result<Vec<f32>, PredictError> {
+        self.run(windows, n).map(|(logits, _)| logits)
+    }
+
+    /// Logits and, when the model has the output `probabilities`
+    /// (`model/probabilities.py`), the probabilities, for `n` windows
+    /// (each N×3×S×S, row-major).
+    pub fn run(&mut self, windows: &[u8], n: usize) -> Result<(Vec<f32>, Option<Vec<f32>>), PredictError> {
         let s = self.window as usize;
         let cells = s * s;
         if windows.len() != n * cells {
@@ -219,14 +226,26 @@ impl OnnxPredictor {
         let err = |e: ort::Error| PredictError::Inference(e.to_string());
         let tensor = Tensor::from_array(([n, 3, s, s], input)).map_err(err)?;
         let outputs = self.session.run(ort::inputs![self.input.as_str() => tensor]).map_err(err)?;
-        let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(err)?;
         let expected = [n as i64, 3, s as i64, s as i64];
-        if **shape != expected {
-            return Err(PredictError::Inference(format!("logits of shape {shape:?}, expected {expected:?}")));
-        }
-        Ok(data.to_vec())
+        let plane = |value: &ort::value::DynValue, what: &str| -> Result<Vec<f32>, PredictError> {
+            let (shape, data) = value.try_extract_tensor::<f32>().map_err(err)?;
+            if **shape != expected {
+                return Err(PredictError::Inference(format!("{what} of shape {shape:?}, expected {expected:?}")));
+            }
+            Ok(data.to_vec())
+        };
+        let logits = plane(&outputs[0], "logits")?;
+        let probabilities = match outputs.get(PROBABILITIES) {
+            Some(p) => Some(plane(p, PROBABILITIES)?),
+            None => None,
+        };
+        Ok((logits, probabilities))
     }
 }
+
+/// The name of a model's probability output (a softmax of the logits over
+/// the class axis).
+pub const PROBABILITIES: &str = "probabilities";
 
 /// Argmax over the 3 class planes of N×3×S×S logits (ties: lower code).
 pub fn argmax_codes(logits: &[f32], n: usize, cells: usize) -> Vec<u8> {
@@ -259,6 +278,11 @@ impl Predictor for OnnxPredictor {
         let cells = (self.window * self.window) as usize;
         let logits = self.logits(windows, n)?;
         Ok(argmax_codes(&logits, n, cells))
+    }
+    fn predict_probabilities(&mut self, windows: &[u8], n: usize) -> Result<Predicted, PredictError> {
+        let cells = (self.window * self.window) as usize;
+        let (logits, probabilities) = self.run(windows, n)?;
+        Ok(Predicted { codes: argmax_codes(&logits, n, cells), probabilities })
     }
 }
 

@@ -9,7 +9,7 @@
 //! the fastest on one thread), and the codes come back in window order, the
 //! same as one session gives.
 
-use p2x_core::predict::{PredictError, Predictor};
+use p2x_core::predict::{PredictError, Predicted, Predictor};
 
 use crate::OnnxPredictor;
 
@@ -40,12 +40,26 @@ impl SessionPool {
     }
 }
 
-/// The codes of the windows of `cells` cells in `windows`, inferred one at
+/// The codes (and with `probabilities` the probabilities, where the model
+/// has them) of the windows of `cells` cells in `windows`, inferred one at
 /// a time on `session`.
-fn one_by_one(session: &mut OnnxPredictor, windows: &[u8], cells: usize) -> Result<Vec<u8>, PredictError> {
-    let mut out = Vec::with_capacity(windows.len());
+fn one_by_one(
+    session: &mut OnnxPredictor,
+    windows: &[u8],
+    cells: usize,
+    probabilities: bool,
+) -> Result<Predicted, PredictError> {
+    let mut out = Predicted { codes: Vec::with_capacity(windows.len()), probabilities: None };
     for w in windows.chunks(cells) {
-        out.extend(session.predict(w, 1)?);
+        if probabilities {
+            let one = session.predict_probabilities(w, 1)?;
+            out.codes.extend(one.codes);
+            if let Some(p) = one.probabilities {
+                out.probabilities.get_or_insert_with(Vec::new).extend(p);
+            }
+        } else {
+            out.codes.extend(session.predict(w, 1)?);
+        }
     }
     Ok(out)
 }
@@ -59,12 +73,23 @@ impl Predictor for SessionPool {
         self.sessions.first().map_or(p2x_core::predict::WINDOW_CELLS, Predictor::window_cells)
     }
     fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+        self.infer(windows, n, false).map(|p| p.codes)
+    }
+    fn predict_probabilities(&mut self, windows: &[u8], n: usize) -> Result<Predicted, PredictError> {
+        self.infer(windows, n, true)
+    }
+}
+
+impl SessionPool {
+    /// The windows divided among the sessions, each inferring its share on a thread.
+    fn infer(&mut self, windows: &[u8], n: usize, probabilities: bool) -> Result<Predicted, PredictError> {
         let cells = (self.window_cells() as usize).pow(2);
         if windows.len() != n * cells {
             return Err(PredictError::Inference(format!("{} bytes for {n} windows", windows.len())));
         }
+        let mut out = Predicted { codes: Vec::with_capacity(windows.len()), probabilities: None };
         if n == 0 {
-            return Ok(Vec::new());
+            return Ok(out);
         }
         if cells == 0 {
             return Err(PredictError::Inference("windows of no cells".into()));
@@ -75,11 +100,20 @@ impl Predictor for SessionPool {
                 .sessions
                 .iter_mut()
                 .zip(windows.chunks(per_session * cells))
-                .map(|(session, part)| scope.spawn(move || one_by_one(session, part, cells)))
+                .map(|(session, part)| scope.spawn(move || one_by_one(session, part, cells, probabilities)))
                 .collect();
-            let mut out = Vec::with_capacity(windows.len());
+            let mut complete = true;
             for r in running {
-                out.extend(r.join().map_err(|_| PredictError::Inference("an inference thread panicked".into()))??);
+                let part = r.join().map_err(|_| PredictError::Inference("an inference thread panicked".into()))??;
+                out.codes.extend(part.codes);
+                match part.probabilities {
+                    Some(p) => out.probabilities.get_or_insert_with(Vec::new).extend(p),
+                    None => complete = false,
+                }
+            }
+            // the probabilities of every window, or none
+            if !complete {
+                out.probabilities = None;
             }
             Ok(out)
         })

@@ -8,6 +8,7 @@
 //! into the global map, filling only cells that are unknown in the observed
 //! map (Algorithm 1): an observation is never overwritten.
 
+pub mod calibration;
 mod prediction;
 
 pub use prediction::{Prediction, WindowPlan};
@@ -79,6 +80,13 @@ pub trait Predictor: Send {
     /// Predicted codes for `n` windows laid end to end in `windows`
     /// (`n`·size² bytes), in the same layout.
     fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError>;
+    /// The codes of [`Predictor::predict`] and, where the predictor has
+    /// them, its per-cell class probabilities: for each window three planes
+    /// of size² (unknown, free, occupied), windows end to end. The default:
+    /// the codes and no probabilities.
+    fn predict_probabilities(&mut self, windows: &[u8], n: usize) -> Result<Predicted, PredictError> {
+        Ok(Predicted { codes: self.predict(windows, n)?, probabilities: None })
+    }
     /// Predicted codes for the windows of `centres` (laid end to end in
     /// `windows`, as [`window`] cuts them). A model looks only at the input;
     /// [`GroundTruth`] looks at the centres.
@@ -95,6 +103,15 @@ pub trait Predictor: Send {
     fn wall_confidence(&self) -> f64 {
         0.0
     }
+}
+
+/// What [`Predictor::predict_probabilities`] gives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Predicted {
+    /// One code per cell (0 unknown, 1 free, 2 occupied).
+    pub codes: Vec<u8>,
+    /// Three probability planes per window (unknown, free, occupied), when known.
+    pub probabilities: Option<Vec<f32>>,
 }
 
 /// One predictor used through many handles, each call under a lock: one
@@ -123,6 +140,9 @@ impl Predictor for SharedPredictor {
     }
     fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
         self.with(|p| p.predict(windows, n))?
+    }
+    fn predict_probabilities(&mut self, windows: &[u8], n: usize) -> Result<Predicted, PredictError> {
+        self.with(|p| p.predict_probabilities(windows, n))?
     }
     fn predict_at(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Vec<u8>, PredictError> {
         self.with(|p| p.predict_at(windows, centres))?
