@@ -284,6 +284,13 @@ impl Predictor for OnnxPredictor {
         let (logits, probabilities) = self.run(windows, n)?;
         Ok(Predicted { codes: argmax_codes(&logits, n, cells), probabilities })
     }
+    fn predict_at_probabilities(
+        &mut self,
+        windows: &[u8],
+        centres: &[p2x_core::CellPos],
+    ) -> Result<Predicted, PredictError> {
+        self.predict_probabilities(windows, centres.len())
+    }
 }
 
 /// Where ONNX Runtime may be, in the order tried.

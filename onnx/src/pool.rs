@@ -78,6 +78,13 @@ impl Predictor for SessionPool {
     fn predict_probabilities(&mut self, windows: &[u8], n: usize) -> Result<Predicted, PredictError> {
         self.infer(windows, n, true)
     }
+    fn predict_at_probabilities(
+        &mut self,
+        windows: &[u8],
+        centres: &[p2x_core::CellPos],
+    ) -> Result<Predicted, PredictError> {
+        self.infer(windows, centres.len(), true)
+    }
 }
 
 impl SessionPool {

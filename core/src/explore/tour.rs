@@ -8,8 +8,10 @@
 //! [`Prediction::predict_floor`]). Targets are the cells unknown in the
 //! observed map and predicted free, plus the unknown neighbours of every
 //! frontier cell (they must be seen for the frontier to clear), but for
-//! those a predictor sure of its walls calls walls: the LiDAR never sees
-//! into a wall, and the ground truth is what the oracle drives by. Candidate
+//! those predicted walls with P(occupied) ≥ `min_wall_probability` (a
+//! model's probability; the ground truth's walls are sure, an argmax's
+//! never): the LiDAR never sees into a wall, and the ground truth is what
+//! the oracle drives by. Candidate
 //! viewpoints are the cluster representatives and a lattice over the
 //! reachable predicted-free space; a greedy set cover picks those whose
 //! rays (cast on the predicted map) see the targets, and the open tour from
@@ -71,14 +73,19 @@ pub struct TourParams {
     pub replace_margin: f64,
     /// Predicted-free targets count only where a path on the predicted map reaches them.
     pub reachable_targets_only: bool,
-    /// Trust predicted walls to close frontiers (set for each decision from
-    /// the predictor: its [`Prediction::wall_confidence`] at least
-    /// `min_wall_confidence`): a frontier whose unknown neighbours are all
-    /// predicted occupied then needs no visit, and the mission may end with
-    /// such frontiers left.
+    /// Whether the predictor is sure enough of its walls for executors to
+    /// follow its plans (set for each decision: its
+    /// [`Prediction::wall_confidence`] at least `min_wall_confidence`); which
+    /// predicted walls close frontiers is decided cell by cell
+    /// (`min_wall_probability`).
     pub trust_walls: bool,
     /// The wall confidence from which predicted walls are trusted.
     pub min_wall_confidence: f64,
+    /// A predicted wall cell closes a frontier when its P(occupied) is at
+    /// least this ([`crate::predict::PredictedMap::wall_p`]: a model's
+    /// probability, else its wall confidence, so the ground truth's walls
+    /// always and an argmax's never).
+    pub min_wall_probability: f64,
     /// Give executors the viewpoint plan (else only its entry cluster,
     /// decided again when that cluster clears) only when walls are trusted.
     pub plans_only_when_trusted: bool,
@@ -103,6 +110,7 @@ impl Default for TourParams {
             reachable_targets_only: true,
             trust_walls: false,
             min_wall_confidence: 0.95,
+            min_wall_probability: 0.9,
             plans_only_when_trusted: true,
             exact_cost_radius_m: 24.0,
             solver: SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() },
@@ -148,10 +156,8 @@ impl Strategy for P2Tour {
             self.tour.clear();
             return None;
         }
-        let predicted = match self.params.whole_floor {
-            true => c.predicted_floor(&mut self.prediction),
-            false => c.predicted_map(&mut self.prediction),
-        };
+        let (predicted, walls) = c.predicted_with_walls(&mut self.prediction, self.params.whole_floor);
+        let sure = sure_walls(&predicted, &walls, self.params.min_wall_probability);
         self.params.trust_walls = self.prediction.wall_confidence() >= self.params.min_wall_confidence;
         let solver = SolverOptions { seed: self.params.solver.seed ^ c.seed, ..self.params.solver };
         let res = c.map.resolution_m();
@@ -159,22 +165,20 @@ impl Strategy for P2Tour {
             self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
         }
         let choice = match &self.rays {
-            Some((_, rays)) => coverage_plan(c, &predicted, rays, &self.params, &solver, &mut self.tour),
+            Some((_, rays)) => coverage_plan(c, &predicted, &sure, rays, &self.params, &solver, &mut self.tour),
             None => None,
         };
         let mut open_only = None;
         if choice.is_none() {
             self.tour.clear();
-            if self.params.trust_walls {
-                // nothing left to see: the frontiers the prediction closes need no visit
-                let open: Vec<_> =
-                    c.clusters.iter().filter(|cl| !predicted_closed(c.map, &predicted, &cl.cells)).cloned().collect();
-                if open.is_empty() {
-                    return None;
-                }
-                if open.len() < c.clusters.len() {
-                    open_only = Some(Candidates::from_clusters(c.map, open, c.robot, c.seed));
-                }
+            // nothing left to see: the frontiers sure walls close need no visit
+            let open: Vec<_> =
+                c.clusters.iter().filter(|cl| !predicted_closed(c.map, &sure, &cl.cells)).cloned().collect();
+            if open.is_empty() {
+                return None;
+            }
+            if open.len() < c.clusters.len() {
+                open_only = Some(Candidates::from_clusters(c.map, open, c.robot, c.seed));
             }
         }
         let choice = match choice {
@@ -201,25 +205,31 @@ impl Strategy for P2Tour {
     }
 }
 
+/// The cells predicted occupied with P(occupied) at least `min_p` (`walls`
+/// as bytes, [`crate::predict::PredictedMap::wall_p`]).
+pub fn sure_walls(predicted: &Grid, walls: &[u8], min_p: f64) -> Vec<bool> {
+    let min_byte = min_p.clamp(0.0, 1.0) * 255.0;
+    predicted.cells().iter().zip(walls).map(|(&p, &w)| p == Cell::Occupied && f64::from(w) >= min_byte).collect()
+}
+
 /// Cells that must be seen: unknown in the observed map and predicted free,
-/// and the unknown 8-neighbours of every frontier cell, those predicted
-/// occupied only when the predictor's walls are not trusted
-/// (`trust_walls`: the LiDAR may never see into a wall, so a frontier that
-/// trusted walls close needs no visit).
-pub fn coverage_targets(c: &Candidates<'_>, predicted: &Grid, trust_walls: bool) -> Vec<bool> {
+/// and the unknown 8-neighbours of every frontier cell but the `sure`
+/// walls ([`sure_walls`]: the LiDAR may never see into a wall, so a
+/// frontier that sure walls close needs no visit).
+pub fn coverage_targets(c: &Candidates<'_>, predicted: &Grid, sure: &[bool]) -> Vec<bool> {
     let (obs, pred) = (c.map.cells(), predicted.cells());
     let mut target: Vec<bool> = obs.iter().zip(pred).map(|(&o, &p)| o == Cell::Unknown && p == Cell::Free).collect();
     for cl in &c.clusters {
-        for_unknown_neighbours(c.map, &cl.cells, |j| target[j] |= !trust_walls || pred[j] != Cell::Occupied);
+        for_unknown_neighbours(c.map, &cl.cells, |j| target[j] |= !sure[j]);
     }
     target
 }
 
-/// Whether the prediction closes cluster `cells`: every unknown neighbour
-/// of its cells predicted occupied.
-pub fn predicted_closed(map: &Grid, predicted: &Grid, cells: &[usize]) -> bool {
+/// Whether sure walls close cluster `cells`: every unknown neighbour of
+/// its cells one.
+pub fn predicted_closed(map: &Grid, sure: &[bool], cells: &[usize]) -> bool {
     let mut closed = true;
-    for_unknown_neighbours(map, cells, |j| closed &= predicted.cells()[j] == Cell::Occupied);
+    for_unknown_neighbours(map, cells, |j| closed &= sure[j]);
     closed
 }
 
@@ -308,12 +318,13 @@ fn open_tour(costs: &CostMatrix, warm: Option<&[usize]>, solver: &SolverOptions)
 pub fn coverage_plan(
     c: &Candidates<'_>,
     predicted: &Grid,
+    sure: &[bool],
     rays: &RayTable,
     params: &TourParams,
     solver: &SolverOptions,
     tour: &mut Vec<CellPos>,
 ) -> Option<Choice> {
-    let mut target = coverage_targets(c, predicted, params.trust_walls);
+    let mut target = coverage_targets(c, predicted, sure);
     let field = distance_field(predicted, c.robot, &[]);
     if params.reachable_targets_only {
         // predicted-free cells no predicted path reaches are noise, not rooms
@@ -560,6 +571,19 @@ mod tests {
         let mut sure = P2Tour::new(Box::new(GroundTruth::new(truth, WINDOW_CELLS)));
         assert!(sure.plan(&c).unwrap().viewpoint.is_some());
         assert!(sure.params.trust_walls);
+    }
+
+    #[test]
+    fn only_walls_sure_enough_close_a_frontier() {
+        // a frontier at column 2, predicted walls behind it: sure in rows 0–2, unsure below
+        let map = Grid::from_ascii("##??\n..??\n..??\n..??\n##??\n", 0.2).unwrap();
+        let predicted = Grid::from_ascii("####\n..##\n..##\n..##\n####\n", 0.2).unwrap();
+        let walls: Vec<u8> = (0..20).map(|i| if i < 12 { 240 } else { 200 }).collect();
+        let sure = sure_walls(&predicted, &walls, 0.9);
+        assert!(sure[2] && sure[10] && !sure[14] && !sure[19] && !sure[5], "{sure:?}");
+        assert!(predicted_closed(&map, &sure, &[5]), "row 1's frontier sees sure walls only");
+        assert!(!predicted_closed(&map, &sure, &[5, 13]), "row 3's sees unsure ones");
+        assert!(predicted_closed(&map, &sure_walls(&predicted, &walls, 0.75), &[5, 13]));
     }
 
     #[test]

@@ -121,6 +121,8 @@ pub struct SharedPass {
     /// failed (counted in `Prediction::failures`): the decisions then
     /// predict for themselves.
     pub predicted: Option<Grid>,
+    /// Each cell's P(occupied) on `predicted` as a byte (with `predicted`).
+    pub predicted_walls: Option<Vec<u8>>,
     /// Rooms of the predicted map (when asked for), else of the map itself
     /// once [`SharedPass::allocate`] has built them.
     pub rooms: Option<SharedRooms>,
@@ -144,18 +146,20 @@ impl SharedPass {
     ) -> Self {
         let open: Vec<usize> = frontier.iter().copied().filter(|&i| !in_blacklist(map.pos(i), blacklist)).collect();
         let clusters = cluster_frontiers(map, &open, params.frontier.link_cells, params.frontier.max_extent_cells);
-        let predicted = match spec.whole_floor {
-            true => prediction.predict_floor(map),
+        let (predicted, predicted_walls) = match spec.whole_floor {
+            true => prediction.predict_floor_walls(map),
             false => {
                 let reps: Vec<CellPos> = clusters.iter().map(|c| c.representative).collect();
-                prediction.predict_around(map, &reps)
+                prediction.predict_around_walls(map, &reps)
             }
-        };
+        }
+        .map(|p| (p.map, p.wall_p))
+        .unzip();
         let rooms = spec.rooms.as_ref().zip(predicted.as_ref()).map(|(segment, p)| {
             let cells: Vec<usize> = clusters.iter().flat_map(|c| c.cells.iter().copied()).collect();
             SharedRooms::build(p, segment, &cells)
         });
-        Self { predicted, rooms, allocation: None }
+        Self { predicted, predicted_walls, rooms, allocation: None }
     }
 
     /// Divide the rooms with frontiers (blacklisted cells left out) among
@@ -184,6 +188,7 @@ impl SharedPass {
             frontier: Some(frontier),
             costs,
             predicted: self.predicted.as_ref(),
+            predicted_walls: self.predicted_walls.as_deref(),
             rooms: self.rooms.as_ref().filter(|_| self.predicted.is_some()),
             components: None,
             clusters: None,

@@ -231,6 +231,31 @@ impl<'a> Candidates<'a> {
         Cow::Owned(prediction.predict_around(self.map, &reps).unwrap_or_else(|| self.map.clone()))
     }
 
+    /// The predicted map ([`Candidates::predicted_floor`] with `whole_floor`,
+    /// else [`Candidates::predicted_map`]) and each cell's P(occupied): the
+    /// pass's when there is one, else predicted here (the observed map,
+    /// sure of nothing, when inference fails).
+    pub fn predicted_with_walls(
+        &self,
+        prediction: &mut Prediction,
+        whole_floor: bool,
+    ) -> (Cow<'a, Grid>, Cow<'a, [u8]>) {
+        if let (Some(shared), Some(walls)) = (self.shared.predicted, self.shared.predicted_walls) {
+            return (Cow::Borrowed(shared), Cow::Borrowed(walls));
+        }
+        let predicted = match whole_floor {
+            true => prediction.predict_floor_walls(self.map),
+            false => {
+                let reps: Vec<CellPos> = self.clusters.iter().map(|k| k.representative).collect();
+                prediction.predict_around_walls(self.map, &reps)
+            }
+        };
+        match predicted {
+            Some(p) => (Cow::Owned(p.map), Cow::Owned(p.wall_p)),
+            None => (Cow::Owned(self.map.clone()), Cow::Owned(vec![0; self.map.len()])),
+        }
+    }
+
     /// The predicted map of the whole floor ([`Prediction::predict_floor`]):
     /// the pass's when there is one, else predicted here (the observed map
     /// itself when inference fails).

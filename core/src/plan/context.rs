@@ -22,6 +22,9 @@ pub struct PlanContext<'a> {
     /// around every frontier cluster, for every robot); strategies that
     /// plan on a prediction use it instead of predicting themselves.
     pub predicted: Option<&'a Grid>,
+    /// Each cell's P(occupied) on `predicted` as a byte
+    /// ([`crate::predict::PredictedMap::wall_p`]).
+    pub predicted_walls: Option<&'a [u8]>,
     /// The rooms of `predicted` (one segmentation and one room graph for
     /// every robot), for `p2`.
     pub rooms: Option<&'a SharedRooms>,

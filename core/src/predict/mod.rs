@@ -11,7 +11,7 @@
 pub mod calibration;
 mod prediction;
 
-pub use prediction::{Prediction, WindowPlan};
+pub use prediction::{PredictedMap, Prediction, WindowPlan};
 
 use crate::grid::{Cell, CellPos, Grid};
 
@@ -93,6 +93,12 @@ pub trait Predictor: Send {
     fn predict_at(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Vec<u8>, PredictError> {
         self.predict(windows, centres.len())
     }
+    /// [`Predictor::predict_at`] with the probabilities where the predictor
+    /// has them (a model: [`Predictor::predict_probabilities`]); the
+    /// default: the codes alone.
+    fn predict_at_probabilities(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Predicted, PredictError> {
+        Ok(Predicted { codes: self.predict_at(windows, centres)?, probabilities: None })
+    }
     /// Whether this predictor knows the ground truth (evaluation only).
     fn is_ground_truth(&self) -> bool {
         false
@@ -146,6 +152,9 @@ impl Predictor for SharedPredictor {
     }
     fn predict_at(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Vec<u8>, PredictError> {
         self.with(|p| p.predict_at(windows, centres))?
+    }
+    fn predict_at_probabilities(&mut self, windows: &[u8], centres: &[CellPos]) -> Result<Predicted, PredictError> {
+        self.with(|p| p.predict_at_probabilities(windows, centres))?
     }
     fn is_ground_truth(&self) -> bool {
         self.with(|p| p.is_ground_truth()).unwrap_or(false)
@@ -253,21 +262,55 @@ pub fn select_centres(reps: &[CellPos], min_spacing: u32) -> Vec<CellPos> {
 /// unknown in `observed` (the last word wins, as in the paper).
 pub fn merge_predictions(observed: &Grid, size: u32, windows: &[(CellPos, &[u8])]) -> Grid {
     let mut out = observed.clone();
+    merged_cells(observed, size, windows, false, |i, k, j| out.cells_mut()[i] = code_cell(windows[k].1[j]));
+    out
+}
+
+/// Call `f(map cell, window, window cell)` for every cell a merge takes
+/// from a window, in window order (a later call for a cell overrides an
+/// earlier one): the cells unknown in `observed` that the window predicts
+/// (code ≠ 0), all of the window ([`merge_predictions`]) or, with `tiles`,
+/// its half-lattice tile ([`merge_tiles`]).
+pub fn merged_cells(
+    observed: &Grid,
+    size: u32,
+    windows: &[(CellPos, &[u8])],
+    tiles: bool,
+    mut f: impl FnMut(usize, usize, usize),
+) {
     let half = i64::from(size / 2);
+    let stride = i64::from((size / 2).max(1));
     let (h, w) = (i64::from(observed.height()), i64::from(observed.width()));
-    for &(centre, pred) in windows {
-        let (r0, c0) = (i64::from(centre.row) - half, i64::from(centre.col) - half);
-        for r in r0.max(0)..(r0 + i64::from(size)).min(h) {
-            for c in c0.max(0)..(c0 + i64::from(size)).min(w) {
-                let code = pred[((r - r0) * i64::from(size) + (c - c0)) as usize];
-                let pos = CellPos::new(r as u32, c as u32);
-                if code != 0 && observed.get(pos) == Some(Cell::Unknown) {
-                    out.set(pos, code_cell(code));
+    let obs = observed.cells();
+    for (k, &(centre, pred)) in windows.iter().enumerate() {
+        let (cr, cc) = (i64::from(centre.row), i64::from(centre.col));
+        let (r0, c0) = (cr - half, cc - half);
+        let (rows, cols) = match tiles {
+            true => ((cr - stride / 2, cr - stride / 2 + stride), (cc - stride / 2, cc - stride / 2 + stride)),
+            false => ((r0, r0 + i64::from(size)), (c0, c0 + i64::from(size))),
+        };
+        for r in rows.0.max(0)..rows.1.min(h) {
+            for c in cols.0.max(0)..cols.1.min(w) {
+                let j = ((r - r0) * i64::from(size) + (c - c0)) as usize;
+                let i = (r * w + c) as usize;
+                if pred[j] != 0 && obs[i] == Cell::Unknown {
+                    f(i, k, j);
                 }
             }
         }
     }
-    out
+}
+
+/// Each window cell's P(occupied) as a byte (0–255): from the
+/// probabilities (three planes of `cells` per window) where there are
+/// some, else `confidence` (0–1) for the cells predicted occupied and 0
+/// for the others.
+pub fn wall_bytes(codes: &[u8], probabilities: Option<&[f32]>, cells: usize, confidence: f64) -> Vec<u8> {
+    let byte = |p: f64| (p.clamp(0.0, 1.0) * 255.0).round() as u8;
+    match probabilities.filter(|p| cells > 0 && p.len() == 3 * codes.len()) {
+        Some(p) => (0..codes.len()).map(|i| byte(f64::from(p[(i / cells * 3 + 2) * cells + i % cells]))).collect(),
+        None => codes.iter().map(|&code| if code == 2 { byte(confidence) } else { 0 }).collect(),
+    }
 }
 
 /// Window centres that tile the whole floor of `map`: on a lattice of
@@ -317,22 +360,7 @@ pub fn floor_centres(map: &Grid, size: u32) -> Vec<CellPos> {
 /// it). Observed cells never change.
 pub fn merge_tiles(observed: &Grid, size: u32, windows: &[(CellPos, &[u8])]) -> Grid {
     let mut out = observed.clone();
-    let stride = i64::from((size / 2).max(1));
-    let half = i64::from(size / 2);
-    let (h, w) = (i64::from(observed.height()), i64::from(observed.width()));
-    for &(centre, pred) in windows {
-        let (cr, cc) = (i64::from(centre.row), i64::from(centre.col));
-        let (r0, c0) = (cr - half, cc - half);
-        for r in (cr - stride / 2).max(0)..(cr - stride / 2 + stride).min(h) {
-            for c in (cc - stride / 2).max(0)..(cc - stride / 2 + stride).min(w) {
-                let code = pred[((r - r0) * i64::from(size) + (c - c0)) as usize];
-                let pos = CellPos::new(r as u32, c as u32);
-                if code != 0 && observed.get(pos) == Some(Cell::Unknown) {
-                    out.set(pos, code_cell(code));
-                }
-            }
-        }
-    }
+    merged_cells(observed, size, windows, true, |i, k, j| out.cells_mut()[i] = code_cell(windows[k].1[j]));
     out
 }
 

@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 
-use super::{floor_centres, merge_predictions, merge_tiles, select_centres, window, Predictor};
+use super::{code_cell, floor_centres, merged_cells, select_centres, wall_bytes, window, Predicted, Predictor};
 use crate::grid::{CellPos, Grid};
 
 /// How the windows of one decision are chosen and batched.
@@ -41,7 +41,25 @@ pub struct Prediction {
     pub windows: u64,
     /// Windows run through the model so far.
     pub inferred: u64,
-    cache: HashMap<CellPos, (Vec<u8>, Vec<u8>)>,
+    /// Per window centre: its input, predicted codes and P(occupied) bytes.
+    cache: HashMap<CellPos, CachedWindow>,
+}
+
+/// A window's input, its predicted codes and each cell's P(occupied) as a byte.
+type CachedWindow = (Vec<u8>, Vec<u8>, Vec<u8>);
+/// A window's centre, predicted codes and P(occupied) bytes, borrowed from the cache.
+type WindowPrediction<'a> = (CellPos, &'a [u8], &'a [u8]);
+
+/// A predicted map and each cell's P(occupied) as a byte (0–255; 0 where
+/// nothing was predicted): from the model's probabilities where it gives
+/// them, else its [`Predictor::wall_confidence`] for the cells it calls
+/// occupied (the ground truth: 255).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PredictedMap {
+    /// The observed map with the predicted cells written in.
+    pub map: Grid,
+    /// P(occupied) × 255 per cell, rounded.
+    pub wall_p: Vec<u8>,
 }
 
 impl Prediction {
@@ -69,11 +87,15 @@ impl Prediction {
     /// representatives `reps` (Algorithm 1), or `None` when inference
     /// fails (counted in `failures`; the cache is dropped).
     pub fn predict_around(&mut self, map: &Grid, reps: &[CellPos]) -> Option<Grid> {
+        self.predict_around_walls(map, reps).map(|p| p.map)
+    }
+
+    /// [`Prediction::predict_around`] with each cell's P(occupied).
+    pub fn predict_around_walls(&mut self, map: &Grid, reps: &[CellPos]) -> Option<PredictedMap> {
         let size = self.predictor.window_cells();
         let spacing = (f64::from(size) * self.plan.spacing_of_window).round() as u32;
         let centres = select_centres(reps, spacing.max(1));
-        let windows = self.infer(map, &centres)?;
-        Some(merge_predictions(map, size, &windows))
+        self.merged(map, &centres, false)
     }
 
     /// The predicted map of the whole floor: every unknown cell within one
@@ -82,23 +104,41 @@ impl Prediction {
     /// is nearest ([`merge_tiles`]). Windows whose input is unchanged come
     /// from the cache; `None` when inference fails (counted in `failures`).
     pub fn predict_floor(&mut self, map: &Grid) -> Option<Grid> {
+        self.predict_floor_walls(map).map(|p| p.map)
+    }
+
+    /// [`Prediction::predict_floor`] with each cell's P(occupied).
+    pub fn predict_floor_walls(&mut self, map: &Grid) -> Option<PredictedMap> {
+        let centres = floor_centres(map, self.predictor.window_cells());
+        self.merged(map, &centres, true)
+    }
+
+    /// The windows at `centres` merged into `map` ([`merged_cells`]: whole
+    /// windows, or with `tiles` their tiles), codes and wall bytes alike.
+    fn merged(&mut self, map: &Grid, centres: &[CellPos], tiles: bool) -> Option<PredictedMap> {
         let size = self.predictor.window_cells();
-        let centres = floor_centres(map, size);
-        let windows = self.infer(map, &centres)?;
-        Some(merge_tiles(map, size, &windows))
+        let windows = self.infer(map, centres)?;
+        let codes: Vec<(CellPos, &[u8])> = windows.iter().map(|&(p, codes, _)| (p, codes)).collect();
+        let mut out = PredictedMap { map: map.clone(), wall_p: vec![0; map.len()] };
+        merged_cells(map, size, &codes, tiles, |i, k, j| {
+            out.map.cells_mut()[i] = code_cell(windows[k].1[j]);
+            out.wall_p[i] = windows[k].2[j];
+        });
+        Some(out)
     }
 
     /// Predictions of the windows at `centres` into the cache (which then
     /// holds those alone), the model run only on windows whose input
     /// changed; returns each centre with its prediction.
-    fn infer(&mut self, map: &Grid, centres: &[CellPos]) -> Option<Vec<(CellPos, &[u8])>> {
+    fn infer(&mut self, map: &Grid, centres: &[CellPos]) -> Option<Vec<WindowPrediction<'_>>> {
         let size = self.predictor.window_cells();
         self.windows += centres.len() as u64;
         let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
-        let mut fresh: HashMap<CellPos, (Vec<u8>, Vec<u8>)> = HashMap::with_capacity(centres.len());
+        let mut fresh: HashMap<CellPos, CachedWindow> = HashMap::with_capacity(centres.len());
         let mut todo: Vec<usize> = Vec::new();
+        let confidence = self.predictor.wall_confidence();
         for (k, (&p, input)) in centres.iter().zip(&inputs).enumerate() {
-            match self.cache.remove(&p).filter(|(cached, _)| cached == input) {
+            match self.cache.remove(&p).filter(|(cached, _, _)| cached == input) {
                 Some(hit) => {
                     fresh.insert(p, hit);
                 }
@@ -109,11 +149,12 @@ impl Prediction {
         for chunk in todo.chunks(self.plan.batch.max(1)) {
             let batch: Vec<u8> = chunk.iter().flat_map(|&k| inputs[k].iter().copied()).collect();
             let at: Vec<CellPos> = chunk.iter().map(|&k| centres[k]).collect();
-            match self.predictor.predict_at(&batch, &at) {
-                Ok(out) if out.len() == chunk.len() * cells => {
+            match self.predictor.predict_at_probabilities(&batch, &at) {
+                Ok(Predicted { codes, probabilities }) if codes.len() == chunk.len() * cells => {
                     self.inferred += chunk.len() as u64;
-                    for (&k, pred) in chunk.iter().zip(out.chunks(cells)) {
-                        fresh.insert(centres[k], (inputs[k].clone(), pred.to_vec()));
+                    let walls = wall_bytes(&codes, probabilities.as_deref(), cells, confidence);
+                    for ((&k, pred), wall) in chunk.iter().zip(codes.chunks(cells)).zip(walls.chunks(cells)) {
+                        fresh.insert(centres[k], (inputs[k].clone(), pred.to_vec(), wall.to_vec()));
                     }
                 }
                 _ => {
@@ -124,6 +165,83 @@ impl Prediction {
             }
         }
         self.cache = fresh;
-        Some(centres.iter().filter_map(|p| self.cache.get(p).map(|(_, pred)| (*p, pred.as_slice()))).collect())
+        let cached = |p: &CellPos| self.cache.get(p).map(|(_, pred, wall)| (*p, pred.as_slice(), wall.as_slice()));
+        Some(centres.iter().filter_map(cached).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Cell;
+    use crate::predict::{GroundTruth, PredictError};
+
+    /// Walls everywhere, P(occupied) 0.95 in a window's left half and 0.5 in
+    /// its right half (a test double for the contract, not FPUNet).
+    struct HalfSure;
+    impl Predictor for HalfSure {
+        fn describe(&self) -> String {
+            "half sure".into()
+        }
+        fn window_cells(&self) -> u32 {
+            8
+        }
+        fn predict(&mut self, _w: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
+            Ok(vec![2; n * 64])
+        }
+        fn predict_probabilities(&mut self, w: &[u8], n: usize) -> Result<Predicted, PredictError> {
+            let wall = |i: usize| if i % 8 < 4 { 0.95 } else { 0.5 };
+            let planes: Vec<f32> = (0..n)
+                .flat_map(|_| {
+                    let w: Vec<f32> = (0..64).map(wall).collect();
+                    let rest: Vec<f32> = w.iter().map(|p| (1.0 - p) / 2.0).collect();
+                    rest.clone().into_iter().chain(rest).chain(w)
+                })
+                .collect();
+            Ok(Predicted { codes: self.predict(w, n)?, probabilities: Some(planes) })
+        }
+        fn predict_at_probabilities(&mut self, w: &[u8], at: &[CellPos]) -> Result<Predicted, PredictError> {
+            self.predict_probabilities(w, at.len())
+        }
+    }
+
+    #[test]
+    fn wall_probabilities_come_from_the_model_else_from_its_wall_confidence() {
+        // one observed cell in the corner of an unknown 8 × 8 map: one window at (4, 4)
+        let mut seen = Grid::filled(8, 8, 0.2, Cell::Unknown).unwrap();
+        seen.set(CellPos::new(0, 0), Cell::Free);
+        let p = Prediction::new(Box::new(HalfSure)).predict_around_walls(&seen, &[CellPos::new(4, 4)]).unwrap();
+        assert_eq!(p.wall_p[0], 0, "observed: nothing predicted");
+        assert_eq!((p.wall_p[1], p.wall_p[4], p.wall_p[8 * 7 + 7]), (242, 128, 128));
+        assert_eq!(p.map.get(CellPos::new(7, 7)), Some(Cell::Occupied));
+        // the ground truth is sure of its walls (255), of nothing else (0)
+        let truth = Grid::from_ascii("########\n#......#\n#......#\n########\n", 0.2).unwrap();
+        let mut seen = Grid::filled(8, 4, 0.2, Cell::Unknown).unwrap();
+        seen.set(CellPos::new(1, 3), Cell::Free);
+        let mut gt = Prediction::new(Box::new(GroundTruth::new(truth.clone(), 8)));
+        let p = gt.predict_floor_walls(&seen).unwrap();
+        assert_eq!(p.map, truth);
+        for (i, (&w, &cell)) in p.wall_p.iter().zip(truth.cells()).enumerate() {
+            let expect = if i == 11 {
+                0
+            } else if cell == Cell::Occupied {
+                255
+            } else {
+                0
+            };
+            assert_eq!(w, expect, "cell {i}");
+        }
+        // from the cache, the same
+        assert_eq!(gt.predict_floor_walls(&seen).unwrap(), p);
+    }
+
+    #[test]
+    fn wall_bytes_read_each_windows_occupied_plane() {
+        // two windows of two cells: planes [unknown, free, occupied] each
+        let probs = [0.1, 0.2, 0.1, 0.2, 0.8, 0.6, /* second */ 0.0, 0.0, 0.0, 1.0, 1.0, 0.0];
+        assert_eq!(wall_bytes(&[2, 2, 2, 1], Some(&probs), 2, 0.0), vec![204, 153, 255, 0]);
+        // no probabilities: the confidence on the occupied codes; a wrong length reads as none
+        assert_eq!(wall_bytes(&[2, 1, 0, 2], None, 2, 1.0), vec![255, 0, 0, 255]);
+        assert_eq!(wall_bytes(&[2, 1], Some(&probs[..5]), 2, 0.5), vec![128, 0]);
     }
 }
