@@ -110,7 +110,7 @@ impl Default for TourParams {
             reachable_targets_only: true,
             trust_walls: false,
             min_wall_confidence: 0.95,
-            min_wall_probability: 0.9,
+            min_wall_probability: 0.93,
             plans_only_when_trusted: true,
             exact_cost_radius_m: 24.0,
             solver: SolverOptions { kicks: 50, kicks_per_node: 1, ..Default::default() },
