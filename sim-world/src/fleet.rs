@@ -6,10 +6,10 @@
 
 use std::collections::VecDeque;
 
-use p2x_core::fleet::{plan_robot_in, PassSpec, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::fleet::{plan_robot_in, PlanOutcome, PlanParams, SharedPass};
 use p2x_core::frontier::{frontier_cells_with, is_frontier_with};
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::plan::{BlacklistDisc, PlanContext, Strategy};
+use p2x_core::plan::{BlacklistDisc, PassSpec, PlanContext, Strategy};
 use p2x_core::predict::Prediction;
 use p2x_core::rooms::segment::SegmentParams;
 use p2x_core::tsp::SolverOptions;

@@ -8,9 +8,9 @@ use serde::Serialize;
 
 use crate::explore::tour::{P2Tour, TourParams};
 use crate::explore::{FrontierTsp, Nbv, Nearest, P2Observed, Prebased, RoomGuidance, P2};
-use crate::fleet::PassSpec;
+
 use crate::grid::Grid;
-use crate::plan::Strategy;
+use crate::plan::{PassSpec, Strategy};
 use crate::predict::{GroundTruth, PredictError, Prediction, Predictor, SharedPredictor, WINDOW_CELLS};
 
 /// Errors naming or building a strategy.

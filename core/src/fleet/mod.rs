@@ -21,8 +21,8 @@ use crate::frontier::frontier_cells_with;
 use crate::grid::{Cell, CellPos, Grid};
 use crate::nav::paircost::PathCostCache;
 use crate::plan::{
-    in_blacklist, in_discs, retain_outside_discs, Allotment, BlacklistDisc, Candidates, FrontierParams, PlanContext,
-    Strategy, Viewpoint,
+    in_blacklist, in_discs, retain_outside_discs, Allotment, BlacklistDisc, Candidates, FrontierParams, PassSpec,
+    PlanContext, Strategy, Viewpoint,
 };
 use crate::predict::Prediction;
 use crate::rooms::segment::SegmentParams;
@@ -100,17 +100,6 @@ pub fn plan_robot(
     seed: u64,
 ) -> PlanOutcome {
     plan_robot_in(map, &PlanContext::default(), robot, claimed, blacklist, strategy, params, seed)
-}
-
-/// What a planning pass predicts for a strategy
-/// ([`crate::explore::StrategyKind::pass_spec`]).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct PassSpec {
-    /// Segment the prediction into rooms with these (`p2`).
-    pub rooms: Option<SegmentParams>,
-    /// Predict the whole floor ([`Prediction::predict_floor`], `p2-tour`),
-    /// else the windows around the frontier clusters.
-    pub whole_floor: bool,
 }
 
 /// What a planning pass computes once for all its decisions: one

@@ -4,8 +4,19 @@
 use crate::frontier::clusters::FrontierClusters;
 use crate::grid::Grid;
 use crate::nav::paircost::PathCostCache;
-use crate::rooms::segment::NO_ROOM;
+use crate::rooms::segment::{SegmentParams, NO_ROOM};
 use crate::rooms::shared::SharedRooms;
+
+/// What a planning pass predicts for a strategy (`StrategyKind::pass_spec`
+/// in `crate::explore`, [`crate::fleet::SharedPass::predict`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PassSpec {
+    /// Segment the prediction into rooms with these (`p2`).
+    pub rooms: Option<SegmentParams>,
+    /// Predict the whole floor (`Prediction::predict_floor`, `p2-tour`),
+    /// else the windows around the frontier clusters.
+    pub whole_floor: bool,
+}
 
 /// What the decisions made on one map can share (a coordinator cycle).
 #[derive(Debug, Default, Clone, Copy)]
