@@ -31,28 +31,67 @@ struct Pixels {
     robot: usize,
 }
 
-fn pixels(path: &Path) -> Pixels {
+/// Call `f(r, g, b)` for each pixel of a screenshot's map area (left of
+/// the side panel, below the bar).
+fn for_map_pixels(path: &Path, mut f: impl FnMut(i32, i32, i32)) {
     let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader.next_frame(&mut buf).unwrap();
     let channels = info.color_type.samples();
     let (w, h) = (info.width as usize, info.height as usize);
-    let mut p = Pixels { free: 0, walls: 0, robot: 0 };
     for y in 40..h {
         for x in 0..w.saturating_sub(270) {
             let i = (y * w + x) * channels;
-            let (r, g, b) = (buf[i] as i32, buf[i + 1] as i32, buf[i + 2] as i32);
-            if r > 200 && g < 60 && b < 60 {
-                p.robot += 1;
-            } else if r + g + b > 3 * 165 {
-                p.free += 1;
-            } else if r + g + b < 30 {
-                p.walls += 1;
-            }
+            f(buf[i] as i32, buf[i + 1] as i32, buf[i + 2] as i32);
         }
     }
+}
+
+fn pixels(path: &Path) -> Pixels {
+    let mut p = Pixels { free: 0, walls: 0, robot: 0 };
+    for_map_pixels(path, |r, g, b| {
+        if r > 200 && g < 60 && b < 60 {
+            p.robot += 1;
+        } else if r + g + b > 3 * 165 {
+            p.free += 1;
+        } else if r + g + b < 30 {
+            p.walls += 1;
+        }
+    });
     p
+}
+
+/// `p2x explore --http` on a free loopback port with `args`, its picture in
+/// `dir`: the child, the address, the page's URL once printed, and a
+/// thread collecting the rest of what it prints.
+fn explore_with_web_view(
+    dir: &Path,
+    args: &[&str],
+) -> (std::process::Child, String, String, std::thread::JoinHandle<Vec<String>>) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let addr = format!("127.0.0.1:{port}");
+    let t0 = Instant::now();
+    let mut explore = p2x_tests::p2x()
+        .arg("explore")
+        .args(args)
+        .args(["--http", &addr])
+        .arg("--out")
+        .arg(dir.join("explore.png"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(explore.stdout.take().unwrap()).lines();
+    let url = loop {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no web view URL printed");
+        let line = lines.next().expect("explore ended before printing the web view's URL").unwrap();
+        if let Some(url) = line.strip_prefix("web view on ") {
+            break url.trim().to_string();
+        }
+    };
+    let printed = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    (explore, addr, url, printed)
 }
 
 fn http_get(addr: &str, path: &str) -> String {
@@ -88,27 +127,10 @@ fn ws_upgrade(addr: &str) -> TcpStream {
 #[test]
 fn the_live_page_draws_the_growing_map_and_its_robot_in_chromium() {
     let dir = p2x_tests::temp_dir("web");
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let addr = format!("127.0.0.1:{port}");
     let t0 = Instant::now();
-    let mut explore = p2x_tests::p2x()
-        .args(["explore", "--building", "small-office", "--step-hz", "8", "--linger", "2", "--http", &addr])
-        .arg("--out")
-        .arg(dir.join("explore.png"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(explore.stdout.take().unwrap()).lines();
-    let url = loop {
-        assert!(t0.elapsed() < Duration::from_secs(60), "no web view URL printed");
-        let line = lines.next().expect("explore ended before printing the web view's URL").unwrap();
-        if let Some(url) = line.strip_prefix("web view on ") {
-            break url.trim().to_string();
-        }
-    };
+    let (mut explore, addr, url, printed) =
+        explore_with_web_view(&dir, &["--building", "small-office", "--step-hz", "8", "--linger", "2"]);
     assert_eq!(url, format!("http://{addr}/"));
-    let printed = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
 
     // hostile clients, there for the whole mission
     let mut raw = TcpStream::connect(&addr).unwrap();
@@ -167,51 +189,23 @@ fn the_live_page_draws_the_growing_map_and_its_robot_in_chromium() {
 /// Pixels of a screenshot's map area in the plan's colours: the tour's
 /// magenta, and the predicted floor's free cells over the unknown grey.
 fn plan_pixels(path: &Path) -> (usize, usize) {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    let channels = info.color_type.samples();
-    let (w, h) = (info.width as usize, info.height as usize);
     let (mut tour, mut predicted) = (0, 0);
-    for y in 40..h {
-        for x in 0..w.saturating_sub(270) {
-            let i = (y * w + x) * channels;
-            let (r, g, b) = (buf[i] as i32, buf[i + 1] as i32, buf[i + 2] as i32);
-            if r > 200 && g < 60 && b > 200 {
-                tour += 1;
-            } else if (r - 110).abs() < 12 && (g - 135).abs() < 12 && (b - 176).abs() < 12 {
-                predicted += 1;
-            }
+    for_map_pixels(path, |r, g, b| {
+        if r > 200 && g < 60 && b > 200 {
+            tour += 1;
+        } else if (r - 110).abs() < 12 && (g - 135).abs() < 12 && (b - 176).abs() < 12 {
+            predicted += 1;
         }
-    }
+    });
     (tour, predicted)
 }
 
 #[test]
 fn the_live_page_draws_the_predicted_floor_and_the_tour_as_toggled() {
     let dir = p2x_tests::temp_dir("web-plan");
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let addr = format!("127.0.0.1:{port}");
-    let t0 = Instant::now();
-    let mut explore = p2x_tests::p2x()
-        .args(["explore", "--building", "small-office", "--robots", "2", "--strategy", "p2-tour"])
-        .args(["--step-hz", "6", "--linger", "1", "--http", &addr])
-        .arg("--out")
-        .arg(dir.join("explore.png"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(explore.stdout.take().unwrap()).lines();
-    let url = loop {
-        assert!(t0.elapsed() < Duration::from_secs(60), "no web view URL printed");
-        let line = lines.next().expect("explore ended before printing the web view's URL").unwrap();
-        if let Some(url) = line.strip_prefix("web view on ") {
-            break url.trim().to_string();
-        }
-    };
-    let printed = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let args =
+        ["--building", "small-office", "--robots", "2", "--strategy", "p2-tour", "--step-hz", "6", "--linger", "1"];
+    let (mut explore, _, url, printed) = explore_with_web_view(&dir, &args);
     // the robots under way, with a prediction and a tour
     std::thread::sleep(Duration::from_secs(6));
     let profile = dir.join("chromium-profile");
