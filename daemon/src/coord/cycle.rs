@@ -1,7 +1,8 @@
 //! The timer cycle: the frontier and its clusters brought up to date, the
 //! observed rooms (inline, or asked of the run loop's worker, each brought
 //! up to date with the blocks merged since), and the
-//! goals another robot has cleared cancelled.
+//! goals another robot has cleared cancelled (that check also runs on
+//! every step between cycles).
 
 use std::time::Instant;
 
@@ -18,7 +19,6 @@ impl Coordinator {
         let Some(merged) = self.merged.as_ref() else { return vec![] };
         let mut stages = Vec::new();
         let t = Instant::now();
-        let ignore = self.config.plan.frontier.ignore_wall_holes;
         let frontier = self.derived.frontier(merged, &self.config);
         self.derived.refresh(merged, &frontier, &self.config, false);
         self.last_frontiers = self.derived.shared().0.map_or(0, FrontierClusters::len) as u32;
@@ -35,17 +35,26 @@ impl Coordinator {
             self.segmenting = true;
             self.segment = Some(SegmentRequest { update: self.derived.segment_update(merged), frontier });
         }
-        let Some(merged) = self.merged.as_ref() else { return stages };
         let t = Instant::now();
+        self.cancel_cleared_goals(out);
+        stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
+        stages
+    }
+
+    /// Cancel every goal that is no longer a frontier on the merged map
+    /// (another robot saw it): the robot stops and reports where it stands,
+    /// and its feedback frees it for the next plan at once. Run on every
+    /// step, not only on the timer cycle (one cell lookup per robot), so a
+    /// goal cleared by a tile is cancelled in the step that merged it.
+    pub(super) fn cancel_cleared_goals(&mut self, out: &mut Outbox) {
+        let Some(merged) = self.merged.as_ref() else { return };
+        let ignore = self.config.plan.frontier.ignore_wall_holes;
         for r in self.robots.values_mut() {
             let Some(g) = r.goal.as_mut() else { continue };
             if r.pending.is_none() && !g.cancelled && !is_frontier_with(merged, g.target, ignore) {
-                // another robot saw it: stop the robot, plan again from where it reports standing
                 g.cancelled = true;
                 out.push((Route::Downlink(r.id), Envelope::new(r.id, Message::CancelGoal(g.plan_id))));
             }
         }
-        stages.push(StageTime { stage: "goal-check".into(), ms: ms(t.elapsed()) });
-        stages
     }
 }

@@ -43,7 +43,7 @@ pub fn run_coordinator_observed(
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("p2x-coordinator")
-        .enable_time()
+        .enable_all()
         .build()
         .map_err(CoordError::Runtime)?;
     runtime.block_on(run_async(bus, config, shutdown, on_status, observer))
@@ -319,7 +319,7 @@ mod tests {
             open_rooms: 0,
             finished: false,
         };
-        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_time().build().unwrap();
+        let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
         runtime.block_on(async {
             let the_loop = async {
                 // the loop publishes on time: the heartbeat stays quiet

@@ -148,6 +148,9 @@ impl Coordinator {
             self.report.cycles += 1;
             self.report.cycle_ms.push(self.timers.cycle_ms);
         } else {
+            // goals cleared by the tiles merged since: the robots are
+            // stopped now and planned again on their feedback, not a cycle later
+            self.cancel_cleared_goals(&mut out.send);
             self.assign(&mut out.send, now);
         }
         if self.finished && self.timers.finished_at.is_none() {

@@ -226,6 +226,41 @@ fn a_goal_ends_with_feedback_and_the_last_one_with_the_end() {
 }
 
 #[test]
+fn a_goal_another_robot_clears_is_cancelled_and_replaced_before_the_next_cycle() {
+    // cycles at 0.5 s and 1.0 s; everything below happens between them
+    let mut k = Clocked::new(config());
+    let map = corridor(false, false);
+    k.join(1, &map, cell_at(3, 18));
+    k.join(2, &map, cell_at(3, 21));
+    let out = k.at(0.5).tick();
+    let (g1, g2) = (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"));
+    let left = |g: &Goal| g.target.is_some_and(|t| t.col < 20);
+    assert_ne!(left(&g1), left(&g2), "one end each: {g1:?} {g2:?}");
+    // robot 2 sees robot 1's end (and not its own) in its next tile
+    let seen = if left(&g1) { corridor(true, false) } else { corridor(false, true) };
+    let merged = k.at(0.55).send(2, tile(&seen, 2));
+    let cancelled =
+        |out: &Outputs| to(out, 1).iter().any(|m| matches!(m, Message::CancelGoal(id) if *id == g1.plan_id));
+    let out = k.tick();
+    assert!(cancelled(&merged) || cancelled(&out), "robot 1's goal is cancelled in the step after the tile");
+    assert!(!cancelled(&k.at(0.6).tick()), "and only once");
+    // robot 1 stops and says so (its own map, tile 1, merged): planned again at once
+    k.at(0.65).send(
+        1,
+        Message::Feedback(Feedback {
+            plan_id: g1.plan_id,
+            status: GoalStatus::Cleared,
+            at: cell_at(3, 18),
+            still_frontier: false,
+            map_seq: 1,
+        }),
+    );
+    let next = goal(&k.tick(), 1).expect("robot 1 has its next plan before the cycle at 1.0 s");
+    assert_ne!(left(&next), left(&g1), "towards the end still unseen: {next:?}");
+    assert_eq!(k.c.report.cycles, 1, "no timer cycle ran in between");
+}
+
+#[test]
 fn a_robot_that_leaves_hands_back_its_side_and_a_silent_one_is_dropped() {
     let cfg =
         CoordinatorConfig { plan: p2x_core::fleet::PlanParams { allocate_rooms: true, ..config().plan }, ..config() };
