@@ -153,7 +153,7 @@ pub fn run_with(
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("p2x-agent")
-        .enable_time()
+        .enable_all()
         .build()
         .map_err(AgentError::Runtime)?;
     runtime.block_on(run_async(bus, config, sensing, shutdown))

@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use p2x_protocol::bus::{Bus, Listen, Route};
 
-use p2x_protocol::msg::{Envelope, MapTile, Message};
+use p2x_protocol::codec::TileHead;
+use p2x_protocol::msg::{Envelope, Message};
 use zenoh::Wait;
 
 use crate::explore_cmd::percentile;
@@ -54,6 +55,9 @@ pub struct TransportBenchArgs {
 }
 
 const WAIT: Duration = Duration::from_secs(20);
+/// Messages of a throughput burst in flight at most: well below the
+/// smallest subscriber buffer a tile meets (iceoryx2's uplink holds 256).
+const WINDOW: usize = 32;
 
 /// A message endpoint of either kind: the bus (codec) or raw Zenoh bytes.
 enum Link {
@@ -88,7 +92,8 @@ impl Link {
                 // as raw puts on two keys do not
                 let bus = args.open()?;
                 let (me, peer) = if parent { (1, 2) } else { (2, 1) };
-                let inbox = bus.listen(Listen::Uplink(peer))?;
+                // read in this thread, which waits on the transport itself
+                let inbox = bus.listen_direct(Listen::Uplink(peer))?;
                 Ok(Link::Bus { bus, inbox, me })
             }
             "zenoh-raw" => {
@@ -116,28 +121,30 @@ impl Link {
     }
 
     /// A message of `size` payload bytes as this link sends it: a map tile
-    /// for the bus (built once; sending encodes it), raw bytes for Zenoh.
+    /// that the bus builds in the outgoing message (as a robot packs its
+    /// cells there), raw bytes for Zenoh.
     fn outgoing(&self, size: usize) -> Outgoing {
         match self {
-            Link::Bus { me, .. } => {
-                let tile = MapTile { seq: 0, tx: 0, ty: 0, packed: vec![0x5au8; size].into() };
-                Outgoing::Tile(Envelope::new(*me, Message::MapTile(tile)))
-            }
+            Link::Bus { .. } => Outgoing::Built(size),
             Link::Raw { .. } => Outgoing::Raw(vec![0x5au8; size]),
         }
     }
 
-    /// Send `out` as message `seq`: the bus encodes the tile (one copy into
-    /// the loaned sample or the Zenoh buffer), a raw put copies the bytes once.
+    /// Send `out` as message `seq`: the bus writes the tile's cells in
+    /// place (the loaned sample over iceoryx2; one buffer for Zenoh), an
+    /// echoed tile copied from the one received; a raw put copies the
+    /// bytes once.
     fn send(&self, out: &mut Outgoing, seq: u64) -> Result<()> {
         match (self, out) {
+            (Link::Bus { bus, me, .. }, Outgoing::Built(size)) => {
+                let head = TileHead { robot: *me, seq, tx: 0, ty: 0 };
+                bus.send_tile(Route::Uplink(*me), head, *size, &mut |w| w.put_repeated(0x5a, w.remaining()))?;
+            }
             (Link::Bus { bus, me, .. }, Outgoing::Tile(envelope)) => {
                 // an echoed tile goes back under this side's robot id
-                envelope.robot = *me;
-                if let Message::MapTile(t) = &mut envelope.message {
-                    t.seq = seq;
-                }
-                bus.send(Route::Uplink(*me), envelope)?;
+                let Message::MapTile(t) = &envelope.message else { bail!("echoed a message that is no tile") };
+                let head = TileHead { robot: *me, seq: t.seq, tx: t.tx, ty: t.ty };
+                bus.send_tile(Route::Uplink(*me), head, t.packed.len(), &mut |w| w.put(&t.packed))?;
             }
             (Link::Raw { session, out, .. }, Outgoing::Raw(bytes)) => session
                 .put(out.clone(), bytes.clone())
@@ -168,6 +175,9 @@ impl Link {
 
 /// A message ready to send on a [`Link`].
 enum Outgoing {
+    /// A tile of this many cell bytes, written where it is sent.
+    Built(usize),
+    /// A tile received, sent back.
     Tile(Envelope),
     Raw(Vec<u8>),
 }
@@ -205,15 +215,21 @@ fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) 
         }
         rtt.push(s.elapsed().as_secs_f64() * 1e6);
     }
-    // throughput: `burst` messages sent back to back, each echoed; echoes
-    // that have arrived are taken between sends, as a consumer keeps up
-    // (unread, the bus's would pile up in its inbox, each holding its
-    // buffer, where raw Zenoh's receiver keeps only a length)
+    // throughput: `burst` messages sent back to back, each echoed, at most
+    // `WINDOW` of them unanswered; echoes that have arrived are taken
+    // between sends, as a consumer keeps up. Without the window, both sides
+    // can end up blocked in a send, each on the other's full buffer: the
+    // bus never drops map data (iceoryx2 retries until delivered, Zenoh
+    // blocks), and here the reader is also the sender.
     let s = Instant::now();
     let mut echoed = 0;
     for k in 0..burst {
+        while k - echoed >= WINDOW {
+            link.recv(WAIT).with_context(|| format!("{t}: burst message {echoed} lost"))?;
+            echoed += 1;
+        }
         link.send(&mut out, k as u64)?;
-        while echoed < burst && link.recv(Duration::ZERO).is_some() {
+        while echoed <= k && link.recv(Duration::ZERO).is_some() {
             echoed += 1;
         }
     }

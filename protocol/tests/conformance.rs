@@ -220,6 +220,49 @@ fn iceoryx2_backend_conforms() {
     suite("iceoryx2");
 }
 
+/// A direct inbox ([`Bus::listen_direct`]) read by a thread and by a tokio
+/// task on every backend: messages in order and whole (a tile built in
+/// place by `send_tile` equal to the one `send` sends), a task woken by a
+/// message sent from another thread, and the end once its bus is dropped.
+fn direct_inboxes_deliver_to_their_reader(backend: &str) {
+    let (coord, robot) = pair(backend);
+    let coord_in = coord.listen_direct(Listen::Uplinks).unwrap();
+    handshake(&coord_in, robot.as_ref(), 1);
+    // read as they come: a direct inbox's senders wait while it is full
+    for seq in 1..=600u64 {
+        robot.send(Route::Uplink(1), &Envelope::new(1, tile(seq, 1024))).unwrap();
+        let e = coord_in.recv_timeout(WAIT).unwrap_or_else(|_| panic!("{backend}: tile {seq} lost"));
+        assert_eq!(e.message, tile(seq, 1024), "{backend}: out of order or altered");
+    }
+    for len in [100, 1 << 20] {
+        let head = p2x_protocol::codec::TileHead { robot: 1, seq: 700, tx: 0, ty: 0 };
+        robot.send_tile(Route::Uplink(1), head, len, &mut |w| w.put_repeated((700 % 251) as u8, len)).unwrap();
+        let e = coord_in.recv_timeout(WAIT).unwrap();
+        assert_eq!((e.robot, e.message), (1, tile(700, len)), "{backend}: a tile built in place, {len} bytes");
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
+    let got = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            std::thread::sleep(Duration::from_millis(100));
+            robot.send(Route::Uplink(1), &Envelope::new(1, Message::Bye)).unwrap();
+        });
+        runtime.block_on(async { tokio::time::timeout(WAIT, coord_in.next()).await })
+    });
+    assert_eq!(got.expect("the task was never woken").map(|e| e.message), Some(Message::Bye), "{backend}");
+    if backend == "iceoryx2" {
+        drop(coord);
+        let end = coord_in.recv_timeout(WAIT).unwrap_err();
+        assert_eq!(end, std::sync::mpsc::RecvTimeoutError::Disconnected, "ends with its bus");
+    }
+}
+
+#[test]
+fn direct_inboxes_conform_on_every_backend() {
+    for backend in ["memory", "zenoh", "iceoryx2"] {
+        direct_inboxes_deliver_to_their_reader(backend);
+    }
+}
+
 /// `n` iceoryx2 buses of `fleet`, each listening to the status.
 fn status_listeners(fleet: &str, n: usize) -> Vec<(IceoryxBus, Inbox)> {
     (0..n)

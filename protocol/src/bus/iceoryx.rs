@@ -1,28 +1,42 @@
 //! iceoryx2 backend: zero-copy publish–subscribe between processes on one
-//! host. Messages are encoded straight into the loaned shared-memory sample;
-//! receivers decode from shared memory, and a large map tile keeps its
-//! sample instead of a copy of its cells (at most [`MAX_HELD`] samples per
-//! receiver at a time; beyond that, or below [`codec::HOLD_MIN_BYTES`],
-//! the cells are copied and the sample released at once). Publishers retry
-//! until delivered (no overflow), so map data is never lost. Each
-//! publish–subscribe service has an event service beside it (`…/wake`): a
-//! sender notifies after every sample, and a receiver sleeps in the
-//! listener until notified, with no polling and no timeout; the event is a
-//! semaphore in shared memory ([`super::wake_service`]), and a bus that
-//! is dropped wakes its own receivers to end them. No presence: the
+//! host. Messages are encoded straight into the loaned shared-memory sample
+//! (a map tile can be built there: [`Bus::send_tile`]); receivers decode
+//! from shared memory, and a large map tile keeps its sample instead of a
+//! copy of its cells (at most [`MAX_HELD`] samples per receiver at a time;
+//! beyond that, or below [`codec::HOLD_MIN_BYTES`], the cells are copied
+//! and the sample released at once). Publishers retry until delivered (no
+//! overflow), so map data is never lost. Each publish–subscribe service has
+//! an event service beside it (`…/wake`): a sender notifies after every
+//! sample. A direct inbox ([`Bus::listen_direct`]) has no thread of its
+//! own: its reader drains the subscriber where it stands and waits on the
+//! event's listener itself — a blocking wait in a thread, the listener's
+//! file descriptor polled by tokio in a task — so a message wakes the
+//! thread that consumes it and nothing else; its senders block once its
+//! subscriber's buffer is full and unread. A plain inbox ([`Bus::listen`])
+//! has a thread that drains the same way into a channel, so a reader busy
+//! for a while (a planning pass) never holds up a sender. A wait lasts at
+//! most [`RECHECK`] before looking again, so a sender that died between
+//! its sample and its notification delays a message, never loses it. A bus
+//! that is dropped wakes its own receivers to end them. No presence: the
 //! coordinator relies on silence timeouts.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
+use std::future::Future;
+use std::os::fd::{AsRawFd, RawFd};
+use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 use iceoryx2::node::NodeState;
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::*;
+use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
+use tokio::io::unix::AsyncFd;
 
+use super::inbox::{pulled, Pull};
 use super::{inbox, Bus, BusError, Inbox, InboxSender, Listen, Presence, PresenceToken, Route, SharedCounters};
-use crate::codec::{self, CounterSnapshot};
+use crate::codec::{self, CounterSnapshot, TileHead, TileWriter};
 use crate::msg::{Envelope, RobotId};
 use crate::wire_bytes::HeldBuffer;
 
@@ -33,6 +47,10 @@ const MAX_ROBOTS: usize = 256;
 /// (each until its message is dropped); the publishers' pools hold that
 /// many more samples per subscriber, so a slow consumer never starves them.
 pub const MAX_HELD: usize = 4;
+/// The longest a receiver waits before looking at its subscriber again
+/// even without a notification (a sender that died between its sample and
+/// its notification delays that sample by at most this).
+pub const RECHECK: Duration = Duration::from_secs(1);
 
 /// Port limits and subscriber buffer of one service. Shared memory per
 /// publisher grows with subscribers × buffer × sample size, so each route
@@ -53,7 +71,10 @@ fn limits(route: Route) -> Limits {
     }
 }
 
-type Service = super::wake_service::WakeService;
+/// iceoryx2's thread-safe inter-process service: its ports may be shared
+/// between threads (an inbox is read from any tokio worker), and its event
+/// is a Unix datagram socket, whose file descriptor tokio can poll.
+type Service = iceoryx2::service::ipc_threadsafe::Service;
 
 type Pub = iceoryx2::port::publisher::Publisher<Service, [u8], ()>;
 type PubSubFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, [u8], ()>;
@@ -165,13 +186,41 @@ impl IceoryxBus {
     }
 }
 
-impl Bus for IceoryxBus {
-    fn name(&self) -> &'static str {
-        BACKEND
+impl IceoryxBus {
+    /// A subscriber and a listener for `what`, drained by whoever holds them.
+    fn receiver(&self, what: Listen) -> Result<Receiver, BusError> {
+        let route = match what {
+            Listen::Uplinks => Route::Uplink(0),
+            Listen::Uplink(id) => Route::Uplink(id),
+            Listen::Downlink(id) => Route::Downlink(id),
+            Listen::Status => Route::Status,
+            Listen::Sensor(id) => Route::Sensor(id),
+        };
+        let service = self.service(route)?;
+        let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
+        let event = self.event(route)?;
+        let listener = event.listener_builder().create().map_err(fail)?;
+        self.listened.lock().map_err(fail)?.push(event);
+        Ok(Receiver {
+            polled: OnceLock::new(),
+            subscriber,
+            listener,
+            counters: self.counters.clone(),
+            stop: self.stop.clone(),
+            what,
+            held: Arc::new(AtomicUsize::new(0)),
+        })
     }
-    fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
+
+    /// Loan a sample of `len` bytes on `route`, let `write` initialise it
+    /// (returning the bytes it wrote), send it and notify the receivers.
+    fn publish(
+        &self,
+        route: Route,
+        len: usize,
+        write: impl FnOnce(&mut [std::mem::MaybeUninit<u8>]) -> Result<usize, BusError>,
+    ) -> Result<(), BusError> {
         let name = self.service_name(route);
-        let len = codec::encoded_len(message)?;
         let mut pubs = self.publishers.lock().map_err(fail)?;
         if !pubs.contains_key(&name) {
             let p = self
@@ -186,41 +235,58 @@ impl Bus for IceoryxBus {
             pubs.insert(name.clone(), (p, n));
         }
         let (publisher, notifier) = pubs.get(&name).ok_or_else(|| fail("publisher vanished"))?;
-        // loaned uninitialised: zeroing 1 MiB first would cost as much as encoding it
+        // loaned uninitialised: zeroing 1 MiB first would cost as much as writing it
         let mut sample = publisher.loan_slice_uninit(len).map_err(fail)?;
-        let written = codec::encode_into_uninit(message, sample.payload_mut())?;
+        let written = write(sample.payload_mut())?;
         if written != len {
-            return Err(BusError::transport(BACKEND, format!("encoded {written} of {len} bytes")));
+            return Err(BusError::transport(BACKEND, format!("wrote {written} of {len} bytes")));
         }
         #[allow(unsafe_code)]
-        // SAFETY: `encode_into_uninit` initialised bytes 0..written, and
-        // written == len is the whole loaned slice
+        // SAFETY: `write` initialised bytes 0..written (its contract, kept
+        // by the codec and by `TileWriter`), and written == len is the
+        // whole loaned slice
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(fail)?;
         notifier.notify().map_err(fail)?;
         Ok(())
     }
+}
+
+impl Bus for IceoryxBus {
+    fn name(&self) -> &'static str {
+        BACKEND
+    }
+    fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError> {
+        let len = codec::encoded_len(message)?;
+        self.publish(route, len, |buf| Ok(codec::encode_into_uninit(message, buf)?))
+    }
+    fn send_tile(
+        &self,
+        route: Route,
+        head: TileHead,
+        len: usize,
+        fill: &mut dyn FnMut(&mut TileWriter<'_>),
+    ) -> Result<(), BusError> {
+        let prefix = codec::tile_prefix(&head, len)?;
+        self.publish(route, prefix.len() + len, |buf| {
+            let (front, packed) = buf.split_at_mut(prefix.len());
+            crate::copy::write_uninit(front, &prefix);
+            let mut writer = TileWriter::new(packed);
+            fill(&mut writer);
+            Ok(prefix.len() + writer.finish()?)
+        })
+    }
     fn listen(&self, what: Listen) -> Result<Inbox, BusError> {
-        let route = match what {
-            Listen::Uplinks => Route::Uplink(0),
-            Listen::Uplink(id) => Route::Uplink(id),
-            Listen::Downlink(id) => Route::Downlink(id),
-            Listen::Status => Route::Status,
-            Listen::Sensor(id) => Route::Sensor(id),
-        };
-        let service = self.service(route)?;
-        let subscriber = service.subscriber_builder().buffer_size(limits(route).buffer).create().map_err(fail)?;
-        let event = self.event(route)?;
-        let listener = event.listener_builder().create().map_err(fail)?;
-        self.listened.lock().map_err(fail)?.push(event);
+        let receiver = self.receiver(what)?;
         let (tx, rx) = inbox();
-        let counters = self.counters.clone();
-        let stop = self.stop.clone();
         std::thread::Builder::new()
             .name("iceoryx2-listen".into())
-            .spawn(move || receive(subscriber, listener, tx, counters, stop, what))
+            .spawn(move || forward(&receiver, &tx))
             .map_err(fail)?;
         Ok(rx)
+    }
+    fn listen_direct(&self, what: Listen) -> Result<Inbox, BusError> {
+        Ok(pulled(self.receiver(what)?))
     }
     fn announce(&self, _id: RobotId) -> Result<Option<Box<dyn PresenceToken>>, BusError> {
         Ok(None)
@@ -239,63 +305,144 @@ impl Bus for IceoryxBus {
     }
 }
 
-/// Drain the subscriber into the inbox, then sleep in the event listener
-/// until a sender notifies (or the bus, dropped, wakes it to see `stop`).
-/// A sample sent between the last drain and the wait leaves its
-/// notification pending, so the wait returns at once.
-fn receive(
+/// One listener's end, drained by its inbox's reader: the subscriber,
+/// the event's listener that says it has more, and (in a tokio task) that
+/// listener's socket registered with tokio.
+struct Receiver {
+    /// Declared first: deregistered before the listener closes its socket.
+    polled: OnceLock<Option<AsyncFd<Socket>>>,
     subscriber: iceoryx2::port::subscriber::Subscriber<Service, [u8], ()>,
     listener: iceoryx2::port::listener::Listener<Service>,
-    tx: InboxSender,
     counters: SharedCounters,
     stop: Arc<AtomicBool>,
     what: Listen,
-) {
-    // a robot's downlink and sensor services carry only its own messages;
-    // the uplink is shared, so any local process may speak for any robot
-    // (iceoryx2 trusts the host's users); one robot's uplink is the shared
-    // service's messages from that robot
-    let robot = match what {
-        Listen::Downlink(id) | Listen::Sensor(id) => Some(id),
-        Listen::Status => Some(0),
-        Listen::Uplinks | Listen::Uplink(_) => None,
-    };
-    let wanted = |e: &Envelope| !matches!(what, Listen::Uplink(id) if e.robot != id);
-    let held = Arc::new(AtomicUsize::new(0));
-    while !stop.load(Ordering::Acquire) {
+    /// Samples handed on undecoded and not yet released.
+    held: Arc<AtomicUsize>,
+}
+
+/// The listener's socket as tokio polls it (the listener owns it).
+struct Socket(RawFd);
+
+impl AsRawFd for Socket {
+    fn as_raw_fd(&self) -> RawFd {
+        self.0
+    }
+}
+
+impl Receiver {
+    /// The messages this listener wants: a robot's downlink and sensor
+    /// services carry only its own messages; the uplink is shared, so any
+    /// local process may speak for any robot (iceoryx2 trusts the host's
+    /// users), and one robot's uplink is the shared service's messages from
+    /// that robot.
+    fn origin(&self) -> Option<RobotId> {
+        match self.what {
+            Listen::Downlink(id) | Listen::Sensor(id) => Some(id),
+            Listen::Status => Some(0),
+            Listen::Uplinks | Listen::Uplink(_) => None,
+        }
+    }
+
+    /// The socket registered with the running tokio runtime, once; `None`
+    /// when it cannot be (the task then looks every [`RECHECK`]).
+    fn polled(&self) -> Option<&AsyncFd<Socket>> {
+        self.polled
+            .get_or_init(|| {
+                #[allow(unsafe_code)]
+                // SAFETY: the listener owns the socket and outlives the
+                // registration (`polled` is dropped before `listener`), and
+                // nothing closes or replaces the descriptor meanwhile
+                let registered = unsafe {
+                    let fd = self.listener.file_descriptor().native_handle();
+                    AsyncFd::register_with_interest(Socket(fd), tokio::io::Interest::READABLE)
+                };
+                registered.inspect_err(|e| tracing::warn!("iceoryx2: cannot poll the listener's socket: {e}")).ok()
+            })
+            .as_ref()
+    }
+
+    /// Empty the listener's pending notifications (they are read after
+    /// a wake-up, before the subscriber is drained).
+    fn take_notifications(&self) {
+        match self.listener.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => tracing::warn!("iceoryx2 event wait failed: {e:?}"),
+        }
+    }
+}
+
+impl Pull<Envelope> for Receiver {
+    fn pull(&self, into: &mut VecDeque<Envelope>) -> bool {
+        if self.stop.load(Ordering::Acquire) {
+            return false;
+        }
+        let robot = self.origin();
         loop {
-            match subscriber.receive() {
+            match self.subscriber.receive() {
                 Ok(Some(sample)) => {
                     let origin = codec::Origin { robot, kind: None };
                     let bytes = sample.payload();
+                    let held = &self.held;
                     let decoded = if bytes.len() >= codec::HOLD_MIN_BYTES && held.load(Ordering::Acquire) < MAX_HELD {
                         held.fetch_add(1, Ordering::AcqRel);
-                        counters.accept_held(Box::new(HeldSample { sample: Some(sample), held: held.clone() }), origin)
+                        let sample = HeldSample { sample: Some(sample), held: held.clone() };
+                        self.counters.accept_held(Box::new(sample), origin)
                     } else {
-                        counters.accept(bytes, origin)
+                        self.counters.accept(bytes, origin)
                     };
                     if let Ok(e) = decoded {
-                        if wanted(&e) && tx.send(e).is_err() {
-                            return;
+                        if !matches!(self.what, Listen::Uplink(id) if e.robot != id) {
+                            into.push_back(e);
                         }
                     }
                 }
-                Ok(None) => break,
+                Ok(None) => return true,
                 Err(e) => {
+                    // looked at again after the next wait
                     tracing::warn!("iceoryx2 receive failed: {e:?}");
-                    std::thread::sleep(Duration::from_millis(1));
-                    break;
+                    return true;
                 }
             }
         }
-        match listener.blocking_wait(|_| {}) {
-            // a signal handled on this thread: drain and wait again
+    }
+
+    fn wait(&self, timeout: Duration) {
+        match self.listener.timed_wait(|_| {}, timeout.min(RECHECK)) {
+            // a signal handled on this thread: the caller looks and waits again
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
             Err(e) => {
                 tracing::warn!("iceoryx2 event wait failed: {e:?}");
                 std::thread::sleep(Duration::from_millis(1));
             }
         }
+    }
+
+    fn signalled(&self) -> Pin<Box<dyn Future<Output = ()> + Send + '_>> {
+        Box::pin(async move {
+            let Some(fd) = self.polled() else {
+                tokio::time::sleep(RECHECK).await;
+                return;
+            };
+            if let Ok(Ok(mut ready)) = tokio::time::timeout(RECHECK, fd.readable()).await {
+                self.take_notifications();
+                // a notification after the one just read is still seen:
+                // tokio keeps readiness that came after this guard's
+                ready.clear_ready();
+            }
+        })
+    }
+}
+
+/// A plain inbox's thread: drain `receiver` into `tx`, wait, again, until
+/// the bus or the inbox is gone.
+fn forward(receiver: &Receiver, tx: &InboxSender) {
+    let mut got = VecDeque::new();
+    loop {
+        let open = receiver.pull(&mut got);
+        if got.drain(..).any(|e| tx.send(e).is_err()) || !open {
+            return;
+        }
+        receiver.wait(RECHECK);
     }
 }
 

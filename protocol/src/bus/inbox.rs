@@ -1,12 +1,22 @@
-//! Inboxes: a channel that a thread reads blocking or by polling and a
-//! tokio task awaits, with no thread in between. A sender wakes the one
-//! waiting task through a [`Notify`] after every message (a wake-up sent
-//! while nobody waits is kept, so none is lost) and when it is dropped (so
-//! a task waiting on a closed inbox sees the end).
+//! Inboxes: what a listener receives, read by a thread (blocking or by
+//! polling) or awaited by a tokio task. Two kinds behind one type:
+//!
+//! - a **channel** that a backend's callback or thread fills (Zenoh, the
+//!   in-memory bus, presence): a sender wakes the one waiting task through
+//!   a [`Notify`] after every message (a wake-up sent while nobody waits is
+//!   kept, so none is lost) and when it is dropped (so a task waiting on a
+//!   closed inbox sees the end);
+//! - a **pulled** source (iceoryx2) that the reader drains itself, in its
+//!   own thread or task: it decodes from shared memory where it stands and
+//!   waits on the transport's own wake-up (a blocking wait, or a file
+//!   descriptor tokio polls), with no thread or channel in between.
 
+use std::collections::VecDeque;
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::mpsc::{self, Receiver, RecvError, RecvTimeoutError, SendError, Sender, TryRecvError};
-use std::sync::Arc;
-use std::time::Duration;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 use tokio::sync::Notify;
 
@@ -14,8 +24,32 @@ use crate::msg::Envelope;
 
 /// The receiving end: messages in order of arrival.
 pub struct Inbox<T = Envelope> {
-    rx: Receiver<T>,
-    wake: Arc<Notify>,
+    source: Source<T>,
+}
+
+enum Source<T> {
+    Channel {
+        rx: Receiver<T>,
+        wake: Arc<Notify>,
+    },
+    /// The source, and what it delivered that nobody has read yet.
+    Pulled {
+        source: Box<dyn Pull<T>>,
+        queue: Mutex<VecDeque<T>>,
+    },
+}
+
+/// A source an [`Inbox`] drains in the reader's thread or task.
+pub(crate) trait Pull<T>: Send + Sync {
+    /// Move every message that has arrived into `into`, without waiting;
+    /// false once the source is closed (its bus is gone).
+    fn pull(&self, into: &mut VecDeque<T>) -> bool;
+    /// Block this thread until the transport signals more, or `timeout`.
+    fn wait(&self, timeout: Duration);
+    /// Resolve when the transport signals more (in a tokio task). Made
+    /// before the reader looks, so a signal sent between the look and the
+    /// await still resolves it.
+    fn signalled(&self) -> Pin<Box<dyn Future<Output = ()> + Send + '_>>;
 }
 
 /// The sending end; cloned freely (one per backend callback or thread).
@@ -28,7 +62,12 @@ pub struct InboxSender<T = Envelope> {
 pub fn inbox<T>() -> (InboxSender<T>, Inbox<T>) {
     let (tx, rx) = mpsc::channel();
     let wake = Arc::new(Notify::new());
-    (InboxSender { tx: Some(tx), wake: wake.clone() }, Inbox { rx, wake })
+    (InboxSender { tx: Some(tx), wake: wake.clone() }, Inbox { source: Source::Channel { rx, wake } })
+}
+
+/// An inbox its reader fills from `source`.
+pub(crate) fn pulled<T>(source: impl Pull<T> + 'static) -> Inbox<T> {
+    Inbox { source: Source::Pulled { source: Box::new(source), queue: Mutex::new(VecDeque::new()) } }
 }
 
 impl<T> InboxSender<T> {
@@ -58,35 +97,117 @@ impl<T> Drop for InboxSender<T> {
     }
 }
 
+/// The messages [`Inbox::drain`] hands over.
+pub enum Drain<'a, T> {
+    /// Straight from the channel.
+    Channel(mpsc::TryIter<'a, T>),
+    /// Pulled before the call.
+    Pulled(std::collections::vec_deque::IntoIter<T>),
+}
+
+impl<T> Iterator for Drain<'_, T> {
+    type Item = T;
+    fn next(&mut self) -> Option<T> {
+        match self {
+            Drain::Channel(i) => i.next(),
+            Drain::Pulled(i) => i.next(),
+        }
+    }
+}
+
 impl<T> Inbox<T> {
     /// The next message if one is waiting.
     pub fn try_recv(&self) -> Result<T, TryRecvError> {
-        self.rx.try_recv()
+        match &self.source {
+            Source::Channel { rx, .. } => rx.try_recv(),
+            Source::Pulled { source, queue } => pull_one(source.as_ref(), queue),
+        }
     }
     /// The next message, waiting at most `timeout` (blocks the thread).
     pub fn recv_timeout(&self, timeout: Duration) -> Result<T, RecvTimeoutError> {
-        self.rx.recv_timeout(timeout)
+        match &self.source {
+            Source::Channel { rx, .. } => rx.recv_timeout(timeout),
+            Source::Pulled { source, queue } => {
+                let deadline = Instant::now() + timeout;
+                loop {
+                    match pull_one(source.as_ref(), queue) {
+                        Ok(v) => return Ok(v),
+                        Err(TryRecvError::Disconnected) => return Err(RecvTimeoutError::Disconnected),
+                        Err(TryRecvError::Empty) => {}
+                    }
+                    let left = deadline.saturating_duration_since(Instant::now());
+                    if left.is_zero() {
+                        return Err(RecvTimeoutError::Timeout);
+                    }
+                    source.wait(left);
+                }
+            }
+        }
     }
     /// The next message, waiting as long as it takes (blocks the thread).
     pub fn recv(&self) -> Result<T, RecvError> {
-        self.rx.recv()
+        match &self.source {
+            Source::Channel { rx, .. } => rx.recv(),
+            Source::Pulled { source, queue } => loop {
+                match pull_one(source.as_ref(), queue) {
+                    Ok(v) => return Ok(v),
+                    Err(TryRecvError::Disconnected) => return Err(RecvError),
+                    Err(TryRecvError::Empty) => source.wait(Duration::from_secs(3600)),
+                }
+            },
+        }
     }
     /// Every message waiting now.
-    pub fn drain(&self) -> impl Iterator<Item = T> + '_ {
-        self.rx.try_iter()
+    pub fn drain(&self) -> Drain<'_, T> {
+        match &self.source {
+            Source::Channel { rx, .. } => Drain::Channel(rx.try_iter()),
+            Source::Pulled { source, queue } => {
+                let mut queue = queue.lock().unwrap_or_else(PoisonError::into_inner);
+                source.pull(&mut queue);
+                Drain::Pulled(std::mem::take(&mut *queue).into_iter())
+            }
+        }
     }
     /// The next message, awaited; `None` once every sender is gone and
     /// nothing is left.
     pub async fn next(&self) -> Option<T> {
         loop {
-            // armed before looking, so a message sent in between still wakes us
-            let woken = self.wake.notified();
-            match self.rx.try_recv() {
-                Ok(v) => return Some(v),
-                Err(TryRecvError::Disconnected) => return None,
-                Err(TryRecvError::Empty) => woken.await,
+            match &self.source {
+                Source::Channel { rx, wake } => {
+                    // armed before looking, so a message sent in between still wakes us
+                    let woken = wake.notified();
+                    match rx.try_recv() {
+                        Ok(v) => return Some(v),
+                        Err(TryRecvError::Disconnected) => return None,
+                        Err(TryRecvError::Empty) => woken.await,
+                    }
+                }
+                Source::Pulled { source, queue } => {
+                    // the signal is armed before looking too (see `Pull::signalled`)
+                    let signalled = source.signalled();
+                    match pull_one(source.as_ref(), queue) {
+                        Ok(v) => return Some(v),
+                        Err(TryRecvError::Disconnected) => return None,
+                        Err(TryRecvError::Empty) => signalled.await,
+                    }
+                }
             }
         }
+    }
+}
+
+/// One message of a pulled source: the oldest not yet read, pulling
+/// what has arrived when none is left.
+fn pull_one<T>(source: &dyn Pull<T>, queue: &Mutex<VecDeque<T>>) -> Result<T, TryRecvError> {
+    let mut queue = queue.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some(v) = queue.pop_front() {
+        return Ok(v);
+    }
+    let open = source.pull(&mut queue);
+    match queue.pop_front() {
+        Some(v) => Ok(v),
+        None if open => Err(TryRecvError::Empty),
+        None => Err(TryRecvError::Disconnected),
     }
 }
 

@@ -19,7 +19,6 @@ pub mod inbox;
 pub mod memory;
 pub mod tls_check;
 pub mod tls_probe;
-mod wake_service;
 pub mod zenoh;
 
 /// Where a message goes.
@@ -119,9 +118,32 @@ pub trait Bus: Send + Sync {
     /// Send `message` on `route`. Map data must not be dropped: backends
     /// block (Zenoh `CongestionControl::Block`, iceoryx2 retry) rather than lose it.
     fn send(&self, route: Route, message: &Envelope) -> Result<(), BusError>;
+    /// Send a map tile of `head` with `len` packed bytes that `fill` writes
+    /// in order: in place in the outgoing message where the backend can
+    /// (iceoryx2's loaned sample), else into one buffer that is then sent.
+    /// The message is the one [`Bus::send`] would send for that tile.
+    fn send_tile(
+        &self,
+        route: Route,
+        head: crate::codec::TileHead,
+        len: usize,
+        fill: &mut dyn FnMut(&mut crate::codec::TileWriter<'_>),
+    ) -> Result<(), BusError> {
+        let packed = crate::codec::fill_tile(len, fill)?;
+        let tile = crate::msg::MapTile { seq: head.seq, tx: head.tx, ty: head.ty, packed: packed.into() };
+        self.send(route, &Envelope::new(head.robot, crate::msg::Message::MapTile(tile)))
+    }
     /// Start listening; the inbox gets every message sent on a matching
     /// route from now on (undecodable ones are dropped and counted).
     fn listen(&self, what: Listen) -> Result<Inbox, BusError>;
+    /// [`Bus::listen`] for a reader that keeps reading: where the backend
+    /// can (iceoryx2), the inbox's reader drains the transport and waits on
+    /// its wake-up itself, with no thread in between, and a sender blocks
+    /// while the listener's buffer is full and unread (map data is never
+    /// dropped). Elsewhere the same as `listen`.
+    fn listen_direct(&self, what: Listen) -> Result<Inbox, BusError> {
+        self.listen(what)
+    }
     /// Announce robot `id` as present until the token is dropped; `None`
     /// where the backend has no presence (the coordinator then relies on
     /// silence timeouts alone).

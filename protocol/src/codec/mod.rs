@@ -14,8 +14,10 @@ use crate::PROTOCOL_VERSION;
 
 mod budget;
 mod receive;
+mod tile;
 pub use budget::{Budgets, SenderBudget, MAX_SENDERS};
 pub use receive::{CounterSnapshot, Counters, DropCause, LogLimit, Origin};
+pub use tile::{fill_tile, tile_prefix, TileHead, TileWriter};
 
 /// Largest message accepted (bytes): a resync sends tiles one by one, so
 /// nothing legitimate comes near it.
