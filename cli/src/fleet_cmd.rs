@@ -65,10 +65,12 @@ pub struct FleetBenchArgs {
     pub report: Option<PathBuf>,
     #[command(flatten)]
     pub model: crate::model_args::ModelArgs,
-    /// in-process (one shared map, no messages: idealised) or coordinator
-    /// (the daemon's coordinator and agents, stepped on a fake clock).
-    #[arg(long, value_enum, default_value_t = Engine::InProcess)]
-    pub engine: Engine,
+    /// coordinator (the daemon's coordinator and agents, stepped on a fake
+    /// clock; the default) or in-process (one shared map, no messages:
+    /// idealised; the default with `--model ground-truth`, which reads the
+    /// simulated world the coordinator never sees).
+    #[arg(long, value_enum)]
+    pub engine: Option<Engine>,
 }
 
 /// What runs a fleet mission.
@@ -136,7 +138,9 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     scenes.truncate(args.largest);
     let Some(first) = scenes.first() else { bail!("{}: no scene", args.manifest.display()) };
     options.for_fleet(Some(&first.world.grid))?; // a model that fails fails here, before anything runs
-    if args.engine == Engine::Coordinator && options.predictor.as_ref().is_some_and(|p| p.is_ground_truth()) {
+    let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
+    let engine = args.engine.unwrap_or(if ground_truth { Engine::InProcess } else { Engine::Coordinator });
+    if engine == Engine::Coordinator && ground_truth {
         bail!(
             "--model ground-truth reads the simulated world, which the coordinator never sees: use --engine in-process"
         );
@@ -158,7 +162,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                 while let Some(&(si, kind, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
-                    let r = match args.engine {
+                    let r = match engine {
                         Engine::Coordinator => by_coordinator(args, kind, &options, &scene.world.grid, &starts),
                         Engine::InProcess => in_process(args, kind, &options, &scene.world.grid, &starts, &config),
                     };
@@ -207,7 +211,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         scenes.len(),
         kinds.iter().map(|&k| label(k)).collect::<Vec<_>>().join(", "),
         args.claim_radius,
-        match args.engine {
+        match engine {
             Engine::Coordinator => "coordinator",
             Engine::InProcess => "in-process",
         },
