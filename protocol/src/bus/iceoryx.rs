@@ -184,9 +184,7 @@ impl IceoryxBus {
         events.insert(name, e.clone());
         Ok(e)
     }
-}
 
-impl IceoryxBus {
     /// A subscriber and a listener for `what`, drained by whoever holds them.
     fn receiver(&self, what: Listen) -> Result<Receiver, BusError> {
         let route = match what {
