@@ -57,7 +57,7 @@ pub struct TransportBenchArgs {
 const WAIT: Duration = Duration::from_secs(20);
 /// Messages of a throughput burst in flight at most: well below the
 /// smallest subscriber buffer a tile meets (iceoryx2's uplink holds 256).
-const WINDOW: usize = 32;
+const WINDOW: usize = 128;
 
 /// A message endpoint of either kind: the bus (codec) or raw Zenoh bytes.
 enum Link {
