@@ -71,7 +71,37 @@ fn pose(at: WireCell, map_seq: u64) -> Message {
 }
 
 fn reached(plan_id: u64, at: WireCell, map_seq: u64) -> Message {
-    Message::Feedback(Feedback { plan_id, status: GoalStatus::Reached, at, still_frontier: false, map_seq })
+    feedback(plan_id, GoalStatus::Reached, at, map_seq)
+}
+
+fn feedback(plan_id: u64, status: GoalStatus, at: WireCell, map_seq: u64) -> Message {
+    Message::Feedback(Feedback { plan_id, status, at, still_frontier: false, map_seq })
+}
+
+/// Whether a goal is at the corridor's left end.
+fn left_end(g: &Goal) -> bool {
+    g.target.is_some_and(|t| t.col < 20)
+}
+
+/// The corridor with the end of `g` seen (and walled), the other unknown.
+fn end_seen(g: &Goal) -> Grid {
+    if left_end(g) {
+        corridor(true, false)
+    } else {
+        corridor(false, true)
+    }
+}
+
+/// Robots 1 and 2 join in the middle of the unknown corridor and are
+/// planned at the first cycle (0.5 s): one end each. Their goals.
+fn one_end_each(k: &mut Clocked) -> (Goal, Goal) {
+    let map = corridor(false, false);
+    k.join(1, &map, cell_at(3, 18));
+    k.join(2, &map, cell_at(3, 21));
+    let out = k.at(0.5).tick();
+    let (g1, g2) = (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"));
+    assert_ne!(left_end(&g1), left_end(&g2), "the two robots go to different ends: {g1:?} {g2:?}");
+    (g1, g2)
 }
 
 const fn cell_at(row: u32, col: u32) -> WireCell {
@@ -229,34 +259,18 @@ fn a_goal_ends_with_feedback_and_the_last_one_with_the_end() {
 fn a_goal_another_robot_clears_is_cancelled_and_replaced_before_the_next_cycle() {
     // cycles at 0.5 s and 1.0 s; everything below happens between them
     let mut k = Clocked::new(config());
-    let map = corridor(false, false);
-    k.join(1, &map, cell_at(3, 18));
-    k.join(2, &map, cell_at(3, 21));
-    let out = k.at(0.5).tick();
-    let (g1, g2) = (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"));
-    let left = |g: &Goal| g.target.is_some_and(|t| t.col < 20);
-    assert_ne!(left(&g1), left(&g2), "one end each: {g1:?} {g2:?}");
+    let (g1, _) = one_end_each(&mut k);
     // robot 2 sees robot 1's end (and not its own) in its next tile
-    let seen = if left(&g1) { corridor(true, false) } else { corridor(false, true) };
-    let merged = k.at(0.55).send(2, tile(&seen, 2));
+    let merged = k.at(0.55).send(2, tile(&end_seen(&g1), 2));
     let cancelled =
         |out: &Outputs| to(out, 1).iter().any(|m| matches!(m, Message::CancelGoal(id) if *id == g1.plan_id));
     let out = k.tick();
     assert!(cancelled(&merged) || cancelled(&out), "robot 1's goal is cancelled in the step after the tile");
     assert!(!cancelled(&k.at(0.6).tick()), "and only once");
     // robot 1 stops and says so (its own map, tile 1, merged): planned again at once
-    k.at(0.65).send(
-        1,
-        Message::Feedback(Feedback {
-            plan_id: g1.plan_id,
-            status: GoalStatus::Cleared,
-            at: cell_at(3, 18),
-            still_frontier: false,
-            map_seq: 1,
-        }),
-    );
+    k.at(0.65).send(1, feedback(g1.plan_id, GoalStatus::Cleared, cell_at(3, 18), 1));
     let next = goal(&k.tick(), 1).expect("robot 1 has its next plan before the cycle at 1.0 s");
-    assert_ne!(left(&next), left(&g1), "towards the end still unseen: {next:?}");
+    assert_ne!(left_end(&next), left_end(&g1), "towards the end still unseen: {next:?}");
     assert_eq!(k.c.report.cycles, 1, "no timer cycle ran in between");
 }
 
@@ -265,24 +279,17 @@ fn a_robot_that_leaves_hands_back_its_side_and_a_silent_one_is_dropped() {
     let cfg =
         CoordinatorConfig { plan: p2x_core::fleet::PlanParams { allocate_rooms: true, ..config().plan }, ..config() };
     let mut k = Clocked::new(cfg);
-    let map = corridor(false, false);
-    k.join(1, &map, cell_at(3, 18));
-    k.join(2, &map, cell_at(3, 21));
-    let out = k.at(0.5).tick();
-    let (g1, g2) = (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"));
-    let left = |g: &Goal| g.target.is_some_and(|t| t.col < 20);
-    assert_ne!(left(&g1), left(&g2), "the two robots go to different ends: {g1:?} {g2:?}");
+    let (g1, _) = one_end_each(&mut k);
     k.at(1.0).send(2, Message::Bye);
     assert_eq!(k.c.report.left_reasons.get("said bye"), Some(&1));
     // robot 1 clears its end; the other end, robot 2's, is now its own
-    let seen = if left(&g1) { corridor(true, false) } else { corridor(false, true) };
-    k.at(2.0).send(1, tile(&seen, 2));
+    k.at(2.0).send(1, tile(&end_seen(&g1), 2));
     let out = {
         k.send(1, reached(g1.plan_id, g1.target.unwrap(), 2));
         k.at(2.1).tick()
     };
     let next = goal(&out, 1).expect("robot 1 planned again");
-    assert_ne!(left(&next), left(&g1), "robot 1 takes over the end robot 2 left: {next:?}");
+    assert_ne!(left_end(&next), left_end(&g1), "robot 1 takes over the end robot 2 left: {next:?}");
     // robot 1 then goes quiet: after the silence timeout it is dropped
     let out = k.at(2.1 + 3.5).tick();
     assert!(k.c.robots.is_empty());
