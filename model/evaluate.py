@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--checkpoint", type=Path, help="PyTorch state dict (with --arch, --width)")
     ap.add_argument("--arch", default="fpunet")
     ap.add_argument("--width", type=int, default=8)
+    ap.add_argument("--depth", type=int, default=4, help="levels (fpunet) or poolings (unet)")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
@@ -41,7 +42,7 @@ def main() -> None:
 
         import nets
 
-        model = nets.build(args.arch, args.width)
+        model = nets.build(args.arch, args.width, args.depth)
         model.load_state_dict(torch.load(args.checkpoint))
         model.eval()
 

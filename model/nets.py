@@ -177,12 +177,14 @@ class UNet(nn.Module):
         return [out] if self.training else out
 
 
-def build(arch: str, width: int) -> nn.Module:
-    """The network named `arch` ("fpunet" or "unet") at `width`."""
+def build(arch: str, width: int, depth: int = 4) -> nn.Module:
+    """The network named `arch` ("fpunet" or "unet") at `width` and `depth`
+    (FPUNet: `depth` levels; UNet: `depth` poolings, so `depth + 1` levels;
+    4 for the committed models)."""
     if arch == "fpunet":
-        return FPUNet(width=width)
+        return FPUNet(width=width, depth=depth)
     if arch == "unet":
-        return UNet(width=width)
+        return UNet(width=width, depth=depth)
     raise ValueError(f"unknown architecture {arch!r} (fpunet, unet)")
 
 

@@ -107,6 +107,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, required=True, help="a `p2x dataset` directory")
     ap.add_argument("--arch", choices=["fpunet", "unet"], default="fpunet")
     ap.add_argument("--width", type=int, default=8, help="channels of the first level")
+    ap.add_argument("--depth", type=int, default=4, help="levels (fpunet) or poolings (unet): the reach of the network")
     ap.add_argument("--epochs", type=int, default=6, help="epochs (with --minutes: at most this many)")
     ap.add_argument("--minutes", type=float, default=0, help="train for this wall time (0 = by --epochs)")
     ap.add_argument("--batch", type=int, default=16)
@@ -138,9 +139,9 @@ def main() -> None:
         keep = torch.randperm(len(val_x), generator=torch.Generator().manual_seed(args.seed))[: args.val_limit]
         val_x, val_y = val_x[keep], val_y[keep]
 
-    model = nets.build(args.arch, args.width)
+    model = nets.build(args.arch, args.width, args.depth)
     params, macs = nets.count_params(model), nets.count_macs(model)
-    print(f"{args.arch} width {args.width}: {params / 1e6:.3f} M parameters, {macs / 1e9:.3f} GMACs per window", flush=True)
+    print(f"{args.arch} width {args.width} depth {args.depth}: {params / 1e6:.3f} M parameters, {macs / 1e9:.3f} GMACs per window", flush=True)
     print(f"train {len(train_x)}, val {len(val_x)}, test {len(test_x)} windows", flush=True)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     steps_per_epoch = (len(train_x) + args.batch - 1) // args.batch
@@ -235,6 +236,7 @@ def main() -> None:
     metrics = {
         "arch": args.arch,
         "width": args.width,
+        "depth": args.depth,
         "parameters": params,
         "macs": macs,
         "epochs": args.epochs,

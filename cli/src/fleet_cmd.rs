@@ -13,6 +13,7 @@ use std::sync::Mutex;
 
 use anyhow::{bail, Context, Result};
 use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
+use p2x_core::fleet::allocate::SplitRule;
 use p2x_core::fleet::PlanParams;
 use p2x_daemon::coord::CoordinatorConfig;
 use p2x_daemon::lockstep::{run_lockstep, Lockstep};
@@ -47,6 +48,13 @@ pub struct FleetBenchArgs {
     /// its own rooms' frontiers first, claims the fallback.
     #[arg(long)]
     pub room_allocation: bool,
+    /// Split the frontier clusters among the robots at every planning pass,
+    /// each robot's share starting at its goal (or where it stands):
+    /// `makespan` (one open tour per robot, the longest as short as can be)
+    /// or `nearest` (each cluster to the robot nearest to it). Each robot
+    /// picks among its own clusters first, claims the fallback.
+    #[arg(long, value_parser = crate::planning_args::split_rule)]
+    pub tour_split: Option<SplitRule>,
     /// Grid resolution (m/cell).
     #[arg(long, value_parser = crate::bounds::resolution_m, default_value_t = 0.2)]
     pub resolution: f64,
@@ -206,11 +214,16 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
         print!("{}", table(&of_kind, &sizes));
     }
     println!(
-        "\n{} runs on {} scenes ({} strategy, claim radius {} m, {} engine), {} threads, wall time {}",
+        "\n{} runs on {} scenes ({} strategy, claim radius {} m{}, {} engine), {} threads, wall time {}",
         runs.len(),
         scenes.len(),
         kinds.iter().map(|&k| label(k)).collect::<Vec<_>>().join(", "),
         args.claim_radius,
+        match (args.room_allocation, args.tour_split) {
+            (true, _) => ", room allocation".to_string(),
+            (false, Some(rule)) => format!(", tour split {}", rule.name()),
+            (false, None) => String::new(),
+        },
         match engine {
             Engine::Coordinator => "coordinator",
             Engine::InProcess => "in-process",
@@ -262,6 +275,7 @@ fn by_coordinator(
         plan: PlanParams {
             claim_radius_m: args.claim_radius,
             allocate_rooms: args.room_allocation,
+            split_tours: args.tour_split,
             ..PlanParams::default()
         },
         seed: args.seed,
@@ -290,7 +304,11 @@ fn in_process(
     let (fleet, mut prediction) = options.for_fleet(Some(truth))?;
     let mut strategies: Vec<_> =
         (0..starts.len()).filter_map(|_| kind.make(&fleet, Some(truth)).ok().flatten()).collect();
-    let rules = FleetRules { claim_radius_m: args.claim_radius, allocate_rooms: args.room_allocation };
+    let rules = FleetRules {
+        claim_radius_m: args.claim_radius,
+        allocate_rooms: args.room_allocation,
+        split_tours: args.tour_split,
+    };
     let spec = kind.pass_spec(options);
     let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, spec });
     let r = run_fleet(truth, starts, &mut strategies, config, &rules, shared);

@@ -3,6 +3,7 @@
 
 use anyhow::{bail, Result};
 use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
+use p2x_core::fleet::allocate::SplitRule;
 use p2x_core::fleet::PlanParams;
 
 use crate::model_args::ModelArgs;
@@ -26,11 +27,23 @@ pub struct PlanningArgs {
     /// its own rooms' frontiers first, claims the fallback.
     #[arg(long)]
     pub room_allocation: bool,
+    /// Split the frontier clusters among the robots at every planning pass,
+    /// each robot's share starting at its goal (or where it stands):
+    /// `makespan` (one open tour per robot, the longest as short as can be)
+    /// or `nearest` (each cluster to the robot nearest to it). Each robot
+    /// picks among its own clusters first, claims the fallback.
+    #[arg(long, value_parser = crate::planning_args::split_rule)]
+    pub tour_split: Option<SplitRule>,
     /// Path-cost searches run at once by the tour strategies and the
     /// planning pass (default: the cores, at most 4; the costs and so the
     /// plans are the same for any number).
     #[arg(long, value_parser = crate::bounds::threads)]
     pub search_threads: Option<usize>,
+}
+
+/// A tour-split rule, checked when the arguments are parsed.
+pub fn split_rule(name: &str) -> Result<SplitRule, String> {
+    SplitRule::parse(name).ok_or_else(|| format!("unknown tour-split rule `{name}` (makespan, nearest)"))
 }
 
 /// A strategy name, checked when the arguments are parsed.
@@ -61,7 +74,12 @@ impl PlanningArgs {
 
     /// The fleet's planning parameters.
     pub fn plan(&self) -> PlanParams {
-        PlanParams { claim_radius_m: self.claim_radius, allocate_rooms: self.room_allocation, ..PlanParams::default() }
+        PlanParams {
+            claim_radius_m: self.claim_radius,
+            allocate_rooms: self.room_allocation,
+            split_tours: self.tour_split,
+            ..PlanParams::default()
+        }
     }
 
     /// The same arguments on another `p2x` command line (a child daemon).
@@ -76,6 +94,9 @@ impl PlanningArgs {
         ];
         if self.room_allocation {
             v.push("--room-allocation".into());
+        }
+        if let Some(rule) = self.tour_split {
+            v.extend(["--tour-split".into(), rule.name().into()]);
         }
         if let Some(n) = self.search_threads {
             v.extend(["--search-threads".into(), n.to_string()]);
@@ -98,12 +119,23 @@ mod tests {
 
     #[test]
     fn the_arguments_round_trip_through_a_child_command_line() {
-        let a =
-            Cli::parse_from(["p2x", "--strategy", "p2", "--lambda", "0.2", "--room-allocation", "--claim-radius", "3"]);
+        let a = Cli::parse_from([
+            "p2x",
+            "--strategy",
+            "p2",
+            "--lambda",
+            "0.2",
+            "--room-allocation",
+            "--tour-split",
+            "nearest",
+            "--claim-radius",
+            "3",
+        ]);
         let b = Cli::parse_from(std::iter::once("p2x".to_string()).chain(a.planning.to_args()));
         assert_eq!(format!("{:?}", a.planning), format!("{:?}", b.planning));
         assert_eq!(b.planning.strategy, StrategyKind::P2);
         assert!(b.planning.plan().allocate_rooms);
+        assert_eq!(b.planning.plan().split_tours, Some(SplitRule::Nearest));
     }
 
     #[test]

@@ -6,10 +6,12 @@
 
 use std::collections::VecDeque;
 
+use p2x_core::fleet::allocate::SplitRule;
 use p2x_core::fleet::{plan_robot_in, PlanOutcome, PlanParams, SharedPass};
+use p2x_core::frontier::clusters::cluster_frontiers;
 use p2x_core::frontier::{frontier_cells_with, is_frontier_with};
 use p2x_core::nav::{path_length_m, reachable_mask};
-use p2x_core::plan::{BlacklistDisc, PassSpec, PlanContext, Strategy};
+use p2x_core::plan::{in_blacklist, BlacklistDisc, PassSpec, PlanContext, Strategy};
 use p2x_core::predict::Prediction;
 use p2x_core::rooms::segment::SegmentParams;
 use p2x_core::tsp::SolverOptions;
@@ -71,12 +73,14 @@ pub struct FleetRules {
     pub claim_radius_m: f64,
     /// Divide the rooms with frontiers among the robots at every pass.
     pub allocate_rooms: bool,
+    /// Split the frontier clusters among the robots by this rule at every pass.
+    pub split_tours: Option<SplitRule>,
 }
 
 impl FleetRules {
     /// Claims of `claim_radius_m` only.
     pub fn claims(claim_radius_m: f64) -> Self {
-        Self { claim_radius_m, allocate_rooms: false }
+        Self { claim_radius_m, allocate_rooms: false, split_tours: None }
     }
 }
 
@@ -113,6 +117,7 @@ pub fn run_fleet(
     let params = PlanParams {
         claim_radius_m: rules.claim_radius_m,
         allocate_rooms: rules.allocate_rooms,
+        split_tours: rules.split_tours,
         ..config.plan_params()
     };
     let mut observed = blank_like(truth);
@@ -135,7 +140,8 @@ pub fn run_fleet(
         }
         let needs = |r: &Robot| r.goal.is_none() && (!r.done || changed);
         let planning = robots.iter().any(needs);
-        let pass_work = planning && (params.allocate_rooms || shared.is_some());
+        let split = params.split_tours.filter(|_| !params.allocate_rooms && robots.len() > 1);
+        let pass_work = planning && (params.allocate_rooms || split.is_some() || shared.is_some());
         let frontier =
             if pass_work { frontier_cells_with(&observed, params.frontier.ignore_wall_holes) } else { Vec::new() };
         let mut pass = match shared.as_mut().filter(|_| pass_work) {
@@ -149,6 +155,22 @@ pub fn run_fleet(
             let at: Vec<CellPos> = robots.iter().map(|r| r.goal.unwrap_or(r.at)).collect();
             let segment = SegmentParams::default();
             pass.allocate(&observed, &frontier, &blacklist, &segment, &at, &SolverOptions::default());
+        }
+        if let Some(rule) = split.filter(|_| pass_work) {
+            // the open clusters split into one tour per robot, each starting
+            // where the robot will be: its goal, if busy
+            let open: Vec<usize> =
+                frontier.iter().copied().filter(|&i| !in_blacklist(observed.pos(i), &blacklist)).collect();
+            let fp = &params.frontier;
+            let clusters = cluster_frontiers(&observed, &open, fp.link_cells, fp.max_extent_cells);
+            let starts: Vec<(CellPos, f64)> = robots
+                .iter()
+                .map(|r| match r.goal {
+                    Some(g) => (g, r.route.len() as f64 * res),
+                    None => (r.at, 0.0),
+                })
+                .collect();
+            pass.split(&observed, &clusters, &starts, rule, None);
         }
         let base = if pass_work { pass.context(&frontier, None) } else { PlanContext::default() };
         for k in 0..robots.len() {
@@ -260,7 +282,12 @@ mod tests {
         assert_eq!(starts.len(), 2);
         assert_eq!(one.outcome, Outcome::Complete);
         // by claims alone, and with the rooms divided between them
-        for rules in [FleetRules::claims(2.0), FleetRules { claim_radius_m: 2.0, allocate_rooms: true }] {
+        for rules in [
+            FleetRules::claims(2.0),
+            FleetRules { claim_radius_m: 2.0, allocate_rooms: true, split_tours: None },
+            FleetRules { claim_radius_m: 2.0, allocate_rooms: false, split_tours: Some(SplitRule::Makespan) },
+            FleetRules { claim_radius_m: 2.0, allocate_rooms: false, split_tours: Some(SplitRule::Nearest) },
+        ] {
             let mut two_strategies: Vec<Box<dyn Strategy>> = vec![Box::new(Nearest), Box::new(Nearest)];
             let two = run_fleet(&truth, &starts, &mut two_strategies, &cfg, &rules, None);
             for r in [&one, &two] {

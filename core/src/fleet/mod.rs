@@ -28,7 +28,7 @@ use crate::predict::Prediction;
 use crate::rooms::segment::SegmentParams;
 use crate::rooms::shared::SharedRooms;
 use crate::tsp::SolverOptions;
-use allocate::{allocate_pass, RoomAllocation};
+use allocate::{allocate_pass, split_clusters, RoomAllocation, SplitRule, TourSplit};
 
 /// Settings of a planning decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,11 +43,22 @@ pub struct PlanParams {
     /// ([`crate::fleet::allocate`]); each robot then picks among its own rooms'
     /// frontiers first, claims the fallback.
     pub allocate_rooms: bool,
+    /// Split the frontier clusters among the robots by this rule at every
+    /// pass ([`allocate::split_clusters`]); each robot then picks among its
+    /// own clusters first, claims the fallback. With `allocate_rooms` as
+    /// well, the rooms win.
+    pub split_tours: Option<SplitRule>,
 }
 
 impl Default for PlanParams {
     fn default() -> Self {
-        Self { frontier: FrontierParams::default(), claim_radius_m: 6.0, robot_radius_m: 0.0, allocate_rooms: false }
+        Self {
+            frontier: FrontierParams::default(),
+            claim_radius_m: 6.0,
+            robot_radius_m: 0.0,
+            allocate_rooms: false,
+            split_tours: None,
+        }
     }
 }
 
@@ -117,6 +128,8 @@ pub struct SharedPass {
     pub rooms: Option<SharedRooms>,
     /// The rooms with frontiers divided among the robots.
     pub allocation: Option<RoomAllocation>,
+    /// The frontier clusters divided among the robots.
+    pub split: Option<TourSplit>,
 }
 
 impl SharedPass {
@@ -148,7 +161,7 @@ impl SharedPass {
             let cells: Vec<usize> = clusters.iter().flat_map(|c| c.cells.iter().copied()).collect();
             SharedRooms::build(p, segment, &cells)
         });
-        Self { predicted, predicted_walls, rooms, allocation: None }
+        Self { predicted, predicted_walls, rooms, allocation: None, split: None }
     }
 
     /// Divide the rooms with frontiers (blacklisted cells left out) among
@@ -170,6 +183,20 @@ impl SharedPass {
         self.allocation = Some(allocate_pass(map, rooms, robots, solver));
     }
 
+    /// Divide `clusters` (the pass's, blacklisted cells left out) among
+    /// robots at `starts` (a cell, and how far (m) the robot is from it)
+    /// by `rule` ([`split_clusters`]).
+    pub fn split(
+        &mut self,
+        map: &Grid,
+        clusters: &[FrontierCluster],
+        starts: &[(CellPos, f64)],
+        rule: SplitRule,
+        costs: Option<&PathCostCache>,
+    ) {
+        self.split = Some(split_clusters(map, clusters, starts, rule, costs, &SolverOptions::default()));
+    }
+
     /// The context of the pass's decisions: the frontier, the path costs
     /// (when the caller keeps them), the prediction and its rooms.
     pub fn context<'a>(&'a self, frontier: &'a [usize], costs: Option<&'a PathCostCache>) -> PlanContext<'a> {
@@ -186,10 +213,14 @@ impl SharedPass {
         }
     }
 
-    /// Robot `k`'s share of the allocation (`k` as in [`SharedPass::allocate`]).
+    /// Robot `k`'s share of the room allocation or, without one, of the
+    /// tour split (`k` as in [`SharedPass::allocate`], [`SharedPass::split`]).
     pub fn allotment(&self, k: usize) -> Option<Allotment<'_>> {
-        let (rooms, allocation) = (self.rooms.as_ref()?, self.allocation.as_ref()?);
-        Some(Allotment { room_of_cell: &rooms.seg.room, rooms: allocation.rooms.get(k)? })
+        if let (Some(rooms), Some(allocation)) = (self.rooms.as_ref(), self.allocation.as_ref()) {
+            return Some(Allotment::Rooms { room_of_cell: &rooms.seg.room, rooms: allocation.rooms.get(k)? });
+        }
+        let split = self.split.as_ref()?;
+        Some(Allotment::Clusters { mine: split.cells.get(k)?, split: &split.all })
     }
 }
 
@@ -249,7 +280,7 @@ pub fn plan_robot_in(
         None => Candidates::from_clusters(plan_map, all, robot, seed),
     };
     // its own rooms first, when it has some and they hold a candidate
-    let own = ctx.allotted.filter(|a| !a.rooms.is_empty()).and_then(|a| {
+    let own = ctx.allotted.filter(|a| !a.is_empty()).and_then(|a| {
         let cells: Vec<usize> = frontier.iter().copied().filter(|&i| a.allows(i)).collect();
         let cand = prepare(clusters_of(Some(cells), true));
         (!cand.clusters.is_empty()).then_some(cand)
@@ -527,8 +558,10 @@ mod tests {
         let (left, middle, right) = [3, 30, 56].map(|col| room_of(&seg, &map, CellPos::new(10, col)).unwrap()).into();
         let params = PlanParams::default();
         let goal_col = |rooms: &[u32]| {
-            let ctx =
-                PlanContext { allotted: Some(Allotment { room_of_cell: &seg.room, rooms }), ..Default::default() };
+            let ctx = PlanContext {
+                allotted: Some(Allotment::Rooms { room_of_cell: &seg.room, rooms }),
+                ..Default::default()
+            };
             match plan_robot_in(&map, &ctx, at, &[], &[], &mut Nearest, &params, 1) {
                 PlanOutcome::Goal(g) => g.target.col,
                 other => panic!("{other:?}"),

@@ -54,29 +54,52 @@ pub struct PlanContext<'a> {
     /// blacklist left out ([`FrontierClusters::leave_out`]), kept by a
     /// pass as it hands out goals: the decision then clusters nothing.
     pub claimed: Option<&'a FrontierClusters>,
-    /// This robot's rooms from the pass's room allocation
-    /// ([`crate::fleet::allocate`]): frontiers in other robots' rooms are left out
-    /// of its candidates, and taken back, as claims are, when its own rooms
-    /// leave it nothing. Unlike the rest, it is one robot's.
+    /// This robot's rooms from the pass's room allocation, or its clusters
+    /// from the pass's tour split ([`crate::fleet::allocate`]): frontiers
+    /// in other robots' rooms (clusters) are left out of its candidates,
+    /// and taken back, as claims are, when its own leave it nothing.
+    /// Unlike the rest, it is one robot's.
     pub allotted: Option<Allotment<'a>>,
 }
 
-/// One robot's share of a room allocation.
+/// One robot's share of the pass's division of the work.
 #[derive(Debug, Clone, Copy)]
-pub struct Allotment<'a> {
-    /// Room of every cell of the map planned on (`NO_ROOM` outside rooms).
-    pub room_of_cell: &'a [u32],
-    /// The robot's rooms.
-    pub rooms: &'a [u32],
+pub enum Allotment<'a> {
+    /// A room allocation ([`crate::fleet::allocate::allocate_pass`]).
+    Rooms {
+        /// Room of every cell of the map planned on (`NO_ROOM` outside rooms).
+        room_of_cell: &'a [u32],
+        /// The robot's rooms.
+        rooms: &'a [u32],
+    },
+    /// A split of the frontier clusters into tours
+    /// ([`crate::fleet::allocate::split_clusters`]).
+    Clusters {
+        /// The frontier cells of the robot's clusters, ascending.
+        mine: &'a [usize],
+        /// The frontier cells of every robot's clusters, ascending.
+        split: &'a [usize],
+    },
 }
 
 impl Allotment<'_> {
-    /// Whether the frontier cell `i` is the robot's: in one of its rooms,
-    /// or in no room at all.
+    /// Whether the frontier cell `i` is the robot's: in one of its rooms
+    /// (clusters), or in none of anyone's.
     pub fn allows(&self, i: usize) -> bool {
-        match self.room_of_cell.get(i) {
-            Some(&room) if room != NO_ROOM => self.rooms.contains(&room),
-            _ => true,
+        match *self {
+            Self::Rooms { room_of_cell, rooms } => match room_of_cell.get(i) {
+                Some(&room) if room != NO_ROOM => rooms.contains(&room),
+                _ => true,
+            },
+            Self::Clusters { mine, split } => mine.binary_search(&i).is_ok() || split.binary_search(&i).is_err(),
+        }
+    }
+
+    /// Whether the robot was given nothing.
+    pub fn is_empty(&self) -> bool {
+        match self {
+            Self::Rooms { rooms, .. } => rooms.is_empty(),
+            Self::Clusters { mine, .. } => mine.is_empty(),
         }
     }
 }

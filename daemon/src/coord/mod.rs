@@ -487,11 +487,19 @@ impl Coordinator {
         }
         let (clusters, components) = self.derived.shared();
         let costs = pair_costs.then_some(&self.costs);
+        let plan = &self.config.plan;
+        let split = plan.split_tours.filter(|_| planning && !plan.allocate_rooms && ids.len() > 1);
+        if let Some((c, rule)) = clusters.zip(split) {
+            // the open clusters split into one tour per robot, each starting
+            // where the robot will be: its goal, if it has one
+            let open = c.without(merged, &in_discs(merged, c.frontier(), &self.blacklist));
+            let starts: Vec<(CellPos, f64)> = self.robots.values().map(|r| start_of(r, res)).collect();
+            pass.split(merged, &open, &starts, rule, costs);
+        }
         let shared = PlanContext { components, clusters, ..pass.context(&frontier, costs) };
         // and those clusters less the blacklist and every goal's claim, kept
         // as the pass hands out goals: a decision's claims are every other
         // robot's goal, and a robot planned has none
-        let res = merged.resolution_m();
         let claim = |c: CellPos| BlacklistDisc { centre: c, radius_cells: self.config.plan.claim_radius_m / res };
         let mut claimed_clusters = clusters.filter(|_| planning && self.config.plan.robot_radius_m <= 0.0).map(|c| {
             let goals = self.robots.values().filter_map(|r| r.goal.as_ref().map(|g| claim(g.target)));
@@ -589,6 +597,19 @@ impl Coordinator {
             self.finished = true;
             tracing::info!("exploration finished: no reachable frontier left");
         }
+    }
+}
+
+/// Where a robot's next tour starts, and how far (m, straight) it is from
+/// there: its goal while it has one, else where it stands.
+fn start_of(r: &RobotEntry, resolution_m: f64) -> (CellPos, f64) {
+    match &r.goal {
+        Some(g) => {
+            let (dr, dc) =
+                (f64::from(g.target.row) - f64::from(r.at.row), f64::from(g.target.col) - f64::from(r.at.col));
+            (g.target, dr.hypot(dc) * resolution_m)
+        }
+        None => (r.at, 0.0),
     }
 }
 

@@ -5,6 +5,7 @@
 use std::time::{Duration, Instant};
 
 use p2x_agent::tiles::{frame_of, pack_tile};
+use p2x_core::fleet::allocate::SplitRule;
 use p2x_core::Grid;
 use p2x_protocol::bus::Route;
 use p2x_protocol::msg::*;
@@ -497,4 +498,50 @@ fn the_worker_s_rooms_kept_up_to_date_from_merged_blocks_equal_a_full_segmentati
     assert_eq!(seen, truth, "the whole floor was revealed");
     assert_eq!(whole, 1, "the whole map is sent once");
     assert!(blocks >= 20, "later requests carry the merged blocks ({blocks})");
+}
+
+/// A corridor 301 cells long with three unknown pockets in its top wall
+/// on each wing (columns 10, 50, 90 and 210, 250, 290).
+fn two_wings() -> Grid {
+    let mut top: Vec<char> = "#".repeat(301).chars().collect();
+    for c in [10, 50, 90, 210, 250, 290] {
+        top[c - 1..=c + 1].fill('?');
+    }
+    let wall = "#".repeat(301);
+    let inner = format!("#{}#", ".".repeat(299));
+    let rows: Vec<String> =
+        std::iter::once(top.into_iter().collect()).chain(std::iter::repeat_n(inner, 5)).chain([wall]).collect();
+    Grid::from_ascii(&rows.join("\n"), 0.2).unwrap()
+}
+
+/// The goals of two robots that join a little left of the middle of
+/// [`two_wings`] and are planned at the first cycle.
+fn two_wing_goals(config: CoordinatorConfig) -> (Goal, Goal) {
+    let mut k = Clocked::new(config);
+    let map = two_wings();
+    for (id, col) in [(1, 140), (2, 142)] {
+        let at = cell_at(3, col);
+        k.send(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame_of(&map), at, map_seq: 0 }));
+        let tiles = frame_of(&map).tiles().0;
+        for tx in 0..tiles {
+            k.send(id, tile_at(&map, tx, 0, u64::from(tx) + 1));
+        }
+        k.send(id, pose(at, u64::from(tiles)));
+    }
+    let out = k.at(0.5).tick();
+    (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"))
+}
+
+#[test]
+fn two_robots_on_a_two_wing_floor_take_one_wing_each_with_the_tour_split() {
+    let left_wing = |g: &Goal| g.target.is_some_and(|t| t.col < 150);
+    // claims alone: robot 2 heads for the left wing too (its tour's start)
+    let (g1, g2) = two_wing_goals(config());
+    assert!(left_wing(&g1) && left_wing(&g2), "{g1:?} {g2:?}");
+    for rule in [SplitRule::Makespan, SplitRule::Nearest] {
+        let split = p2x_core::fleet::PlanParams { split_tours: Some(rule), ..config().plan };
+        let (g1, g2) = two_wing_goals(CoordinatorConfig { plan: split, ..config() });
+        assert!(left_wing(&g1), "{rule:?}: robot 1 takes the wing its tour is shorter to: {g1:?}");
+        assert!(!left_wing(&g2), "{rule:?}: robot 2 the other one: {g2:?}");
+    }
 }
