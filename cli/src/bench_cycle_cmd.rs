@@ -1,7 +1,13 @@
 //! `p2x bench-cycle`: the coordinator's planning cycle without the network,
-//! timed stage by stage over a scripted mission on a generated floor.
+//! timed stage by stage over a mission on a generated floor (or a floor
+//! plan file), on one of two engines.
 //!
-//! Robots keep their own grids from the simulated LiDAR, as agents do; every
+//! `--engine coordinator` (the default, [`coordinator`]): the daemon's
+//! `Coordinator::step` with simulated agents on a fake clock; the stages are
+//! the coordinator's own timings.
+//!
+//! `--engine scripted`: the cycle's work re-enacted in finer stages. Robots
+//! keep their own grids from the simulated LiDAR, as agents do; every
 //! cycle they move `--steps-per-cycle` cells along their routes, and the
 //! tiles they changed are packed, unpacked and merged as the coordinator
 //! merges them. Then the cycle runs on the merged map, each stage timed:
@@ -43,6 +49,8 @@ use p2x_sim::World;
 use serde::Serialize;
 
 use crate::progress::ProgressBar;
+
+mod coordinator;
 
 /// Arguments of `p2x bench-cycle`.
 #[derive(Debug, clap::Args)]
@@ -93,12 +101,29 @@ pub struct BenchCycleArgs {
     /// costs and so the mission are the same for any number).
     #[arg(long, value_parser = crate::bounds::threads)]
     pub search_threads: Option<usize>,
+    /// coordinator (the daemon's `Coordinator::step` with simulated agents
+    /// on a fake clock, a timer cycle every `--steps-per-cycle` moves, its
+    /// stages timed by the coordinator itself; the default) or scripted
+    /// (the cycle's work re-enacted stage by stage, finer stages; the
+    /// default with `--model ground-truth`, which reads the world the
+    /// coordinator never sees).
+    #[arg(long, value_enum)]
+    pub engine: Option<CycleEngine>,
+}
+
+/// What runs the cycles of `p2x bench-cycle`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CycleEngine {
+    /// The daemon's coordinator and simulated agents on a fake clock.
+    Coordinator,
+    /// The cycle's stages re-enacted one by one.
+    Scripted,
 }
 
 /// Goals that cannot be resolved are blacklisted with this radius (m), as the coordinator's default.
 const BLACKLIST_RADIUS_M: f64 = 0.6;
 
-/// The cycle's stages, in order.
+/// The scripted cycle's stages, in order.
 const STAGES: [&str; 9] = [
     "merge",
     "frontiers",
@@ -112,7 +137,7 @@ const STAGES: [&str; 9] = [
 ];
 
 #[derive(Debug, Serialize)]
-struct StageStats {
+pub(crate) struct StageStats {
     stage: String,
     p50_ms: f64,
     p99_ms: f64,
@@ -121,7 +146,7 @@ struct StageStats {
 }
 
 #[derive(Debug, Serialize)]
-struct CycleReport {
+pub(crate) struct CycleReport {
     floor: String,
     width_cells: u32,
     height_cells: u32,
@@ -129,6 +154,8 @@ struct CycleReport {
     area_m2: f64,
     robots: u32,
     strategy: String,
+    /// The engine that ran the cycles (`coordinator`, `scripted`).
+    engine: String,
     cycles: usize,
     decisions: usize,
     tiles_merged: usize,
@@ -174,7 +201,7 @@ fn floor(args: &BenchCycleArgs) -> Result<World> {
     Ok(World::from_grid(format!("{name}-seed{}", args.seed), generate_building(&params, args.seed)))
 }
 
-fn stats(stage: &str, samples: &[f64]) -> StageStats {
+pub(crate) fn stats(stage: &str, samples: &[f64]) -> StageStats {
     let mut v = samples.to_vec();
     v.sort_by(f64::total_cmp);
     let at = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
@@ -186,7 +213,7 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Run the scripted mission and report the stage times.
+/// Run the mission on the chosen engine and report the stage times.
 pub fn run(args: &BenchCycleArgs) -> Result<()> {
     let kind = StrategyKind::parse(&args.strategy)?;
     if kind == StrategyKind::Oracle {
@@ -202,11 +229,36 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         search_threads,
         ..Default::default()
     };
+    let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
+    let engine = args.engine.unwrap_or(if ground_truth { CycleEngine::Scripted } else { CycleEngine::Coordinator });
+    if engine == CycleEngine::Coordinator && ground_truth {
+        bail!(
+            "--model ground-truth reads the simulated world, which the coordinator never sees: use --engine scripted"
+        );
+    }
     let world = floor(args)?;
+    let (report, stages, totals) = match engine {
+        CycleEngine::Coordinator => coordinator::run(args, &world, kind, options)?,
+        CycleEngine::Scripted => scripted(args, &world, kind, options)?,
+    };
+    emit(args, &report, &stages, &totals)
+}
+
+/// Stage names with their samples (ms), in order.
+pub(crate) type StageSamples = Vec<(String, Vec<f64>)>;
+
+/// The scripted cycles: the cycle's work re-enacted stage by stage.
+fn scripted(
+    args: &BenchCycleArgs,
+    world: &World,
+    kind: StrategyKind,
+    options: StrategyOptions,
+) -> Result<(CycleReport, StageSamples, Vec<f64>)> {
+    let search_threads = options.search_threads;
     let truth = &world.grid;
     let (options, mut prediction) = options.for_fleet(Some(truth))?;
     let res = truth.resolution_m();
-    let start = random_start(&world, args.seed).context("the floor has no free cell")?;
+    let start = random_start(world, args.seed).context("the floor has no free cell")?;
     let starts = spread_starts(truth, start, args.robots as usize);
     if starts.len() < args.robots as usize {
         bail!("only {} free cells around the start for {} robots", starts.len(), args.robots);
@@ -399,6 +451,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         area_m2: truth.width() as f64 * truth.height() as f64 * res * res,
         robots: args.robots,
         strategy: kind.label().into(),
+        engine: "scripted".into(),
         cycles: totals.len(),
         decisions,
         tiles_merged,
@@ -409,44 +462,49 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         stages: STAGES.iter().zip(&times).map(|(s, t)| stats(s, t)).collect(),
         cycle: stats("cycle", &totals),
     };
+    let stages = STAGES.iter().map(|s| s.to_string()).zip(times).collect();
+    Ok((report, stages, totals))
+}
+
+/// Print the stage table, and write the JSON file and the HTML report asked for.
+fn emit(args: &BenchCycleArgs, report: &CycleReport, stages: &StageSamples, totals: &[f64]) -> Result<()> {
     println!("{:<14} {:>9} {:>9} {:>9} {:>9}", "stage", "p50 ms", "p99 ms", "max ms", "mean ms");
     for s in report.stages.iter().chain([&report.cycle]) {
         println!("{:<14} {:>9.2} {:>9.2} {:>9.2} {:>9.2}", s.stage, s.p50_ms, s.p99_ms, s.max_ms, s.mean_ms);
     }
     println!(
-        "{} cycles, {} decisions, {} tiles merged, {:.0} m² known{}",
+        "{} cycles, {} decisions, {} tiles merged, {:.0} m² known{} ({} engine)",
         report.cycles,
         report.decisions,
         report.tiles_merged,
         report.known_m2,
-        if explored { ", explored" } else { "" }
+        if report.explored { ", explored" } else { "" },
+        report.engine
     );
-    if prediction.is_some() {
+    if report.prediction_windows > 0 {
         println!("{} prediction windows, {} through the model", report.prediction_windows, report.inferred_windows);
     }
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?)
+        std::fs::write(path, serde_json::to_string_pretty(report)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(dir) = &args.report {
         let command = std::env::args().collect::<Vec<_>>().join(" ");
         let about = format!(
-            "{} ({}×{} cells, {:.0} m²), {} robots, {}: {} cycles, {} decisions",
+            "{} ({}×{} cells, {:.0} m²), {} robots, {}, {} engine: {} cycles, {} decisions",
             report.floor,
             report.width_cells,
             report.height_cells,
             report.area_m2,
             report.robots,
             report.strategy,
+            report.engine,
             report.cycles,
             report.decisions
         );
-        let stages: Vec<crate::report::perf::StageTimes> = STAGES
-            .iter()
-            .zip(&times)
-            .map(|(stage, v)| crate::report::perf::StageTimes { stage, samples_ms: v })
-            .collect();
-        let path = crate::report::perf::write_cycle(dir, &command, &about, &stages, &totals)?;
+        let stages: Vec<crate::report::perf::StageTimes> =
+            stages.iter().map(|(stage, v)| crate::report::perf::StageTimes { stage, samples_ms: v }).collect();
+        let path = crate::report::perf::write_cycle(dir, &command, &about, &stages, totals)?;
         println!("wrote {}", path.display());
     }
     Ok(())

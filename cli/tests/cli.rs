@@ -286,19 +286,48 @@ fn bench_transport_writes_one_json_record_per_transport_and_size() {
 }
 
 #[test]
-fn bench_cycle_times_every_stage_of_a_scripted_mission() {
+fn bench_cycle_times_the_coordinator_s_stages_and_every_stage_of_a_scripted_mission() {
     let dir = temp("cycle");
     let json = dir.join("c.json");
-    let out = p2x()
-        .args(["bench-cycle", "--area-m2", "600", "--robots", "2", "--cycles", "400", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let stages: Vec<&str> = r["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap()).collect();
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let out = p2x()
+            .args(["bench-cycle", "--area-m2", "600", "--robots", "2", "--cycles", "400", "--json"])
+            .arg(&json)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let names = |r: &serde_json::Value| -> Vec<String> {
+        r["stages"].as_array().unwrap().iter().map(|s| s["stage"].as_str().unwrap().to_string()).collect()
+    };
+    let sane = |r: &serde_json::Value| {
+        for s in r["stages"].as_array().unwrap().iter().chain([&r["cycle"]]) {
+            let (p50, p99, max) =
+                (s["p50_ms"].as_f64().unwrap(), s["p99_ms"].as_f64().unwrap(), s["max_ms"].as_f64().unwrap());
+            assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{s}");
+        }
+        assert!(r["cycle"]["max_ms"].as_f64().unwrap() > 0.0);
+        assert_eq!(r["explored"], true, "a small floor is explored within 400 cycles: {r}");
+        assert!(r["decisions"].as_u64().unwrap() >= 2 && r["tiles_merged"].as_u64().unwrap() > 0, "{r}");
+        assert!(r["known_m2"].as_f64().unwrap() > 300.0, "{r}");
+    };
+    // the default: the daemon's coordinator, stepped on a fake clock
+    let r = run(&[]);
+    assert_eq!(r["engine"], "coordinator");
     assert_eq!(
-        stages,
+        names(&r),
+        ["merge", "frontiers", "segmentation", "goal-check", "assignment", "pass", "prediction", "decision"]
+    );
+    sane(&r);
+    assert!(r["stages"][5]["max_ms"].as_f64().unwrap() > 0.0, "passes planned: {r}");
+    assert!(r["stages"][0]["max_ms"].as_f64().unwrap() > 0.0, "tiles merged: {r}");
+    // the scripted cycle, stage by stage
+    let r = run(&["--engine", "scripted"]);
+    assert_eq!(r["engine"], "scripted");
+    assert_eq!(
+        names(&r),
         [
             "merge",
             "frontiers",
@@ -311,26 +340,14 @@ fn bench_cycle_times_every_stage_of_a_scripted_mission() {
             "choices"
         ]
     );
-    for s in r["stages"].as_array().unwrap().iter().chain([&r["cycle"]]) {
-        let (p50, p99, max) =
-            (s["p50_ms"].as_f64().unwrap(), s["p99_ms"].as_f64().unwrap(), s["max_ms"].as_f64().unwrap());
-        assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{s}");
-    }
-    assert!(r["cycle"]["max_ms"].as_f64().unwrap() > 0.0);
-    assert_eq!(r["explored"], true, "a small floor is explored within 400 cycles: {r}");
-    assert!(r["decisions"].as_u64().unwrap() >= 2 && r["tiles_merged"].as_u64().unwrap() > 0, "{r}");
-    assert!(r["known_m2"].as_f64().unwrap() > 300.0, "{r}");
+    sane(&r);
     // with the rooms divided among the robots it is explored too, and the
     // allocation stage does work
-    let out = p2x()
-        .args(["bench-cycle", "--area-m2", "600", "--robots", "2", "--cycles", "400", "--room-allocation", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let r = run(&["--engine", "scripted", "--room-allocation"]);
     assert_eq!(r["explored"], true, "{r}");
     assert!(r["stages"][7]["max_ms"].as_f64().unwrap() > 0.0, "{r}");
+    let r = run(&["--room-allocation"]);
+    assert_eq!(r["explored"], true, "{r}");
     // a bad floor is refused with the argument named
     let bad = p2x().args(["bench-cycle", "--area-m2=10"]).output().unwrap();
     assert!(!bad.status.success());

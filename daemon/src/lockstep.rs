@@ -15,7 +15,7 @@ use p2x_protocol::bus::Route;
 use p2x_protocol::msg::Envelope;
 use p2x_sim::mission::coverage;
 
-use crate::coord::{Coordinator, CoordinatorConfig, Event, Outputs};
+use crate::coord::{Coordinator, CoordinatorConfig, CoordinatorReport, Event, Outputs};
 
 /// How the fake clock runs.
 #[derive(Debug, Clone, Copy)]
@@ -41,6 +41,8 @@ pub struct LockstepResult {
     pub decisions: usize,
     /// Fake time at the end (s).
     pub mission_s: f64,
+    /// What the coordinator measured (its stage times on the wall clock).
+    pub report: CoordinatorReport,
 }
 
 /// Run robots from `starts` on `truth` under a coordinator with `config`
@@ -113,6 +115,7 @@ pub fn run_lockstep(
         coverage: seen,
         decisions: report.decision_ms.len(),
         mission_s: (now - t0).as_secs_f64(),
+        report,
     })
 }
 

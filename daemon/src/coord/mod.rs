@@ -353,6 +353,7 @@ impl Coordinator {
             });
             return;
         }
+        let t_merge = Instant::now();
         let (tiles_x, tiles_y) = frame.tiles();
         let (w, h) = frame.tile_size(t.tx, t.ty);
         let states = (t.tx < tiles_x && t.ty < tiles_y).then(|| unpack_cells(&t.packed, (w * h) as usize)).flatten();
@@ -363,6 +364,7 @@ impl Coordinator {
         let cells: Vec<Cell> = states.into_iter().map(p2x_agent::tiles::from_wire).collect();
         p2x_core::grid::merge::merge_block(merged, t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h, &cells);
         self.derived.merged((t.ty * TILE_CELLS, t.tx * TILE_CELLS, w, h));
+        self.timers.merge_ms += ms(t_merge.elapsed());
         if let Some(v) = self.view.as_mut() {
             v.merged(t.tx, t.ty, now);
         }

@@ -119,7 +119,8 @@ pub struct CoordinatorReport {
     pub cycles: u64,
     /// Cycle durations (ms).
     pub cycle_ms: Vec<f64>,
-    /// Every timer cycle's stage times (ms), by stage (`frontiers`,
+    /// Every timer cycle's stage times (ms), by stage (`merge`: the tiles
+    /// unpacked and merged since the last cycle, `frontiers`,
     /// `segmentation`, `goal-check`, `assignment`).
     pub stage_ms: BTreeMap<String, Vec<f64>>,
     /// Assignment passes that planned at least one robot: their durations

@@ -60,11 +60,13 @@ pub(super) struct Timers {
     finished_at: Option<Instant>,
     /// The duration of the last planning cycle (for the status).
     cycle_ms: f64,
+    /// Time spent unpacking and merging tiles since the last cycle (ms).
+    pub(super) merge_ms: f64,
 }
 
 impl Timers {
     pub(super) fn new(now: Instant) -> Self {
-        Self { last_cycle: now, last_status: now, last_save: now, finished_at: None, cycle_ms: 0.0 }
+        Self { last_cycle: now, last_status: now, last_save: now, finished_at: None, cycle_ms: 0.0, merge_ms: 0.0 }
     }
 }
 
@@ -136,7 +138,8 @@ impl Coordinator {
         if now - self.timers.last_cycle >= duration_s(self.config.cycle_every_s) {
             self.timers.last_cycle = now;
             let t = Instant::now();
-            self.last_stages = self.cycle(&mut out.send);
+            let merge = StageTime { stage: "merge".into(), ms: std::mem::take(&mut self.timers.merge_ms) };
+            self.last_stages = std::iter::once(merge).chain(self.cycle(&mut out.send)).collect();
             out.segment = self.segment.take();
             let ta = Instant::now();
             self.assign(&mut out.send, now);
