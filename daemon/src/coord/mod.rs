@@ -495,7 +495,7 @@ impl Coordinator {
             // the open clusters split into one tour per robot, each starting
             // where the robot will be: its goal, if it has one
             let open = c.without(merged, &in_discs(merged, c.frontier(), &self.blacklist));
-            let starts: Vec<(CellPos, f64)> = self.robots.values().map(|r| start_of(r, res)).collect();
+            let starts: Vec<(CellPos, f64)> = self.robots.values().map(|r| r.tour_start(res)).collect();
             pass.split(merged, &open, &starts, rule, costs);
         }
         let shared = PlanContext { components, clusters, ..pass.context(&frontier, costs) };
@@ -503,10 +503,8 @@ impl Coordinator {
         // as the pass hands out goals: a decision's claims are every other
         // robot's goal, and a robot planned has none
         let claim = |c: CellPos| BlacklistDisc { centre: c, radius_cells: self.config.plan.claim_radius_m / res };
-        let route_every: usize =
-            std::env::var("P2X_ROUTE_CLAIM_CELLS").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
         let mut claimed_clusters = clusters.filter(|_| planning && self.config.plan.robot_radius_m <= 0.0).map(|c| {
-            let goals = self.robots.values().flat_map(|r| claim_points(r, route_every)).map(claim);
+            let goals = self.robots.values().filter_map(|r| r.goal.as_ref().map(|g| claim(g.target)));
             let discs: Vec<BlacklistDisc> = self.blacklist.iter().copied().chain(goals).collect();
             let mut c = c.clone();
             c.leave_out(merged, &in_discs(merged, &frontier, &discs));
@@ -538,7 +536,7 @@ impl Coordinator {
                 continue;
             }
             let claimed: Vec<CellPos> =
-                self.robots.values().filter(|o| o.id != id).flat_map(|o| claim_points(o, route_every)).collect();
+                self.robots.values().filter(|o| o.id != id).filter_map(|o| o.goal.as_ref().map(|g| g.target)).collect();
             let Some(r) = self.robots.get_mut(&id) else { continue };
             let t0 = Instant::now();
             let outcome = loop {
@@ -580,11 +578,8 @@ impl Coordinator {
                         expiry_ms: 120_000,
                     };
                     out.push((Route::Downlink(id), Envelope::new(id, Message::Goal(goal))));
-                    leave_out(&mut claimed_clusters, claim(choice.target));
-                    for p in route_points(&choice.route, route_every, r.at) {
-                        leave_out(&mut claimed_clusters, claim(p));
-                    }
                     r.assign(plan_id, choice.target, choice.route, choice.tour);
+                    leave_out(&mut claimed_clusters, claim(choice.target));
                     if let Some(at) = r.freed_at.take() {
                         // the time since the feedback, planning included
                         self.report.goal_latency_ms.push(ms((now - at) + t_pass.elapsed()));
@@ -604,36 +599,6 @@ impl Coordinator {
             self.finished = true;
             tracing::info!("exploration finished: no reachable frontier left");
         }
-    }
-}
-
-/// The cells a robot's goal claims: its target and, every `every` cells,
-/// the rest of its route (experiment: `P2X_ROUTE_CLAIM_CELLS`).
-fn claim_points(r: &RobotEntry, every: usize) -> Vec<CellPos> {
-    let Some(g) = &r.goal else { return Vec::new() };
-    std::iter::once(g.target).chain(route_points(&g.route, every, r.at)).collect()
-}
-
-/// Every `every`-th cell of `route` from the one nearest to `at` on (none when `every` is 0).
-fn route_points(route: &[CellPos], every: usize, at: CellPos) -> Vec<CellPos> {
-    if every == 0 || route.is_empty() {
-        return Vec::new();
-    }
-    let d = |p: &CellPos| (i64::from(p.row) - i64::from(at.row)).pow(2) + (i64::from(p.col) - i64::from(at.col)).pow(2);
-    let from = route.iter().enumerate().min_by_key(|(_, p)| d(p)).map_or(0, |(k, _)| k);
-    route[from..].iter().copied().step_by(every).collect()
-}
-
-/// Where a robot's next tour starts, and how far (m, straight) it is from
-/// there: its goal while it has one, else where it stands.
-fn start_of(r: &RobotEntry, resolution_m: f64) -> (CellPos, f64) {
-    match &r.goal {
-        Some(g) => {
-            let (dr, dc) =
-                (f64::from(g.target.row) - f64::from(r.at.row), f64::from(g.target.col) - f64::from(r.at.col));
-            (g.target, dr.hypot(dc) * resolution_m)
-        }
-        None => (r.at, 0.0),
     }
 }
 

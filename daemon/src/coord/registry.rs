@@ -191,6 +191,21 @@ impl RobotEntry {
         self.done = false;
     }
 
+    /// Where the robot's next tour starts, and how far (m, straight) it is
+    /// from there: its goal while it has one, else where it stands.
+    pub fn tour_start(&self, resolution_m: f64) -> (CellPos, f64) {
+        match &self.goal {
+            Some(g) => {
+                let (dr, dc) = (
+                    f64::from(g.target.row) - f64::from(self.at.row),
+                    f64::from(g.target.col) - f64::from(self.at.col),
+                );
+                (g.target, dr.hypot(dc) * resolution_m)
+            }
+            None => (self.at, 0.0),
+        }
+    }
+
     /// Whether the merged map holds everything the robot said it has sent
     /// (so it can be planned on what it has seen).
     pub fn has_map(&self) -> bool {
