@@ -1,15 +1,21 @@
-"""A resumed training continues exactly where it stopped (a tiny run).
+"""A resumed training continues exactly where it stopped, and the one-run
+script trains from a packed data set to an ONNX file (tiny runs).
 
     ../p2x-venv/bin/python model/test_train.py
 
 Trains a width-2 FPUNet on 24 synthetic 32×32 windows for 2 epochs twice:
 once straight through, once stopped after 5 steps (`--max-steps`) and
 continued with `--resume`. The final weights must be identical, and the
-resumed run must count every step once. Needs PyTorch (the training venv).
+resumed run must count every step once. Then packs the windows
+(`pack.py`) and runs `train.sh --device cpu` on the packed folder for a few
+seconds, fine-tuning from the first run's weights: its ONNX file and
+metrics must come out. Needs PyTorch (the training venv).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -62,6 +68,19 @@ def main() -> None:
         for name, tensor in a["model"].items():
             assert torch.equal(tensor, b["model"][name]), f"{name} differs after resuming"
         print("ok: the resumed run ends with the same weights as the straight one (12 steps, 1 resume)")
+        packed = root / "packed"
+        subprocess.run([sys.executable, str(HERE / "pack.py"), "pack", str(data), str(packed)], check=True, capture_output=True)
+        assert sorted(p.name for p in packed.glob("*.npy.xz"))[:2] == ["test_x.npy.xz", "test_y.npy.xz"]
+        out = root / "script"
+        cmd = [str(HERE / "train.sh"), "--data", str(packed), "--device", "cpu", "--minutes", "0.05", "--out", str(out),
+               "--width", "2", "--batch", "4", "--crop", "32", "--val-limit", "0", "--init", str(root / "straight" / "best.pt")]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, "PYTHON": sys.executable})
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert "initialised from" in done.stdout, done.stdout
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["device"] == "cpu" and metrics["onnx_argmax_agreement"] > 0.99, metrics
+        assert (out / "fpunet.onnx").stat().st_size > 0
+        print("ok: train.sh trained from the packed set and exported fpunet.onnx")
 
 
 if __name__ == "__main__":

@@ -73,9 +73,10 @@ def augment(x: torch.Tensor, y: torch.Tensor, gen: torch.Generator, crop: int) -
 
 @torch.no_grad()
 def predict(model: torch.nn.Module, x: torch.Tensor, batch: int = 64) -> torch.Tensor:
-    """Argmax codes for N×H×W inputs."""
+    """Argmax codes for N×H×W inputs (on the CPU), inferred on the model's device."""
     model.eval()
-    out = [model(one_hot(x[i : i + batch])).argmax(dim=1).to(torch.uint8) for i in range(0, len(x), batch)]
+    device = next(model.parameters()).device
+    out = [model(one_hot(x[i : i + batch]).to(device)).argmax(dim=1).to(torch.uint8).cpu() for i in range(0, len(x), batch)]
     return torch.cat(out)
 
 
@@ -114,6 +115,8 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--unknown-weight", type=float, default=4.0, help="loss weight of cells unknown in the input, relative to observed cells")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--device", default="cpu", help="cpu, or cuda (cuda:N) on a GPU machine")
+    ap.add_argument("--init", type=Path, help="start from these weights (a best.pt of the same arch, width and depth): fine-tuning")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--max-train", type=int, default=0, help="use at most this many training windows (0 = all)")
     ap.add_argument("--crop", type=int, default=64, help="train on random crops of this size (128 = whole windows)")
@@ -139,21 +142,28 @@ def main() -> None:
         keep = torch.randperm(len(val_x), generator=torch.Generator().manual_seed(args.seed))[: args.val_limit]
         val_x, val_y = val_x[keep], val_y[keep]
 
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit(f"--device {args.device}: PyTorch sees no CUDA device here")
+    device = torch.device(args.device)
     model = nets.build(args.arch, args.width, args.depth)
+    if args.init:
+        model.load_state_dict(torch.load(args.init, map_location="cpu"))
+        print(f"initialised from {args.init}", flush=True)
     params, macs = nets.count_params(model), nets.count_macs(model)
+    model.to(device)
     print(f"{args.arch} width {args.width} depth {args.depth}: {params / 1e6:.3f} M parameters, {macs / 1e9:.3f} GMACs per window", flush=True)
     print(f"train {len(train_x)}, val {len(val_x)}, test {len(test_x)} windows", flush=True)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     steps_per_epoch = (len(train_x) + args.batch - 1) // args.batch
     total_steps = args.epochs * steps_per_epoch
-    class_w = torch.tensor(CLASS_WEIGHTS)
+    class_w = torch.tensor(CLASS_WEIGHTS, device=device)
     ckpt_path = args.out / "checkpoint.pt"
 
     # the whole training state; a checkpoint is this dict
     st = {"epoch": 0, "step": 0, "done_steps": 0, "train_s": 0.0, "best_f1": -1.0, "best_at": None,
           "history": [], "order": None, "loss_sum": 0.0, "seen": 0, "resumed": 0}
     if args.resume and ckpt_path.exists():
-        ck = torch.load(ckpt_path, weights_only=False)
+        ck = torch.load(ckpt_path, weights_only=False, map_location="cpu")  # the optimiser moves its state to the device
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         gen.set_state(ck["gen"])
@@ -196,6 +206,7 @@ def main() -> None:
             t_step = time.time()
             idx = st["order"][st["step"] * args.batch : (st["step"] + 1) * args.batch]
             x, y = augment(train_x[idx], train_y[idx], gen, args.crop)
+            x, y = x.to(device), y.to(device)
             for g in opt.param_groups:
                 g["lr"] = lr_now()
             loss = weighted_loss(model(one_hot(x)), x, y, class_w, args.unknown_weight)
@@ -227,8 +238,9 @@ def main() -> None:
         print(f"stopped after {args.max_steps} steps at epoch {st['epoch'] + 1} step {st['step']}; continue with --resume", flush=True)
         return
 
-    model.load_state_dict(torch.load(args.out / "best.pt"))
+    model.load_state_dict(torch.load(args.out / "best.pt", map_location=device))
     test = score(model, test_x, test_y)
+    model.cpu()  # exported and checked on the CPU
     onnx_path = args.out / f"{args.arch}.onnx"
     export_onnx(model, onnx_path, size=int(test_x.shape[-1]))
     agreement = check_onnx(model, onnx_path, one_hot(test_x[:32]))
@@ -249,6 +261,8 @@ def main() -> None:
         "lr": args.lr,
         "seed": args.seed,
         "threads": args.threads,
+        "device": args.device,
+        "init": str(args.init) if args.init else None,
         "train_windows": len(train_x),
         "train_steps": st["done_steps"],
         "train_wall_s": st["train_s"],
