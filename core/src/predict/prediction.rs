@@ -16,11 +16,20 @@ pub struct WindowPlan {
     /// to a chosen window centre share its window (they keep at least a
     /// quarter window of predicted context around them at 0.25).
     pub spacing_of_window: f64,
+    /// At most this many windows a call whose input changed since their
+    /// cached prediction are inferred again, those with the most changed
+    /// cells first; the others keep their cached prediction until a later
+    /// call (it fills only cells still unknown). Windows never predicted
+    /// are always inferred. 0: no limit.
+    pub max_refreshed: usize,
 }
 
 impl Default for WindowPlan {
+    /// Batches of 16, and at most 16 windows refreshed a call: a planning
+    /// pass of a fleet that reveals more than that costs what a robot's
+    /// does, its older windows refreshed in the passes after.
     fn default() -> Self {
-        Self { batch: 16, spacing_of_window: 0.25 }
+        Self { batch: 16, spacing_of_window: 0.25, max_refreshed: 16 }
     }
 }
 
@@ -30,7 +39,9 @@ impl Default for WindowPlan {
 /// input content: a window whose centre and every input cell are unchanged
 /// (frontiers far from the robot, whose surroundings it did not scan) gets
 /// the same prediction without running the model again. Results are
-/// identical to predicting every window.
+/// identical to predicting every window while at most
+/// [`WindowPlan::max_refreshed`] windows a call have changed; beyond that
+/// the least changed keep their last prediction for a call or more.
 pub struct Prediction {
     predictor: Box<dyn Predictor>,
     /// Window choice and batching.
@@ -41,6 +52,9 @@ pub struct Prediction {
     pub windows: u64,
     /// Windows run through the model so far.
     pub inferred: u64,
+    /// Windows whose input changed that kept their cached prediction
+    /// ([`WindowPlan::max_refreshed`]), counted per call.
+    pub deferred: u64,
     /// Per window centre: its input, predicted codes and P(occupied) bytes.
     cache: HashMap<CellPos, CachedWindow>,
 }
@@ -65,7 +79,15 @@ pub struct PredictedMap {
 impl Prediction {
     /// Wrap `predictor` with the default window plan.
     pub fn new(predictor: Box<dyn Predictor>) -> Self {
-        Self { predictor, plan: WindowPlan::default(), failures: 0, windows: 0, inferred: 0, cache: HashMap::new() }
+        Self {
+            predictor,
+            plan: WindowPlan::default(),
+            failures: 0,
+            windows: 0,
+            inferred: 0,
+            deferred: 0,
+            cache: HashMap::new(),
+        }
     }
 
     /// The predictor's description.
@@ -136,15 +158,30 @@ impl Prediction {
         let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
         let mut fresh: HashMap<CellPos, CachedWindow> = HashMap::with_capacity(centres.len());
         let mut todo: Vec<usize> = Vec::new();
+        // windows predicted before whose input changed: (changed cells, index)
+        let mut stale: Vec<(usize, usize)> = Vec::new();
         let confidence = self.predictor.wall_confidence();
         for (k, (&p, input)) in centres.iter().zip(&inputs).enumerate() {
-            match self.cache.remove(&p).filter(|(cached, _, _)| cached == input) {
-                Some(hit) => {
+            match self.cache.remove(&p) {
+                Some(hit) if hit.0 == *input => {
                     fresh.insert(p, hit);
+                }
+                Some(old) => {
+                    stale.push((old.0.iter().zip(input).filter(|(a, b)| a != b).count(), k));
+                    fresh.insert(p, old);
                 }
                 None => todo.push(k),
             }
         }
+        let limit = match self.plan.max_refreshed {
+            0 => stale.len(),
+            n => n.min(stale.len()),
+        };
+        // the most changed first; among equals the first centre
+        stale.sort_by_key(|&(changed, k)| (std::cmp::Reverse(changed), k));
+        self.deferred += (stale.len() - limit) as u64;
+        todo.extend(stale.iter().take(limit).map(|&(_, k)| k));
+        todo.sort_unstable();
         let cells = (size * size) as usize;
         for chunk in todo.chunks(self.plan.batch.max(1)) {
             let batch: Vec<u8> = chunk.iter().flat_map(|&k| inputs[k].iter().copied()).collect();
@@ -243,5 +280,50 @@ mod tests {
         // no probabilities: the confidence on the occupied codes; a wrong length reads as none
         assert_eq!(wall_bytes(&[2, 1, 0, 2], None, 2, 1.0), vec![255, 0, 0, 255]);
         assert_eq!(wall_bytes(&[2, 1], Some(&probs[..5]), 2, 0.5), vec![128, 0]);
+    }
+
+    #[test]
+    fn at_most_max_refreshed_changed_windows_are_inferred_a_call_and_the_rest_follow() {
+        // a 64 × 16 floor: a corridor of free cells between walls
+        let rows: Vec<String> =
+            (0..16).map(|r| if r == 0 || r == 15 { "#".repeat(64) } else { format!("#{}#", ".".repeat(62)) }).collect();
+        let truth = Grid::from_ascii(&rows.join("\n"), 0.2).unwrap();
+        let mut seen = Grid::filled(64, 16, 0.2, Cell::Unknown).unwrap();
+        let reveal = |seen: &mut Grid, cols: std::ops::Range<u32>, rows: std::ops::Range<u32>| {
+            for r in rows {
+                for c in cols.clone() {
+                    seen.set(CellPos::new(r, c), truth.get(CellPos::new(r, c)).unwrap());
+                }
+            }
+        };
+        reveal(&mut seen, 0..64, 7..9);
+        let gt = || Box::new(GroundTruth::new(truth.clone(), 8));
+        let mut limited = Prediction::new(gt());
+        limited.plan.max_refreshed = 1;
+        let first = limited.predict_floor_walls(&seen).unwrap();
+        let windows = limited.inferred;
+        assert!(windows > 4 && limited.deferred == 0, "every window is new: all inferred ({windows})");
+        // every window's input changes; one is inferred again, the others wait
+        reveal(&mut seen, 0..64, 5..7);
+        let mut unlimited = Prediction::new(gt());
+        unlimited.plan.max_refreshed = 0;
+        let whole = unlimited.predict_floor_walls(&seen).unwrap();
+        limited.predict_floor_walls(&seen).unwrap();
+        let stale = limited.deferred;
+        assert!(stale >= 3, "{stale} windows kept their last prediction");
+        assert_eq!(limited.inferred - windows, unlimited.inferred - stale, "only the others were inferred");
+        assert_ne!(first, whole);
+        // one more a call, until none is left: then as if every window had been inferred
+        let mut calls = 0;
+        let result = loop {
+            let before = limited.deferred;
+            let p = limited.predict_floor_walls(&seen).unwrap();
+            calls += 1;
+            if limited.deferred == before {
+                break p;
+            }
+        };
+        assert_eq!(calls as u64, stale, "one window refreshed a call");
+        assert_eq!(result, whole);
     }
 }
