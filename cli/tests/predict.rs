@@ -90,30 +90,36 @@ fn eval(dir: &Path, backend: &str, extra: &[&str]) -> (Output, Option<serde_json
 
 #[test]
 #[cfg_attr(not(feature = "tract"), ignore = "needs the tract feature")]
-fn the_model_gives_the_same_argmax_under_both_backends() {
+fn the_models_give_the_same_argmax_and_probabilities_under_both_backends() {
     let dir = temp("backends");
     tiny_dataset(&dir);
-    let (out, tract) = eval(&dir, "tract", &[]);
-    assert!(out.status.success(), "{}", text(&out));
-    assert!(text(&out).contains("tract"), "the backend is logged: {}", text(&out));
-    let (out, ort) = eval(&dir, "onnxruntime", &[]);
-    assert!(out.status.success(), "ONNX Runtime must be installed (scripts/test.sh installs it): {}", text(&out));
-    let (tract, ort) = (tract.unwrap(), ort.unwrap());
-    assert!(ort["backend"].as_str().unwrap().contains("ONNX Runtime"), "{ort}");
-    assert_eq!(tract["windows"], 6);
-    assert_eq!(tract["prediction_checksum"], ort["prediction_checksum"], "argmax differs: {tract} vs {ort}");
-    assert_eq!(tract["whole_window"], ort["whole_window"]);
-    // the model predicts walls in what it has not seen
-    assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
-    // and both engines give it the same probabilities: the same calibration
-    for key in ["wall_unknown_cells", "top_class_unknown_cells"] {
-        let (t, o) = (&tract["calibration"][key], &ort["calibration"][key]);
-        assert!(o["cells"].as_u64().unwrap() > 0 && t["cells"] == o["cells"], "{key}: {t} vs {o}");
-        let gap = (t["ece"].as_f64().unwrap() - o["ece"].as_f64().unwrap()).abs();
-        assert!(gap < 1e-4, "{key}: ECE {t} vs {o}");
-        for (a, b) in t["bins"].as_array().unwrap().iter().zip(o["bins"].as_array().unwrap()) {
-            let gap = (a["mean_probability"].as_f64().unwrap() - b["mean_probability"].as_f64().unwrap()).abs();
-            assert!(gap < 1e-4, "{key}: bins {a} vs {b}");
+    let unet5 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model/unet5.onnx");
+    for model in ["builtin", unet5.to_str().unwrap()] {
+        let (out, tract) = eval(&dir, "tract", &["--model", model]);
+        assert!(out.status.success(), "{}", text(&out));
+        assert!(text(&out).contains("tract"), "the backend is logged: {}", text(&out));
+        let (out, ort) = eval(&dir, "onnxruntime", &["--model", model]);
+        assert!(out.status.success(), "ONNX Runtime must be installed (scripts/test.sh installs it): {}", text(&out));
+        let (tract, ort) = (tract.unwrap(), ort.unwrap());
+        assert!(ort["backend"].as_str().unwrap().contains("ONNX Runtime"), "{ort}");
+        assert_eq!(tract["windows"], 6);
+        assert_eq!(
+            tract["prediction_checksum"], ort["prediction_checksum"],
+            "{model}: argmax differs: {tract} vs {ort}"
+        );
+        assert_eq!(tract["whole_window"], ort["whole_window"]);
+        // the model predicts walls in what it has not seen
+        assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
+        // and both engines give it the same probabilities: the same calibration
+        for key in ["wall_unknown_cells", "top_class_unknown_cells"] {
+            let (t, o) = (&tract["calibration"][key], &ort["calibration"][key]);
+            assert!(o["cells"].as_u64().unwrap() > 0 && t["cells"] == o["cells"], "{key}: {t} vs {o}");
+            let gap = (t["ece"].as_f64().unwrap() - o["ece"].as_f64().unwrap()).abs();
+            assert!(gap < 1e-4, "{model} {key}: ECE {t} vs {o}");
+            for (a, b) in t["bins"].as_array().unwrap().iter().zip(o["bins"].as_array().unwrap()) {
+                let gap = (a["mean_probability"].as_f64().unwrap() - b["mean_probability"].as_f64().unwrap()).abs();
+                assert!(gap < 1e-4, "{model} {key}: bins {a} vs {b}");
+            }
         }
     }
 }
@@ -127,7 +133,9 @@ fn the_committed_models_probabilities_sum_to_one_and_give_the_prediction() {
     use p2x_core::predict::Predicted;
     let x = tiny_windows_on_onnxruntime("probabilities");
     let cells = 128 * 128;
-    for (file, agreement) in [("fpunet.onnx", 1.0), ("fpunet.int8.onnx", 0.999), ("unet.onnx", 1.0)] {
+    for (file, agreement) in
+        [("fpunet.onnx", 1.0), ("fpunet.int8.onnx", 0.999), ("unet.onnx", 1.0), ("unet5.onnx", 1.0)]
+    {
         let bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model").join(file)).unwrap();
         let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, file, 128, 1).unwrap();
         let Predicted { codes, probabilities } = one.predict_probabilities(&x.data, x.n).unwrap();
