@@ -4,7 +4,7 @@ class axis of `logits`, as a second output `probabilities` (N×3×S×S,
 argmax, and everything planned on it, stays the same). New exports
 (`export.py`) have the output already; this brings the files trained before.
 
-    python model/probabilities.py model/fpunet.onnx model/fpunet.int8.onnx model/unet.onnx
+    python model/probabilities.py model/unet5.onnx model/unet5.int8.onnx model/fpunet.onnx model/unet.onnx
 
 Then checks each file in ONNX Runtime: the probabilities sum to 1 per cell
 and their argmax is the logits'.

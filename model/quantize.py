@@ -1,6 +1,6 @@
 """int8 quantisation of an exported FPUNet, and what it costs and wins.
 
-    python model/quantize.py --model model/fpunet.onnx --data DIR --out model/fpunet.int8.onnx [--json OUT]
+    python model/quantize.py --model model/unet5.onnx --data DIR --out model/unet5.int8.onnx [--json OUT]
 
 Static quantisation with ONNX Runtime's tools (QDQ format, per-channel int8
 weights, uint8 activations calibrated on `--calibration` windows of the

@@ -1,4 +1,4 @@
-//! The FPUNet model and inference backend of `p2`, `prebased`, `predict`,
+//! The floor-plan model and inference backend of `p2`, `prebased`, `predict`,
 //! `predict-eval` and `bench-predict`: which file, which backend, found how.
 
 use std::path::PathBuf;
@@ -9,15 +9,17 @@ use p2x_core::explore::registry::{PredictorFactory, PredictorSource};
 use p2x_core::predict::{PredictError, Predictor, WINDOW_CELLS};
 use p2x_onnx::{init_backend, onnxruntime_candidates, Backend, BackendRequest, OnnxPredictor, SessionPool};
 
-/// The committed FPUNet model (`model/fpunet.onnx`), built into the binary
-/// so the main job runs anywhere.
-pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../model/fpunet.onnx");
+/// The committed floor-plan model (`model/unet5.onnx`, a six-level UNet
+/// that replaced FPUNet as the built-in model: better wall F1 and shorter
+/// `p2-tour` paths on kth's test split, 3.5 × faster), built into the
+/// binary so the main job runs anywhere.
+pub const BUILTIN_MODEL: &[u8] = include_bytes!("../../model/unet5.onnx");
 
 /// Name of the built-in model in logs and on the command line.
 pub const BUILTIN_NAME: &str = "builtin";
 
 /// The committed model quantised to int8 (`model/quantize.py`).
-pub const BUILTIN_INT8_MODEL: &[u8] = include_bytes!("../../model/fpunet.int8.onnx");
+pub const BUILTIN_INT8_MODEL: &[u8] = include_bytes!("../../model/unet5.int8.onnx");
 
 /// `--model` value of the int8 built-in model.
 pub const BUILTIN_INT8_NAME: &str = "builtin-int8";
@@ -28,9 +30,10 @@ pub const GROUND_TRUTH_NAME: &str = "ground-truth";
 /// Model and backend arguments.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ModelArgs {
-    /// FPUNet ONNX model (N×3×128×128 one-hot in, logits out); `builtin` is
-    /// the committed model/fpunet.onnx, `builtin-int8` its int8
-    /// quantisation (model/fpunet.int8.onnx); `ground-truth` fills every window
+    /// Floor-plan ONNX model (N×3×128×128 one-hot in, logits out); `builtin` is
+    /// the committed model/unet5.onnx, `builtin-int8` its int8
+    /// quantisation (model/unet5.int8.onnx), model/fpunet.onnx the paper's
+    /// FPUNet; `ground-truth` fills every window
     /// with the simulated world's true cells (evaluation only, `bench`).
     #[arg(long, default_value = BUILTIN_NAME)]
     pub model: String,
@@ -96,10 +99,10 @@ impl ModelArgs {
     /// The model's bytes and its name.
     fn model_bytes(&self) -> Result<(Arc<Vec<u8>>, String)> {
         if self.model == BUILTIN_NAME {
-            return Ok((Arc::new(BUILTIN_MODEL.to_vec()), "builtin model/fpunet.onnx".into()));
+            return Ok((Arc::new(BUILTIN_MODEL.to_vec()), "builtin model/unet5.onnx".into()));
         }
         if self.model == BUILTIN_INT8_NAME {
-            return Ok((Arc::new(BUILTIN_INT8_MODEL.to_vec()), "builtin-int8 model/fpunet.int8.onnx".into()));
+            return Ok((Arc::new(BUILTIN_INT8_MODEL.to_vec()), "builtin-int8 model/unet5.int8.onnx".into()));
         }
         let bytes = std::fs::read(&self.model).with_context(|| format!("reading the model {}", self.model))?;
         Ok((Arc::new(bytes), self.model.clone()))
@@ -141,7 +144,7 @@ impl ModelArgs {
     pub fn factory(&self, runs: usize) -> Result<PredictorFactory> {
         let probe = self.load()?;
         let (sessions, threads) = (self.sessions(runs), self.inference_threads);
-        tracing::info!("FPUNet: {}, {sessions} session(s) of {threads} thread(s)", probe.describe());
+        tracing::info!("floor-plan model: {}, {sessions} session(s) of {threads} thread(s)", probe.describe());
         let (bytes, name) = self.model_bytes()?;
         Ok(Arc::new(move || build(&bytes, &name, sessions, threads)))
     }

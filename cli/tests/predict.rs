@@ -134,7 +134,7 @@ fn the_committed_models_probabilities_sum_to_one_and_give_the_prediction() {
     let x = tiny_windows_on_onnxruntime("probabilities");
     let cells = 128 * 128;
     for (file, agreement) in
-        [("fpunet.onnx", 1.0), ("fpunet.int8.onnx", 0.999), ("unet.onnx", 1.0), ("unet5.onnx", 1.0)]
+        [("fpunet.onnx", 1.0), ("unet5.int8.onnx", 0.999), ("unet.onnx", 1.0), ("unet5.onnx", 1.0)]
     {
         let bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model").join(file)).unwrap();
         let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, file, 128, 1).unwrap();
@@ -198,7 +198,7 @@ fn the_int8_model_agrees_with_the_float_model() {
     let x = tiny_windows_on_onnxruntime("int8");
     let model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model");
     let mut codes = Vec::new();
-    for file in ["fpunet.onnx", "fpunet.int8.onnx"] {
+    for file in ["unet5.onnx", "unet5.int8.onnx"] {
         let mut net = p2x_onnx::OnnxPredictor::from_file(&model.join(file), 128, 1).unwrap();
         let logits = net.logits(&x.data, x.n).unwrap();
         codes.push(p2x_onnx::argmax_codes(&logits, x.n, 128 * 128));
@@ -214,7 +214,7 @@ fn the_int8_model_agrees_with_the_float_model() {
     );
     // and it really is the smaller model: at most two thirds of the float file
     let bytes = |f: &str| std::fs::metadata(model.join(f)).unwrap().len();
-    assert!(bytes("fpunet.int8.onnx") * 3 < bytes("fpunet.onnx") * 2, "int8 file is not smaller");
+    assert!(bytes("unet5.int8.onnx") * 3 < bytes("unet5.onnx") * 2, "int8 file is not smaller");
 }
 
 #[test]
@@ -259,7 +259,7 @@ fn p2_and_prebased_explore_a_dev_scene_on_predictions() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", text(&out));
-    assert!(text(&out).contains("FPUNet: builtin model/fpunet.onnx on"), "{}", text(&out));
+    assert!(text(&out).contains("floor-plan model: builtin model/unet5.onnx on"), "{}", text(&out));
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     for r in doc["runs"].as_array().unwrap() {
         assert_eq!(r["outcome"], "complete", "{r}");
@@ -301,7 +301,7 @@ fn the_main_job_runs_p2_across_processes() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", text(&out));
-    assert!(text(&out).contains("FPUNet: builtin model/fpunet.onnx on"), "{}", text(&out));
+    assert!(text(&out).contains("floor-plan model: builtin model/unet5.onnx on"), "{}", text(&out));
     assert!(text(&out).contains("coverage         100.00 %"), "{}", text(&out));
     // one prediction per planning pass for both robots, on one session
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
