@@ -133,8 +133,7 @@ fn the_committed_models_probabilities_sum_to_one_and_give_the_prediction() {
     use p2x_core::predict::Predicted;
     let x = tiny_windows_on_onnxruntime("probabilities");
     let cells = 128 * 128;
-    for (file, agreement) in
-        [("fpunet.onnx", 1.0), ("unet5.int8.onnx", 0.999), ("unet.onnx", 1.0), ("unet5.onnx", 1.0)]
+    for (file, agreement) in [("fpunet.onnx", 1.0), ("unet5.int8.onnx", 0.999), ("unet.onnx", 1.0), ("unet5.onnx", 1.0)]
     {
         let bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model").join(file)).unwrap();
         let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, file, 128, 1).unwrap();
