@@ -1,13 +1,16 @@
-//! Room-level fleet allocation: the rooms with frontiers are divided among
-//! the robots so that the longest robot tour over the room graph is short
-//! (min-makespan), each tour an open path from the robot's own room.
+//! Fleet allocation: the rooms with frontiers ([`allocate_rooms`]), or the
+//! frontier clusters ([`split_clusters`]), divided among the robots so that
+//! the longest robot tour is short (min-makespan), each tour an open path
+//! from where the robot will be; or, for clusters, each to the robot
+//! nearest to it ([`SplitRule::Nearest`]).
 //!
 //! The multi-robot tour is solved as one asymmetric open path with a dummy
-//! depot per robot (RACER-style): from a depot to a room costs the robot's
-//! room-graph distance to it, from a room back to any depot costs nothing
+//! depot per robot (RACER-style, [`split_open_tours`]): from a depot to a
+//! target costs the robot's distance to it (room-graph distance for rooms,
+//! path cost for clusters), from a target back to any depot costs nothing
 //! (a robot's tour ends there and the next robot's begins), depot to depot
-//! nothing (a robot with no rooms). The project's own solver gives the
-//! min-sum split; a local search then moves single rooms from the longest
+//! nothing (a robot with no targets). The project's own solver gives the
+//! min-sum split; a local search then moves single targets from the longest
 //! tour to wherever they shorten it, while (makespan, total) decreases.
 
 use petgraph::algo::dijkstra;
