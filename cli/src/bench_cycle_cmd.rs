@@ -237,11 +237,97 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         );
     }
     let world = floor(args)?;
+    let starts = starts(args, &world, kind, engine)?;
     let (report, stages, totals) = match engine {
-        CycleEngine::Coordinator => coordinator::run(args, &world, kind, options)?,
-        CycleEngine::Scripted => scripted(args, &world, kind, options)?,
+        CycleEngine::Coordinator => coordinator::run(args, &world, &starts, kind, options)?,
+        CycleEngine::Scripted => scripted(args, &world, &starts, kind, options)?,
     };
     emit(args, &report, &stages, &totals)
+}
+
+/// The robots' starts (neighbouring cells of a seeded start), announced
+/// with the floor; an error when the floor has too few free cells.
+fn starts(args: &BenchCycleArgs, world: &World, kind: StrategyKind, engine: CycleEngine) -> Result<Vec<CellPos>> {
+    let truth = &world.grid;
+    let res = truth.resolution_m();
+    let start = random_start(world, args.seed).context("the floor has no free cell")?;
+    let starts = spread_starts(truth, start, args.robots as usize);
+    if starts.len() < args.robots as usize {
+        bail!("only {} free cells around the start for {} robots", starts.len(), args.robots);
+    }
+    eprintln!(
+        "bench-cycle: {} ({}×{} cells, {:.0} m² free), {} robots, strategy {}, {} engine",
+        world.name,
+        truth.width(),
+        truth.height(),
+        truth.count(Cell::Free) as f64 * res * res,
+        args.robots,
+        kind.label(),
+        engine.name()
+    );
+    Ok(starts)
+}
+
+impl CycleEngine {
+    /// Its name on the command line and in the report.
+    fn name(self) -> &'static str {
+        match self {
+            Self::Coordinator => "coordinator",
+            Self::Scripted => "scripted",
+        }
+    }
+}
+
+/// What a run counted, beside its stage times.
+pub(crate) struct RunCounts {
+    /// Cycles run.
+    pub cycles: usize,
+    /// Robot decisions.
+    pub decisions: usize,
+    /// Tiles merged.
+    pub tiles_merged: usize,
+    /// Whether every robot was done before the last cycle.
+    pub explored: bool,
+    /// Cells known on the merged map at the end.
+    pub known_cells: usize,
+    /// Prediction windows used, and how many ran through the model.
+    pub prediction_windows: (u64, u64),
+}
+
+impl CycleReport {
+    /// The report of a run of `engine` on `world`: its counts, and the
+    /// statistics of its stages' samples and of its cycle times.
+    pub(crate) fn of(
+        args: &BenchCycleArgs,
+        world: &World,
+        kind: StrategyKind,
+        engine: CycleEngine,
+        counts: RunCounts,
+        samples: &StageSamples,
+        cycles_ms: &[f64],
+    ) -> Self {
+        let truth = &world.grid;
+        let res = truth.resolution_m();
+        Self {
+            floor: world.name.clone(),
+            width_cells: truth.width(),
+            height_cells: truth.height(),
+            resolution_m: res,
+            area_m2: truth.width() as f64 * truth.height() as f64 * res * res,
+            robots: args.robots,
+            strategy: kind.label().into(),
+            engine: engine.name().into(),
+            cycles: counts.cycles,
+            decisions: counts.decisions,
+            tiles_merged: counts.tiles_merged,
+            explored: counts.explored,
+            known_m2: counts.known_cells as f64 * res * res,
+            prediction_windows: counts.prediction_windows.0,
+            inferred_windows: counts.prediction_windows.1,
+            stages: samples.iter().map(|(s, v)| stats(s, v)).collect(),
+            cycle: stats("cycle", cycles_ms),
+        }
+    }
 }
 
 /// Stage names with their samples (ms), in order.
@@ -251,6 +337,7 @@ pub(crate) type StageSamples = Vec<(String, Vec<f64>)>;
 fn scripted(
     args: &BenchCycleArgs,
     world: &World,
+    starts: &[CellPos],
     kind: StrategyKind,
     options: StrategyOptions,
 ) -> Result<(CycleReport, StageSamples, Vec<f64>)> {
@@ -258,25 +345,11 @@ fn scripted(
     let truth = &world.grid;
     let (options, mut prediction) = options.for_fleet(Some(truth))?;
     let res = truth.resolution_m();
-    let start = random_start(world, args.seed).context("the floor has no free cell")?;
-    let starts = spread_starts(truth, start, args.robots as usize);
-    if starts.len() < args.robots as usize {
-        bail!("only {} free cells around the start for {} robots", starts.len(), args.robots);
-    }
-    eprintln!(
-        "bench-cycle: {} ({}×{} cells, {:.0} m² free), {} robots, strategy {}",
-        world.name,
-        truth.width(),
-        truth.height(),
-        truth.count(Cell::Free) as f64 * res * res,
-        args.robots,
-        kind.label()
-    );
     let lidar = Lidar::new(LidarConfig::default(), res);
     let scan_radius = (LidarConfig::default().range_m / res).ceil() as u32 + 1;
     let frame = frame_of(truth);
     let mut robots = Vec::new();
-    for &at in &starts {
+    for &at in starts {
         let strategy = kind.make(&options, Some(truth))?.context("strategy has no fleet mode")?;
         let mut local = blank_like(truth);
         lidar.scan(truth, &mut local, at);
@@ -443,26 +516,16 @@ fn scripted(
             break;
         }
     }
-    let report = CycleReport {
-        floor: world.name.clone(),
-        width_cells: truth.width(),
-        height_cells: truth.height(),
-        resolution_m: res,
-        area_m2: truth.width() as f64 * truth.height() as f64 * res * res,
-        robots: args.robots,
-        strategy: kind.label().into(),
-        engine: "scripted".into(),
+    let counts = RunCounts {
         cycles: totals.len(),
         decisions,
         tiles_merged,
         explored,
-        known_m2: (merged.len() - merged.count(Cell::Unknown)) as f64 * res * res,
-        prediction_windows: prediction.as_ref().map_or(0, |p| p.windows),
-        inferred_windows: prediction.as_ref().map_or(0, |p| p.inferred),
-        stages: STAGES.iter().zip(&times).map(|(s, t)| stats(s, t)).collect(),
-        cycle: stats("cycle", &totals),
+        known_cells: merged.len() - merged.count(Cell::Unknown),
+        prediction_windows: prediction.as_ref().map_or((0, 0), |p| (p.windows, p.inferred)),
     };
-    let stages = STAGES.iter().map(|s| s.to_string()).zip(times).collect();
+    let stages: StageSamples = STAGES.iter().map(|s| s.to_string()).zip(times).collect();
+    let report = CycleReport::of(args, world, kind, CycleEngine::Scripted, counts, &stages, &totals);
     Ok((report, stages, totals))
 }
 

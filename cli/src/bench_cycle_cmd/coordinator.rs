@@ -11,14 +11,12 @@
 use anyhow::{Context, Result};
 use p2x_core::explore::registry::{StrategyKind, StrategyOptions};
 use p2x_core::fleet::PlanParams;
-use p2x_core::Cell;
+use p2x_core::{Cell, CellPos};
 use p2x_daemon::coord::CoordinatorConfig;
 use p2x_daemon::lockstep::{run_lockstep, Lockstep};
-use p2x_sim::bench::random_start;
-use p2x_sim::fleet::spread_starts;
 use p2x_sim::World;
 
-use super::{stats, BenchCycleArgs, CycleReport, StageSamples};
+use super::{BenchCycleArgs, CycleEngine, CycleReport, RunCounts, StageSamples};
 
 /// Fake time per move (s): 0.2 m cells at 4 m/s, as `p2x fleet-bench`.
 const TICK_S: f64 = 0.05;
@@ -31,25 +29,11 @@ const CYCLE_STAGES: [&str; 5] = ["merge", "frontiers", "segmentation", "goal-che
 pub(super) fn run(
     args: &BenchCycleArgs,
     world: &World,
+    starts: &[CellPos],
     kind: StrategyKind,
     options: StrategyOptions,
 ) -> Result<(CycleReport, StageSamples, Vec<f64>)> {
     let truth = &world.grid;
-    let res = truth.resolution_m();
-    let start = random_start(world, args.seed).context("the floor has no free cell")?;
-    let starts = spread_starts(truth, start, args.robots as usize);
-    if starts.len() < args.robots as usize {
-        anyhow::bail!("only {} free cells around the start for {} robots", starts.len(), args.robots);
-    }
-    eprintln!(
-        "bench-cycle: {} ({}×{} cells, {:.0} m² free), {} robots, strategy {}, the daemon's coordinator on a fake clock",
-        world.name,
-        truth.width(),
-        truth.height(),
-        truth.count(Cell::Free) as f64 * res * res,
-        args.robots,
-        kind.label()
-    );
     let cycle_every_s = f64::from(args.steps_per_cycle) * TICK_S;
     let config = CoordinatorConfig {
         strategy: kind,
@@ -60,33 +44,22 @@ pub(super) fn run(
         ..CoordinatorConfig::default()
     };
     let clock = Lockstep { tick_s: TICK_S, max_time_s: f64::from(args.cycles) * cycle_every_s };
-    let r = run_lockstep(truth, &starts, config, clock).context("the lockstep mission")?;
+    let r = run_lockstep(truth, starts, config, clock).context("the lockstep mission")?;
     let report = r.report;
     let mut samples: StageSamples =
         CYCLE_STAGES.iter().map(|&s| (s.to_string(), report.stage_ms.get(s).cloned().unwrap_or_default())).collect();
     samples.push(("pass".into(), report.pass_ms.clone()));
     samples.push(("prediction".into(), report.pass_prediction_ms.clone()));
     samples.push(("decision".into(), report.decision_ms.clone()));
-    let known = report.merged.as_ref().map_or(0, |m| m.len() - m.count(Cell::Unknown));
-    let out = CycleReport {
-        floor: world.name.clone(),
-        width_cells: truth.width(),
-        height_cells: truth.height(),
-        resolution_m: res,
-        area_m2: truth.width() as f64 * truth.height() as f64 * res * res,
-        robots: args.robots,
-        strategy: kind.label().into(),
-        engine: "coordinator".into(),
+    let counts = RunCounts {
         cycles: report.cycle_ms.len(),
         decisions: report.decision_ms.len(),
         tiles_merged: report.tiles as usize,
         explored: report.finished,
-        known_m2: known as f64 * res * res,
-        prediction_windows: report.prediction_windows.0,
-        inferred_windows: report.prediction_windows.1,
-        stages: samples.iter().map(|(s, v)| stats(s, v)).collect(),
-        cycle: stats("cycle", &report.cycle_ms),
+        known_cells: report.merged.as_ref().map_or(0, |m| m.len() - m.count(Cell::Unknown)),
+        prediction_windows: report.prediction_windows,
     };
+    let out = CycleReport::of(args, world, kind, CycleEngine::Coordinator, counts, &samples, &report.cycle_ms);
     if report.finished {
         eprintln!("the floor is explored after {} cycles", out.cycles);
     }
