@@ -70,6 +70,10 @@ pub struct DatasetArgs {
     /// Seed of the split, the starts and the new clutter.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seed of the split alone (default: `--seed`): more windows for the
+    /// same split, e.g. `--seed 2 --split-seed 1` adds to `--seed 1`'s set.
+    #[arg(long)]
+    pub split_seed: Option<u64>,
     /// Window side (cells at 0.2 m).
     #[arg(long, default_value_t = 128)]
     pub window: u32,
@@ -143,7 +147,7 @@ pub fn run(args: &DatasetArgs) -> Result<()> {
         if found.len() < 3 {
             bail!("{}: need at least 3 scenes for {}, found {}", args.data.display(), source.label(), found.len());
         }
-        let parts = split_by_scene(found.len(), args.seed);
+        let parts = split_by_scene(found.len(), args.split_seed.unwrap_or(args.seed));
         for (scene, part) in found.into_iter().zip(parts) {
             split_names[part].push(scene.name.clone());
             split_of.push(part);
@@ -379,7 +383,7 @@ fn readme(args: &DatasetArgs, sources: &[Source]) -> String {
     let sources: Vec<&str> = sources.iter().map(|s| s.label()).collect();
     format!(
         "# FPUNet data set (p2x dataset)\n\n\
-         Made by `p2x dataset --data {} --sources {} --strategies {} --generated {} --seed {} --window {} \
+         Made by `p2x dataset --data {} --sources {} --strategies {} --generated {} --seed {}{} --window {} \
          --clutter-draws {} --per-run {}`.\n\n\
          At most `--per-run` decisions per run, evenly spread, and one per 100 m² of free floor (at least 2).\n\
          - `split.json`: scene names per split (70 / 15 / 15 by scene and source, seeded shuffle).\n\
@@ -396,6 +400,7 @@ fn readme(args: &DatasetArgs, sources: &[Source]) -> String {
         args.strategies,
         args.generated,
         args.seed,
+        args.split_seed.map(|s| format!(" --split-seed {s}")).unwrap_or_default(),
         args.window,
         args.clutter_draws,
         args.per_run,

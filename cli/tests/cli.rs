@@ -223,6 +223,21 @@ fn dataset_writes_windows_split_by_scene() {
     }
     assert_eq!(seen.len(), 4);
     assert!(total >= 4 * 2, "every run gave windows, got {total}");
+
+    // more windows for the same split: new starts and clutter, the old split
+    let more = temp("dataset-more");
+    let out = p2x()
+        .args(["dataset", "--data", data.to_str().unwrap(), "--limit", "4", "--per-run", "3", "--clutter-draws", "1"])
+        .args(["--seed", "2", "--split-seed", "1", "--out"])
+        .arg(&more)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    assert_eq!(read(&dir, "split.json"), read(&more, "split.json"));
+    assert_ne!(read(&dir, "train_x.npy"), read(&more, "train_x.npy"), "other starts and clutter");
+    let readme = String::from_utf8(read(&more, "README.md")).unwrap();
+    assert!(readme.contains("--seed 2 --split-seed 1"), "{readme}");
 }
 
 /// `p2x dataset` over every source format (P² Explore PNGs, R2V text, IPA
