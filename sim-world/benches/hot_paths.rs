@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use p2x_core::explore::{FrontierTsp, Nearest};
-use p2x_core::nav::{distance_field, COST_DIAGONAL, COST_STRAIGHT};
+use p2x_core::nav::{distance_field, distance_field_nearest, COST_DIAGONAL, COST_STRAIGHT};
 use p2x_core::plan::{Candidates, FrontierParams, Strategy};
 use p2x_core::rng::SplitMix64;
 use p2x_core::{Cell, CellPos, Grid};
@@ -105,6 +105,12 @@ fn main() {
     let bucket = time_us(20, || {
         black_box(distance_field(&truth, start, &[]));
     });
+    // a fleet's decision: its nearest of many frontier representatives, here
+    // all of them (so it settles the whole map, as the full field does)
+    let targets: Vec<usize> = (0..400).map(|_| free[rng.below(free.len() as u64) as usize]).collect();
+    let nearest = time_us(20, || {
+        black_box(distance_field_nearest(&truth, start, &targets, targets.len()));
+    });
     let heap = time_us(20, || {
         black_box(heap_dijkstra(&truth, start));
     });
@@ -125,6 +131,7 @@ fn main() {
     row("lidar scan (360 rays, 12 m)", scan, baseline_pass, "pass");
     row("baseline: binary-heap Dijkstra, full map", heap, baseline_pass, "pass");
     row("bucket-queue Dijkstra field, full map", bucket, heap, "heap Dijkstra");
+    row("field to the nearest 400 of 400 targets", nearest, bucket, "bucket field");
     row("frontiers + clusters + robot field", prepare, baseline_pass, "pass");
     row("tsp decision (costs + open tour)", tsp, baseline_pass, "pass");
 }

@@ -60,9 +60,8 @@ fn for_each_step(cells: &[Cell], width: usize, height: usize, i: usize, mut f: i
     }
 }
 
-/// A monotone bucket queue (Dial's algorithm): step costs are at most
-/// [`COST_DIAGONAL`], so a ring of `COST_DIAGONAL + 1` buckets holds every
-/// pending distance. Push and pop are O(1).
+/// A monotone bucket queue (Dial's algorithm): step costs are at most [`COST_DIAGONAL`], so a
+/// ring of `COST_DIAGONAL + 1` buckets holds every pending distance. Push and pop are O(1).
 #[derive(Debug)]
 pub(crate) struct BucketQueue {
     buckets: Vec<Vec<u32>>,
@@ -199,28 +198,29 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
     })
 }
 
-/// Dijkstra from `source` until the nearest `n` of `targets` are settled,
-/// and every cell as near as the last of them (ties included); that cost is
-/// returned with the field. Every cell the field gives a cost at most that
-/// high is settled (its cost exact, its path by [`DistanceField::path_to`]
-/// the one the whole field gives); farther cells hold upper bounds or
-/// [`UNREACHABLE`]. With fewer than `n` reachable targets it is the whole
-/// field and the cost is [`UNREACHABLE`].
+/// Dijkstra from `source` until the nearest `n` of `targets` are settled, and every cell as
+/// near as the last of them (ties included); that cost is returned with the field. Every cell
+/// the field gives a cost at most that high is settled (its cost exact, its path by
+/// [`DistanceField::path_to`] the one the whole field gives); farther cells hold upper bounds
+/// or [`UNREACHABLE`]. With fewer than `n` reachable targets it is the whole field and the cost
+/// is [`UNREACHABLE`].
 pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n: usize) -> (DistanceField, u32) {
     if n == 0 {
         return (DistanceField::unreached(grid.len(), source, grid.width() as usize), 0);
     }
-    // the targets sorted, each counted once: a binary search per settled
-    // cell instead of a map-sized flag array to fill and clear
-    let mut targets: Vec<usize> = targets.to_vec();
-    targets.sort_unstable();
-    targets.dedup();
+    // a bit per cell: a binary search per settled cell tripled the search
+    let mut is_target = vec![0u64; grid.len().div_ceil(64)];
+    for &t in targets {
+        if let Some(word) = is_target.get_mut(t / 64) {
+            *word |= 1 << (t % 64);
+        }
+    }
     let (mut found, mut bound) = (0, UNREACHABLE);
     let field = settle_from(grid, source, |i, d| {
         if d > bound {
             return false;
         }
-        if targets.binary_search(&i).is_ok() {
+        if is_target[i / 64] & (1 << (i % 64)) != 0 {
             found += 1;
             if found == n {
                 bound = d;
