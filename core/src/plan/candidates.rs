@@ -202,7 +202,12 @@ impl<'a> Candidates<'a> {
             reachable.push(if far.is_empty() { c } else { FrontierCluster::from_cells(map, near) });
         }
         let reps: Vec<usize> = reachable.iter().map(|c| map.index(c.representative)).collect();
-        let (field, bound) = distance_field_nearest(map, robot, &reps, nearest);
+        // every one of them is reachable: with fewer than `nearest` the
+        // search ends at the last, not after the whole component
+        let mut distinct = reps.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        let (field, bound) = distance_field_nearest(map, robot, &reps, nearest.min(distinct.len()));
         let mut clusters = Vec::with_capacity(nearest);
         let mut robot_cost = Vec::with_capacity(nearest);
         for (c, rep) in reachable.into_iter().zip(reps) {
