@@ -5,7 +5,10 @@
 //! Costs are integers in [`COST_STRAIGHT`] units per cell side so that path
 //! extraction is exact; [`cost_to_m`] converts them to metres.
 
+mod nearest;
 pub mod paircost;
+
+pub use nearest::distance_field_nearest;
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -196,39 +199,6 @@ pub fn distance_field_within(grid: &Grid, source: CellPos, stop_after: &[usize],
         }
         true
     })
-}
-
-/// Dijkstra from `source` until the nearest `n` of `targets` are settled, and every cell as
-/// near as the last of them (ties included); that cost is returned with the field. Every cell
-/// the field gives a cost at most that high is settled (its cost exact, its path by
-/// [`DistanceField::path_to`] the one the whole field gives); farther cells hold upper bounds
-/// or [`UNREACHABLE`]. With fewer than `n` reachable targets it is the whole field and the cost
-/// is [`UNREACHABLE`].
-pub fn distance_field_nearest(grid: &Grid, source: CellPos, targets: &[usize], n: usize) -> (DistanceField, u32) {
-    if n == 0 {
-        return (DistanceField::unreached(grid.len(), source, grid.width() as usize), 0);
-    }
-    // a bit per cell: a binary search per settled cell tripled the search
-    let mut is_target = vec![0u64; grid.len().div_ceil(64)];
-    for &t in targets {
-        if let Some(word) = is_target.get_mut(t / 64) {
-            *word |= 1 << (t % 64);
-        }
-    }
-    let (mut found, mut bound) = (0, UNREACHABLE);
-    let field = settle_from(grid, source, |i, d| {
-        if d > bound {
-            return false;
-        }
-        if is_target[i / 64] & (1 << (i % 64)) != 0 {
-            found += 1;
-            if found == n {
-                bound = d;
-            }
-        }
-        true
-    });
-    (field, bound)
 }
 
 /// Dijkstra from `source` over free cells (a bucket queue): `settled(i, d)`
