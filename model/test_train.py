@@ -9,7 +9,9 @@ continued with `--resume`. The final weights must be identical, and the
 resumed run must count every step once. Then packs the windows
 (`pack.py`) and runs `train.sh --device cpu` on the packed folder for a few
 seconds, fine-tuning from the first run's weights: its ONNX file and
-metrics must come out. Needs PyTorch (the training venv).
+metrics must come out. Last, `--more-train` adds a second set's training
+windows when its `split.json` is the same, and refuses it otherwise.
+Needs PyTorch (the training venv).
 """
 
 from __future__ import annotations
@@ -81,6 +83,19 @@ def main() -> None:
         assert metrics["device"] == "cpu" and metrics["onnx_argmax_agreement"] > 0.99, metrics
         assert (out / "fpunet.onnx").stat().st_size > 0
         print("ok: train.sh trained from the packed set and exported fpunet.onnx")
+        # more windows of the same split join the training split; another split is refused
+        (data / "split.json").write_text(json.dumps({"train": ["a"], "val": ["b"], "test": ["c"]}))
+        more = root / "more"
+        more.mkdir()
+        synthetic(more, 16, "train", rng)
+        (more / "split.json").write_text((data / "split.json").read_text())
+        joined = train(data, root / "joined", "--epochs", "1", "--more-train", str(more))
+        assert "train 40, val 8, test 8 windows" in joined, joined
+        (more / "split.json").write_text(json.dumps({"train": ["b"], "val": ["a"], "test": ["c"]}))
+        cmd = [sys.executable, str(HERE / "train.py"), "--data", str(data), "--out", str(root / "refused"), "--more-train", str(more)]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert done.returncode != 0 and "split.json differs" in done.stderr + done.stdout, done.stdout + done.stderr
+        print("ok: --more-train adds the train split of a set with the same split, and refuses another")
 
 
 if __name__ == "__main__":

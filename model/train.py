@@ -105,7 +105,8 @@ def save_atomic(state: dict, path: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, required=True, help="a `p2x dataset` directory")
+    ap.add_argument("--data", type=Path, required=True, help="a `p2x dataset` directory (its val and test splits are the ones scored)")
+    ap.add_argument("--more-train", type=Path, nargs="*", default=[], help="more `p2x dataset` directories whose train split is added (`p2x dataset --seed 2 --split-seed 1`: the same scenes)")
     ap.add_argument("--arch", choices=["fpunet", "unet"], default="fpunet")
     ap.add_argument("--width", type=int, default=8, help="channels of the first level")
     ap.add_argument("--depth", type=int, default=4, help="levels (fpunet) or poolings (unet): the reach of the network")
@@ -133,6 +134,11 @@ def main() -> None:
     gen = torch.Generator().manual_seed(args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     train_x, train_y = load_split(args.data, "train")
+    for more in args.more_train:
+        if json.loads((more / "split.json").read_text()) != json.loads((args.data / "split.json").read_text()):
+            raise SystemExit(f"{more}: split.json differs from {args.data}'s (make it with --split-seed)")
+        mx, my = load_split(more, "train")
+        train_x, train_y = torch.cat([train_x, mx]), torch.cat([train_y, my])
     val_x, val_y = load_split(args.data, "val")
     test_x, test_y = load_split(args.data, "test")
     if args.max_train and len(train_x) > args.max_train:
