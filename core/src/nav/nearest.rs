@@ -51,8 +51,8 @@ mod tests {
 
     proptest::proptest! {
         /// The nearest `n` targets and every target as near get the whole
-        /// field's costs and paths, the cost returned is the `n`-th smallest, and no farther
-        /// target is given a cost that high.
+        /// field's costs and paths, the cost returned is the `n`-th
+        /// smallest, and no farther target is given a cost that high.
         #[test]
         fn the_nearest_targets_have_the_whole_field_s_costs_and_paths(
             seed in 0u64..100_000, w in 2u32..40, h in 2u32..40, targets in 0usize..60, n in 1usize..6,
