@@ -195,15 +195,30 @@ fn deploy_zenoh_configs_parse() {
 /// split by scene with no scene in two parts.
 #[test]
 fn dataset_writes_windows_split_by_scene() {
-    let dir = temp("dataset");
     let data = repo().join("../shared/data/p2explore_kth");
-    let out = p2x()
-        .args(["dataset", "--data", data.to_str().unwrap(), "--limit", "4", "--per-run", "3", "--clutter-draws", "1"])
-        .arg("--out")
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // a small data set into `dir`, with `extra` arguments
+    let dataset = |dir: &std::path::Path, extra: &[&str]| {
+        let out = p2x()
+            .args([
+                "dataset",
+                "--data",
+                data.to_str().unwrap(),
+                "--limit",
+                "4",
+                "--per-run",
+                "3",
+                "--clutter-draws",
+                "1",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    };
+    let dir = temp("dataset");
+    dataset(&dir, &[]);
     let split: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("split.json")).unwrap()).unwrap();
     let mut seen = std::collections::BTreeSet::new();
@@ -226,13 +241,7 @@ fn dataset_writes_windows_split_by_scene() {
 
     // more windows for the same split: new starts and clutter, the old split
     let more = temp("dataset-more");
-    let out = p2x()
-        .args(["dataset", "--data", data.to_str().unwrap(), "--limit", "4", "--per-run", "3", "--clutter-draws", "1"])
-        .args(["--seed", "2", "--split-seed", "1", "--out"])
-        .arg(&more)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    dataset(&more, &["--seed", "2", "--split-seed", "1"]);
     let read = |d: &std::path::Path, f: &str| std::fs::read(d.join(f)).unwrap();
     assert_eq!(read(&dir, "split.json"), read(&more, "split.json"));
     assert_ne!(read(&dir, "train_x.npy"), read(&more, "train_x.npy"), "other starts and clutter");
