@@ -93,8 +93,9 @@ fn eval(dir: &Path, backend: &str, extra: &[&str]) -> (Output, Option<serde_json
 fn the_models_give_the_same_argmax_and_probabilities_under_both_backends() {
     let dir = temp("backends");
     tiny_dataset(&dir);
-    let unet5 = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model/unet5.onnx");
-    for model in ["builtin", unet5.to_str().unwrap()] {
+    // the built-in model (model/unet5.onnx) and the paper's FPUNet
+    let fpunet = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model/fpunet.onnx");
+    for model in ["builtin", fpunet.to_str().unwrap()] {
         let (out, tract) = eval(&dir, "tract", &["--model", model]);
         assert!(out.status.success(), "{}", text(&out));
         assert!(text(&out).contains("tract"), "the backend is logged: {}", text(&out));
