@@ -95,7 +95,10 @@ def main() -> None:
         cmd = [sys.executable, str(HERE / "train.py"), "--data", str(data), "--out", str(root / "refused"), "--more-train", str(more)]
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         assert done.returncode != 0 and "split.json differs" in done.stderr + done.stdout, done.stdout + done.stderr
-        print("ok: --more-train adds the train split of a set with the same split, and refuses another")
+        cmd[-1] = str(root / "nowhere")
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert done.returncode != 0 and "no split.json" in done.stderr + done.stdout, done.stdout + done.stderr
+        print("ok: --more-train adds the train split of a set with the same split, and refuses another or none")
 
 
 if __name__ == "__main__":

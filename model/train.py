@@ -135,6 +135,9 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     train_x, train_y = load_split(args.data, "train")
     for more in args.more_train:
+        for d in (args.data, more):
+            if not (d / "split.json").is_file():
+                raise SystemExit(f"{d}: no split.json (--more-train needs `p2x dataset` directories)")
         if json.loads((more / "split.json").read_text()) != json.loads((args.data / "split.json").read_text()):
             raise SystemExit(f"{more}: split.json differs from {args.data}'s (make it with --split-seed)")
         mx, my = load_split(more, "train")
