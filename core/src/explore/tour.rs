@@ -27,12 +27,8 @@
 //! FPUNet's argmax, gives the cluster alone). It falls back to the plain
 //! frontier tour when the prediction gives it nothing to cover.
 //!
-//! Two other ways of touring with the prediction were measured on the 119
-//! dev scenes and dropped because even with the ground truth as predictor
-//! they were no shorter than `tsp` (docs/tried.md): the paper's room order
-//! followed by a tour of the first room's clusters (1.24 × `tsp`), and the
-//! frontier tour with the predicted hidden depth behind each cluster as a
-//! service cost (1.01 × `tsp`).
+//! Other ways of touring with the prediction, measured and dropped, are in
+//! docs/tried.md.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -43,6 +39,7 @@ use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
 use crate::nav::{distance_field, octile, pairwise_costs_within, COST_STRAIGHT, UNREACHABLE};
 use crate::plan::{Candidates, Choice, Strategy, Viewpoint};
 use crate::predict::{Prediction, Predictor};
+use crate::tsp::closure::chain_known;
 use crate::tsp::warm::{solve_open_path_from, warm_order};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
@@ -90,8 +87,8 @@ pub struct TourParams {
     /// decided again when that cluster clears) only when walls are trusted.
     pub plans_only_when_trusted: bool,
     /// Tour path costs are exact between viewpoints up to this far apart
-    /// (m, on the predicted map); further pairs are estimated (infinite:
-    /// every pair exact).
+    /// (m, on the predicted map); further pairs cost the cheapest chain of
+    /// exact ones (infinite: every pair exact).
     pub exact_cost_radius_m: f64,
     /// Tour solver (the seed is mixed with each decision's seed).
     pub solver: SolverOptions,
@@ -104,9 +101,9 @@ impl Default for TourParams {
             rays: 180,
             viewpoint_spacing_m: 2.0,
             lattice_on_observed: false,
-            min_gain_cells: 10,
+            min_gain_cells: 5,
             whole_floor: true,
-            replace_margin: 0.1,
+            replace_margin: 0.0,
             reachable_targets_only: true,
             trust_walls: false,
             min_wall_confidence: 0.95,
@@ -281,13 +278,18 @@ pub fn greedy_cover(sets: &[Vec<u32>], targets: usize, min_gain: impl Fn(usize) 
 }
 
 /// Path costs on `map` between `nodes` (node 0 the robot; returning to it
-/// is free, which makes the tour open). Exact up to `exact_cost`; a pair
-/// further apart costs its octile distance × 1.4 (at least `exact_cost`): a
-/// far pair's exact cost barely moves the first steps of the tour, and the
-/// searches stay local.
+/// is free, which makes the tour open). Exact up to `exact_cost`, so the
+/// searches stay local; a pair further apart costs the cheapest chain of
+/// those between (a real path: octile × 1.4, a guess, let far pairs look
+/// closer than they are and cost 3–7 % of the path on large floors), and
+/// one that none joins its octile distance × 1.4 (at least `exact_cost`).
 fn tour_costs(map: &Grid, nodes: &[CellPos], exact_cost: u32) -> CostMatrix {
     let n = nodes.len();
-    let pair = pairwise_costs_within(map, nodes, exact_cost);
+    let mut pair = pairwise_costs_within(map, nodes, exact_cost);
+    if exact_cost != u32::MAX {
+        // a far pair by the exact pairs between (a real path), not a guess
+        chain_known(&mut pair, n);
+    }
     CostMatrix::from_fn(n, |a, b| match (a, b) {
         (_, 0) => 0.0,
         _ if pair[a * n + b] == UNREACHABLE => {

@@ -19,6 +19,7 @@
 //! An open path from `start` is a closed tour on the same costs with every
 //! edge back into `start` set to zero.
 
+pub mod closure;
 mod exact;
 mod merge;
 pub mod tsplib;
