@@ -103,7 +103,7 @@ impl Default for TourParams {
             lattice_on_observed: false,
             min_gain_cells: 5,
             whole_floor: true,
-            replace_margin: 0.0,
+            replace_margin: 0.02,
             reachable_targets_only: true,
             trust_walls: false,
             min_wall_confidence: 0.95,
