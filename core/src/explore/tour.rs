@@ -279,10 +279,11 @@ pub fn greedy_cover(sets: &[Vec<u32>], targets: usize, min_gain: impl Fn(usize) 
 
 /// Path costs on `map` between `nodes` (node 0 the robot; returning to it
 /// is free, which makes the tour open). Exact up to `exact_cost`, so the
-/// searches stay local; a pair further apart costs the cheapest chain of
-/// those between (a real path: octile × 1.4, a guess, let far pairs look
-/// closer than they are and cost 3–7 % of the path on large floors), and
-/// one that none joins its octile distance × 1.4 (at least `exact_cost`).
+/// searches stay local. A pair further apart costs the cheapest chain of
+/// exact pairs between its ends, the cost of a real path (octile × 1.4,
+/// the guess it replaced, made far pairs look closer than they are: 3–7 %
+/// longer paths on large floors); a pair no chain joins costs its octile
+/// distance × 1.4, at least `exact_cost`.
 fn tour_costs(map: &Grid, nodes: &[CellPos], exact_cost: u32) -> CostMatrix {
     let n = nodes.len();
     let mut pair = pairwise_costs_within(map, nodes, exact_cost);
