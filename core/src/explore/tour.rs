@@ -39,7 +39,7 @@ use crate::grid::{Cell, CellPos, Grid, NEIGHBOURS_8};
 use crate::nav::{distance_field, octile, pairwise_costs_within, COST_STRAIGHT, UNREACHABLE};
 use crate::plan::{Candidates, Choice, Strategy, Viewpoint};
 use crate::predict::{Prediction, Predictor};
-use crate::tsp::closure::chain_known;
+use crate::tsp::closure::{chain_known, UNKNOWN};
 use crate::tsp::warm::{solve_open_path_from, warm_order};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
@@ -289,6 +289,7 @@ fn tour_costs(map: &Grid, nodes: &[CellPos], exact_cost: u32) -> CostMatrix {
     let mut pair = pairwise_costs_within(map, nodes, exact_cost);
     if exact_cost != u32::MAX {
         // a far pair by the exact pairs between (a real path), not a guess
+        const { assert!(UNKNOWN == UNREACHABLE) };
         chain_known(&mut pair, n);
     }
     CostMatrix::from_fn(n, |a, b| match (a, b) {
