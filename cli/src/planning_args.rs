@@ -32,6 +32,9 @@ pub struct PlanningArgs {
     /// `makespan` (one open tour per robot, the longest as short as can be)
     /// or `nearest` (each cluster to the robot nearest to it). Each robot
     /// picks among its own clusters first, claims the fallback.
+    /// `viewpoints` (with `p2-tour`): the predicted floor's viewpoint cover
+    /// split into one least-makespan tour per robot, each robot covering
+    /// what its tour sees (other strategies: `makespan`).
     #[arg(long, value_parser = crate::planning_args::split_rule)]
     pub tour_split: Option<SplitRule>,
     /// Path-cost searches run at once by the tour strategies and the
@@ -43,7 +46,7 @@ pub struct PlanningArgs {
 
 /// A tour-split rule, checked when the arguments are parsed.
 pub fn split_rule(name: &str) -> Result<SplitRule, String> {
-    SplitRule::parse(name).ok_or_else(|| format!("unknown tour-split rule `{name}` (makespan, nearest)"))
+    SplitRule::parse(name).ok_or_else(|| format!("unknown tour-split rule `{name}` (makespan, nearest, viewpoints)"))
 }
 
 /// A strategy name, checked when the arguments are parsed.

@@ -6,6 +6,7 @@
 
 use std::collections::VecDeque;
 
+use p2x_core::explore::tour::TourParams;
 use p2x_core::fleet::allocate::SplitRule;
 use p2x_core::fleet::{plan_robot_in, PlanOutcome, PlanParams, SharedPass};
 use p2x_core::frontier::clusters::cluster_frontiers;
@@ -133,6 +134,7 @@ pub fn run_fleet(
     let mut blacklist: Vec<BlacklistDisc> = Vec::new();
     let mut ticks = 0usize;
     let mut changed = true; // a goal ended since the done robots last looked
+    let mut last_owner: Option<Vec<u8>> = None; // the last viewpoint split's shares
     let outcome = loop {
         ticks += 1;
         if ticks > step_cap {
@@ -170,7 +172,10 @@ pub fn run_fleet(
                     None => (r.at, 0.0),
                 })
                 .collect();
-            pass.split(&observed, &clusters, &starts, rule, None);
+            pass.split(&observed, &clusters, &starts, rule, None, &TourParams::default(), last_owner.as_deref());
+            if let Some(t) = pass.targets.as_ref() {
+                last_owner = Some(t.owner.clone());
+            }
         }
         let base = if pass_work { pass.context(&frontier, None) } else { PlanContext::default() };
         for k in 0..robots.len() {

@@ -5,9 +5,11 @@
 //!   (`frontier_tsp`);
 //! - on rooms: [`P2Observed`] and its [`RoomGuidance`] (`p2`);
 //! - on the predicted floor plan: [`P2`] and [`Prebased`] (`predicted`) and
-//!   the predictive tour [`P2Tour`] (`tour`).
+//!   the predictive tour [`P2Tour`] (`tour`) over its viewpoint cover
+//!   (`cover`).
 
 pub mod basic;
+pub mod cover;
 pub mod frontier_tsp;
 pub mod p2;
 pub mod predicted;

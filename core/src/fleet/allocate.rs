@@ -91,14 +91,20 @@ pub enum SplitRule {
     /// Each cluster to the robot nearest to it by path cost (a Voronoi
     /// split of the frontier), each robot's clusters nearest first.
     Nearest,
+    /// The pass's viewpoint cover of the predicted floor, split into one
+    /// least-makespan tour per robot ([`crate::fleet::viewpoints`]); with a
+    /// strategy that predicts nothing, [`SplitRule::Makespan`] of the
+    /// frontier clusters.
+    Viewpoints,
 }
 
 impl SplitRule {
-    /// The rule called `name` (`makespan`, `nearest`).
+    /// The rule called `name` (`makespan`, `nearest`, `viewpoints`).
     pub fn parse(name: &str) -> Option<Self> {
         match name {
             "makespan" => Some(Self::Makespan),
             "nearest" => Some(Self::Nearest),
+            "viewpoints" => Some(Self::Viewpoints),
             _ => None,
         }
     }
@@ -108,6 +114,7 @@ impl SplitRule {
         match self {
             Self::Makespan => "makespan",
             Self::Nearest => "nearest",
+            Self::Viewpoints => "viewpoints",
         }
     }
 }
@@ -162,7 +169,7 @@ pub fn split_clusters(
         }
     };
     let (tours, tour_m) = match rule {
-        SplitRule::Makespan => split_open_tours(m, n, &dist, solver),
+        SplitRule::Makespan | SplitRule::Viewpoints => split_open_tours(m, n, &dist, solver),
         SplitRule::Nearest => split_nearest(m, n, &dist),
     };
     let mut split = TourSplit { tour_m, ..TourSplit::default() };

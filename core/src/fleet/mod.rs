@@ -15,6 +15,7 @@
 //! the open rooms among the robots ([`Allotment`]).
 
 pub mod allocate;
+pub mod viewpoints;
 
 use crate::frontier::clusters::{cluster_frontiers, FrontierCluster};
 use crate::frontier::frontier_cells_with;
@@ -28,7 +29,8 @@ use crate::predict::Prediction;
 use crate::rooms::segment::SegmentParams;
 use crate::rooms::shared::SharedRooms;
 use crate::tsp::SolverOptions;
-use allocate::{allocate_pass, split_clusters, RoomAllocation, SplitRule, TourSplit};
+use allocate::{allocate_pass, RoomAllocation, SplitRule, TourSplit};
+use viewpoints::ViewpointSplit;
 
 /// Settings of a planning decision.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -130,6 +132,9 @@ pub struct SharedPass {
     pub allocation: Option<RoomAllocation>,
     /// The frontier clusters divided among the robots.
     pub split: Option<TourSplit>,
+    /// The viewpoint cover of `predicted` divided among the robots
+    /// ([`SplitRule::Viewpoints`]).
+    pub targets: Option<ViewpointSplit>,
 }
 
 impl SharedPass {
@@ -161,7 +166,7 @@ impl SharedPass {
             let cells: Vec<usize> = clusters.iter().flat_map(|c| c.cells.iter().copied()).collect();
             SharedRooms::build(p, segment, &cells)
         });
-        Self { predicted, predicted_walls, rooms, allocation: None, split: None }
+        Self { predicted, predicted_walls, rooms, allocation: None, split: None, targets: None }
     }
 
     /// Divide the rooms with frontiers (blacklisted cells left out) among
@@ -181,20 +186,6 @@ impl SharedPass {
             SharedRooms::build(map, segment, &open)
         });
         self.allocation = Some(allocate_pass(map, rooms, robots, solver));
-    }
-
-    /// Divide `clusters` (the pass's, blacklisted cells left out) among
-    /// robots at `starts` (a cell, and how far (m) the robot is from it)
-    /// by `rule` ([`split_clusters`]).
-    pub fn split(
-        &mut self,
-        map: &Grid,
-        clusters: &[FrontierCluster],
-        starts: &[(CellPos, f64)],
-        rule: SplitRule,
-        costs: Option<&PathCostCache>,
-    ) {
-        self.split = Some(split_clusters(map, clusters, starts, rule, costs, &SolverOptions::default()));
     }
 
     /// The context of the pass's decisions: the frontier, the path costs
@@ -218,6 +209,10 @@ impl SharedPass {
     pub fn allotment(&self, k: usize) -> Option<Allotment<'_>> {
         if let (Some(rooms), Some(allocation)) = (self.rooms.as_ref(), self.allocation.as_ref()) {
             return Some(Allotment::Rooms { room_of_cell: &rooms.seg.room, rooms: allocation.rooms.get(k)? });
+        }
+        if let Some(targets) = self.targets.as_ref() {
+            let me = u8::try_from(k).ok().filter(|&me| me != crate::plan::NO_OWNER)?;
+            return Some(Allotment::Targets { owner: &targets.owner, me });
         }
         let split = self.split.as_ref()?;
         Some(Allotment::Clusters { mine: split.cells.get(k)?, split: &split.all })

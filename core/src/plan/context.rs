@@ -80,7 +80,21 @@ pub enum Allotment<'a> {
         /// The frontier cells of every robot's clusters, ascending.
         split: &'a [usize],
     },
+    /// A split of the pass's viewpoint cover of the predicted floor into
+    /// tours ([`crate::fleet::viewpoints::split_viewpoints`]): the robot
+    /// covers the targets its tour sees, and every frontier stays a
+    /// candidate.
+    Targets {
+        /// The robot whose tour sees each cell of the map first
+        /// ([`NO_OWNER`]: none, or not a target).
+        owner: &'a [u8],
+        /// This robot's number in `owner`.
+        me: u8,
+    },
 }
+
+/// [`Allotment::Targets`]'s owner of cells no robot's tour sees.
+pub const NO_OWNER: u8 = u8::MAX;
 
 impl Allotment<'_> {
     /// Whether the frontier cell `i` is the robot's: in one of its rooms
@@ -92,6 +106,7 @@ impl Allotment<'_> {
                 _ => true,
             },
             Self::Clusters { mine, split } => mine.binary_search(&i).is_ok() || split.binary_search(&i).is_err(),
+            Self::Targets { .. } => true,
         }
     }
 
@@ -100,6 +115,7 @@ impl Allotment<'_> {
         match self {
             Self::Rooms { rooms, .. } => rooms.is_empty(),
             Self::Clusters { mine, .. } => mine.is_empty(),
+            Self::Targets { owner, me } => !owner.contains(me),
         }
     }
 }

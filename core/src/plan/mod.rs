@@ -9,7 +9,7 @@ mod candidates;
 mod context;
 
 pub use candidates::{in_blacklist, in_discs, retain_outside_discs, BlacklistDisc, Candidates, FrontierParams};
-pub use context::{Allotment, PassSpec, PlanContext};
+pub use context::{Allotment, PassSpec, PlanContext, NO_OWNER};
 
 use crate::grid::CellPos;
 

@@ -105,6 +105,9 @@ pub struct Coordinator {
     /// The fleet's one model session (every robot's strategy uses it too),
     /// set up at the first hello; `None` for strategies without prediction.
     prediction: Option<Prediction>,
+    /// The last viewpoint split's shares ([`SharedPass::targets`]), which
+    /// the next pass keeps unless a new split is much shorter.
+    last_owner: Option<Vec<u8>>,
     /// Whether `share_model` has run.
     fleet_ready: bool,
     /// When the timers of [`Coordinator::step`] last fired.
@@ -163,6 +166,7 @@ impl Coordinator {
             rooms: None,
             log: LogLimit::default(),
             prediction: None,
+            last_owner: None,
             fleet_ready: false,
             view: None,
             report: CoordinatorReport {
@@ -496,7 +500,11 @@ impl Coordinator {
             // where the robot will be: its goal, if it has one
             let open = c.without(merged, &in_discs(merged, c.frontier(), &self.blacklist));
             let starts: Vec<(CellPos, f64)> = self.robots.values().map(|r| r.tour_start(res)).collect();
-            pass.split(merged, &open, &starts, rule, costs);
+            let tour = &self.config.options.tour;
+            pass.split(merged, &open, &starts, rule, costs, tour, self.last_owner.as_deref());
+            if let Some(t) = pass.targets.as_ref() {
+                self.last_owner = Some(t.owner.clone());
+            }
         }
         let shared = PlanContext { components, clusters, ..pass.context(&frontier, costs) };
         // and those clusters less the blacklist and every goal's claim, kept

@@ -517,16 +517,20 @@ fn two_wings() -> Grid {
 /// The goals of two robots that join a little left of the middle of
 /// [`two_wings`] and are planned at the first cycle.
 fn two_wing_goals(config: CoordinatorConfig) -> (Goal, Goal) {
+    two_wing_goals_on(config, &two_wings(), 0)
+}
+
+/// [`two_wing_goals`] on `map`, whose corridor starts `below` rows lower.
+fn two_wing_goals_on(config: CoordinatorConfig, map: &Grid, below: u32) -> (Goal, Goal) {
     let mut k = Clocked::new(config);
-    let map = two_wings();
     for (id, col) in [(1, 140), (2, 142)] {
-        let at = cell_at(3, col);
-        k.send(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame_of(&map), at, map_seq: 0 }));
-        let tiles = frame_of(&map).tiles().0;
-        for tx in 0..tiles {
-            k.send(id, tile_at(&map, tx, 0, u64::from(tx) + 1));
+        let at = cell_at(3 + below, col);
+        k.send(id, Message::Hello(Hello { name: format!("r{id}"), frame: frame_of(map), at, map_seq: 0 }));
+        let (tiles, rows) = frame_of(map).tiles();
+        for (n, (tx, ty)) in (0..tiles).flat_map(|tx| (0..rows).map(move |ty| (tx, ty))).enumerate() {
+            k.send(id, tile_at(map, tx, ty, n as u64 + 1));
         }
-        k.send(id, pose(at, u64::from(tiles)));
+        k.send(id, pose(at, u64::from(tiles * rows)));
     }
     let out = k.at(0.5).tick();
     (goal(&out, 1).expect("robot 1 planned"), goal(&out, 2).expect("robot 2 planned"))
@@ -544,4 +548,41 @@ fn two_robots_on_a_two_wing_floor_take_one_wing_each_with_the_tour_split() {
         assert!(left_wing(&g1), "{rule:?}: robot 1 takes the wing its tour is shorter to: {g1:?}");
         assert!(!left_wing(&g2), "{rule:?}: robot 2 the other one: {g2:?}");
     }
+}
+
+/// [`two_wings`] as seen (the pockets unknown, and unknown rows above) and
+/// the floor it is: a room of 7 × 5 cells behind each pocket.
+fn two_wing_rooms() -> (Grid, Grid) {
+    let seen = two_wings().to_ascii();
+    let lines: Vec<&str> = seen.lines().collect();
+    let width = lines[0].chars().count();
+    let pockets = [10usize, 50, 90, 210, 250, 290];
+    let room_row: String =
+        (0..width).map(|c| if pockets.iter().any(|&p| c.abs_diff(p) <= 3) { '.' } else { '#' }).collect();
+    let mut truth = vec!["#".repeat(width)];
+    truth.extend(std::iter::repeat_n(room_row, 5));
+    truth.extend(lines.iter().map(|l| l.replace('?', ".")));
+    let mut observed = vec!["?".repeat(width); 6];
+    observed.extend(lines.iter().map(|l| l.to_string()));
+    let grid = |rows: &[String]| Grid::from_ascii(&rows.join("\n"), 0.2).unwrap();
+    (grid(&observed), grid(&truth))
+}
+
+#[test]
+fn two_robots_on_a_two_wing_floor_split_its_predicted_rooms_with_the_viewpoint_split() {
+    use p2x_core::explore::registry::{PredictorFactory, PredictorSource, StrategyKind, StrategyOptions};
+    use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
+    let (observed, truth) = two_wing_rooms();
+    let factory: PredictorFactory =
+        std::sync::Arc::new(move || Ok(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS))));
+    let options = StrategyOptions { predictor: Some(PredictorSource::Model(factory)), ..Default::default() };
+    let tour = CoordinatorConfig { strategy: StrategyKind::P2Tour, options, ..config() };
+    let left_wing = |g: &Goal| g.target.is_some_and(|t| t.col < 150);
+    // claims alone: each robot tours the whole predicted floor, and both start on the left
+    let (g1, g2) = two_wing_goals_on(tour.clone(), &observed, 6);
+    assert!(left_wing(&g1) && left_wing(&g2), "{g1:?} {g2:?}");
+    let split = p2x_core::fleet::PlanParams { split_tours: Some(SplitRule::Viewpoints), ..config().plan };
+    let (g1, g2) = two_wing_goals_on(CoordinatorConfig { plan: split, ..tour }, &observed, 6);
+    assert!(left_wing(&g1), "robot 1 covers the left wing's rooms: {g1:?}");
+    assert!(!left_wing(&g2), "robot 2 the right wing's: {g2:?}");
 }
