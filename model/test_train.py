@@ -99,6 +99,47 @@ def main() -> None:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         assert done.returncode != 0 and "no split.json" in done.stderr + done.stdout, done.stdout + done.stderr
         print("ok: --more-train adds the train split of a set with the same split, and refuses another or none")
+        onnx_init_round_trip(data, root)
+
+
+def onnx_init_round_trip(data: Path, root: Path) -> None:
+    """A trained UNet exported to ONNX and read back (`onnx_init`) gives the
+    ONNX file's logits, before and after its BatchNorms are calibrated; a
+    training run starts from the file and scores it first."""
+    sys.path.insert(0, str(HERE))
+    import onnxruntime as ort
+
+    import nets
+    import onnx_init
+
+    out = root / "unet"
+    cmd = [sys.executable, str(HERE / "train.py"), "--data", str(data), "--out", str(out), "--arch", "unet", "--width", "4",
+           "--depth", "2", "--epochs", "1", "--batch", "4", "--crop", "32", "--threads", "1", "--val-limit", "0"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    path = out / "unet.onnx"
+    x = torch.nn.functional.one_hot(torch.from_numpy(np.load(data / "test_x.npy")).long(), 3).permute(0, 3, 1, 2).float()
+    ref = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"]).run(["logits"], {"window": x.numpy()})[0]
+    model = nets.build("unet", 4, 2)
+    onnx_init.load_onnx(model, path)
+    model.eval()
+    with torch.no_grad():
+        got = model(x).numpy()
+    assert np.abs(got - ref).max() < 1e-4, np.abs(got - ref).max()
+    onnx_init.calibrate(model, [x[:4], x[4:]])
+    model.eval()
+    with torch.no_grad():
+        got = model(x).numpy()
+    assert np.abs(got - ref).max() < 1e-4, np.abs(got - ref).max()
+    wrong = nets.build("unet", 8, 2)
+    try:
+        onnx_init.load_onnx(wrong, path)
+        raise AssertionError("a network of another width took the file's weights")
+    except SystemExit as e:
+        assert "has weight" in str(e), e
+    tuned = train(data, root / "tuned", "--arch", "unet", "--width", "4", "--depth", "2", "--epochs", "1", "--init", str(path))
+    assert "BatchNorm calibrated" in tuned and "init: val wall F1" in tuned, tuned
+    print("ok: an exported UNet read back gives the file's logits (calibrated or not), and a training run starts from it")
 
 
 if __name__ == "__main__":

@@ -30,10 +30,12 @@ import torch
 import torch.nn.functional as F
 
 import nets
+import onnx_init
 from export import export_onnx, check_onnx
 from metrics import WallCounts
 
 CLASS_WEIGHTS = (0.2, 0.2, 0.6)  # by code: unknown, free, occupied
+CALIBRATION_BATCHES = 8  # training batches that set the BatchNorm statistics of an --init .onnx model
 
 
 def load_split(data: Path, split: str) -> tuple[torch.Tensor, torch.Tensor]:
@@ -117,7 +119,7 @@ def main() -> None:
     ap.add_argument("--unknown-weight", type=float, default=4.0, help="loss weight of cells unknown in the input, relative to observed cells")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu", help="cpu, or cuda (cuda:N) on a GPU machine")
-    ap.add_argument("--init", type=Path, help="start from these weights (a best.pt of the same arch, width and depth): fine-tuning")
+    ap.add_argument("--init", type=Path, help="start from these weights (a best.pt, or an exported .onnx file, of the same arch, width and depth): fine-tuning; the start is validated first, so the best model is never worse than it")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--max-train", type=int, default=0, help="use at most this many training windows (0 = all)")
     ap.add_argument("--crop", type=int, default=64, help="train on random crops of this size (128 = whole windows)")
@@ -155,7 +157,14 @@ def main() -> None:
         raise SystemExit(f"--device {args.device}: PyTorch sees no CUDA device here")
     device = torch.device(args.device)
     model = nets.build(args.arch, args.width, args.depth)
-    if args.init:
+    if args.init and args.init.suffix == ".onnx":
+        # an exported model: its folded weights back, BatchNorms calibrated on training crops
+        onnx_init.load_onnx(model, args.init)
+        cal_gen = torch.Generator().manual_seed(args.seed + 1)
+        picks = [torch.randint(0, len(train_x), (args.batch,), generator=cal_gen) for _ in range(CALIBRATION_BATCHES)]
+        onnx_init.calibrate(model, [one_hot(augment(train_x[i], train_y[i], cal_gen, args.crop)[0]) for i in picks])
+        print(f"initialised from {args.init} (BatchNorm calibrated on {CALIBRATION_BATCHES} batches)", flush=True)
+    elif args.init:
         model.load_state_dict(torch.load(args.init, map_location="cpu"))
         print(f"initialised from {args.init}", flush=True)
     params, macs = nets.count_params(model), nets.count_macs(model)
@@ -206,6 +215,8 @@ def main() -> None:
         return bool(args.minutes) and st["train_s"] >= args.minutes * 60
 
     last_ckpt = last_val = st["train_s"]
+    if args.init and not st["history"]:
+        validate("init")
     while st["epoch"] < args.epochs and not out_of_time():
         if st["order"] is None:
             st["order"] = torch.randperm(len(train_x), generator=gen)
