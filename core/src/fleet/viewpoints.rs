@@ -18,13 +18,13 @@ use crate::explore::tour::TourParams;
 use crate::frontier::clusters::FrontierCluster;
 use crate::grid::rays::RayTable;
 use crate::grid::{CellPos, Grid};
+use crate::nav::paircost::PathCostCache;
 use crate::nav::{cost_to_m, distance_field, UNREACHABLE};
 use crate::plan::NO_OWNER;
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 use super::allocate::{split_clusters, split_open_tours, SplitRule};
 use super::SharedPass;
-use crate::nav::paircost::PathCostCache;
 
 /// A new split replaces the last pass's shares only when its makespan is
 /// shorter than theirs by this share.

@@ -106,7 +106,9 @@ pub struct Coordinator {
     /// set up at the first hello; `None` for strategies without prediction.
     prediction: Option<Prediction>,
     /// The last viewpoint split's shares ([`SharedPass::targets`]), which
-    /// the next pass keeps unless a new split is much shorter.
+    /// the next pass keeps unless a new split is much shorter. They name
+    /// robots by their place in id order: one joining or leaving shifts
+    /// them, and the makespan check then replaces shares that no longer fit.
     last_owner: Option<Vec<u8>>,
     /// Whether `share_model` has run.
     fleet_ready: bool,
