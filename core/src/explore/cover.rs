@@ -46,6 +46,16 @@ pub(crate) fn candidate_viewpoints(
     viewpoints
 }
 
+/// Leave out the `target` cells predicted free that `field` (on
+/// `predicted`) never reaches: noise, not rooms.
+pub(crate) fn drop_unreachable(target: &mut [bool], predicted: &Grid, field: &DistanceField) {
+    for (i, t) in target.iter_mut().enumerate() {
+        if *t && predicted.cells()[i] == Cell::Free && field.cost(i) == UNREACHABLE {
+            *t = false;
+        }
+    }
+}
+
 /// `params.exact_cost_radius_m` as a path cost on cells of `res_m` (m).
 pub(crate) fn exact_cost(params: &TourParams, res_m: f64) -> u32 {
     match params.exact_cost_radius_m {

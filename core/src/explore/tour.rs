@@ -39,7 +39,7 @@ use crate::predict::{Prediction, Predictor};
 use crate::tsp::warm::{solve_open_path_from, warm_order};
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
-use super::cover::{candidate_viewpoints, exact_cost, footprint, sticky_cover, tour_costs};
+use super::cover::{candidate_viewpoints, drop_unreachable, exact_cost, footprint, sticky_cover, tour_costs};
 pub use super::cover::{coverage_targets, greedy_cover, predicted_closed, sure_walls};
 
 /// Settings of `p2-tour`.
@@ -230,12 +230,7 @@ pub fn coverage_plan(
     }
     let field = distance_field(predicted, c.robot, &[]);
     if params.reachable_targets_only {
-        // predicted-free cells no predicted path reaches are noise, not rooms
-        for (i, t) in target.iter_mut().enumerate() {
-            if *t && predicted.cells()[i] == Cell::Free && field.cost(i) == UNREACHABLE {
-                *t = false;
-            }
-        }
+        drop_unreachable(&mut target, predicted, &field);
     }
     let min_gain = params.min_gain_cells.max(1);
     let n = c.clusters.len();

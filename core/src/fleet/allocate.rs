@@ -40,7 +40,7 @@ pub struct RoomAllocation {
 impl RoomAllocation {
     /// The longest tour (m).
     pub fn makespan_m(&self) -> f64 {
-        self.tour_m.iter().copied().fold(0.0, f64::max)
+        makespan(&self.tour_m)
     }
 }
 
@@ -138,7 +138,7 @@ pub struct TourSplit {
 impl TourSplit {
     /// The longest tour (m).
     pub fn makespan_m(&self) -> f64 {
-        self.tour_m.iter().copied().fold(0.0, f64::max)
+        makespan(&self.tour_m)
     }
 }
 
@@ -238,6 +238,11 @@ pub fn split_open_tours(
     let lens = tours.iter().enumerate().map(|(i, t)| tour_length(i, t, dist)).collect();
     let tours = tours.into_iter().map(|t| t.into_iter().map(|node| node - m).collect()).collect();
     (tours, lens)
+}
+
+/// The longest of the tour lengths `tour_m` (m; 0 without tours).
+pub fn makespan(tour_m: &[f64]) -> f64 {
+    tour_m.iter().copied().fold(0.0, f64::max)
 }
 
 /// The length of the open tour from node `depot` through `tour`.

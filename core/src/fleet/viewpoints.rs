@@ -12,18 +12,19 @@
 //! the new split's makespan is shorter by [`RESPLIT_MARGIN`].
 
 use crate::explore::cover::{
-    candidate_viewpoints, coverage_targets, exact_cost, footprint, greedy_cover, sure_walls, tour_costs,
+    candidate_viewpoints, coverage_targets, drop_unreachable, exact_cost, footprint, greedy_cover, sure_walls,
+    tour_costs,
 };
 use crate::explore::tour::TourParams;
 use crate::frontier::clusters::FrontierCluster;
 use crate::grid::rays::RayTable;
 use crate::grid::{CellPos, Grid};
 use crate::nav::paircost::PathCostCache;
-use crate::nav::{cost_to_m, distance_field, UNREACHABLE};
+use crate::nav::{cost_to_m, distance_field};
 use crate::plan::NO_OWNER;
 use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
-use super::allocate::{split_clusters, split_open_tours, SplitRule};
+use super::allocate::{makespan, split_clusters, split_open_tours, SplitRule};
 use super::SharedPass;
 
 /// A new split replaces the last pass's shares only when its makespan is
@@ -46,7 +47,7 @@ pub struct ViewpointSplit {
 impl ViewpointSplit {
     /// The longest tour (m).
     pub fn makespan_m(&self) -> f64 {
-        self.tour_m.iter().copied().fold(0.0, f64::max)
+        makespan(&self.tour_m)
     }
 }
 
@@ -78,9 +79,7 @@ pub fn split_viewpoints(
     let mut target = coverage_targets(map, clusters, predicted, &sure);
     let field = distance_field(predicted, first, &[]);
     if params.reachable_targets_only {
-        for (i, t) in target.iter_mut().enumerate() {
-            *t &= field.cost(i) != UNREACHABLE || predicted.cells()[i] != crate::grid::Cell::Free;
-        }
+        drop_unreachable(&mut target, predicted, &field);
     }
     let viewpoints = candidate_viewpoints(map, clusters, predicted, &field, params);
     let res = map.resolution_m();
@@ -109,7 +108,6 @@ pub fn split_viewpoints(
     if let Some(prev) = previous.filter(|p| p.len() == map.len()) {
         let shares: Vec<Option<u8>> = chosen.iter().map(|&j| plurality(&sets[j], prev, m)).collect();
         let (kept, kept_m) = keep_shares(&shares, m, &dist, solver);
-        let makespan = |lens: &[f64]| lens.iter().copied().fold(0.0, f64::max);
         if makespan(&tour_m) >= makespan(&kept_m) * (1.0 - RESPLIT_MARGIN) {
             (tours, tour_m) = (kept, kept_m);
         }
@@ -239,13 +237,28 @@ mod tests {
         (truth, seen)
     }
 
-    #[test]
-    fn two_robots_in_the_hall_take_one_wing_each() {
+    /// [`two_wings`] with its clusters, the truth's walls (sure) and a short
+    /// sensor and lattice that fit it.
+    struct Hall {
+        truth: Grid,
+        seen: Grid,
+        clusters: Vec<FrontierCluster>,
+        walls: Vec<u8>,
+        params: TourParams,
+    }
+
+    fn hall() -> Hall {
         let (truth, seen) = two_wings();
         let frontier = frontier_cells_with(&seen, true);
         let clusters = cluster_frontiers(&seen, &frontier, 2, 40);
         let walls: Vec<u8> = truth.cells().iter().map(|&c| if c == Cell::Occupied { 255 } else { 0 }).collect();
         let params = TourParams { sensor_range_m: 3.0, viewpoint_spacing_m: 0.6, ..TourParams::default() };
+        Hall { truth, seen, clusters, walls, params }
+    }
+
+    #[test]
+    fn two_robots_in_the_hall_take_one_wing_each() {
+        let Hall { truth, seen, clusters, walls, params } = hall();
         let starts = [(CellPos::new(5, 22), 0.0), (CellPos::new(5, 27), 0.0)];
         let s = SolverOptions::default();
         let split = split_viewpoints(&seen, &truth, &walls, &clusters, &starts, &params, &s, None);
@@ -271,11 +284,7 @@ mod tests {
 
     #[test]
     fn the_last_shares_are_kept_unless_a_new_split_is_much_shorter() {
-        let (truth, seen) = two_wings();
-        let frontier = frontier_cells_with(&seen, true);
-        let clusters = cluster_frontiers(&seen, &frontier, 2, 40);
-        let walls: Vec<u8> = truth.cells().iter().map(|&c| if c == Cell::Occupied { 255 } else { 0 }).collect();
-        let params = TourParams { sensor_range_m: 3.0, viewpoint_spacing_m: 0.6, ..TourParams::default() };
+        let Hall { truth, seen, clusters, walls, params } = hall();
         let s = SolverOptions::default();
         let right_of =
             |split: &ViewpointSplit, k: u8| (0..seen.len()).any(|i| split.owner[i] == k && seen.pos(i).col > 37);
