@@ -55,6 +55,16 @@ pub struct LoadtestArgs {
     /// The daemon's `--robot-budget` (messages and MB a second per robot; `0,0` = none).
     #[arg(long, default_value = "2000,16")]
     pub robot_budget: String,
+    /// The simulated agents' CPU priority (their threads' nice value,
+    /// 0–19): the agents stand in for robots that compute on their own
+    /// hardware, and at the default 10 they yield the shared cores to the
+    /// daemon under test instead of starving it (0: equal shares).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(i32).range(0..=19))]
+    pub agent_nice: i32,
+    /// Also keep the daemon's own summary (`p2x daemon --summary-json`:
+    /// every cycle, pass, decision and goal latency) here.
+    #[arg(long)]
+    pub daemon_summary: Option<PathBuf>,
     /// Write an HTML report into this folder (`DIR/index.html`: this run's
     /// latency distributions, and p50 / p99 against agents over every run
     /// reported into the folder, kept in `DIR/loadtest-runs.json`).
@@ -65,6 +75,8 @@ pub struct LoadtestArgs {
 #[derive(Debug, Serialize)]
 struct LoadReport {
     agents: usize,
+    /// The agents' threads' nice value (`--agent-nice`).
+    agent_nice: i32,
     duration_s: f64,
     transport: String,
     rate_hz: f64,
@@ -111,6 +123,20 @@ fn proc_usage(pid: u32) -> Option<(f64, f64)> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let hwm_kib: f64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
     Some((ticks / 100.0, hwm_kib / 1024.0))
+}
+
+/// Give the calling thread the nice value `nice` (Linux: a thread's own
+/// priority); a failure is logged once and the agent runs as it is.
+fn lower_priority(nice: i32) {
+    static WARNED: AtomicBool = AtomicBool::new(false);
+    if nice == 0 {
+        return;
+    }
+    if let Err(e) = rustix::process::setpriority_process(Some(rustix::thread::gettid()), nice) {
+        if !WARNED.swap(true, Ordering::Relaxed) {
+            tracing::warn!("could not lower the agents' priority to nice {nice}: {e}");
+        }
+    }
 }
 
 /// Run the load test.
@@ -165,8 +191,9 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         .filter_map(|k| p2x_sim::bench::random_start(&world, p2x_core::rng::mix_seed(&[args.world.seed, k as u64])))
         .collect();
     eprintln!(
-        "load test: {} agents at {} Hz on {} ({}x{} cells) over {} for {} s",
+        "load test: {} agents (nice {}) at {} Hz on {} ({}x{} cells) over {} for {} s",
         args.agents,
+        args.agent_nice,
         args.rate_hz,
         world.name,
         world.grid.width(),
@@ -193,6 +220,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         for (k, &start) in starts.iter().enumerate() {
             let (bus, shutdown, sent, world) = (bus.as_ref(), &shutdown, &sent, &world);
             s.spawn(move || {
+                lower_priority(args.agent_nice);
                 let config = AgentConfig {
                     id: k as u32 + 1,
                     name: format!("load-{}", k + 1),
@@ -232,6 +260,9 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         bail!("the daemon failed ({status})");
     }
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary)?)?;
+    if let Some(path) = &args.daemon_summary {
+        std::fs::copy(&summary, path).with_context(|| format!("writing {}", path.display()))?;
+    }
     let _ = std::fs::remove_file(&summary);
     let list =
         |k: &str| -> Vec<f64> { s[k].as_array().map_or(vec![], |a| a.iter().filter_map(|x| x.as_f64()).collect()) };
@@ -249,6 +280,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         .sum();
     let report = LoadReport {
         agents: args.agents,
+        agent_nice: args.agent_nice,
         duration_s: args.duration,
         transport: args.transport.clone(),
         rate_hz: args.rate_hz,

@@ -15,6 +15,7 @@
 //! the open rooms among the robots ([`Allotment`]).
 
 pub mod allocate;
+pub mod crowd;
 pub mod viewpoints;
 
 use crate::frontier::clusters::{cluster_frontiers, FrontierCluster};

@@ -286,6 +286,14 @@ impl FrontierClusters {
     /// clustered again, and [`FrontierClusters::all`] and
     /// [`FrontierClusters::without`] no longer see them.
     pub fn leave_out(&mut self, grid: &Grid, removed: &[bool]) {
+        self.leave_out_changed(grid, removed);
+    }
+
+    /// [`FrontierClusters::leave_out`], returning the clusters it took
+    /// away and those it made of what was left of their groups (a cluster
+    /// may be in both: its group was touched, not the cluster).
+    pub fn leave_out_changed(&mut self, grid: &Grid, removed: &[bool]) -> (Vec<FrontierCluster>, Vec<FrontierCluster>) {
+        let (mut gone, mut made) = (Vec::new(), Vec::new());
         let mut touched = Vec::new();
         for (k, _) in removed.iter().enumerate().filter(|(_, &r)| r) {
             if !std::mem::replace(&mut self.gone[k], true) {
@@ -295,18 +303,21 @@ impl FrontierClusters {
         touched.sort_unstable();
         touched.dedup();
         for g in touched {
-            let mut left: Vec<usize> = self.groups[g].iter().flat_map(|c| c.cells.iter().copied()).collect();
+            let old = std::mem::take(&mut self.groups[g]);
+            let mut left: Vec<usize> = old.iter().flat_map(|c| c.cells.iter().copied()).collect();
             left.retain(|i| self.frontier.binary_search(i).is_ok_and(|k| !self.gone[k]));
             left.sort_unstable();
-            self.groups[g].clear();
+            gone.extend(old);
             for (n, members) in linked_groups(grid, &left, self.link_cells).into_iter().enumerate() {
                 let at = if n == 0 { g } else { self.groups.len() };
                 if n > 0 {
                     self.groups.push(Vec::new());
                 }
                 self.set_group(grid, at, members);
+                made.extend(self.groups[at].iter().cloned());
             }
         }
+        (gone, made)
     }
 
     /// The clusters of the frontier without the cells marked in `removed`

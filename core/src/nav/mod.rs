@@ -7,8 +7,10 @@
 
 mod nearest;
 pub mod paircost;
+mod sources;
 
 pub use nearest::distance_field_nearest;
+pub use sources::{source_field, source_field_until, SourceField};
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;

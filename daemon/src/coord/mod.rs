@@ -27,6 +27,7 @@
 //!   of a wrong size. A hello from a robot with a goal (it restarted) cancels
 //!   the goal.
 
+mod crowd;
 mod cycle;
 mod pass;
 mod registry;
@@ -41,6 +42,8 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use crate::error::Result;
+use crowd::{assign_crowd, send_goal, CrowdInputs, GoalSend};
+use p2x_core::explore::registry::StrategyKind;
 use p2x_core::fleet::{plan_robot_in, PlanOutcome, SharedPass};
 use p2x_core::frontier::clusters::FrontierClusters;
 use p2x_core::nav::paircost::PathCostCache;
@@ -533,7 +536,42 @@ impl Coordinator {
             false => ids.iter().position(|&id| id > self.plan_after).unwrap_or(0),
         };
         let (mut cut_short, mut decided, t_decide) = (false, 0, Instant::now());
-        for (k, id) in ids.into_iter().enumerate().cycle().skip(first).take(self.robots.len()) {
+        // a crowd of `nearest` robots is decided from one field a round
+        let crowd = (self.config.strategy == StrategyKind::Nearest && split.is_none() && !plan.allocate_rooms)
+            .then_some(())
+            .and(clusters.zip(components));
+        if let (Some((c, components)), Some(open)) = (crowd, claimed_clusters.as_mut()) {
+            let waiting: Vec<RobotId> = ids
+                .iter()
+                .cycle()
+                .skip(first)
+                .take(ids.len())
+                .copied()
+                .filter(|id| {
+                    self.robots.get(id).is_some_and(|r| {
+                        let on_map = merged.get(r.at) == Some(Cell::Free);
+                        r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed)
+                    })
+                })
+                .collect();
+            let input = CrowdInputs {
+                merged,
+                components,
+                clusters: c,
+                blacklist: &self.blacklist,
+                claim_radius_cells: plan.claim_radius_m / res,
+                rooms: self.rooms.as_deref(),
+                budget,
+                started: t_decide,
+            };
+            let robots = &mut self.robots;
+            let (n, last, cut) =
+                assign_crowd(&input, open, robots, waiting, &mut self.next_plan_id, out, &mut self.report, now);
+            (decided, cut_short) = (n, cut);
+            self.plan_after = last.unwrap_or(self.plan_after);
+        }
+        let per_robot = if crowd.is_some() && claimed_clusters.is_some() { 0 } else { self.robots.len() };
+        for (k, id) in ids.into_iter().enumerate().cycle().skip(first).take(per_robot) {
             // at least one decision a pass, whatever the pass's shared work took
             if !budget.is_zero() && decided > 0 && t_decide.elapsed() >= budget {
                 cut_short = true;
@@ -569,31 +607,12 @@ impl Coordinator {
             tracing::debug!("robot {id} at ({}, {}): {:?}", r.at.row, r.at.col, outcome_name(&outcome));
             match outcome {
                 PlanOutcome::Goal(choice) => {
-                    let plan_id = self.next_plan_id;
-                    self.next_plan_id += 1;
                     // the room the choice used: on the prediction for p2
-                    let rooms = pass.rooms.as_ref().map(|r| &r.seg.room).or(self.rooms.as_ref());
-                    let goal = Goal {
-                        plan_id,
-                        target: Some(wire(choice.target)),
-                        room: rooms
-                            .and_then(|r| r.get(merged.index(choice.target)).copied())
-                            .filter(|&l| l != p2x_core::rooms::segment::NO_ROOM),
-                        alternatives: choice
-                            .alternatives
-                            .iter()
-                            .map(|&(p, cost)| Alternative { target: wire(p), cost })
-                            .collect(),
-                        route: choice.route.iter().map(|&p| wire(p)).collect(),
-                        expiry_ms: 120_000,
-                    };
-                    out.push((Route::Downlink(id), Envelope::new(id, Message::Goal(goal))));
-                    r.assign(plan_id, choice.target, choice.route, choice.tour);
+                    let rooms = pass.rooms.as_ref().map(|r| r.seg.room.as_slice()).or(self.rooms.as_deref());
                     leave_out(&mut claimed_clusters, claim(choice.target));
-                    if let Some(at) = r.freed_at.take() {
-                        // the time since the feedback, planning included
-                        self.report.goal_latency_ms.push(ms((now - at) + t_pass.elapsed()));
-                    }
+                    let how = GoalSend { merged, rooms, now, pass_elapsed: t_pass.elapsed() };
+                    send_goal(out, r, self.next_plan_id, choice, &how, &mut self.report);
+                    self.next_plan_id += 1;
                 }
                 PlanOutcome::Done | PlanOutcome::NoPath(_) => r.done = true,
             }
