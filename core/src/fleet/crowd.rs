@@ -197,7 +197,6 @@ impl<'a> NearestCrowd<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frontier::clusters::cluster_frontiers;
     use crate::frontier::frontier_cells;
     use crate::grid::Cell;
     use crate::nav::free_components;

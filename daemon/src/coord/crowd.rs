@@ -70,6 +70,8 @@ pub(super) struct CrowdInputs<'a> {
     /// Decide no further round once this long has passed (zero: no limit).
     pub budget: Duration,
     pub started: Instant,
+    /// The time of the step.
+    pub now: Instant,
 }
 
 /// Decide every robot of `waiting` (all on free cells, needing a goal)
@@ -85,9 +87,8 @@ pub(super) fn assign_crowd(
     next_plan_id: &mut u64,
     out: &mut Outbox,
     report: &mut CoordinatorReport,
-    now: Instant,
 ) -> (usize, Option<RobotId>, bool) {
-    let merged = input.merged;
+    let (merged, now) = (input.merged, input.now);
     let mut crowd = NearestCrowd::new(merged, input.components, input.claim_radius_cells);
     let (mut decided, mut last, mut left) = (0, None, waiting);
     while !left.is_empty() {

@@ -563,10 +563,11 @@ impl Coordinator {
                 rooms: self.rooms.as_deref(),
                 budget,
                 started: t_decide,
+                now,
             };
             let robots = &mut self.robots;
             let (n, last, cut) =
-                assign_crowd(&input, open, robots, waiting, &mut self.next_plan_id, out, &mut self.report, now);
+                assign_crowd(&input, open, robots, waiting, &mut self.next_plan_id, out, &mut self.report);
             (decided, cut_short) = (n, cut);
             self.plan_after = last.unwrap_or(self.plan_after);
         }

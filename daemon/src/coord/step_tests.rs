@@ -586,3 +586,27 @@ fn two_robots_on_a_two_wing_floor_split_its_predicted_rooms_with_the_viewpoint_s
     assert!(left_wing(&g1), "robot 1 covers the left wing's rooms: {g1:?}");
     assert!(!left_wing(&g2), "robot 2 the right wing's: {g2:?}");
 }
+
+#[test]
+fn a_crowd_of_nearest_robots_is_planned_in_one_pass_nearest_robot_first() {
+    use p2x_core::explore::registry::StrategyKind;
+    let mut k = Clocked::new(CoordinatorConfig { strategy: StrategyKind::Nearest, ..config() });
+    let map = corridor(false, false);
+    // robot 1 is nearest the left end, robot 2 the right end, robot 3 a
+    // little farther from the left end than robot 1
+    k.join(1, &map, cell_at(3, 18));
+    k.join(2, &map, cell_at(3, 21));
+    k.join(3, &map, cell_at(3, 19));
+    let out = k.at(0.5).tick();
+    let goals: Vec<Goal> = (1..=3).map(|id| goal(&out, id).expect("every robot planned in the first pass")).collect();
+    assert!(left_end(&goals[0]), "robot 1 takes the left end: {:?}", goals[0]);
+    // its claim (6 m) reaches the right end too: the others share claims,
+    // each to its own nearest end
+    assert!(!left_end(&goals[1]), "robot 2 the right end: {:?}", goals[1]);
+    assert!(left_end(&goals[2]), "robot 3 the left end: {:?}", goals[2]);
+    assert!(goals.iter().all(|g| g.alternatives.is_empty()), "decided together, without alternatives");
+    for g in &goals {
+        let (first, last) = (g.route.first().copied(), g.route.last().copied());
+        assert!(first.is_some() && last == g.target, "a route to the target: {g:?}");
+    }
+}
