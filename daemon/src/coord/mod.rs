@@ -121,6 +121,14 @@ pub struct Coordinator {
     view: Option<view::ViewLog>,
 }
 
+/// A pass decides its `nearest` robots together (one field from every open
+/// cluster, `crowd.rs`) when at least this many wait for a goal; fewer are
+/// decided one by one, each search from its robot ending at its nearest
+/// clusters, which costs less than a field from every cluster (`p2x
+/// loadtest`: 100 agents, goal latency p99 11.8 against 22.3 ms; 1,000
+/// agents, 11.3 s against 0.9–1.2 s).
+const CROWD_MIN: usize = 16;
+
 /// Tile sequence numbers (and reported map sequence numbers) further than
 /// this ahead of the highest one seen are dropped: no robot sends a million
 /// tiles between two messages, and a forged number would count them lost.
@@ -539,9 +547,10 @@ impl Coordinator {
         // a crowd of `nearest` robots is decided from one field a round
         let crowd = (self.config.strategy == StrategyKind::Nearest && split.is_none() && !plan.allocate_rooms)
             .then_some(())
-            .and(clusters.zip(components));
-        if let (Some((c, components)), Some(open)) = (crowd, claimed_clusters.as_mut()) {
-            let waiting: Vec<RobotId> = ids
+            .and(clusters.zip(components))
+            .filter(|_| claimed_clusters.is_some());
+        let crowd_waiting: Vec<RobotId> = match crowd {
+            Some(_) => ids
                 .iter()
                 .cycle()
                 .skip(first)
@@ -553,7 +562,11 @@ impl Coordinator {
                         r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed)
                     })
                 })
-                .collect();
+                .collect(),
+            None => Vec::new(),
+        };
+        let crowd = crowd.filter(|_| crowd_waiting.len() >= CROWD_MIN);
+        if let (Some((c, components)), Some(open)) = (crowd, claimed_clusters.as_mut()) {
             let input = CrowdInputs {
                 merged,
                 components,
@@ -567,11 +580,11 @@ impl Coordinator {
             };
             let robots = &mut self.robots;
             let (n, last, cut) =
-                assign_crowd(&input, open, robots, waiting, &mut self.next_plan_id, out, &mut self.report);
+                assign_crowd(&input, open, robots, crowd_waiting, &mut self.next_plan_id, out, &mut self.report);
             (decided, cut_short) = (n, cut);
             self.plan_after = last.unwrap_or(self.plan_after);
         }
-        let per_robot = if crowd.is_some() && claimed_clusters.is_some() { 0 } else { self.robots.len() };
+        let per_robot = if crowd.is_some() { 0 } else { self.robots.len() };
         for (k, id) in ids.into_iter().enumerate().cycle().skip(first).take(per_robot) {
             // at least one decision a pass, whatever the pass's shared work took
             if !budget.is_zero() && decided > 0 && t_decide.elapsed() >= budget {

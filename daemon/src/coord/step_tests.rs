@@ -592,21 +592,24 @@ fn a_crowd_of_nearest_robots_is_planned_in_one_pass_nearest_robot_first() {
     use p2x_core::explore::registry::StrategyKind;
     let mut k = Clocked::new(CoordinatorConfig { strategy: StrategyKind::Nearest, ..config() });
     let map = corridor(false, false);
-    // robot 1 is nearest the left end, robot 2 the right end, robot 3 a
-    // little farther from the left end than robot 1
-    k.join(1, &map, cell_at(3, 18));
-    k.join(2, &map, cell_at(3, 21));
-    k.join(3, &map, cell_at(3, 19));
-    let out = k.at(0.5).tick();
-    let goals: Vec<Goal> = (1..=3).map(|id| goal(&out, id).expect("every robot planned in the first pass")).collect();
-    assert!(left_end(&goals[0]), "robot 1 takes the left end: {:?}", goals[0]);
-    // its claim (6 m) reaches the right end too: the others share claims,
-    // each to its own nearest end
-    assert!(!left_end(&goals[1]), "robot 2 the right end: {:?}", goals[1]);
-    assert!(left_end(&goals[2]), "robot 3 the left end: {:?}", goals[2]);
-    assert!(goals.iter().all(|g| g.alternatives.is_empty()), "decided together, without alternatives");
-    for g in &goals {
-        let (first, last) = (g.route.first().copied(), g.route.last().copied());
-        assert!(first.is_some() && last == g.target, "a route to the target: {g:?}");
+    // enough robots to be decided together, along the corridor
+    let at: Vec<WireCell> = (0..super::CROWD_MIN as u32).map(|n| cell_at(1 + n % 5, 6 + n * 27 / 15)).collect();
+    for (n, &a) in at.iter().enumerate() {
+        k.join(n as RobotId + 1, &map, a);
     }
+    let out = k.at(0.5).tick();
+    let goals: Vec<Goal> =
+        (1..=at.len() as RobotId).map(|id| goal(&out, id).expect("planned in the first pass")).collect();
+    assert!(left_end(&goals[0]), "the robot nearest the left end takes it: {:?}", goals[0]);
+    assert!(!left_end(&goals[at.len() - 1]), "the one nearest the right end that: {:?}", goals[at.len() - 1]);
+    assert!(goals.iter().all(|g| g.alternatives.is_empty()), "decided together, without alternatives");
+    for (g, &a) in goals.iter().zip(&at) {
+        assert_eq!(g.route.first().copied(), Some(a), "a route from the robot: {g:?}");
+        assert_eq!(g.route.last().copied(), g.target, "to its target: {g:?}");
+    }
+    // fewer robots are decided one by one, with alternatives
+    let mut k = Clocked::new(CoordinatorConfig { strategy: StrategyKind::Nearest, ..config() });
+    k.join(1, &map, cell_at(3, 18));
+    let out = k.at(0.5).tick();
+    assert!(!goal(&out, 1).expect("planned").alternatives.is_empty(), "the other end is an alternative");
 }
