@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use p2x_core::explore::{FrontierTsp, Nearest};
-use p2x_core::nav::{distance_field, distance_field_nearest, COST_DIAGONAL, COST_STRAIGHT};
+use p2x_core::nav::{distance_field, distance_field_nearest, source_field, COST_DIAGONAL, COST_STRAIGHT};
 use p2x_core::plan::{Candidates, FrontierParams, Strategy};
 use p2x_core::rng::SplitMix64;
 use p2x_core::{Cell, CellPos, Grid};
@@ -111,6 +111,10 @@ fn main() {
     let nearest = time_us(20, || {
         black_box(distance_field_nearest(&truth, start, &targets, targets.len()));
     });
+    // a crowd's round: one field from all 400, each cell's nearest of them
+    let crowd = time_us(20, || {
+        black_box(source_field(&truth, &targets));
+    });
     let heap = time_us(20, || {
         black_box(heap_dijkstra(&truth, start));
     });
@@ -132,6 +136,7 @@ fn main() {
     row("baseline: binary-heap Dijkstra, full map", heap, baseline_pass, "pass");
     row("bucket-queue Dijkstra field, full map", bucket, heap, "heap Dijkstra");
     row("field to the nearest 400 of 400 targets", nearest, bucket, "bucket field");
+    row("field from 400 sources, each cell's nearest", crowd, bucket, "bucket field");
     row("frontiers + clusters + robot field", prepare, baseline_pass, "pass");
     row("tsp decision (costs + open tour)", tsp, baseline_pass, "pass");
 }
