@@ -544,25 +544,21 @@ impl Coordinator {
             false => ids.iter().position(|&id| id > self.plan_after).unwrap_or(0),
         };
         let (mut cut_short, mut decided, t_decide) = (false, 0, Instant::now());
+        // a robot is decided when it needs a goal and stands on the map
+        // (one that found nothing last time only when something changed)
+        let changed = self.changed;
+        let due = |r: &RobotEntry| {
+            let on_map = merged.get(r.at) == Some(Cell::Free);
+            r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || changed)
+        };
         // a crowd of `nearest` robots is decided from one field a round
-        let crowd = (self.config.strategy == StrategyKind::Nearest && split.is_none() && !plan.allocate_rooms)
-            .then_some(())
-            .and(clusters.zip(components))
-            .filter(|_| claimed_clusters.is_some());
+        let together = self.config.strategy == StrategyKind::Nearest && split.is_none() && !plan.allocate_rooms;
+        let crowd = clusters.zip(components).filter(|_| together && claimed_clusters.is_some());
         let crowd_waiting: Vec<RobotId> = match crowd {
-            Some(_) => ids
-                .iter()
-                .cycle()
-                .skip(first)
-                .take(ids.len())
-                .copied()
-                .filter(|id| {
-                    self.robots.get(id).is_some_and(|r| {
-                        let on_map = merged.get(r.at) == Some(Cell::Free);
-                        r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed)
-                    })
-                })
-                .collect(),
+            Some(_) => {
+                let order = ids.iter().cycle().skip(first).take(ids.len());
+                order.copied().filter(|id| self.robots.get(id).is_some_and(due)).collect()
+            }
             None => Vec::new(),
         };
         let crowd = crowd.filter(|_| crowd_waiting.len() >= CROWD_MIN);
@@ -591,10 +587,7 @@ impl Coordinator {
                 cut_short = true;
                 break;
             }
-            let Some(r) = self.robots.get(&id) else { continue };
-            let on_map = merged.get(r.at) == Some(Cell::Free);
-            let needs = r.goal.is_none() && r.pending.is_none() && r.has_map() && on_map && (!r.done || self.changed);
-            if !needs {
+            if !self.robots.get(&id).is_some_and(due) {
                 continue;
             }
             let claimed: Vec<CellPos> =
