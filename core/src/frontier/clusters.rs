@@ -286,13 +286,24 @@ impl FrontierClusters {
     /// clustered again, and [`FrontierClusters::all`] and
     /// [`FrontierClusters::without`] no longer see them.
     pub fn leave_out(&mut self, grid: &Grid, removed: &[bool]) {
-        self.leave_out_changed(grid, removed);
+        self.leave_out_reporting(grid, removed, false);
     }
 
     /// [`FrontierClusters::leave_out`], returning the clusters it took
     /// away and those it made of what was left of their groups (a cluster
     /// may be in both: its group was touched, not the cluster).
     pub fn leave_out_changed(&mut self, grid: &Grid, removed: &[bool]) -> (Vec<FrontierCluster>, Vec<FrontierCluster>) {
+        self.leave_out_reporting(grid, removed, true)
+    }
+
+    /// Both: the clusters taken away and made are collected only when
+    /// `report` (a decision's claim, one by one, needs none of them).
+    fn leave_out_reporting(
+        &mut self,
+        grid: &Grid,
+        removed: &[bool],
+        report: bool,
+    ) -> (Vec<FrontierCluster>, Vec<FrontierCluster>) {
         let (mut gone, mut made) = (Vec::new(), Vec::new());
         let mut touched = Vec::new();
         for (k, _) in removed.iter().enumerate().filter(|(_, &r)| r) {
@@ -307,14 +318,18 @@ impl FrontierClusters {
             let mut left: Vec<usize> = old.iter().flat_map(|c| c.cells.iter().copied()).collect();
             left.retain(|i| self.frontier.binary_search(i).is_ok_and(|k| !self.gone[k]));
             left.sort_unstable();
-            gone.extend(old);
+            if report {
+                gone.extend(old);
+            }
             for (n, members) in linked_groups(grid, &left, self.link_cells).into_iter().enumerate() {
                 let at = if n == 0 { g } else { self.groups.len() };
                 if n > 0 {
                     self.groups.push(Vec::new());
                 }
                 self.set_group(grid, at, members);
-                made.extend(self.groups[at].iter().cloned());
+                if report {
+                    made.extend(self.groups[at].iter().cloned());
+                }
             }
         }
         (gone, made)
