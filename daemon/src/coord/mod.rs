@@ -657,6 +657,8 @@ fn outcome_name(o: &PlanOutcome) -> String {
 }
 
 #[cfg(test)]
+mod fleet_step_tests;
+#[cfg(test)]
 mod hostile_tests;
 #[cfg(test)]
 mod step_tests;
