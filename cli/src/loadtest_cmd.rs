@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use p2x_agent::{run_agent, AgentConfig};
+use rustix::thread::CpuSet;
 use serde::Serialize;
 
 use crate::explore_cmd::percentile;
@@ -61,6 +62,11 @@ pub struct LoadtestArgs {
     /// daemon under test instead of starving it (0: equal shares).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(i32).range(0..=19))]
     pub agent_nice: i32,
+    /// Run the daemon on these CPUs alone (e.g. `0`; Linux), and the
+    /// agents with their transport on the others, as a coordinator host
+    /// apart from its robots; by default every process shares every CPU.
+    #[arg(long, value_delimiter = ',')]
+    pub daemon_cpus: Vec<usize>,
     /// Also keep the daemon's own summary (`p2x daemon --summary-json`:
     /// every cycle, pass, decision and goal latency) here.
     #[arg(long)]
@@ -77,6 +83,8 @@ struct LoadReport {
     agents: usize,
     /// The agents' threads' nice value (`--agent-nice`).
     agent_nice: i32,
+    /// The CPUs the daemon ran on alone (`--daemon-cpus`; empty: shared).
+    daemon_cpus: Vec<usize>,
     duration_s: f64,
     transport: String,
     rate_hz: f64,
@@ -139,6 +147,40 @@ fn lower_priority(nice: i32) {
     }
 }
 
+/// The CPUs `cpus` as a set, and the other CPUs of this machine's `cores`
+/// as another; an error when a CPU is not there or none is left over.
+fn split_cpus(cpus: &[usize], cores: usize) -> Result<(CpuSet, CpuSet)> {
+    let (mut mine, mut rest) = (CpuSet::new(), CpuSet::new());
+    for &c in cpus {
+        if c >= cores || c >= CpuSet::MAX_CPU {
+            bail!("--daemon-cpus: CPU {c} is not one of this machine's {cores} (0–{})", cores.saturating_sub(1));
+        }
+        mine.set(c);
+    }
+    for c in (0..cores.min(CpuSet::MAX_CPU)).filter(|c| !cpus.contains(c)) {
+        rest.set(c);
+    }
+    if rest.count() == 0 {
+        bail!("--daemon-cpus leaves no CPU for the agents (this machine has {cores})");
+    }
+    Ok((mine, rest))
+}
+
+/// Pin every thread of process `pid` to `cpus` (threads it starts later
+/// inherit it from the thread that starts them).
+fn pin_process(pid: u32, cpus: &CpuSet) -> Result<()> {
+    let tasks =
+        std::fs::read_dir(format!("/proc/{pid}/task")).with_context(|| format!("listing process {pid}'s threads"))?;
+    for task in tasks {
+        let tid = task?.file_name().to_string_lossy().parse::<i32>().context("a thread id")?;
+        if let Some(tid) = rustix::thread::Pid::from_raw(tid) {
+            rustix::thread::sched_setaffinity(Some(tid), cpus)
+                .with_context(|| format!("pinning thread {tid:?} of process {pid}"))?;
+        }
+    }
+    Ok(())
+}
+
 /// Run the load test.
 pub fn run(args: &LoadtestArgs) -> Result<()> {
     crate::shell_args::init_logging();
@@ -155,6 +197,8 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     if world_args.world.is_none() && world_args.building == "office" {
         world_args.building = "large-office".into();
     }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cpus = if args.daemon_cpus.is_empty() { None } else { Some(split_cpus(&args.daemon_cpus, cores)?) };
     let world = world_args.load()?;
     let fleet = format!("load{}", std::process::id());
     let port = p2x_protocol::bus::zenoh::free_loopback_port()?;
@@ -184,6 +228,13 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let mut daemon = daemon_cmd.spawn().context("starting the daemon")?;
     let pid = daemon.id();
     std::thread::sleep(Duration::from_millis(300));
+    if let Some((daemon_cpus, agent_cpus)) = &cpus {
+        // before the agents and their transport start: their threads inherit it
+        if let Err(e) = pin_process(pid, daemon_cpus).and_then(|()| pin_process(std::process::id(), agent_cpus)) {
+            let _ = daemon.kill();
+            return Err(e);
+        }
+    }
     let bus = transport.open()?;
     let shutdown = AtomicBool::new(false);
     let sent = AtomicU64::new(0);
@@ -191,9 +242,14 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         .filter_map(|k| p2x_sim::bench::random_start(&world, p2x_core::rng::mix_seed(&[args.world.seed, k as u64])))
         .collect();
     eprintln!(
-        "load test: {} agents (nice {}) at {} Hz on {} ({}x{} cells) over {} for {} s",
+        "load test: {} agents (nice {}{}) at {} Hz on {} ({}x{} cells) over {} for {} s",
         args.agents,
         args.agent_nice,
+        if args.daemon_cpus.is_empty() {
+            String::new()
+        } else {
+            format!(", the daemon alone on CPUs {:?}", args.daemon_cpus)
+        },
         args.rate_hz,
         world.name,
         world.grid.width(),
@@ -281,6 +337,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let report = LoadReport {
         agents: args.agents,
         agent_nice: args.agent_nice,
+        daemon_cpus: args.daemon_cpus.clone(),
         duration_s: args.duration,
         transport: args.transport.clone(),
         rate_hz: args.rate_hz,
@@ -338,4 +395,20 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         eprintln!("wrote {}", path.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_daemon_s_cpus_and_the_agents_are_apart_and_a_bad_split_is_refused() {
+        let (daemon, agents) = split_cpus(&[0], 2).unwrap();
+        assert!(daemon.is_set(0) && !daemon.is_set(1) && daemon.count() == 1);
+        assert!(agents.is_set(1) && !agents.is_set(0) && agents.count() == 1);
+        let all = split_cpus(&[0, 1], 2).unwrap_err().to_string();
+        assert!(all.contains("no CPU for the agents"), "{all}");
+        let absent = split_cpus(&[5], 2).unwrap_err().to_string();
+        assert!(absent.contains("CPU 5 is not one of"), "{absent}");
+    }
 }
