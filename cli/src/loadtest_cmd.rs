@@ -173,9 +173,13 @@ fn pin_process(pid: u32, cpus: &CpuSet) -> Result<()> {
         std::fs::read_dir(format!("/proc/{pid}/task")).with_context(|| format!("listing process {pid}'s threads"))?;
     for task in tasks {
         let tid = task?.file_name().to_string_lossy().parse::<i32>().context("a thread id")?;
-        if let Some(tid) = rustix::thread::Pid::from_raw(tid) {
-            rustix::thread::sched_setaffinity(Some(tid), cpus)
-                .with_context(|| format!("pinning thread {tid:?} of process {pid}"))?;
+        let Some(tid) = rustix::thread::Pid::from_raw(tid) else { continue };
+        match rustix::thread::sched_setaffinity(Some(tid), cpus) {
+            // a thread that ended since the listing needs no pinning
+            Ok(()) | Err(rustix::io::Errno::SRCH) => {}
+            Err(e) => {
+                return Err(e).with_context(|| format!("pinning thread {} of process {pid}", tid.as_raw_nonzero()))
+            }
         }
     }
     Ok(())
