@@ -39,7 +39,11 @@ fn clients_that_never_read_or_send_garbage_hold_up_neither_the_updates_nor_an_ho
     let url = format!("ws://{}/ws", view.local_addr());
     let stop = Arc::new(AtomicBool::new(false));
     let honest_frames = Arc::new(AtomicU64::new(0));
-    let (stop2, frames2, url2) = (stop.clone(), honest_frames.clone(), url.clone());
+    // the garbage is sent before the updates start: with frames filling its
+    // unread buffers too, a loaded machine dropped it as slow before its
+    // 100th message
+    let garbage_sent = Arc::new(AtomicBool::new(false));
+    let (stop2, frames2, url2, sent2) = (stop.clone(), honest_frames.clone(), url.clone(), garbage_sent.clone());
     let clients = std::thread::spawn(move || {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
         rt.block_on(async move {
@@ -57,6 +61,7 @@ fn clients_that_never_read_or_send_garbage_hold_up_neither_the_updates_nor_an_ho
                     break;
                 }
             }
+            sent2.store(true, Ordering::Relaxed);
             let mut honest = connect(url2).await;
             while !stop2.load(Ordering::Relaxed) {
                 let Ok(Some(Ok(m))) = tokio::time::timeout(Duration::from_millis(500), honest.next()).await else {
@@ -73,6 +78,10 @@ fn clients_that_never_read_or_send_garbage_hold_up_neither_the_updates_nor_an_ho
             }
         });
     });
+    let waited = Instant::now();
+    while !garbage_sent.load(Ordering::Relaxed) && waited.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     // the coordinator's side: 2048² cells, every tile changing at every update
     let mut map = Grid::filled(2048, 2048, 0.2, Cell::Free).unwrap();
     let mut slowest = Duration::ZERO;
