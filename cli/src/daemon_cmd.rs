@@ -29,7 +29,8 @@ pub struct DaemonArgs {
     /// Stop after this many seconds (0 = never).
     #[arg(long, value_parser = crate::bounds::seconds, default_value_t = 0.0)]
     pub max_runtime: f64,
-    /// Hold planning until this many robots have joined (at most 10 s).
+    /// Hold planning until this many robots have joined and sent their first
+    /// map (at most 10 s).
     #[arg(long, default_value_t = 0)]
     pub expect_robots: usize,
     /// Seed of the strategies.

@@ -1,6 +1,6 @@
 //! The coordinator's state machine on a fake clock with several robots:
-//! the tour split and the crowd of `nearest` robots (the helpers are
-//! [`super::step_tests`]'s).
+//! the tour split, the crowd of `nearest` robots and an expected fleet
+//! (the helpers are [`super::step_tests`]'s).
 
 use p2x_agent::tiles::frame_of;
 use p2x_core::fleet::allocate::SplitRule;
@@ -122,4 +122,23 @@ fn a_crowd_of_nearest_robots_is_planned_in_one_pass_nearest_robot_first() {
     k.join(1, &map, cell_at(3, 18));
     let out = k.at(0.5).tick();
     assert!(!goal(&out, 1).expect("planned").alternatives.is_empty(), "the other end is an alternative");
+}
+
+#[test]
+fn an_expected_fleet_is_planned_once_every_robot_s_first_map_is_merged() {
+    let mut k = Clocked::new(CoordinatorConfig { expect_robots: 2, ..config() });
+    let map = corridor(false, false);
+    k.join(1, &map, cell_at(3, 18));
+    let hello = Hello { name: "r2".into(), frame: frame_of(&map), at: cell_at(3, 21), map_seq: 0 };
+    k.send(2, Message::Hello(hello));
+    assert!(goal(&k.at(0.5).tick(), 1).is_none(), "robot 2 joined, but its map is not merged yet");
+    k.send(2, tile(&map, 1));
+    k.send(2, pose(cell_at(3, 21), 1));
+    let out = k.at(1.0).tick();
+    let g1 = goal(&out, 1).expect("robot 1 planned");
+    assert!(goal(&out, 2).is_some(), "robot 2 planned in the same pass");
+    // once assembled, a robot that leaves holds nobody up
+    k.at(1.5).send(2, Message::Bye);
+    k.at(1.7).send(1, reached(g1.plan_id, g1.target.unwrap(), 1));
+    assert!(goal(&k.at(1.75).tick(), 1).is_some(), "robot 1 planned again before the next cycle");
 }

@@ -96,6 +96,9 @@ pub struct Coordinator {
     report: CoordinatorReport,
     started: Instant,
     joined: usize,
+    /// Whether the expected fleet has assembled (or the wait for it is
+    /// over): planning waits until then.
+    assembled: bool,
     /// Robots refused for another protocol version, and when.
     refused: BTreeMap<RobotId, Instant>,
     /// Robots whose liveliness token went, and when: they leave after
@@ -174,6 +177,7 @@ impl Coordinator {
             started: now,
             timers: step::Timers::new(now),
             joined: 0,
+            assembled: false,
             refused: BTreeMap::new(),
             token_gone: BTreeMap::new(),
             rooms: None,
@@ -428,8 +432,14 @@ impl Coordinator {
         let t_pass = Instant::now();
         let Some(merged) = self.merged.as_ref() else { return };
         let waiting = self.joined < self.config.expect_robots;
-        if waiting && now - self.started < Duration::from_secs(10) {
-            return;
+        if !self.assembled {
+            // the first plan waits for the whole expected fleet's first maps
+            // (at most 10 s), so no robot explores alone before the others are seen
+            let with_map = self.robots.values().filter(|r| r.has_map()).count();
+            self.assembled = with_map >= self.config.expect_robots || now - self.started >= Duration::from_secs(10);
+            if !self.assembled {
+                return;
+            }
         }
         // 1. feedback whose tiles are all merged ends the robot's goal
         let res = merged.resolution_m();

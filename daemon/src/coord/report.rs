@@ -35,8 +35,9 @@ pub struct CoordinatorConfig {
     pub exit_when_finished: bool,
     /// Stop after this long (s) even if not finished; 0 = never.
     pub max_runtime_s: f64,
-    /// Hold planning until this many robots have joined (at most 10 s), so a
-    /// fleet starts together; exploration cannot finish before they have.
+    /// Hold planning until this many robots have joined and sent their first
+    /// map (at most 10 s), so a fleet starts together; exploration cannot
+    /// finish before they have.
     pub expect_robots: usize,
     /// Save the state here (and resume from it at start); `None` = keep nothing.
     pub state_dir: Option<std::path::PathBuf>,

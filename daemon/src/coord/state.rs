@@ -141,6 +141,7 @@ impl Coordinator {
             .collect();
         self.next_plan_id = snap.next_plan_id.max(1);
         self.joined = snap.joined;
+        self.assembled = self.joined >= self.config.expect_robots;
         self.report.tiles = snap.tiles;
         self.frame = Some(f);
         self.merged = Some(merged);
