@@ -15,7 +15,13 @@
 //! viewpoints are the cluster representatives and a lattice over the
 //! reachable predicted-free space; a greedy set cover picks those whose
 //! rays (cast on the predicted map) see the targets, and the open tour from
-//! the robot runs over them with path costs on the predicted map.
+//! the robot runs over them with path costs on the predicted map. The
+//! tour's first viewpoint then gives way to the one that sees what only it
+//! is for at the least cost from the robot and on to the next: the greedy
+//! cover's first pick sees the most, often from deep in the unseen part.
+//! Plans that are followed get the fine cover (a 1 m lattice, also on
+//! observed cells, footprints of the LiDAR's 360 rays); plans that are not
+//! the coarse one measured for them ([`TourParams::coarse`]).
 //!
 //! The tour is kept from decision to decision: viewpoints with nothing left
 //! to show leave it, the kept ones cover first and new ones join where they
@@ -47,7 +53,8 @@ pub use super::cover::{coverage_targets, greedy_cover, predicted_closed, sure_wa
 pub struct TourParams {
     /// Sensor range (m) of the viewpoints' footprints.
     pub sensor_range_m: f64,
-    /// Rays per footprint.
+    /// Rays per footprint (the simulated LiDAR's 360: with the ground
+    /// truth a footprint is what a scan from there sees).
     pub rays: u32,
     /// Spacing (m) of the lattice of viewpoints (0: no lattice, the
     /// representatives only).
@@ -55,6 +62,9 @@ pub struct TourParams {
     /// Lattice viewpoints also on observed free cells (else only on unknown
     /// ones predicted free).
     pub lattice_on_observed: bool,
+    /// Replace the tour's first viewpoint by the one that sees what only it
+    /// is for at the least cost from the robot and on to the next.
+    pub nearer_first: bool,
     /// A lattice viewpoint is chosen only while it sees at least this many
     /// new targets (a frontier representative for any).
     pub min_gain_cells: usize,
@@ -94,9 +104,10 @@ impl Default for TourParams {
     fn default() -> Self {
         Self {
             sensor_range_m: 12.0,
-            rays: 180,
-            viewpoint_spacing_m: 2.0,
-            lattice_on_observed: false,
+            rays: 360,
+            viewpoint_spacing_m: 1.0,
+            lattice_on_observed: true,
+            nearer_first: true,
             min_gain_cells: 5,
             whole_floor: true,
             replace_margin: 0.02,
@@ -111,13 +122,28 @@ impl Default for TourParams {
     }
 }
 
+impl TourParams {
+    /// The cover for plans that are not followed: an executor that drives
+    /// to the entry cluster of each plan (a predictor not sure of its walls)
+    /// and the fleet's split of the targets between robots. A 2 m lattice
+    /// on unknown cells only, 180 rays a footprint, the greedy cover's
+    /// first viewpoint as it is: with FPUNet on kth's test split the fine
+    /// cover (a 1 m lattice on observed cells too, 360 rays, the nearer
+    /// first viewpoint) gave 361.1 m against 350.8 (docs/tried.md), where
+    /// with the ground truth it is shorter by 3–6 %.
+    pub fn coarse(&self) -> Self {
+        Self { rays: 180, viewpoint_spacing_m: 2.0, lattice_on_observed: false, nearer_first: false, ..self.clone() }
+    }
+}
+
 /// Strategy `p2-tour`: the viewpoint cover of the predicted map, toured.
 pub struct P2Tour {
     /// Footprints, lattice, solver.
     pub params: TourParams,
     /// The floor-plan predictor.
     pub prediction: Prediction,
-    rays: Option<(f64, RayTable)>,
+    /// The footprints' rays, for a resolution (m) and a ray count.
+    rays: Option<(f64, u32, RayTable)>,
     /// The kept tour: its viewpoints in order, the next one first.
     tour: Vec<CellPos>,
     /// The plain frontier tour, kept so that it starts from its last tour too.
@@ -154,11 +180,13 @@ impl Strategy for P2Tour {
         self.params.trust_walls = self.prediction.wall_confidence() >= self.params.min_wall_confidence;
         let solver = SolverOptions { seed: self.params.solver.seed ^ c.seed, ..self.params.solver };
         let res = c.map.resolution_m();
-        if self.rays.as_ref().is_none_or(|(r, _)| *r != res) {
-            self.rays = Some((res, RayTable::new(self.params.sensor_range_m / res, self.params.rays)));
+        let followed = self.params.trust_walls || !self.params.plans_only_when_trusted;
+        let cover = if followed { self.params.clone() } else { self.params.coarse() };
+        if self.rays.as_ref().is_none_or(|(r, n, _)| (*r, *n) != (res, cover.rays)) {
+            self.rays = Some((res, cover.rays, RayTable::new(cover.sensor_range_m / res, cover.rays)));
         }
         let choice = match &self.rays {
-            Some((_, rays)) => coverage_plan(c, &predicted, &sure, rays, &self.params, &solver, &mut self.tour),
+            Some((_, _, rays)) => coverage_plan(c, &predicted, &sure, rays, &cover, &solver, &mut self.tour),
             None => None,
         };
         let mut open_only = None;
@@ -284,13 +312,72 @@ pub fn coverage_plan(
     if best.0.is_empty() {
         return None;
     }
-    let first = best.0[0];
+    let mut order = best.0;
+    let mut targets = sets[order[0]].clone();
+    if params.nearer_first {
+        if let Some((j, unique)) = nearer_first(&order, &sets, &viewpoints, n, predicted, &field) {
+            order[0] = j;
+            targets = unique;
+        }
+    }
+    let first = order[0];
     let goal = viewpoints[first];
     let route = field.path_to(predicted, goal)?;
-    *tour = best.0.iter().map(|&j| viewpoints[j]).collect();
+    *tour = order.iter().map(|&j| viewpoints[j]).collect();
     let cluster = if first < n { first } else { entry_cluster(c, &route) };
-    let targets = sets[first].clone();
     Some(Choice { cluster, viewpoint: Some(Viewpoint { cell: goal, route, targets }), tour: tour.clone() })
+}
+
+/// A nearer stand-in for the tour's first viewpoint: the candidate that
+/// sees every target only the first one sees (in `order`'s cover) at the
+/// least path cost from the robot (`field`) plus on to the second
+/// viewpoint. The first viewpoint of a greedy cover is often the one that
+/// sees the most, deep in the unseen part, while a viewpoint on the way
+/// sees what the tour needs of it. `None` when the first one is best (or
+/// a frontier representative, whose cluster must be visited). Returns the
+/// candidate and the targets it is for.
+fn nearer_first(
+    order: &[usize],
+    sets: &[Vec<u32>],
+    viewpoints: &[CellPos],
+    n_reps: usize,
+    predicted: &Grid,
+    field: &crate::nav::DistanceField,
+) -> Option<(usize, Vec<u32>)> {
+    let first = order[0];
+    if first < n_reps {
+        return None;
+    }
+    let mut seen_by_others = vec![false; predicted.len()];
+    for &j in &order[1..] {
+        for &i in &sets[j] {
+            seen_by_others[i as usize] = true;
+        }
+    }
+    let unique: Vec<u32> = sets[first].iter().copied().filter(|&i| !seen_by_others[i as usize]).collect();
+    if unique.is_empty() {
+        return None;
+    }
+    let mut wanted = vec![false; predicted.len()];
+    for &i in &unique {
+        wanted[i as usize] = true;
+    }
+    let onward = order.get(1).map(|&j| distance_field(predicted, viewpoints[j], &[]));
+    let cost = |j: usize| {
+        let from = field.cost_at(viewpoints[j]).unwrap_or(UNREACHABLE);
+        let on = onward.as_ref().map_or(Some(0), |f| f.cost_at(viewpoints[j])).unwrap_or(UNREACHABLE);
+        if from == UNREACHABLE || on == UNREACHABLE {
+            u64::MAX
+        } else {
+            u64::from(from) + u64::from(on)
+        }
+    };
+    let here = cost(first);
+    let best = (n_reps..sets.len())
+        .filter(|&j| j != first && sets[j].iter().filter(|&&i| wanted[i as usize]).count() == unique.len())
+        .map(|j| (cost(j), j))
+        .min()?;
+    (best.0 < here).then_some((best.1, unique))
 }
 
 /// The cluster through which `route` (from the robot, on the predicted
@@ -358,10 +445,14 @@ mod tests {
         let door = FrontierTsp::default().choose(&c).unwrap();
         assert!(c.clusters[door].representative.col > 20, "{:?}", c.clusters[door]);
         let mut s = P2Tour::new(Box::new(GroundTruth::new(truth, WINDOW_CELLS)));
-        let k = s.choose(&c).unwrap();
-        let rep = c.clusters[k].representative;
-        assert!(rep.col < 20, "the pocket in the robot's own room first, got {rep:?}");
-        assert_eq!(s.choose(&c), Some(k), "the same choice for the same input");
+        let v = s.plan(&c).unwrap().viewpoint.expect("a plan");
+        assert!(v.cell.col < 24, "a viewpoint in the robot's own room first, got {:?}", v.cell);
+        let in_pocket = |t: &u32| {
+            let p = partial.pos(*t as usize);
+            p.row <= 4 && p.col <= 4
+        };
+        assert!(v.targets.iter().any(in_pocket), "the pocket among its targets: {:?}", v.targets);
+        assert_eq!(s.plan(&c).unwrap().viewpoint, Some(v), "the same plan for the same input");
     }
 
     #[test]

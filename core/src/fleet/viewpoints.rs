@@ -154,7 +154,8 @@ impl SharedPass {
         if let (SplitRule::Viewpoints, Some(predicted), Some(walls)) =
             (rule, self.predicted.as_ref(), self.predicted_walls.as_deref())
         {
-            self.targets = Some(split_viewpoints(map, predicted, walls, clusters, starts, tour, &solver, previous));
+            let cover = tour.coarse();
+            self.targets = Some(split_viewpoints(map, predicted, walls, clusters, starts, &cover, &solver, previous));
             return;
         }
         self.split = Some(split_clusters(map, clusters, starts, rule, costs, &solver));
