@@ -511,6 +511,26 @@ mod tests {
     }
 
     #[test]
+    fn the_first_viewpoint_gives_way_to_a_nearer_one_that_sees_what_only_it_is_for() {
+        // an open corridor; the robot at column 0, the tour's second stop
+        // (a representative) at column 2, its first at column 15
+        let map = Grid::from_ascii(&[".".repeat(20), ".".repeat(20), ".".repeat(20)].join("\n"), 0.2).unwrap();
+        let robot = CellPos::new(1, 0);
+        let field = distance_field(&map, robot, &[]);
+        let at = |col| CellPos::new(1, col);
+        // 0: the representative; 1: the first; 2 sees all the first alone is
+        // for; 3 is nearer still but misses target 44
+        let viewpoints = vec![at(2), at(15), at(5), at(3)];
+        let sets: Vec<Vec<u32>> =
+            vec![vec![10, 11], vec![10, 40, 41, 42, 43, 44], vec![40, 41, 42, 43, 44], vec![40, 41]];
+        let (j, targets) = nearer_first(&[1, 0], &sets, &viewpoints, 1, &map, &field).expect("a nearer first");
+        assert_eq!((j, targets), (2, vec![40, 41, 42, 43, 44]), "target 10 is the representative's too");
+        // a first viewpoint nothing nearer replaces, or a representative, stays
+        assert_eq!(nearer_first(&[2, 0], &sets, &viewpoints, 1, &map, &field), None);
+        assert_eq!(nearer_first(&[0, 1], &sets, &viewpoints, 1, &map, &field), None);
+    }
+
+    #[test]
     fn cover_picks_the_fewest_sets_greedily() {
         let sets = vec![vec![0, 1], vec![1, 2, 3, 4], vec![4, 5], vec![0]];
         assert_eq!(greedy_cover(&sets, 6, |_| 1), vec![1, 0, 2]);
