@@ -362,7 +362,15 @@ fn nearer_first(
     for &i in &unique {
         wanted[i as usize] = true;
     }
-    let onward = order.get(1).map(|&j| distance_field(predicted, viewpoints[j], &[]));
+    let stand_ins: Vec<usize> = (n_reps..sets.len())
+        .filter(|&j| j != first && sets[j].iter().filter(|&&i| wanted[i as usize]).count() == unique.len())
+        .collect();
+    if stand_ins.is_empty() {
+        return None;
+    }
+    // on to the second viewpoint: settled only as far as the candidates
+    let settle: Vec<usize> = stand_ins.iter().chain([&first]).map(|&j| predicted.index(viewpoints[j])).collect();
+    let onward = order.get(1).map(|&j| distance_field(predicted, viewpoints[j], &settle));
     let cost = |j: usize| {
         let from = field.cost_at(viewpoints[j]).unwrap_or(UNREACHABLE);
         let on = onward.as_ref().map_or(Some(0), |f| f.cost_at(viewpoints[j])).unwrap_or(UNREACHABLE);
@@ -373,10 +381,7 @@ fn nearer_first(
         }
     };
     let here = cost(first);
-    let best = (n_reps..sets.len())
-        .filter(|&j| j != first && sets[j].iter().filter(|&&i| wanted[i as usize]).count() == unique.len())
-        .map(|j| (cost(j), j))
-        .min()?;
+    let best = stand_ins.into_iter().map(|j| (cost(j), j)).min()?;
     (best.0 < here).then_some((best.1, unique))
 }
 
