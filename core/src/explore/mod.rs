@@ -11,6 +11,7 @@
 pub mod basic;
 pub mod cover;
 pub mod frontier_tsp;
+pub mod on_the_way;
 pub mod p2;
 pub mod predicted;
 pub mod registry;

@@ -16,9 +16,12 @@
 //! reachable predicted-free space; a greedy set cover picks those whose
 //! rays (cast on the predicted map) see the targets, and the open tour from
 //! the robot runs over them with path costs on the predicted map. The
-//! tour's first viewpoint then gives way to the one that sees what only it
-//! is for at the least cost from the robot and on to the next: the greedy
-//! cover's first pick sees the most, often from deep in the unseen part.
+//! tour's first viewpoint then gives way to the cell that ends the plan for
+//! what only it is for at the least cost from the robot and on to the next
+//! (a viewpoint that sees it all, or the cell where the route's scans on
+//! the way have seen it, as an executor ends a plan once its targets are
+//! seen): the greedy cover's first pick sees the most, often from deep in
+//! the unseen part.
 //! Plans that are followed get the fine cover (a 1 m lattice, also on
 //! observed cells, footprints of the LiDAR's 360 rays); plans that are not
 //! the coarse one measured for them ([`TourParams::coarse`]).
@@ -39,7 +42,7 @@
 use crate::explore::FrontierTsp;
 use crate::grid::rays::RayTable;
 use crate::grid::{Cell, CellPos, Grid};
-use crate::nav::{distance_field, octile, UNREACHABLE};
+use crate::nav::{distance_field, distance_field_within, octile, UNREACHABLE};
 use crate::plan::{Allotment, Candidates, Choice, Strategy, Viewpoint, NO_OWNER};
 use crate::predict::{Prediction, Predictor};
 use crate::tsp::warm::{solve_open_path_from, warm_order};
@@ -47,6 +50,7 @@ use crate::tsp::{solve_open_path, CostMatrix, SolverOptions};
 
 use super::cover::{candidate_viewpoints, drop_unreachable, exact_cost, footprint, sticky_cover, tour_costs};
 pub use super::cover::{coverage_targets, greedy_cover, predicted_closed, sure_walls};
+use super::on_the_way::{first_seen_all, route_sees_all, MAX_CHECKED_ENDS};
 
 /// Settings of `p2-tour`.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,8 +66,10 @@ pub struct TourParams {
     /// Lattice viewpoints also on observed free cells (else only on unknown
     /// ones predicted free).
     pub lattice_on_observed: bool,
-    /// Replace the tour's first viewpoint by the one that sees what only it
-    /// is for at the least cost from the robot and on to the next.
+    /// Replace the tour's first viewpoint by the cell that ends the plan for
+    /// what only it is for at the least cost from the robot and on to the
+    /// next: a viewpoint that sees it all, or the cell where the route's
+    /// scans on the way have seen it.
     pub nearer_first: bool,
     /// A lattice viewpoint is chosen only while it sees at least this many
     /// new targets (a frontier representative for any).
@@ -312,49 +318,48 @@ pub fn coverage_plan(
     if best.0.is_empty() {
         return None;
     }
-    let mut order = best.0;
-    let mut targets = sets[order[0]].clone();
+    let order = best.0;
+    let (mut goal, mut targets) = (viewpoints[order[0]], sets[order[0]].clone());
     if params.nearer_first {
-        if let Some((j, unique)) = nearer_first(&order, &sets, &viewpoints, n, predicted, &field) {
-            order[0] = j;
-            targets = unique;
+        if let Some((cell, unique)) = nearer_first(&order, &sets, &viewpoints, predicted, &field, rays) {
+            (goal, targets) = (cell, unique);
         }
     }
-    let first = order[0];
-    let goal = viewpoints[first];
+    let cluster = (order[0] < n && goal == viewpoints[order[0]]).then_some(order[0]);
     let route = field.path_to(predicted, goal)?;
-    *tour = order.iter().map(|&j| viewpoints[j]).collect();
-    let cluster = if first < n { first } else { entry_cluster(c, &route) };
+    *tour = std::iter::once(goal).chain(order[1..].iter().map(|&j| viewpoints[j])).collect();
+    let cluster = cluster.unwrap_or_else(|| entry_cluster(c, &route));
     Some(Choice { cluster, viewpoint: Some(Viewpoint { cell: goal, route, targets }), tour: tour.clone() })
 }
 
-/// A nearer stand-in for the tour's first viewpoint: the candidate that
-/// sees every target only the first one sees (in `order`'s cover) at the
+/// A nearer stand-in for the tour's first viewpoint, for the targets only
+/// it sees in `order`'s cover: the cell that ends the plan for them at the
 /// least path cost from the robot (`field`) plus on to the second
-/// viewpoint. The first viewpoint of a greedy cover is often the one that
-/// sees the most, deep in the unseen part, while a viewpoint on the way
-/// sees what the tour needs of it. `None` when the first one is best (or
-/// a frontier representative, whose cluster must be visited). Returns the
-/// candidate and the targets it is for.
+/// viewpoint. A candidate viewpoint that sees them all, or the first cell
+/// of a route whose scans on the way have seen them
+/// ([`first_seen_all`]). The first viewpoint of a greedy cover is often
+/// the one that sees the most, deep in the unseen part, while a viewpoint
+/// on the way sees what the tour needs of it. `None` when the first one
+/// sees nothing only it is for. Returns the cell, the first viewpoint where
+/// nothing is nearer, and the targets only it is for: the plan ends once
+/// they are seen, as the others are the tour's later viewpoints'.
 fn nearer_first(
     order: &[usize],
     sets: &[Vec<u32>],
     viewpoints: &[CellPos],
-    n_reps: usize,
     predicted: &Grid,
     field: &crate::nav::DistanceField,
-) -> Option<(usize, Vec<u32>)> {
+    rays: &RayTable,
+) -> Option<(CellPos, Vec<u32>)> {
     let first = order[0];
-    if first < n_reps {
-        return None;
-    }
     let mut seen_by_others = vec![false; predicted.len()];
     for &j in &order[1..] {
         for &i in &sets[j] {
             seen_by_others[i as usize] = true;
         }
     }
-    let unique: Vec<u32> = sets[first].iter().copied().filter(|&i| !seen_by_others[i as usize]).collect();
+    let mut unique: Vec<u32> = sets[first].iter().copied().filter(|&i| !seen_by_others[i as usize]).collect();
+    unique.sort_unstable();
     if unique.is_empty() {
         return None;
     }
@@ -362,27 +367,39 @@ fn nearer_first(
     for &i in &unique {
         wanted[i as usize] = true;
     }
-    let stand_ins: Vec<usize> = (n_reps..sets.len())
+    let stand_ins: Vec<usize> = (0..sets.len())
         .filter(|&j| j != first && sets[j].iter().filter(|&&i| wanted[i as usize]).count() == unique.len())
         .collect();
-    if stand_ins.is_empty() {
-        return None;
-    }
-    // on to the second viewpoint: settled only as far as the candidates
-    let settle: Vec<usize> = stand_ins.iter().chain([&first]).map(|&j| predicted.index(viewpoints[j])).collect();
-    let onward = order.get(1).map(|&j| distance_field(predicted, viewpoints[j], &settle));
-    let cost = |j: usize| {
-        let from = field.cost_at(viewpoints[j]).unwrap_or(UNREACHABLE);
-        let on = onward.as_ref().map_or(Some(0), |f| f.cost_at(viewpoints[j])).unwrap_or(UNREACHABLE);
-        if from == UNREACHABLE || on == UNREACHABLE {
-            u64::MAX
-        } else {
-            u64::from(from) + u64::from(on)
-        }
+    let second = order.get(1).map(|&j| viewpoints[j]);
+    let cost = |from: u32, on: Option<u32>| match (from, on) {
+        (UNREACHABLE, _) | (_, None) | (_, Some(UNREACHABLE)) => u64::MAX,
+        (from, Some(on)) => u64::from(from) + u64::from(on),
     };
-    let here = cost(first);
-    let best = stand_ins.into_iter().map(|j| (cost(j), j)).min()?;
-    (best.0 < here).then_some((best.1, unique))
+    // on to the second viewpoint: settled only as far as the viewpoints
+    let settle: Vec<usize> = stand_ins.iter().chain([&first]).map(|&j| predicted.index(viewpoints[j])).collect();
+    let onward = second.map(|v| distance_field(predicted, v, &settle));
+    let at = |f: &Option<crate::nav::DistanceField>, p: CellPos| f.as_ref().map_or(Some(0), |f| f.cost_at(p));
+    let of = |j: usize| cost(field.cost(predicted.index(viewpoints[j])), at(&onward, viewpoints[j]));
+    let here = of(first);
+    let best = stand_ins.into_iter().map(|j| (of(j), viewpoints[j])).min().filter(|b| b.0 < here);
+    let bound = best.map_or(here, |b| b.0);
+    // the cells whose routes see them on the way, no dearer than the best viewpoint
+    let ends = first_seen_all(predicted, rays, field, &unique, bound.min(u64::from(UNREACHABLE - 1)) as u32);
+    let onward = second.map(|v| distance_field_within(predicted, v, &ends, bound.min(u64::from(u32::MAX)) as u32));
+    let mut on_the_way: Vec<(u64, CellPos)> = ends
+        .into_iter()
+        .map(|i| (cost(field.cost(i), at(&onward, predicted.pos(i))), predicted.pos(i)))
+        .filter(|w| w.0 < bound)
+        .collect();
+    on_the_way.sort_unstable();
+    // the targets were seen back from them: check the route's own scans, the nearest few
+    let on_the_way = on_the_way.into_iter().take(MAX_CHECKED_ENDS).find(|&(_, p)| {
+        field
+            .path_to(predicted, p)
+            .is_some_and(|route| route_sees_all(predicted, rays, &route[1..], &wanted, unique.len()))
+    });
+    let cell = on_the_way.or(best).filter(|b| b.0 < here).map_or(viewpoints[first], |b| b.1);
+    Some((cell, unique))
 }
 
 /// The cluster through which `route` (from the robot, on the predicted
@@ -528,11 +545,43 @@ mod tests {
         let viewpoints = vec![at(2), at(15), at(5), at(3)];
         let sets: Vec<Vec<u32>> =
             vec![vec![10, 11], vec![10, 40, 41, 42, 43, 44], vec![40, 41, 42, 43, 44], vec![40, 41]];
-        let (j, targets) = nearer_first(&[1, 0], &sets, &viewpoints, 1, &map, &field).expect("a nearer first");
-        assert_eq!((j, targets), (2, vec![40, 41, 42, 43, 44]), "target 10 is the representative's too");
-        // a first viewpoint nothing nearer replaces, or a representative, stays
-        assert_eq!(nearer_first(&[2, 0], &sets, &viewpoints, 1, &map, &field), None);
-        assert_eq!(nearer_first(&[0, 1], &sets, &viewpoints, 1, &map, &field), None);
+        // rays of no length: no route sees all the targets on the way
+        let rays = RayTable::new(0.0, 8);
+        let (cell, targets) = nearer_first(&[1, 0], &sets, &viewpoints, &map, &field, &rays).expect("a nearer first");
+        assert_eq!((cell, targets), (at(5), vec![40, 41, 42, 43, 44]), "target 10 is the representative's too");
+        // a first viewpoint nothing nearer replaces stays, for what only it sees
+        assert_eq!(
+            nearer_first(&[2, 0], &sets, &viewpoints, &map, &field, &rays),
+            Some((at(5), vec![40, 41, 42, 43, 44]))
+        );
+        assert_eq!(nearer_first(&[0, 1], &sets, &viewpoints, &map, &field, &rays), Some((at(2), vec![11])));
+    }
+
+    #[test]
+    fn the_first_viewpoint_gives_way_to_the_cell_whose_route_has_seen_its_targets() {
+        // a pocket above the corridor at column 5; the tour's first
+        // viewpoint at the corridor's far end looks into it, and so does the
+        // route there as it passes below it
+        let map = Grid::from_ascii(
+            "
+            #####.##############
+            #####.##############
+            ....................
+            ....................",
+            0.2,
+        )
+        .unwrap();
+        let robot = CellPos::new(3, 0);
+        let field = distance_field(&map, robot, &[]);
+        let rays = RayTable::new(30.0, 360);
+        let pocket: Vec<u32> = [CellPos::new(0, 5), CellPos::new(1, 5)].iter().map(|&p| map.index(p) as u32).collect();
+        let viewpoints = vec![CellPos::new(2, 19)];
+        let sets = vec![pocket.clone()];
+        let (cell, targets) = nearer_first(&[0], &sets, &viewpoints, &map, &field, &rays).expect("on the way");
+        assert_eq!(targets, pocket);
+        assert!((4..=6).contains(&cell.col), "the plan ends below the pocket, not at {cell:?}");
+        let route = field.path_to(&map, cell).unwrap();
+        assert_eq!(route[0], robot);
     }
 
     #[test]

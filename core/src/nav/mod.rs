@@ -155,17 +155,31 @@ impl DistanceField {
         }
         let mut path = vec![goal];
         while self.cost(i) != 0 {
-            let mut next = None;
-            for_each_step(grid.cells(), w, h, i, |j, step| {
-                if next.is_none() && self.cost(j) != UNREACHABLE && self.cost(j) + step == self.cost(i) {
-                    next = Some(j);
-                }
-            });
-            i = next?;
+            i = self.step_back(grid, w, h, i)?;
             path.push(grid.pos(i));
         }
         path.reverse();
         Some(path)
+    }
+
+    /// The cell before cell `i` on the path [`Self::path_to`] walks from the
+    /// source (`None` at the source or off the field).
+    pub fn parent(&self, grid: &Grid, i: usize) -> Option<usize> {
+        if self.cost(i) == UNREACHABLE || self.cost(i) == 0 {
+            return None;
+        }
+        self.step_back(grid, grid.width() as usize, grid.height() as usize, i)
+    }
+
+    /// The first neighbour of `i` one step nearer the source.
+    fn step_back(&self, grid: &Grid, w: usize, h: usize, i: usize) -> Option<usize> {
+        let mut next = None;
+        for_each_step(grid.cells(), w, h, i, |j, step| {
+            if next.is_none() && self.cost(j) != UNREACHABLE && self.cost(j) + step == self.cost(i) {
+                next = Some(j);
+            }
+        });
+        next
     }
 }
 
