@@ -157,4 +157,53 @@ mod tests {
         assert!(first_seen_all(&map, &rays, &field, &[], u32::MAX).is_empty());
         assert!(first_seen_all(&map, &rays, &field, &targets, 2).is_empty(), "none within one step");
     }
+
+    /// The cells each target is seen back from, one by one.
+    fn seen_back(map: &Grid, rays: &RayTable, targets: &[u32]) -> Vec<Vec<bool>> {
+        targets
+            .iter()
+            .map(|&t| {
+                let mut v = vec![false; map.len()];
+                rays.cast(map, map.pos(t as usize), |x| v[x] = true);
+                v
+            })
+            .collect()
+    }
+
+    proptest::proptest! {
+        /// The ends are exactly the cells whose own route (walked back from
+        /// each, the source's scan left out) has seen every target and whose
+        /// parent's has not.
+        #[test]
+        fn the_ends_are_the_first_cells_whose_routes_have_seen_all(
+            seed in 0u64..100_000, w in 2u32..18, h in 2u32..18, n in 1usize..6,
+        ) {
+            let mut rng = crate::rng::SplitMix64::new(seed);
+            let cells: Vec<crate::grid::Cell> = (0..w * h)
+                .map(|_| if rng.below(5) == 0 { crate::grid::Cell::Occupied } else { crate::grid::Cell::Free })
+                .collect();
+            let map = Grid::from_cells(w, h, 0.2, cells).unwrap();
+            let free: Vec<usize> = (0..map.len()).filter(|&i| map.cells()[i] == crate::grid::Cell::Free).collect();
+            proptest::prop_assume!(free.len() > 1);
+            let source = map.pos(free[rng.below(free.len() as u64) as usize]);
+            let targets: Vec<u32> = (0..n).map(|_| free[rng.below(free.len() as u64) as usize] as u32).collect();
+            let rays = RayTable::new(6.0, 90);
+            let field = distance_field(&map, source, &[]);
+            let ends = first_seen_all(&map, &rays, &field, &targets, u32::MAX);
+            let back = seen_back(&map, &rays, &targets);
+            let route_sees = |i: usize| {
+                let route = field.path_to(&map, map.pos(i)).unwrap();
+                back.iter().all(|v| route[1..].iter().any(|&p| v[map.index(p)]))
+            };
+            let naive: Vec<usize> = (0..map.len())
+                .filter(|&i| field.cost(i) != UNREACHABLE && field.cost(i) > 0)
+                .filter(|&i| route_sees(i) && field.parent(&map, i).is_none_or(|p| field.cost(p) == 0 || !route_sees(p)))
+                .collect();
+            let mut sorted = ends.clone();
+            sorted.sort_unstable();
+            proptest::prop_assert_eq!(sorted, naive);
+            // in increasing cost
+            proptest::prop_assert!(ends.windows(2).all(|p| field.cost(p[0]) <= field.cost(p[1])));
+        }
+    }
 }
