@@ -39,8 +39,8 @@ pub fn route_sees_all(predicted: &Grid, rays: &RayTable, route: &[CellPos], want
 /// which the scans along the route from the source have first seen every
 /// one of `targets` (linear indices), in increasing cost; their parents
 /// on the tree have not (nor is the source listed: its scan is done).
-/// Visibility is cast back from each target with
-/// `rays` on `predicted` (a ray seen one way is seen the other, to a cell).
+/// Visibility is cast back from each target with `rays` on `predicted`
+/// (a ray seen one way is seen the other, to a cell).
 pub fn first_seen_all(
     predicted: &Grid,
     rays: &RayTable,
@@ -85,21 +85,18 @@ pub fn first_seen_all(
     let mut out = Vec::new();
     for k in 0..region.len() {
         let i = region[k].1;
-        let parent = field.parent(predicted, i).map(|p| slot[p] as usize).filter(|&p| p < k);
-        if parent.is_none() {
+        let Some(p) = field.parent(predicted, i).map(|p| slot[p] as usize).filter(|&p| p < k) else {
             // the source: its scan is the one the targets are unknown after
             seen[k * words..(k + 1) * words].fill(0);
             continue;
+        };
+        if full(p, &seen) {
+            // already seen before here: the plan ended at an ancestor (mark it so)
+            seen.copy_within(p * words..(p + 1) * words, k * words);
+            continue;
         }
-        if let Some(p) = parent {
-            if full(p, &seen) {
-                // already seen before here: the plan ended at an ancestor (mark it so)
-                seen.copy_within(p * words..(p + 1) * words, k * words);
-                continue;
-            }
-            for w in 0..words {
-                seen[k * words + w] |= seen[p * words + w];
-            }
+        for w in 0..words {
+            seen[k * words + w] |= seen[p * words + w];
         }
         if full(k, &seen) {
             out.push(i);
