@@ -1,8 +1,12 @@
 //! The in-process fleet mission: several robots on one shared map, moving in
 //! lockstep (one cell per robot per tick), each planned with
 //! [`p2x_core::fleet::plan_robot`] while the others' goals are claimed — the
-//! same decision the coordinator daemon takes, without the transport. Used
-//! to measure the fleet gain (makespan with N robots against one).
+//! same decision the coordinator daemon takes, without the transport. A
+//! plan beyond the frontier (`p2-tour` on a sure predictor) is followed as
+//! the mission runner follows it ([`crate::mission::follow_plan`]): onto a
+//! cell only once the shared map shows it free, until its viewpoint or its
+//! targets are seen. Used to measure the fleet gain (makespan with N robots
+//! against one).
 
 use std::collections::VecDeque;
 
@@ -100,8 +104,17 @@ struct Robot {
     path: Vec<CellPos>,
     goal: Option<CellPos>,
     route: VecDeque<CellPos>,
+    /// The targets of the plan being followed (`route` then leads to its
+    /// viewpoint, through cells as they are observed free); `None` for a
+    /// cluster goal.
+    targets: Option<Vec<u32>>,
     done: bool,
     decisions: u64,
+}
+
+/// Whether every one of `targets` is observed.
+fn all_seen(observed: &Grid, targets: &[u32]) -> bool {
+    targets.iter().all(|&i| observed.cells().get(i as usize) != Some(&Cell::Unknown))
 }
 
 /// Run a fleet mission: robot k starts at `starts[k]` with `strategies[k]`.
@@ -126,7 +139,15 @@ pub fn run_fleet(
     let step_cap = ((truth.count(Cell::Free) as f64 * config.step_cap_per_free_cell) as usize).max(10_000);
     let mut robots: Vec<Robot> = starts
         .iter()
-        .map(|&at| Robot { at, path: vec![at], goal: None, route: VecDeque::new(), done: false, decisions: 0 })
+        .map(|&at| Robot {
+            at,
+            path: vec![at],
+            goal: None,
+            route: VecDeque::new(),
+            targets: None,
+            done: false,
+            decisions: 0,
+        })
         .collect();
     for r in &robots {
         lidar.scan(truth, &mut observed, r.at);
@@ -193,7 +214,21 @@ pub fn run_fleet(
                 {
                     PlanOutcome::Goal(choice) => {
                         r.goal = Some(choice.target);
-                        r.route = choice.route.into_iter().skip(1).collect();
+                        // a plan beyond the frontier, as the mission runner follows it; a
+                        // plan that cannot take its first step drives to the cluster
+                        let first_free = |v: &p2x_core::plan::Viewpoint| {
+                            v.route.get(1).is_some_and(|&n| observed.get(n) == Some(Cell::Free))
+                        };
+                        match choice.viewpoint.filter(|v| config.robot_radius_m <= 0.0 && first_free(v)) {
+                            Some(v) => {
+                                r.route = v.route.into_iter().skip(1).collect();
+                                r.targets = Some(v.targets);
+                            }
+                            None => {
+                                r.route = choice.route.into_iter().skip(1).collect();
+                                r.targets = None;
+                            }
+                        }
                         r.done = false;
                     }
                     PlanOutcome::NoPath(target) => {
@@ -211,6 +246,23 @@ pub fn run_fleet(
         }
         for r in robots.iter_mut() {
             let Some(goal) = r.goal else { continue };
+            if let Some(targets) = &r.targets {
+                // a plan: onto the next cell only once it is observed free; it
+                // ends at its viewpoint, when its targets are seen, or at a
+                // cell not (yet) observed free
+                let next = r.route.pop_front().filter(|&n| observed.get(n) == Some(Cell::Free));
+                if let Some(next) = next {
+                    r.at = next;
+                    r.path.push(next);
+                    lidar.scan(truth, &mut observed, next);
+                }
+                if next.is_none() || r.route.is_empty() || all_seen(&observed, targets) {
+                    r.goal = None;
+                    r.targets = None;
+                    changed = true;
+                }
+                continue;
+            }
             if let Some(next) = r.route.pop_front() {
                 r.at = next;
                 r.path.push(next);
@@ -228,8 +280,13 @@ pub fn run_fleet(
         }
         // another robot may have cleared a goal on its way
         for r in robots.iter_mut() {
-            if r.goal.is_some_and(|g| !is_frontier_with(&observed, g, config.frontier.ignore_wall_holes)) {
+            let ended = match &r.targets {
+                Some(targets) => all_seen(&observed, targets),
+                None => r.goal.is_some_and(|g| !is_frontier_with(&observed, g, config.frontier.ignore_wall_holes)),
+            };
+            if ended {
                 r.goal = None;
+                r.targets = None;
                 changed = true;
             }
         }
@@ -321,6 +378,22 @@ mod tests {
             None,
         );
         assert!((fleet.makespan_m - solo.path_length_m).abs() < 1e-9, "{} vs {}", fleet.makespan_m, solo.path_length_m);
+    }
+
+    #[test]
+    fn one_robot_fleet_follows_p2_tour_s_plans_as_the_mission_runner_does() {
+        use p2x_core::explore::tour::P2Tour;
+        use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
+        let truth = wings();
+        let cfg = MissionConfig { lidar: LidarConfig { range_m: 3.0, rays: 360 }, ..Default::default() };
+        let start = CellPos::new(8, 40);
+        let tour = || P2Tour::new(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)));
+        let solo = crate::mission::run_mission(&truth, start, &mut tour(), &cfg, &mut |_| {});
+        assert!(solo.replans.seen + solo.replans.reached > 0, "the mission followed plans: {:?}", solo.replans);
+        let mut strategies = [Box::new(tour()) as Box<dyn Strategy>];
+        let fleet = run_fleet(&truth, &[start], &mut strategies, &cfg, &FleetRules::claims(2.0), None);
+        assert_eq!(fleet.outcome, Outcome::Complete);
+        assert_eq!(fleet.paths[0], solo.path, "the same path");
     }
 
     #[test]
