@@ -23,7 +23,7 @@ use p2x_core::tsp::SolverOptions;
 use p2x_core::{Cell, CellPos, Grid};
 
 use crate::lidar::Lidar;
-use crate::mission::{blank_like, coverage, MissionConfig, Outcome};
+use crate::mission::{blank_like, coverage, targets_seen, MissionConfig, Outcome};
 
 /// The outcome of a fleet mission.
 #[derive(Debug, Clone)]
@@ -110,11 +110,6 @@ struct Robot {
     targets: Option<Vec<u32>>,
     done: bool,
     decisions: u64,
-}
-
-/// Whether every one of `targets` is observed.
-fn all_seen(observed: &Grid, targets: &[u32]) -> bool {
-    targets.iter().all(|&i| observed.cells().get(i as usize) != Some(&Cell::Unknown))
 }
 
 /// Run a fleet mission: robot k starts at `starts[k]` with `strategies[k]`.
@@ -256,7 +251,7 @@ pub fn run_fleet(
                     r.path.push(next);
                     lidar.scan(truth, &mut observed, next);
                 }
-                if next.is_none() || r.route.is_empty() || all_seen(&observed, targets) {
+                if next.is_none() || r.route.is_empty() || targets_seen(&observed, targets) {
                     r.goal = None;
                     r.targets = None;
                     changed = true;
@@ -281,7 +276,7 @@ pub fn run_fleet(
         // another robot may have cleared a goal on its way
         for r in robots.iter_mut() {
             let ended = match &r.targets {
-                Some(targets) => all_seen(&observed, targets),
+                Some(targets) => targets_seen(&observed, targets),
                 None => r.goal.is_some_and(|g| !is_frontier_with(&observed, g, config.frontier.ignore_wall_holes)),
             };
             if ended {

@@ -136,6 +136,11 @@ pub enum PlanEnd {
     Budget,
 }
 
+/// Whether every one of a plan's `targets` (linear indices) is observed.
+pub fn targets_seen(observed: &Grid, targets: &[u32]) -> bool {
+    targets.iter().all(|&i| observed.cells().get(i as usize) != Some(&Cell::Unknown))
+}
+
 /// Follow `plan`'s route from its first cell (the robot's), stepping onto a
 /// cell only when `observed` shows it free, calling `step` after every move
 /// (which moves the robot and updates `observed`) until the plan ends, at
@@ -146,7 +151,6 @@ pub fn follow_plan(
     budget: usize,
     step: &mut dyn FnMut(CellPos, &mut Grid),
 ) -> (PlanEnd, usize) {
-    let seen = |observed: &Grid| plan.targets.iter().all(|&i| observed.cells().get(i as usize) != Some(&Cell::Unknown));
     let mut moves = 0;
     for &next in plan.route.iter().skip(1) {
         if moves >= budget {
@@ -159,7 +163,7 @@ pub fn follow_plan(
         }
         step(next, observed);
         moves += 1;
-        if seen(observed) {
+        if targets_seen(observed, &plan.targets) {
             return (PlanEnd::Seen, moves);
         }
     }

@@ -10,10 +10,10 @@ use std::time::Instant;
 
 use p2x_core::nav::{astar, pairwise_costs, path_length_m, reachable_mask, UNREACHABLE};
 use p2x_core::tsp::{solve_open_path, CostMatrix, SolverOptions};
-use p2x_core::{Cell, CellPos, Grid};
+use p2x_core::{CellPos, Grid};
 
 use crate::lidar::{Lidar, LidarConfig};
-use crate::mission::{blank_like, coverage, MissionResult, Outcome};
+use crate::mission::{blank_like, coverage, targets_seen, MissionResult, Outcome};
 
 /// Oracle settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -133,8 +133,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
         footprint.clear();
         lidar.visible(truth, viewpoints[v], &mut footprint, &mut stamp, mark as u32 + 1);
         footprint.retain(|&i| reachable[i as usize]);
-        let all_seen = |observed: &Grid| footprint.iter().all(|&i| observed.cells()[i as usize] != Cell::Unknown);
-        if all_seen(&observed) {
+        if targets_seen(&observed, &footprint) {
             continue;
         }
         let here = path[path.len() - 1];
@@ -145,7 +144,7 @@ pub fn run_oracle(truth: &Grid, start: CellPos, config: &OracleConfig) -> Missio
             let seen = lidar.scan(truth, &mut observed, cell);
             known += seen;
             curve.step(cell, known);
-            if seen > 0 && all_seen(&observed) {
+            if seen > 0 && targets_seen(&observed, &footprint) {
                 break;
             }
         }

@@ -383,9 +383,10 @@ fn nearer_first(
     let here = of(first);
     let best = stand_ins.into_iter().map(|j| (of(j), viewpoints[j])).min().filter(|b| b.0 < here);
     let bound = best.map_or(here, |b| b.0);
+    let max_cost = bound.min(u64::from(UNREACHABLE - 1)) as u32;
     // the cells whose routes see them on the way, no dearer than the best viewpoint
-    let ends = first_seen_all(predicted, rays, field, &unique, bound.min(u64::from(UNREACHABLE - 1)) as u32);
-    let onward = second.map(|v| distance_field_within(predicted, v, &ends, bound.min(u64::from(u32::MAX)) as u32));
+    let ends = first_seen_all(predicted, rays, field, &unique, max_cost);
+    let onward = second.map(|v| distance_field_within(predicted, v, &ends, max_cost));
     let mut on_the_way: Vec<(u64, CellPos)> = ends
         .into_iter()
         .map(|i| (cost(field.cost(i), at(&onward, predicted.pos(i))), predicted.pos(i)))
