@@ -10,7 +10,7 @@ use p2x_core::explore::Nearest;
 use p2x_core::fleet::{plan_robot, PlanOutcome};
 use p2x_core::frontier::is_frontier_with;
 use p2x_core::nav::{astar, path_length_m};
-use p2x_core::plan::BlacklistDisc;
+use p2x_core::plan::{targets_seen, BlacklistDisc};
 use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::msg::*;
 use p2x_protocol::validate::duration_s;
@@ -49,6 +49,10 @@ struct Following {
     target: CellPos,
     route: VecDeque<CellPos>,
     solo: bool,
+    /// A plan beyond the frontier ([`GoalPlan`]): the linear indices of the
+    /// cells it is for. The robot steps onto a cell of the route only once
+    /// its own map shows it free, and the plan ends when these are observed.
+    plan_targets: Option<Vec<u32>>,
 }
 
 fn wire(p: CellPos) -> WireCell {
@@ -305,15 +309,30 @@ impl<'a> Agent<'a> {
         // the coordinator's path when it starts here and is a real path in
         // the frame (one king move a step), else A* on the own map
         let given: Vec<CellPos> = g.route.iter().map(|c| CellPos::new(c.row, c.col)).collect();
-        let route = if given.first() == Some(&self.at) && is_path_in(&self.map, &given) {
-            Some(given)
-        } else {
-            astar(&self.map, self.at, target).map(|(r, _)| r)
-        };
+        let usable = given.first() == Some(&self.at) && is_path_in(&self.map, &given);
+        // a plan beyond the frontier, when its route is usable and every
+        // target lies in the frame; else the goal is driven to its target
+        let inside = |c: &WireCell| c.row < self.map.height() && c.col < self.map.width();
+        let plan = g.plan.as_ref().filter(|p| usable && p.targets.iter().all(inside));
+        if let Some(p) = plan {
+            let targets = p.targets.iter().map(|c| self.map.index(CellPos::new(c.row, c.col)) as u32).collect();
+            let route = given.into_iter().skip(1).collect();
+            self.following =
+                Some(Following { plan_id: g.plan_id, target, route, solo: false, plan_targets: Some(targets) });
+            return;
+        }
+        if g.plan.is_some() {
+            tracing::warn!(
+                "robot {}: goal {}'s plan is not usable here; driving to its target",
+                self.config.id,
+                g.plan_id
+            );
+        }
+        let route = if usable { Some(given) } else { astar(&self.map, self.at, target).map(|(r, _)| r) };
         match route {
             Some(route) => {
                 let route = route.into_iter().skip(1).collect();
-                self.following = Some(Following { plan_id: g.plan_id, target, route, solo: false });
+                self.following = Some(Following { plan_id: g.plan_id, target, route, solo: false, plan_targets: None });
             }
             None => {
                 self.following = None;
@@ -394,7 +413,8 @@ impl<'a> Agent<'a> {
             PlanOutcome::Goal(c) => {
                 self.solo_goals += 1;
                 let route = c.route.into_iter().skip(1).collect();
-                self.following = Some(Following { plan_id: 0, target: c.target, route, solo: true });
+                self.following =
+                    Some(Following { plan_id: 0, target: c.target, route, solo: true, plan_targets: None });
             }
             PlanOutcome::NoPath(t) => self.blacklist.push(BlacklistDisc { centre: t, radius_cells: 3.0 }),
             PlanOutcome::Done => {
@@ -413,7 +433,11 @@ impl<'a> Agent<'a> {
             let pace = duration_s(1.0 / self.config.step_hz);
             self.next_step = self.next_step.max(now.checked_sub(Duration::from_millis(50)).unwrap_or(now)) + pace;
         }
-        if let Some(next) = f.route.pop_front() {
+        // a plan's next cell only once this robot's map shows it free
+        let free = |c: &CellPos| self.map.get(*c) == Some(Cell::Free);
+        let may_step = f.plan_targets.is_none() || f.route.front().is_some_and(free);
+        let next = if may_step { f.route.pop_front() } else { None };
+        if let Some(next) = next {
             self.at = next;
             self.path.push(next);
             // the scan may reveal obstacles only: always look at its tiles
@@ -430,7 +454,17 @@ impl<'a> Agent<'a> {
         // a target this robot has not seen yet (another robot saw it) stays a goal
         let seen = self.map.get(f.target).is_some_and(|c| c != Cell::Unknown);
         let frontier = is_frontier_with(&self.map, f.target, self.config.plan.frontier.ignore_wall_holes);
-        let status = if seen && !frontier {
+        let status = if let Some(targets) = &f.plan_targets {
+            // a plan: its targets seen, its viewpoint reached, or its next
+            // cell not (yet) free on this robot's map
+            match f.route.front().map(|&c| self.map.get(c)) {
+                _ if targets_seen(&self.map, targets) => GoalStatus::Seen,
+                None => GoalStatus::Reached,
+                Some(Some(Cell::Free)) => return,
+                Some(Some(Cell::Unknown)) => GoalStatus::Unknown,
+                Some(_) => GoalStatus::Blocked,
+            }
+        } else if seen && !frontier {
             GoalStatus::Cleared
         } else if f.route.is_empty() {
             GoalStatus::Reached
@@ -515,6 +549,9 @@ impl TileLog {
     }
 }
 
+#[cfg(test)]
+#[path = "plan_tests.rs"]
+mod plan_tests;
 #[cfg(test)]
 #[path = "machine_tests.rs"]
 mod tests;

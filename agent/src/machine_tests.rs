@@ -111,6 +111,7 @@ fn a_goal_is_walked_and_its_feedback_names_the_last_tile_sent() {
         alternatives: vec![],
         route: vec![],
         expiry_ms: 0,
+        plan: None,
     };
     assert!(k.down(Message::Goal(goal)).unwrap().is_empty(), "reachable: no feedback yet");
     assert!(k.agent.is_following());
@@ -143,6 +144,7 @@ fn a_silent_coordinator_leaves_the_robot_alone_and_a_welcome_takes_it_back() {
         alternatives: vec![],
         route: vec![],
         expiry_ms: 0,
+        plan: None,
     };
     k.at(0.1).down(Message::Goal(goal)).unwrap();
     assert!(k.at(0.2).tick().iter().any(|m| matches!(m, Message::Feedback(_))));
@@ -224,6 +226,7 @@ fn drive(truth: &Grid, only_when_due: bool) -> (Vec<(u64, Message)>, usize, u64)
             .map(|(row, col)| WireCell { row, col })
             .collect(),
         expiry_ms: 0,
+        plan: None,
     };
     let (mut sent, mut ticks, mut end) = (Vec::new(), 0, 0);
     let mut events = vec![(0, Message::Welcome(Welcome { coordinator: 7 })), (50, Message::Goal(goal))];

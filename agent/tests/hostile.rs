@@ -115,6 +115,7 @@ fn a_goal_whose_route_leaves_the_map_does_not_kill_the_agent() {
             alternatives: vec![],
             route: vec![WireCell { row: 1, col: 1 }, far, WireCell { row: 2, col: 2 }],
             expiry_ms: 1000,
+            plan: None,
         };
         bus.send(Route::Downlink(1), &Envelope::new(1, Message::Goal(goal))).unwrap();
         let t0 = Instant::now();

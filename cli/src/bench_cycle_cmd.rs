@@ -104,9 +104,8 @@ pub struct BenchCycleArgs {
     /// coordinator (the daemon's `Coordinator::step` with simulated agents
     /// on a fake clock, a timer cycle every `--steps-per-cycle` moves, its
     /// stages timed by the coordinator itself; the default) or scripted
-    /// (the cycle's work re-enacted stage by stage, finer stages; the
-    /// default with `--model ground-truth`, which reads the world the
-    /// coordinator never sees).
+    /// (the cycle's work re-enacted stage by stage, finer stages). With
+    /// `--model ground-truth` the coordinator's predictor reads the world.
     #[arg(long, value_enum)]
     pub engine: Option<CycleEngine>,
 }
@@ -229,13 +228,7 @@ pub fn run(args: &BenchCycleArgs) -> Result<()> {
         search_threads,
         ..Default::default()
     };
-    let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
-    let engine = args.engine.unwrap_or(if ground_truth { CycleEngine::Scripted } else { CycleEngine::Coordinator });
-    if engine == CycleEngine::Coordinator && ground_truth {
-        bail!(
-            "--model ground-truth reads the simulated world, which the coordinator never sees: use --engine scripted"
-        );
-    }
+    let engine = args.engine.unwrap_or(CycleEngine::Coordinator);
     let world = floor(args)?;
     let starts = starts(args, &world, kind, engine)?;
     let (report, stages, totals) = match engine {

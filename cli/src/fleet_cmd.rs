@@ -1,11 +1,12 @@
 //! `p2x fleet-bench`: the fleet gain. The largest scenes of a manifest are
 //! explored by 1, 2, 4… robots released together at the scene's start (on
 //! neighbouring cells); the makespan (longest robot path) of N robots is
-//! compared with one robot's. By default the in-process loop runs it (one
-//! shared map, the coordinator's decision rule, no messages); with
-//! `--engine coordinator` the daemon's own coordinator and agents do
-//! (`p2x_daemon::lockstep`: their state machines on a fake clock, messages
-//! in memory, each robot with its own map).
+//! compared with one robot's. By default the daemon's own coordinator and
+//! agents run it (`p2x_daemon::lockstep`: their state machines on a fake
+//! clock, messages in memory, each robot with its own map; with
+//! `--model ground-truth` the coordinator's predictor reads the simulated
+//! world); `--engine in-process` runs the older in-process loop (one shared
+//! map, the coordinator's decision rule, no messages).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -75,8 +76,7 @@ pub struct FleetBenchArgs {
     pub model: crate::model_args::ModelArgs,
     /// coordinator (the daemon's coordinator and agents, stepped on a fake
     /// clock; the default) or in-process (one shared map, no messages:
-    /// idealised; the default with `--model ground-truth`, which reads the
-    /// simulated world the coordinator never sees).
+    /// idealised).
     #[arg(long, value_enum)]
     pub engine: Option<Engine>,
 }
@@ -107,6 +107,9 @@ pub struct FleetRun {
     pub coverage: f64,
     /// The fleet finished before the cap.
     pub complete: bool,
+    /// How the robots' goals ended (the coordinator engine).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replans: Option<p2x_daemon::coord::Replans>,
 }
 
 /// Run the fleet benchmark.
@@ -146,13 +149,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     scenes.truncate(args.largest);
     let Some(first) = scenes.first() else { bail!("{}: no scene", args.manifest.display()) };
     options.for_fleet(Some(&first.world.grid))?; // a model that fails fails here, before anything runs
-    let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
-    let engine = args.engine.unwrap_or(if ground_truth { Engine::InProcess } else { Engine::Coordinator });
-    if engine == Engine::Coordinator && ground_truth {
-        bail!(
-            "--model ground-truth reads the simulated world, which the coordinator never sees: use --engine in-process"
-        );
-    }
+    let engine = args.engine.unwrap_or(Engine::Coordinator);
     let config = crate::mission_config(args.seed, 0.0)?;
     let mut jobs: Vec<(usize, StrategyKind, usize)> = Vec::new();
     for si in 0..scenes.len() {
@@ -190,6 +187,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                         total_m: r.path_m.iter().sum(),
                         coverage: r.coverage,
                         complete: r.complete,
+                        replans: r.replans,
                     };
                     if let Ok(mut o) = out.lock() {
                         o.push((si, run));
@@ -259,6 +257,7 @@ struct Mission {
     path_m: Vec<f64>,
     coverage: f64,
     complete: bool,
+    replans: Option<p2x_daemon::coord::Replans>,
 }
 
 /// A mission through the daemon's coordinator and agents on a fake clock.
@@ -285,7 +284,8 @@ fn by_coordinator(
     // stalls ends there, counted as incomplete)
     let max_time_s = (truth.count(p2x_core::Cell::Free) as f64 * 20.0).max(600.0) * TICK_S;
     let r = run_lockstep(truth, starts, config, Lockstep { tick_s: TICK_S, max_time_s })?;
-    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete: r.finished })
+    let replans = Some(r.report.replans);
+    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete: r.finished, replans })
 }
 
 /// Fake time per move of the lockstep missions (s): 0.2 m cells at 4 m/s.
@@ -313,7 +313,7 @@ fn in_process(
     let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, spec });
     let r = run_fleet(truth, starts, &mut strategies, config, &rules, shared);
     let complete = r.outcome == p2x_sim::mission::Outcome::Complete;
-    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete })
+    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete, replans: None })
 }
 
 /// Per-scene makespans and the gain of each fleet size over the first.

@@ -47,7 +47,8 @@ pub struct LockstepResult {
 
 /// Run robots from `starts` on `truth` under a coordinator with `config`
 /// (its `expect_robots` is set to the fleet size, so the first plan sees
-/// every robot).
+/// every robot, and its `truth` to the world, for the ground-truth
+/// predictor).
 pub fn run_lockstep(
     truth: &Grid,
     starts: &[CellPos],
@@ -59,7 +60,8 @@ pub fn run_lockstep(
     }
     let t0 = Instant::now(); // the fake clock's origin; never read again
     let tick = Duration::from_secs_f64(clock.tick_s);
-    let mut c = Coordinator::new(CoordinatorConfig { expect_robots: starts.len(), ..config }, 1, t0);
+    let config = CoordinatorConfig { expect_robots: starts.len(), truth: Some(truth.clone().into()), ..config };
+    let mut c = Coordinator::new(config, 1, t0);
     let mut agents: Vec<Option<Agent>> = Vec::new();
     for (k, &start) in starts.iter().enumerate() {
         let id = k as u32 + 1;
@@ -150,5 +152,34 @@ mod tests {
         assert!(a.decisions >= 2 && a.path_m.iter().all(|&p| p > 0.0), "both robots worked: {a:?}");
         let b = run_lockstep(&truth, &starts, CoordinatorConfig::default(), clock).unwrap();
         assert_eq!(format!("{:?}", a.path_m), format!("{:?}", b.path_m), "the fake clock makes it repeatable");
+    }
+
+    #[test]
+    fn one_robot_follows_p2_tour_s_plans_through_the_coordinator_as_the_mission_runner_does() {
+        use p2x_core::explore::registry::{PredictorSource, StrategyKind, StrategyOptions};
+        use p2x_core::explore::tour::P2Tour;
+        use p2x_core::predict::{GroundTruth, WINDOW_CELLS};
+        use p2x_sim::generate::{generate_building, BuildingParams};
+        use p2x_sim::mission::{run_mission, MissionConfig};
+        let params = BuildingParams { clutter: None, ..BuildingParams::sized(30.0, 20.0) };
+        let truth = generate_building(&params, 3);
+        let start =
+            (0..truth.len()).map(|i| truth.pos(i)).find(|&p| truth.get(p) == Some(p2x_core::Cell::Free)).unwrap();
+        let mut tour = P2Tour::new(Box::new(GroundTruth::new(truth.clone(), WINDOW_CELLS)));
+        let solo = run_mission(&truth, start, &mut tour, &MissionConfig::default(), &mut |_| {});
+        assert!(solo.replans.seen + solo.replans.reached > 1, "the mission followed plans: {:?}", solo.replans);
+        let options = StrategyOptions { predictor: Some(PredictorSource::GroundTruth), ..StrategyOptions::default() };
+        let config = CoordinatorConfig { strategy: StrategyKind::P2Tour, options, ..CoordinatorConfig::default() };
+        let clock = Lockstep { tick_s: 0.05, max_time_s: 3000.0 };
+        let fleet = run_lockstep(&truth, &[start], config, clock).unwrap();
+        assert!(fleet.finished && fleet.coverage > 0.999, "{fleet:?}");
+        let plans = fleet.report.replans;
+        assert_eq!((plans.seen, plans.reached), (solo.replans.seen, solo.replans.reached), "the same plans");
+        assert!(
+            (fleet.makespan_m - solo.path_length_m).abs() < 1e-6,
+            "{} m against {} m",
+            fleet.makespan_m,
+            solo.path_length_m
+        );
     }
 }

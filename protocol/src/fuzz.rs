@@ -133,13 +133,21 @@ pub fn message(r: &mut FuzzRng) -> Message {
                 alternatives,
                 route: (0..r.len(40, 64)).map(|_| cell(r)).collect(),
                 expiry_ms: r.u32(100_000),
+                plan: if r.chance(50) {
+                    None
+                } else {
+                    Some(GoalPlan { viewpoint: cell(r), targets: (0..r.len(40, 64)).map(|_| cell(r)).collect() })
+                },
             })
         }
         7 => {
-            let status = match r.below(4) {
+            let status = match r.below(7) {
                 0 => GoalStatus::Reached,
                 1 => GoalStatus::Cleared,
                 2 => GoalStatus::Unreachable,
+                3 => GoalStatus::Seen,
+                4 => GoalStatus::Blocked,
+                5 => GoalStatus::Unknown,
                 _ => GoalStatus::Progress { remaining_m: r.f64() },
             };
             Message::Feedback(Feedback {

@@ -22,5 +22,6 @@ pub mod wire_bytes;
 
 /// Version every wire message carries; peers with another version are refused.
 /// Version 2 added the [`codec::MAGIC`] header bytes and the message bounds;
-/// version 3 the map sequence number in `Hello`.
-pub const PROTOCOL_VERSION: u16 = 3;
+/// version 3 the map sequence number in `Hello`; version 4 the plan of a
+/// `Goal` and the plan statuses of `Feedback`.
+pub const PROTOCOL_VERSION: u16 = 4;

@@ -205,15 +205,32 @@ pub struct Goal {
     pub alternatives: Vec<Alternative>,
     /// The planned path on the merged map, robot cell first (the robot's own
     /// map may not know cells another robot saw); empty = plan it yourself.
+    /// With a `plan`, the route to its viewpoint, beyond the frontier.
     pub route: Vec<WireCell>,
     /// The goal expires this many ms after it was sent.
     pub expiry_ms: u32,
+    /// A plan beyond the frontier (a strategy that trusts its predicted
+    /// map): the robot follows `route` to the viewpoint, stepping onto a
+    /// cell only once its own map shows it free, and the goal ends when the
+    /// plan's targets are observed. `None`: drive to `target`.
+    pub plan: Option<GoalPlan>,
+}
+
+/// What a plan beyond the frontier is for ([`Goal::plan`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalPlan {
+    /// The cell the route ends at (it may be unknown on every map yet).
+    pub viewpoint: WireCell,
+    /// The cells the viewpoint is for: the plan ends once the robot's map
+    /// has observed every one of them (at most
+    /// [`crate::validate::MAX_PLAN_TARGETS`]).
+    pub targets: Vec<WireCell>,
 }
 
 impl Goal {
     /// The goal that ends the mission: no target (exploration is finished).
     pub fn end() -> Self {
-        Self { plan_id: 0, target: None, room: None, alternatives: vec![], route: vec![], expiry_ms: 0 }
+        Self { plan_id: 0, target: None, room: None, alternatives: vec![], route: vec![], expiry_ms: 0, plan: None }
     }
 }
 
@@ -231,6 +248,12 @@ pub enum GoalStatus {
         /// Remaining path (m).
         remaining_m: f64,
     },
+    /// A plan's targets were all observed on the way ([`GoalPlan`]).
+    Seen,
+    /// A plan's next cell is observed not free.
+    Blocked,
+    /// A plan's next cell is not observed yet.
+    Unknown,
 }
 
 /// A robot's feedback on a goal.

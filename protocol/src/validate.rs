@@ -22,6 +22,8 @@ pub const MAX_TEXT_BYTES: usize = 1024;
 pub const MAX_ALTERNATIVES: usize = 256;
 /// Most cells on a goal's route.
 pub const MAX_ROUTE_CELLS: usize = 1 << 18;
+/// Most cells a goal's plan is for ([`crate::msg::GoalPlan::targets`]).
+pub const MAX_PLAN_TARGETS: usize = 1 << 16;
 /// Most rays in one scan.
 pub const MAX_SCAN_RAYS: usize = 1 << 16;
 /// Longest accepted sensor range (m).
@@ -138,6 +140,7 @@ pub fn check(m: &Message) -> Result<(), Invalid> {
         Message::Goal(g) => {
             bounded(g.alternatives.len(), MAX_ALTERNATIVES, "goal alternatives")?;
             bounded(g.route.len(), MAX_ROUTE_CELLS, "goal route")?;
+            bounded(g.plan.as_ref().map_or(0, |p| p.targets.len()), MAX_PLAN_TARGETS, "plan targets")?;
             g.alternatives.iter().try_for_each(|a| finite(a.cost, "alternative cost"))
         }
         Message::Feedback(f) => match f.status {
@@ -229,8 +232,22 @@ mod tests {
             alternatives: vec![],
             route: vec![at; MAX_ROUTE_CELLS + 1],
             expiry_ms: 0,
+            plan: None,
         });
         assert!(matches!(check(&goal), Err(Invalid::TooLong { what: "goal route", .. })));
+        let plan = |n: usize| {
+            Message::Goal(Goal {
+                plan_id: 1,
+                target: Some(at),
+                room: None,
+                alternatives: vec![],
+                route: vec![at],
+                expiry_ms: 0,
+                plan: Some(GoalPlan { viewpoint: at, targets: vec![at; n] }),
+            })
+        };
+        assert!(check(&plan(MAX_PLAN_TARGETS)).is_ok());
+        assert!(matches!(check(&plan(MAX_PLAN_TARGETS + 1)), Err(Invalid::TooLong { what: "plan targets", .. })));
         let name = Message::Hello(Hello { name: "x".repeat(MAX_TEXT_BYTES + 1), frame: frame(), at, map_seq: 0 });
         assert_eq!(check(&name).map_err(|e| e.cause()), Err("too_long"));
     }

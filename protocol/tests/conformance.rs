@@ -145,6 +145,7 @@ fn suite(backend: &str) {
         alternatives: vec![],
         route: vec![],
         expiry_ms: 1,
+        plan: None,
     };
     coord.send(Route::Downlink(1), &Envelope::new(1, Message::Goal(goal.clone()))).unwrap();
     assert_eq!(robot_in.recv_timeout(WAIT).unwrap().message, Message::Goal(goal));

@@ -136,10 +136,7 @@ pub enum PlanEnd {
     Budget,
 }
 
-/// Whether every one of a plan's `targets` (linear indices) is observed.
-pub fn targets_seen(observed: &Grid, targets: &[u32]) -> bool {
-    targets.iter().all(|&i| observed.cells().get(i as usize) != Some(&Cell::Unknown))
-}
+pub use p2x_core::plan::targets_seen;
 
 /// Follow `plan`'s route from its first cell (the robot's), stepping onto a
 /// cell only when `observed` shows it free, calling `step` after every move

@@ -172,6 +172,7 @@ mod tests {
             total_m: makespan_m * robots as f64,
             coverage: 1.0,
             complete: true,
+            replans: None,
         }
     }
 

@@ -44,6 +44,13 @@ pub struct Choice {
     pub tour: Vec<CellPos>,
 }
 
+/// Whether every one of a plan's `targets` (linear indices of `map`) is
+/// observed on `map`: the test by which every executor ends a [`Viewpoint`]
+/// plan.
+pub fn targets_seen(map: &crate::Grid, targets: &[u32]) -> bool {
+    targets.iter().all(|&i| map.cells().get(i as usize) != Some(&crate::Cell::Unknown))
+}
+
 impl Choice {
     /// A choice of cluster `k` alone.
     pub fn cluster(k: usize) -> Self {

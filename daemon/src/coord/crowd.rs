@@ -8,11 +8,12 @@ use std::time::{Duration, Instant};
 use p2x_core::fleet::crowd::{CrowdDecision, NearestCrowd};
 use p2x_core::fleet::GoalChoice;
 use p2x_core::frontier::clusters::FrontierClusters;
-use p2x_core::plan::{in_discs, BlacklistDisc};
+use p2x_core::plan::{in_discs, BlacklistDisc, Viewpoint};
 use p2x_core::rooms::segment::NO_ROOM;
-use p2x_core::Grid;
+use p2x_core::{Cell, Grid};
 use p2x_protocol::bus::Route;
 use p2x_protocol::msg::*;
+use p2x_protocol::validate::MAX_PLAN_TARGETS;
 
 use super::{ms, wire, CoordinatorReport, Outbox, RobotEntry};
 
@@ -26,6 +27,9 @@ pub(super) struct GoalSend<'a> {
     /// from the robot's feedback to the send.
     pub now: Instant,
     pub pass_elapsed: Duration,
+    /// Whether robots follow plans beyond the frontier (point robots: the
+    /// plan's route is not kept off walls by a radius).
+    pub follow_plans: bool,
 }
 
 /// Send robot `r` its new goal `choice` as plan `plan_id`, and record it
@@ -38,16 +42,36 @@ pub(super) fn send_goal(
     how: &GoalSend<'_>,
     report: &mut CoordinatorReport,
 ) {
+    let merged = how.merged;
+    // the strategy's plan beyond the frontier, where robots follow plans and
+    // it can take its first step on the merged map (else, as for a robot
+    // whose last plan stalled at its start, the plan's cluster)
+    let first_free = |v: &Viewpoint| {
+        v.route.first() == Some(&r.at) && v.route.get(1).is_some_and(|&n| merged.get(n) == Some(Cell::Free))
+    };
+    let plan = choice.viewpoint.filter(|v| how.follow_plans && !r.plan_stalled && first_free(v));
+    let (route, plan_targets, wire_plan) = match plan {
+        Some(v) => {
+            // at most MAX_PLAN_TARGETS on the wire, evenly spaced; the
+            // coordinator ends the plan on all of them
+            let every = v.targets.len().div_ceil(MAX_PLAN_TARGETS).max(1);
+            let targets = v.targets.iter().step_by(every).map(|&i| wire(merged.pos(i as usize))).collect();
+            let on_wire = GoalPlan { viewpoint: wire(v.cell), targets };
+            (v.route, Some(v.targets), Some(on_wire))
+        }
+        None => (choice.route, None, None),
+    };
     let goal = Goal {
         plan_id,
         target: Some(wire(choice.target)),
-        room: how.rooms.and_then(|rooms| rooms.get(how.merged.index(choice.target)).copied()).filter(|&l| l != NO_ROOM),
+        room: how.rooms.and_then(|rooms| rooms.get(merged.index(choice.target)).copied()).filter(|&l| l != NO_ROOM),
         alternatives: choice.alternatives.iter().map(|&(p, cost)| Alternative { target: wire(p), cost }).collect(),
-        route: choice.route.iter().map(|&p| wire(p)).collect(),
+        route: route.iter().map(|&p| wire(p)).collect(),
         expiry_ms: 120_000,
+        plan: wire_plan,
     };
     out.push((Route::Downlink(r.id), Envelope::new(r.id, Message::Goal(goal))));
-    r.assign(plan_id, choice.target, choice.route, choice.tour);
+    r.assign(plan_id, choice.target, route, choice.tour, plan_targets);
     if let Some(at) = r.freed_at.take() {
         // the time since the feedback, planning included
         report.goal_latency_ms.push(ms((how.now - at) + how.pass_elapsed));
@@ -128,7 +152,8 @@ pub(super) fn assign_crowd(
                         choice.target.col,
                         choice.cost_m
                     );
-                    let how = GoalSend { merged, rooms: input.rooms, now, pass_elapsed: input.started.elapsed() };
+                    let pass_elapsed = input.started.elapsed();
+                    let how = GoalSend { merged, rooms: input.rooms, now, pass_elapsed, follow_plans: false };
                     send_goal(out, r, *next_plan_id, choice, &how, report);
                     *next_plan_id += 1;
                 }

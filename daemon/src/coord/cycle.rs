@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use p2x_core::frontier::clusters::FrontierClusters;
 use p2x_core::frontier::is_frontier_with;
+use p2x_core::plan::targets_seen;
 use p2x_protocol::bus::Route;
 use p2x_protocol::msg::*;
 
@@ -42,7 +43,8 @@ impl Coordinator {
     }
 
     /// Cancel every goal that is no longer a frontier on the merged map
-    /// (another robot saw it): the robot stops and reports where it stands,
+    /// (another robot saw it), and every plan whose targets the merged map
+    /// has all observed: the robot stops and reports where it stands,
     /// and its feedback frees it for the next plan at once. Run on every
     /// step, not only on the timer cycle (one cell lookup per robot), so a
     /// goal cleared by a tile is cancelled in the step that merged it.
@@ -51,7 +53,11 @@ impl Coordinator {
         let ignore = self.config.plan.frontier.ignore_wall_holes;
         for r in self.robots.values_mut() {
             let Some(g) = r.goal.as_mut() else { continue };
-            if r.pending.is_none() && !g.cancelled && !is_frontier_with(merged, g.target, ignore) {
+            let ended = match &g.plan_targets {
+                Some(targets) => targets_seen(merged, targets),
+                None => !is_frontier_with(merged, g.target, ignore),
+            };
+            if r.pending.is_none() && !g.cancelled && ended {
                 g.cancelled = true;
                 out.push((Route::Downlink(r.id), Envelope::new(r.id, Message::CancelGoal(g.plan_id))));
             }

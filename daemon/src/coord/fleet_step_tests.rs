@@ -142,3 +142,59 @@ fn an_expected_fleet_is_planned_once_every_robot_s_first_map_is_merged() {
     k.at(1.7).send(1, reached(g1.plan_id, g1.target.unwrap(), 1));
     assert!(goal(&k.at(1.75).tick(), 1).is_some(), "robot 1 planned again before the next cycle");
 }
+
+#[test]
+fn a_sure_plan_goes_on_the_wire_and_one_stalled_at_its_start_gives_way_to_its_cluster() {
+    use p2x_core::explore::registry::{PredictorSource, StrategyKind, StrategyOptions};
+    let truth = Grid::from_ascii(
+        "####################
+         #........#.........#
+         #........#.........#
+         #........#.........#
+         ###...######...#####
+         #..................#
+         #..................#
+         #..................#
+         ####################",
+        0.2,
+    )
+    .unwrap();
+    // the corridor seen, the rooms above it not (their doors neither)
+    let seen: Vec<String> = truth
+        .to_ascii()
+        .lines()
+        .enumerate()
+        .map(|(r, l)| {
+            if r < 4 {
+                "?".repeat(l.len())
+            } else if r == 4 {
+                l.replace('.', "?")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    let observed = Grid::from_ascii(&seen.join("\n"), 0.2).unwrap();
+    let options = StrategyOptions { predictor: Some(PredictorSource::GroundTruth), ..Default::default() };
+    let truth = Some(std::sync::Arc::new(truth));
+    let mut k = Clocked::new(CoordinatorConfig { strategy: StrategyKind::P2Tour, options, truth, ..config() });
+    let at = cell_at(6, 2);
+    k.join(1, &observed, at);
+    let out = k.at(0.5).tick();
+    let g1 = goal(&out, 1).expect("planned");
+    let plan = g1.plan.clone().expect("a plan beyond the frontier");
+    assert_eq!(g1.route.first(), Some(&at), "from the robot");
+    assert_eq!(g1.route.last(), Some(&plan.viewpoint), "to the viewpoint");
+    // for cells beyond the frontier (the plan may end where its scans see them)
+    let unknown = |c: &WireCell| observed.get(CellPos::new(c.row, c.col)) == Some(Cell::Unknown);
+    assert!(!plan.targets.is_empty() && plan.targets.iter().all(unknown), "{plan:?}");
+    // the robot could not take the first step: its next goal is the cluster
+    k.at(0.6).send(1, feedback(g1.plan_id, GoalStatus::Unknown, at, 1));
+    let g2 = goal(&k.at(0.65).tick(), 1).expect("planned again before the next cycle");
+    assert!(g2.plan.is_none() && g2.target == g1.target, "the plan's cluster: {g2:?}");
+    assert_eq!(g2.route.last(), g2.target.as_ref());
+    // that done, plans again
+    k.at(0.7).send(1, feedback(g2.plan_id, GoalStatus::Cleared, at, 1));
+    assert!(goal(&k.at(0.75).tick(), 1).expect("planned again").plan.is_some());
+    assert_eq!((k.c.report.replans.unknown, k.c.report.replans.cleared), (1, 1), "{:?}", k.c.report.replans);
+}

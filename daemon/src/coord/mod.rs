@@ -58,7 +58,7 @@ use pass::MapDerived;
 pub use rooms::{BlockCells, MapUpdate, ObservedRooms, RoomSegmenter, SegmentRequest};
 
 pub use registry::RobotEntry;
-pub use report::{CoordinatorConfig, CoordinatorReport, RobotSummary};
+pub use report::{CoordinatorConfig, CoordinatorReport, Replans, RobotSummary};
 pub use run::{run_coordinator, run_coordinator_observed};
 pub use step::{Event, Outputs};
 pub use view::{RobotView, ViewFrame};
@@ -197,6 +197,7 @@ impl Coordinator {
                 pass_prediction_ms: vec![],
                 prediction_windows: (0, 0),
                 goal_latency_ms: vec![],
+                replans: Replans::default(),
                 tiles: 0,
                 lost_tiles: 0,
                 resynced_tiles: 0,
@@ -446,11 +447,18 @@ impl Coordinator {
         for r in self.robots.values_mut() {
             let merged_up_to = r.contiguous_seq();
             let Some((f, at)) = r.pending.take_if(|(f, _)| merged_up_to >= f.map_seq) else { continue };
-            if matches!(f.status, GoalStatus::Reached | GoalStatus::Unreachable) && f.still_frontier {
-                if let Some(g) = &r.goal {
+            report::count_replan(&mut self.report.replans, f.status);
+            match &r.goal {
+                // a plan beyond the frontier blacklists nothing; one that
+                // stalled at its first cell gives way to its cluster
+                Some(g) if g.plan_targets.is_some() => {
+                    r.plan_stalled = matches!(f.status, GoalStatus::Blocked | GoalStatus::Unknown) && r.at == g.from;
+                }
+                Some(g) if matches!(f.status, GoalStatus::Reached | GoalStatus::Unreachable) && f.still_frontier => {
                     let radius_cells = self.config.blacklist_radius_m / res;
                     self.blacklist.push(BlacklistDisc { centre: g.target, radius_cells });
                 }
+                _ => {}
             }
             r.goal = None;
             r.freed_at = Some(at);
@@ -627,7 +635,8 @@ impl Coordinator {
                     // the room the choice used: on the prediction for p2
                     let rooms = pass.rooms.as_ref().map(|r| r.seg.room.as_slice()).or(self.rooms.as_deref());
                     leave_out(&mut claimed_clusters, claim(choice.target));
-                    let how = GoalSend { merged, rooms, now, pass_elapsed: t_pass.elapsed() };
+                    let follow_plans = plan.robot_radius_m <= 0.0;
+                    let how = GoalSend { merged, rooms, now, pass_elapsed: t_pass.elapsed(), follow_plans };
                     send_goal(out, r, self.next_plan_id, choice, &how, &mut self.report);
                     self.next_plan_id += 1;
                 }

@@ -127,7 +127,7 @@ impl Coordinator {
     /// is made: every robot's strategy and the pass's prediction share it.
     pub(crate) fn share_model(&mut self) -> Result<()> {
         if !self.fleet_ready && self.config.strategy.needs_model() {
-            let (options, prediction) = self.config.options.for_fleet(None)?;
+            let (options, prediction) = self.config.options.for_fleet(self.config.truth.as_deref())?;
             self.config.options = options;
             self.prediction = prediction;
         }
@@ -137,6 +137,6 @@ impl Coordinator {
     /// A fresh strategy instance for one robot.
     pub(crate) fn fleet_strategy(&self) -> Result<Box<dyn p2x_core::plan::Strategy>> {
         let kind = self.config.strategy;
-        kind.make(&self.config.options, None)?.ok_or(CoordError::NoFleetMode(kind.name()))
+        kind.make(&self.config.options, self.config.truth.as_deref())?.ok_or(CoordError::NoFleetMode(kind.name()))
     }
 }

@@ -22,6 +22,12 @@ pub struct SentGoal {
     pub route: Vec<CellPos>,
     /// The strategy's tour when it was chosen, the next stop first.
     pub tour: Vec<CellPos>,
+    /// A plan beyond the frontier: the cells it is for (linear indices of
+    /// the merged map); it ends when they are all observed. `None` for a
+    /// goal driven to its target.
+    pub plan_targets: Option<Vec<u32>>,
+    /// Where the robot stood when the goal was sent.
+    pub from: CellPos,
 }
 
 /// A registered robot.
@@ -49,6 +55,10 @@ pub struct RobotEntry {
     pub freed_at: Option<Instant>,
     /// The last plan for it found nothing.
     pub done: bool,
+    /// Its last plan beyond the frontier ended where it began (the route's
+    /// first cell not free on its own map): its next goal is driven to the
+    /// plan's cluster instead, so it is not handed the same plan again.
+    pub plan_stalled: bool,
     /// Its own strategy (some keep state between decisions).
     pub strategy: Box<dyn Strategy>,
     /// Decisions taken for it.
@@ -124,6 +134,7 @@ impl RobotEntry {
             pending: None,
             freed_at: None,
             done: false,
+            plan_stalled: false,
             strategy,
             decisions: 0,
             goals: 0,
@@ -184,9 +195,18 @@ impl RobotEntry {
         self.path_m = self.path_base_m + path_m;
     }
 
-    /// Record a goal sent, with its route and the tour it was chosen from.
-    pub fn assign(&mut self, plan_id: u64, target: CellPos, route: Vec<CellPos>, tour: Vec<CellPos>) {
-        self.goal = Some(SentGoal { plan_id, target, cancelled: false, route, tour });
+    /// Record a goal sent, with its route, the tour it was chosen from and,
+    /// for a plan beyond the frontier, the cells it is for.
+    pub fn assign(
+        &mut self,
+        plan_id: u64,
+        target: CellPos,
+        route: Vec<CellPos>,
+        tour: Vec<CellPos>,
+        plan_targets: Option<Vec<u32>>,
+    ) {
+        self.plan_stalled = false;
+        self.goal = Some(SentGoal { plan_id, target, cancelled: false, route, tour, plan_targets, from: self.at });
         self.goals += 1;
         self.done = false;
     }

@@ -7,7 +7,8 @@ use p2x_core::fleet::PlanParams;
 use std::time::Duration;
 
 use p2x_core::{Cell, CellPos, Grid};
-use p2x_protocol::msg::{CoordinatorStatus, RobotId, RobotStatus};
+use p2x_protocol::msg::{CoordinatorStatus, GoalStatus, RobotId, RobotStatus};
+pub use p2x_sim::mission::Replans;
 
 use super::wire;
 use serde::Serialize;
@@ -21,6 +22,9 @@ pub struct CoordinatorConfig {
     pub options: StrategyOptions,
     /// Planning settings (frontiers, claims, robot radius).
     pub plan: PlanParams,
+    /// The simulated world, for the ground-truth predictor
+    /// (`--model ground-truth`, evaluation only: the lockstep engine sets it).
+    pub truth: Option<std::sync::Arc<Grid>>,
     /// Radius (m) blacklisted around unresolvable goals.
     pub blacklist_radius_m: f64,
     /// Seed of the strategies.
@@ -67,6 +71,7 @@ impl Default for CoordinatorConfig {
             strategy: StrategyKind::Tsp,
             options: StrategyOptions::default(),
             plan: PlanParams::default(),
+            truth: None,
             blacklist_radius_m: 0.6,
             seed: 1,
             silence_timeout_s: 3.0,
@@ -131,6 +136,10 @@ pub struct CoordinatorReport {
     pub decision_ms: Vec<f64>,
     /// Goal latency: feedback received → new goal sent (ms).
     pub goal_latency_ms: Vec<f64>,
+    /// How goals ended, by the robots' feedback: a plan's viewpoint reached
+    /// (or a cluster goal's target), its targets seen, its next cell blocked
+    /// or still unknown, a goal cleared (or cancelled by the coordinator).
+    pub replans: Replans,
     /// The predictive strategies: the one prediction (and, for `p2`, room
     /// segmentation of it) of each planning pass, shared by its robots (ms).
     pub pass_prediction_ms: Vec<f64>,
@@ -163,6 +172,19 @@ pub struct CoordinatorReport {
     /// The merged map (absent when no robot ever joined).
     #[serde(skip)]
     pub merged: Option<Grid>,
+}
+
+/// Count a goal that ended with `status` in [`CoordinatorReport::replans`]
+/// (an unreachable goal is blacklisted, not replanned; progress is no end).
+pub(super) fn count_replan(replans: &mut Replans, status: GoalStatus) {
+    match status {
+        GoalStatus::Reached => replans.reached += 1,
+        GoalStatus::Seen => replans.seen += 1,
+        GoalStatus::Blocked => replans.blocked += 1,
+        GoalStatus::Unknown => replans.unknown += 1,
+        GoalStatus::Cleared => replans.cleared += 1,
+        GoalStatus::Unreachable | GoalStatus::Progress { .. } => {}
+    }
 }
 
 impl super::Coordinator {

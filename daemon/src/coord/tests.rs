@@ -341,7 +341,7 @@ fn sequence_numbers_at_the_top_of_the_range_do_not_overflow() {
 #[test]
 fn a_rejoining_robot_continues_its_path_and_counters() {
     let mut before = entry();
-    before.assign(1, CellPos::new(1, 1), vec![], vec![]);
+    before.assign(1, CellPos::new(1, 1), vec![], vec![], None);
     before.pose(CellPos::new(0, 1), 12.0);
     let left = before.summary(true);
     // a restarted agent: its own odometry starts again at 0

@@ -289,6 +289,7 @@ mod tests {
                 alternatives: vec![Alternative { target: at, cost: 1.5 }],
                 route: vec![at],
                 expiry_ms: 10_000,
+                plan: Some(GoalPlan { viewpoint: at, targets: vec![at, WireCell { row: 5, col: 6 }] }),
             }),
             Message::Feedback(Feedback {
                 plan_id: 2,
