@@ -286,6 +286,11 @@ pub fn run(args: &ExploreArgs) -> Result<()> {
         pct(&cycles, 0.5),
         pct(&cycles, 0.99)
     );
+    let ended = &s["replans"];
+    println!(
+        "goals ended      {} reached, {} seen, {} blocked, {} unknown, {} cleared",
+        ended["reached"], ended["seen"], ended["blocked"], ended["unknown"], ended["cleared"]
+    );
     println!(
         "map tiles        {} merged, {} lost, {} out of order, {} re-sent by resyncs",
         s["tiles"], s["lost_tiles"], s["out_of_order_tiles"], s["resynced_tiles"]

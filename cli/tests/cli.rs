@@ -57,6 +57,8 @@ fn explore_runs_the_built_in_building() {
     assert!(stdout.contains("outcome          Complete"), "{stdout}");
     assert!(stdout.contains("coverage         100.00 %"), "{stdout}");
     assert!(stdout.contains("robot 1") && stdout.contains("separate processes"), "{stdout}");
+    let ended = stdout.lines().find(|l| l.starts_with("goals ended")).expect("how goals ended");
+    assert!(ended.contains(" cleared") && !ended.contains("null") && !ended.contains(" 0 cleared"), "{ended}");
     assert!(std::fs::metadata(&png).unwrap().len() > 100);
 }
 
