@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use p2x_core::rooms::segment::{segment_rooms, SegmentParams};
 use p2x_core::Cell;
 use p2x_sim::render::render_fleet;
@@ -121,7 +121,13 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     let strategy = args.planning.fleet_strategy()?;
     let truth = if args.evaluate { Some(args.world.load()?) } else { None };
     let options = args.planning.options()?;
-    strategy.make(&options, None)?; // a predictor that cannot run here fails before anything starts
+    // the ground-truth predictor (evaluation only) reads the simulated world of --evaluate
+    let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
+    if ground_truth && truth.is_none() {
+        bail!("--model ground-truth reads the simulated world: give it with --evaluate and the world's options");
+    }
+    let truth_grid = truth.as_ref().filter(|_| ground_truth).map(|w| std::sync::Arc::new(w.grid.clone()));
+    strategy.make(&options, truth_grid.as_deref())?; // a predictor that cannot run here fails before anything starts
     let revoked = match &args.transport.zenoh_config {
         Some(path) => crate::certs_cmd::revoked_in_config(path)?,
         None => Default::default(),
@@ -145,6 +151,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
         pass_budget_ms: args.pass_budget_ms,
         robot_budget: args.robot_budget(),
         revoked,
+        truth: truth_grid,
         ..CoordinatorConfig::default()
     };
     let shutdown = crate::shell_args::shutdown_on_signals()?;

@@ -63,6 +63,26 @@ fn explore_runs_the_built_in_building() {
 }
 
 #[test]
+fn explore_with_the_ground_truth_sends_p2_tour_s_plans_to_the_agent() {
+    let dir = temp("explore-gt");
+    let png = dir.join("run.png");
+    let args = ["explore", "--building", "small-office", "--strategy", "p2-tour", "--model", "ground-truth", "--out"];
+    let out = p2x().args(args).arg(&png).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("outcome          Complete"), "{stdout}");
+    assert!(stdout.contains("coverage         100.00 %"), "{stdout}");
+    // every goal a plan beyond the frontier, ended when its cells were seen
+    let ended = stdout.lines().find(|l| l.starts_with("goals ended")).expect("how goals ended");
+    let seen: u32 = ended.split(", ").find_map(|p| p.strip_suffix(" seen")?.parse().ok()).expect(ended);
+    assert!(seen > 0 && ended.contains(" 0 cleared"), "{ended}");
+    // the daemon alone has no world to read the truth from
+    let out = p2x().args(["daemon", "--strategy", "p2-tour", "--model", "ground-truth"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("--evaluate"), "{stderr}");
+}
+
+#[test]
 fn explore_secure_runs_the_fleet_over_mutual_tls() {
     let dir = temp("secure");
     let json = dir.join("summary.json");
