@@ -184,7 +184,11 @@ pub fn run_fleet(
             let starts: Vec<(CellPos, f64)> = robots
                 .iter()
                 .map(|r| match r.goal {
-                    Some(g) => (g, r.route.len() as f64 * res),
+                    // a plan starts the next tour at its viewpoint, a cluster goal at the cluster
+                    Some(g) => (
+                        r.route.back().copied().filter(|_| r.targets.is_some()).unwrap_or(g),
+                        r.route.len() as f64 * res,
+                    ),
                     None => (r.at, 0.0),
                 })
                 .collect();

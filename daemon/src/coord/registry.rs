@@ -212,15 +212,18 @@ impl RobotEntry {
     }
 
     /// Where the robot's next tour starts, and how far (m, straight) it is
-    /// from there: its goal while it has one, else where it stands.
+    /// from there: its goal while it has one (a plan's viewpoint, the end
+    /// of its route), else where it stands.
     pub fn tour_start(&self, resolution_m: f64) -> (CellPos, f64) {
         match &self.goal {
             Some(g) => {
-                let (dr, dc) = (
-                    f64::from(g.target.row) - f64::from(self.at.row),
-                    f64::from(g.target.col) - f64::from(self.at.col),
-                );
-                (g.target, dr.hypot(dc) * resolution_m)
+                let end = match g.plan_targets {
+                    Some(_) => g.route.last().copied().unwrap_or(g.target),
+                    None => g.target,
+                };
+                let (dr, dc) =
+                    (f64::from(end.row) - f64::from(self.at.row), f64::from(end.col) - f64::from(self.at.col));
+                (end, dr.hypot(dc) * resolution_m)
             }
             None => (self.at, 0.0),
         }

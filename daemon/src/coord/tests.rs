@@ -375,3 +375,17 @@ pub(crate) fn two_rooms() -> Grid {
     )
     .unwrap()
 }
+
+#[test]
+fn a_robot_s_next_tour_starts_at_its_cluster_or_at_its_plan_s_viewpoint() {
+    let mut r = entry();
+    assert_eq!(r.tour_start(0.2), (r.at, 0.0), "idle: where it stands");
+    let at = r.at;
+    let route = vec![at, CellPos::new(at.row, at.col + 1), CellPos::new(at.row, at.col + 2)];
+    r.assign(1, CellPos::new(at.row, at.col + 1), route.clone(), vec![], None);
+    assert_eq!(r.tour_start(0.2).0, CellPos::new(at.row, at.col + 1), "a cluster goal: its cluster");
+    r.assign(2, CellPos::new(at.row, at.col + 1), route, vec![], Some(vec![7]));
+    let (start, m) = r.tour_start(0.2);
+    assert_eq!(start, CellPos::new(at.row, at.col + 2), "a plan: its viewpoint");
+    assert!((m - 0.4).abs() < 1e-9);
+}
