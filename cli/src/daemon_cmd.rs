@@ -124,7 +124,7 @@ pub fn run(args: &DaemonArgs) -> Result<()> {
     // the ground-truth predictor (evaluation only) reads the simulated world of --evaluate
     let ground_truth = options.predictor.as_ref().is_some_and(|p| p.is_ground_truth());
     if ground_truth && truth.is_none() {
-        bail!("--model ground-truth reads the simulated world: give it with --evaluate and the world's options");
+        bail!("--model ground-truth is evaluation only: it reads the simulated world of --evaluate (and the world's options)");
     }
     let truth_grid = truth.as_ref().filter(|_| ground_truth).map(|w| std::sync::Arc::new(w.grid.clone()));
     strategy.make(&options, truth_grid.as_deref())?; // a predictor that cannot run here fails before anything starts

@@ -337,7 +337,7 @@ fn p2_tour_explores_a_dev_scene_on_both_backends_and_on_the_ground_truth() {
             assert_eq!(r["ground_truth"], ground_truth && r["strategy"] == "p2_tour", "{r}");
         }
     }
-    // the ground truth is evaluation only: a coordinator refuses it
+    // the ground truth is evaluation only: a coordinator without a world to read refuses it
     let out = p2x().args(["daemon", "--strategy", "p2-tour", "--model", "ground-truth"]).output().unwrap();
     assert!(!out.status.success());
     assert!(text(&out).contains("evaluation only"), "{}", text(&out));
@@ -384,12 +384,12 @@ fn fleet_bench_runs_the_daemons_coordinator_and_agents_on_a_fake_clock() {
         let out = fleet_bench_at_1_and_2(&manifest, &json, &["--engine", "coordinator", "--strategy", strategy]);
         assert!(out.contains("coordinator engine"), "{out}");
     }
-    // the coordinator never sees the world the ground-truth predictor reads
-    let out = p2x()
-        .args(["fleet-bench", "--manifest"])
-        .arg(&manifest)
-        .args(["--engine", "coordinator", "--strategy", "p2", "--model", "ground-truth"])
-        .output()
-        .unwrap();
-    assert!(!out.status.success() && text(&out).contains("--engine in-process"), "{}", text(&out));
+    // the ground truth through the coordinator (its predictor reads the
+    // simulated world): p2-tour's plans go to the agents, on the default engine
+    let out = fleet_bench_at_1_and_2(&manifest, &json, &["--strategy", "p2-tour", "--model", "ground-truth"]);
+    assert!(out.contains("coordinator engine") && out.contains("ground truth"), "{out}");
+    let runs: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for r in runs.as_array().unwrap() {
+        assert!(r["replans"]["seen"].as_u64().unwrap() > 0, "plans followed and seen: {r}");
+    }
 }
