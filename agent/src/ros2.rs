@@ -124,6 +124,9 @@ pub fn run_bridge(
         while let Ok(e) = downlink.try_recv() {
             idle = false;
             let Message::Goal(goal) = e.message else { continue };
+            // the goal's target, also for a plan beyond the frontier: the
+            // robot's own navigation drives to the observed cell through
+            // which the plan leaves the map (its viewpoint may be unknown)
             let Some(target) = goal.target else { continue };
             let cell = CellPos::new(target.row, target.col);
             let goal_pose = goal_pose_of(&geo, cell, robot.as_ref());
