@@ -136,6 +136,8 @@ pub enum PlanEnd {
     Budget,
 }
 
+/// Whether a plan's targets are all observed (`p2x_core::plan::targets_seen`,
+/// shared with the in-process fleet, the oracle, the agent and the coordinator).
 pub use p2x_core::plan::targets_seen;
 
 /// Follow `plan`'s route from its first cell (the robot's), stepping onto a
