@@ -12,7 +12,7 @@ use crate::runner::AgentConfig;
 
 /// Two corridors joined at the right: from the top-left the lower one is
 /// partly hidden.
-fn world() -> Grid {
+pub(super) fn world() -> Grid {
     Grid::from_ascii(
         "##############
          #............#

@@ -9,23 +9,9 @@ use p2x_core::{Cell, CellPos, Grid};
 use p2x_protocol::msg::*;
 use proptest::prelude::*;
 
+use super::tests::world;
 use super::*;
 use crate::runner::AgentConfig;
-
-/// Two corridors joined at the right (as in `machine_tests.rs`).
-fn world() -> Grid {
-    Grid::from_ascii(
-        "##############
-         #............#
-         #............#
-         ##########...#
-         #............#
-         #............#
-         ##############",
-        0.2,
-    )
-    .unwrap()
-}
 
 fn w(c: CellPos) -> WireCell {
     WireCell { row: c.row, col: c.col }
