@@ -30,8 +30,8 @@ class WithProbabilities(torch.nn.Module):
         super().__init__()
         self.net = net
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        logits = self.net(x)
+    def forward(self, x: torch.Tensor, *context: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits = self.net(x, *context)
         return logits, torch.softmax(logits, dim=1)
 
 
@@ -42,14 +42,16 @@ def export_onnx(model: torch.nn.Module, path: Path, size: int = 128, fuse: bool 
     model.eval()
     if fuse:
         model = nets.fuse_for_inference(copy.deepcopy(model)).eval()
-    dummy = torch.zeros(1, 3, size, size)
+    cells = model.context_cells(size) if isinstance(model, nets.UNet) else 0
+    inputs = (torch.zeros(1, 3, size, size),) + ((torch.zeros(1, 3, cells, cells),) if cells else ())
+    names = ["window"] + (["context"] if cells else [])
     torch.onnx.export(
         WithProbabilities(model).eval(),
-        (dummy,),
+        inputs,
         str(path),
-        input_names=["window"],
+        input_names=names,
         output_names=["logits", "probabilities"],
-        dynamic_axes={"window": {0: "batch"}, "logits": {0: "batch"}, "probabilities": {0: "batch"}},
+        dynamic_axes={**{n: {0: "batch"} for n in names}, "logits": {0: "batch"}, "probabilities": {0: "batch"}},
         opset_version=OPSET,
         dynamo=False,
     )
@@ -57,15 +59,19 @@ def export_onnx(model: torch.nn.Module, path: Path, size: int = 128, fuse: bool 
         raise SystemExit(f"{path}: the export wrote external data; it must be one file")
 
 
-def check_onnx(model: torch.nn.Module, path: Path, x: torch.Tensor) -> float:
-    """Fraction of cells whose argmax ONNX Runtime and PyTorch agree on."""
+def check_onnx(model: torch.nn.Module, path: Path, x: torch.Tensor, context: torch.Tensor | None = None) -> float:
+    """Fraction of cells whose argmax ONNX Runtime and PyTorch agree on
+    (`context`: the one-hot surroundings a context network takes)."""
     import onnxruntime as ort
 
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    ours = sess.run(["logits"], {"window": x.numpy().astype(np.float32)})[0].argmax(axis=1)
+    feed = {"window": x.numpy().astype(np.float32)}
+    if context is not None:
+        feed["context"] = context.numpy().astype(np.float32)
+    ours = sess.run(["logits"], feed)[0].argmax(axis=1)
     model.eval()
     with torch.no_grad():
-        theirs = model(x).argmax(dim=1).numpy()
+        theirs = model(x, *([] if context is None else [context])).argmax(dim=1).numpy()
     return float((ours == theirs).mean())
 
 
@@ -74,14 +80,17 @@ def main() -> None:
     ap.add_argument("--arch", choices=["fpunet", "unet"], required=True)
     ap.add_argument("--width", type=int, required=True)
     ap.add_argument("--depth", type=int, default=4, help="levels (fpunet) or poolings (unet)")
+    ap.add_argument("--context", type=int, default=0, help="context cells a side of a --context UNet (`p2x dataset --context N`; 0 = none)")
     ap.add_argument("--checkpoint", type=Path, required=True)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
-    model = nets.build(args.arch, args.width, args.depth)
+    margin = (args.context - 128 // nets.CONTEXT_FACTOR) // 2 if args.context else 0
+    model = nets.build(args.arch, args.width, args.depth, margin)
     model.load_state_dict(torch.load(args.checkpoint))
     export_onnx(model, args.out)
-    x = torch.nn.functional.one_hot(torch.randint(0, 3, (4, 128, 128)), 3).permute(0, 3, 1, 2).float()
-    print(f"wrote {args.out} ({args.out.stat().st_size} bytes); argmax agreement with ONNX Runtime {check_onnx(model, args.out, x):.4f}")
+    hot = lambda n: torch.nn.functional.one_hot(torch.randint(0, 3, (4, n, n)), 3).permute(0, 3, 1, 2).float()  # noqa: E731
+    agreement = check_onnx(model, args.out, hot(128), hot(args.context) if args.context else None)
+    print(f"wrote {args.out} ({args.out.stat().st_size} bytes); argmax agreement with ONNX Runtime {agreement:.4f}")
 
 
 if __name__ == "__main__":

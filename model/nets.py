@@ -94,9 +94,34 @@ def fuse_for_inference(model: nn.Module) -> nn.Module:
     return model
 
 
-def conv_bn_relu(cin: int, cout: int) -> nn.Sequential:
-    """3×3 convolution, batch norm, ReLU."""
-    return nn.Sequential(nn.Conv2d(cin, cout, 3, padding=1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+def conv_bn_relu(cin: int, cout: int, dilation: int = 1) -> nn.Sequential:
+    """3×3 convolution (dilated by `dilation`), batch norm, ReLU."""
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, padding=dilation, dilation=dilation, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True)
+    )
+
+
+CONTEXT_FACTOR = 4  # map cells per side of a context cell (`p2x dataset --context`)
+CONTEXT_LEVEL = 2  # UNet level (poolings) whose cells are context cells: 2² = CONTEXT_FACTOR
+
+
+class ContextBranch(nn.Module):
+    """The coarse surroundings of a window (`p2x dataset --context`: cells of
+    4 × 4 map cells, the window in the middle, `margin` context cells beyond
+    it each side) through dilated 3×3 convolutions (dilations 1, 2, 4, 8: a
+    reach of 31 context cells, 24.8 m), then cut to the window's own context
+    cells, one per cell of the UNet's level 2."""
+
+    def __init__(self, margin: int, width: int = 16):
+        super().__init__()
+        self.margin = margin
+        self.width = width
+        self.convs = nn.Sequential(conv_bn_relu(3, width), *(conv_bn_relu(width, width, d) for d in (2, 4, 8)))
+
+    def forward(self, c: torch.Tensor) -> torch.Tensor:
+        f = self.convs(c)
+        m = self.margin
+        return f[:, :, m : f.shape[2] - m, m : f.shape[3] - m]
 
 
 class FpBlock(nn.Module):
@@ -154,21 +179,36 @@ class FPUNet(nn.Module):
 
 
 class UNet(nn.Module):
-    """Plain 4-level UNet (Ronneberger 2015) with batch norm: the baseline."""
+    """Plain 4-level UNet (Ronneberger 2015) with batch norm: the baseline.
+    With `context_margin` > 0 it takes a second input, the window's coarse
+    surroundings ([`ContextBranch`]), joined to the input of level 2."""
 
-    def __init__(self, width: int = 16, depth: int = 4, classes: int = 3):
+    def __init__(self, width: int = 16, depth: int = 4, classes: int = 3, context_margin: int = 0):
         super().__init__()
         ch = [width * 2**i for i in range(depth + 1)]
-        self.down = nn.ModuleList(UNetBlock(3 if i == 0 else ch[i - 1], ch[i]) for i in range(depth + 1))
+        self.context = ContextBranch(context_margin) if context_margin > 0 else None
+        if self.context is not None and depth < CONTEXT_LEVEL:
+            raise ValueError(f"a context input needs at least {CONTEXT_LEVEL} poolings, got depth {depth}")
+        extra = [self.context.width if self.context is not None and i == CONTEXT_LEVEL else 0 for i in range(depth + 1)]
+        self.down = nn.ModuleList(UNetBlock((3 if i == 0 else ch[i - 1]) + extra[i], ch[i]) for i in range(depth + 1))
         self.upconv = nn.ModuleList(nn.ConvTranspose2d(ch[i + 1], ch[i], 2, stride=2) for i in range(depth))
         self.upblock = nn.ModuleList(UNetBlock(2 * ch[i], ch[i]) for i in range(depth))
         self.pool = nn.MaxPool2d(2)
         self.head = nn.Conv2d(ch[0], classes, 1)
 
-    def forward(self, x: torch.Tensor):
+    def context_cells(self, size: int) -> int:
+        """Side of the context input for a `size`-cell window (0: none)."""
+        return size // CONTEXT_FACTOR + 2 * self.context.margin if self.context is not None else 0
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None):
         skips = []
         for i, block in enumerate(self.down):
-            x = block(x if i == 0 else self.pool(x))
+            x = x if i == 0 else self.pool(x)
+            if self.context is not None and i == CONTEXT_LEVEL:
+                if context is None:
+                    raise ValueError("this network takes a context input")
+                x = torch.cat([x, self.context(context)], dim=1)
+            x = block(x)
             skips.append(x)
         x = skips.pop()
         for i in reversed(range(len(self.upconv))):
@@ -177,14 +217,17 @@ class UNet(nn.Module):
         return [out] if self.training else out
 
 
-def build(arch: str, width: int, depth: int = 4) -> nn.Module:
+def build(arch: str, width: int, depth: int = 4, context_margin: int = 0) -> nn.Module:
     """The network named `arch` ("fpunet" or "unet") at `width` and `depth`
     (FPUNet: `depth` levels; UNet: `depth` poolings, so `depth + 1` levels;
-    4 for the committed models)."""
+    4 for the committed models); a UNet with `context_margin` > 0 takes the
+    window's coarse surroundings too."""
     if arch == "fpunet":
+        if context_margin:
+            raise ValueError("only the UNet takes a context input")
         return FPUNet(width=width, depth=depth)
     if arch == "unet":
-        return UNet(width=width, depth=depth)
+        return UNet(width=width, depth=depth, context_margin=context_margin)
     raise ValueError(f"unknown architecture {arch!r} (fpunet, unet)")
 
 
@@ -210,7 +253,8 @@ def count_macs(model: nn.Module, size: int = 128) -> int:
     was_training = model.training
     model.eval()
     with torch.no_grad():
-        model(torch.zeros(1, 3, size, size))
+        cells = model.context_cells(size) if isinstance(model, UNet) else 0
+        model(torch.zeros(1, 3, size, size), *([torch.zeros(1, 3, cells, cells)] if cells else []))
     model.train(was_training)
     for h in handles:
         h.remove()

@@ -10,7 +10,9 @@ resumed run must count every step once. Then packs the windows
 (`pack.py`) and runs `train.sh --device cpu` on the packed folder for a few
 seconds, fine-tuning from the first run's weights: its ONNX file and
 metrics must come out. Last, `--more-train` adds a second set's training
-windows when its `split.json` is the same, and refuses it otherwise.
+windows when its `split.json` is the same, and refuses it otherwise; and a
+UNet with the coarse-context input (`--context`) trains, resumes exactly
+and exports both inputs.
 Needs PyTorch (the training venv).
 """
 
@@ -100,6 +102,7 @@ def main() -> None:
         assert done.returncode != 0 and "no split.json" in done.stderr + done.stdout, done.stdout + done.stderr
         print("ok: --more-train adds the train split of a set with the same split, and refuses another or none")
         onnx_init_round_trip(data, root)
+        context_network(data, root)
 
 
 def onnx_init_round_trip(data: Path, root: Path) -> None:
@@ -140,6 +143,36 @@ def onnx_init_round_trip(data: Path, root: Path) -> None:
     tuned = train(data, root / "tuned", "--arch", "unet", "--width", "4", "--depth", "2", "--epochs", "1", "--init", str(path))
     assert "BatchNorm calibrated" in tuned and "init: val wall F1" in tuned, tuned
     print("ok: an exported UNet read back gives the file's logits (calibrated or not), and a training run starts from it")
+
+
+def context_network(data: Path, root: Path) -> None:
+    """A UNet with the coarse-context input (`--context`) trains on crops
+    with their surroundings, resumes to the same weights, and exports an
+    ONNX file with the inputs `window` and `context`; a set without
+    `<split>_c.npy` is refused."""
+    import onnxruntime as ort
+
+    for split in ("train", "val", "test"):
+        y = np.load(data / f"{split}_y.npy")
+        # 16 context cells of 4 × 4: the 32-cell window in the middle 8, 4 beyond each side
+        coarse = y.reshape(len(y), 8, 4, 8, 4).max(axis=(2, 4))
+        np.save(data / f"{split}_c.npy", np.pad(coarse, ((0, 0), (4, 4), (4, 4))).astype(np.uint8))
+    common = ("--arch", "unet", "--width", "4", "--depth", "2", "--context", "--crop", "16", "--epochs", "2")
+    train(data, root / "ctx", *common)
+    train(data, root / "ctx-pieces", *common, "--max-steps", "5")
+    train(data, root / "ctx-pieces", *common, "--resume")
+    a = torch.load(root / "ctx" / "checkpoint.pt", weights_only=False)["model"]
+    b = torch.load(root / "ctx-pieces" / "checkpoint.pt", weights_only=False)["model"]
+    assert all(torch.equal(t, b[k]) for k, t in a.items()), "a resumed context run differs"
+    metrics = json.loads((root / "ctx" / "metrics.json").read_text())
+    assert metrics["context_cells"] == 16 and metrics["onnx_argmax_agreement"] > 0.99, metrics
+    sess = ort.InferenceSession(str(root / "ctx" / "unet.onnx"), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == ["window", "context"], [i.name for i in sess.get_inputs()]
+    (data / "val_c.npy").unlink()
+    cmd = [sys.executable, str(HERE / "train.py"), "--data", str(data), "--out", str(root / "ctx-refused"), *common]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode != 0 and "val_c.npy: missing" in done.stdout + done.stderr, done.stdout + done.stderr
+    print("ok: a context UNet trains on crops with their surroundings, resumes exactly and exports window + context")
 
 
 if __name__ == "__main__":

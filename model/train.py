@@ -49,6 +49,22 @@ def load_split(data: Path, split: str) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.from_numpy(x), torch.from_numpy(y)
 
 
+def load_context(data: Path, split: str, n: int, size: int) -> torch.Tensor:
+    """The coarse surroundings of one split's inputs (`p2x dataset --context`:
+    `<split>_c.npy`, uint8 N×C×C) as a uint8 tensor, checked against the
+    inputs' count and the window of `size` cells in their middle."""
+    path = data / f"{split}_c.npy"
+    if not path.is_file():
+        raise SystemExit(f"{path}: missing (--context needs a set made by `p2x dataset --context N`)")
+    c = np.load(path)
+    if c.ndim != 3 or c.shape[0] != n or c.shape[1] != c.shape[2] or c.dtype != np.uint8 or c.max(initial=0) > 2:
+        raise SystemExit(f"{path}: {c.shape} {c.dtype} is not N×C×C codes for {n} windows")
+    inner = size // nets.CONTEXT_FACTOR
+    if c.shape[1] < inner or (c.shape[1] - inner) % 2:
+        raise SystemExit(f"{path}: {c.shape[1]} context cells cannot hold the {size}-cell window in the middle")
+    return torch.from_numpy(c)
+
+
 def one_hot(codes: torch.Tensor) -> torch.Tensor:
     """N×H×W codes → N×3×H×W float one-hot (channel k = code k)."""
     return F.one_hot(codes.long(), 3).permute(0, 3, 1, 2).float()
@@ -73,19 +89,49 @@ def augment(x: torch.Tensor, y: torch.Tensor, gen: torch.Generator, crop: int) -
     return torch.stack(xs), torch.stack(ys)
 
 
+def augment_with_context(
+    x: torch.Tensor, y: torch.Tensor, ctx: torch.Tensor, gen: torch.Generator, crop: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """[`augment`] with each window's coarse surroundings: the crop starts on
+    a context cell's edge, its context is cut around it with the same margin
+    (so the two stay concentric and the network's margin fits every crop),
+    and both turn and flip together."""
+    f = nets.CONTEXT_FACTOR
+    size, cells = x.shape[-1], ctx.shape[-1]
+    margin = (cells - size // f) // 2
+    xs, ys, cs = [], [], []
+    for a, b, c in zip(x, y, ctx):
+        if crop < size:
+            r, q = (f * int(v) for v in torch.randint(0, (size - crop) // f + 1, (2,), generator=gen))
+            a, b = a[r : r + crop, q : q + crop], b[r : r + crop, q : q + crop]
+            c = c[r // f : r // f + crop // f + 2 * margin, q // f : q // f + crop // f + 2 * margin]
+        k = int(torch.randint(0, 4, (1,), generator=gen))
+        a, b, c = (torch.rot90(t, k, (0, 1)) for t in (a, b, c))
+        if int(torch.randint(0, 2, (1,), generator=gen)):
+            a, b, c = a.flip(1), b.flip(1), c.flip(1)
+        xs.append(a)
+        ys.append(b)
+        cs.append(c)
+    return torch.stack(xs), torch.stack(ys), torch.stack(cs)
+
+
 @torch.no_grad()
-def predict(model: torch.nn.Module, x: torch.Tensor, batch: int = 64) -> torch.Tensor:
-    """Argmax codes for N×H×W inputs (on the CPU), inferred on the model's device."""
+def predict(model: torch.nn.Module, x: torch.Tensor, ctx: torch.Tensor | None = None, batch: int = 64) -> torch.Tensor:
+    """Argmax codes for N×H×W inputs (on the CPU), with their coarse
+    surroundings `ctx` for a context network, inferred on the model's device."""
     model.eval()
     device = next(model.parameters()).device
-    out = [model(one_hot(x[i : i + batch]).to(device)).argmax(dim=1).to(torch.uint8).cpu() for i in range(0, len(x), batch)]
+    out = []
+    for i in range(0, len(x), batch):
+        extra = [] if ctx is None else [one_hot(ctx[i : i + batch]).to(device)]
+        out.append(model(one_hot(x[i : i + batch]).to(device), *extra).argmax(dim=1).to(torch.uint8).cpu())
     return torch.cat(out)
 
 
-def score(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor) -> dict:
+def score(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, ctx: torch.Tensor | None = None) -> dict:
     """Table I scores of `model` on (x, y)."""
     counts = WallCounts()
-    counts.add(x.numpy(), y.numpy(), predict(model, x).numpy())
+    counts.add(x.numpy(), y.numpy(), predict(model, x, ctx).numpy())
     return counts.report()
 
 
@@ -120,6 +166,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--device", default="cpu", help="cpu, or cuda (cuda:N) on a GPU machine")
     ap.add_argument("--init", type=Path, help="start from these weights (a best.pt, or an exported .onnx file, of the same arch, width and depth): fine-tuning; the start is validated first, so the best model is never worse than it")
+    ap.add_argument("--context", action="store_true", help="a UNet that also takes each window's coarse surroundings (`<split>_c.npy` of `p2x dataset --context N`)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--max-train", type=int, default=0, help="use at most this many training windows (0 = all)")
     ap.add_argument("--crop", type=int, default=64, help="train on random crops of this size (128 = whole windows)")
@@ -136,6 +183,8 @@ def main() -> None:
     gen = torch.Generator().manual_seed(args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     train_x, train_y = load_split(args.data, "train")
+    size = int(train_x.shape[-1])
+    train_c = load_context(args.data, "train", len(train_x), size) if args.context else None
     for more in args.more_train:
         for d in (args.data, more):
             if not (d / "split.json").is_file():
@@ -144,19 +193,32 @@ def main() -> None:
             raise SystemExit(f"{more}: split.json differs from {args.data}'s (make it with --split-seed)")
         mx, my = load_split(more, "train")
         train_x, train_y = torch.cat([train_x, mx]), torch.cat([train_y, my])
+        if train_c is not None:
+            train_c = torch.cat([train_c, load_context(more, "train", len(mx), size)])
     val_x, val_y = load_split(args.data, "val")
     test_x, test_y = load_split(args.data, "test")
+    val_c = load_context(args.data, "val", len(val_x), size) if args.context else None
+    test_c = load_context(args.data, "test", len(test_x), size) if args.context else None
     if args.max_train and len(train_x) > args.max_train:
         keep = torch.randperm(len(train_x), generator=torch.Generator().manual_seed(args.seed))[: args.max_train]
         train_x, train_y = train_x[keep], train_y[keep]
+        train_c = None if train_c is None else train_c[keep]
     if args.val_limit and len(val_x) > args.val_limit:
         keep = torch.randperm(len(val_x), generator=torch.Generator().manual_seed(args.seed))[: args.val_limit]
         val_x, val_y = val_x[keep], val_y[keep]
+        val_c = None if val_c is None else val_c[keep]
+    if args.context and args.arch != "unet":
+        raise SystemExit("--context takes --arch unet")
+    margin = (int(train_c.shape[-1]) - size // nets.CONTEXT_FACTOR) // 2 if train_c is not None else 0
+    if args.context and (args.crop % nets.CONTEXT_FACTOR or margin <= 0):
+        raise SystemExit(f"--context needs a --crop that is a multiple of {nets.CONTEXT_FACTOR} and a context wider than the window")
 
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise SystemExit(f"--device {args.device}: PyTorch sees no CUDA device here")
     device = torch.device(args.device)
-    model = nets.build(args.arch, args.width, args.depth)
+    model = nets.build(args.arch, args.width, args.depth, margin)
+    if args.init and args.init.suffix == ".onnx" and args.context:
+        raise SystemExit("--init FILE.onnx cannot start a --context network (use a best.pt of one)")
     if args.init and args.init.suffix == ".onnx":
         # an exported model: its folded weights back, BatchNorms calibrated on training crops
         onnx_init.load_onnx(model, args.init)
@@ -199,7 +261,7 @@ def main() -> None:
         save_atomic({"model": model.state_dict(), "opt": opt.state_dict(), "gen": gen.get_state(), "state": st, "args": vars(args)}, ckpt_path)
 
     def validate(tag: str) -> None:
-        val = score(model, val_x, val_y)
+        val = score(model, val_x, val_y, val_c)
         f1 = val["unknown_cells"]["f1"]
         st["history"].append({"epoch": st["epoch"] + 1, "step": st["step"], "at": tag, "train_loss": st["loss_sum"] / max(st["seen"], 1), "val": val, "elapsed_s": st["train_s"]})
         print(f"{tag}: val wall F1 {f1:.4f} on unknown cells, {val['whole_window']['f1']:.4f} on windows", flush=True)
@@ -225,11 +287,16 @@ def main() -> None:
         while st["step"] < steps_per_epoch and not out_of_time():
             t_step = time.time()
             idx = st["order"][st["step"] * args.batch : (st["step"] + 1) * args.batch]
-            x, y = augment(train_x[idx], train_y[idx], gen, args.crop)
+            if train_c is None:
+                x, y = augment(train_x[idx], train_y[idx], gen, args.crop)
+                extra = []
+            else:
+                x, y, c = augment_with_context(train_x[idx], train_y[idx], train_c[idx], gen, args.crop)
+                extra = [one_hot(c).to(device)]
             x, y = x.to(device), y.to(device)
             for g in opt.param_groups:
                 g["lr"] = lr_now()
-            loss = weighted_loss(model(one_hot(x)), x, y, class_w, args.unknown_weight)
+            loss = weighted_loss(model(one_hot(x), *extra), x, y, class_w, args.unknown_weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -259,16 +326,17 @@ def main() -> None:
         return
 
     model.load_state_dict(torch.load(args.out / "best.pt", map_location=device))
-    test = score(model, test_x, test_y)
+    test = score(model, test_x, test_y, test_c)
     model.cpu()  # exported and checked on the CPU
     onnx_path = args.out / f"{args.arch}.onnx"
-    export_onnx(model, onnx_path, size=int(test_x.shape[-1]))
-    agreement = check_onnx(model, onnx_path, one_hot(test_x[:32]))
+    export_onnx(model, onnx_path, size=size)
+    agreement = check_onnx(model, onnx_path, one_hot(test_x[:32]), None if test_c is None else one_hot(test_c[:32]))
     best = st["history"][st["best_at"]]
     metrics = {
         "arch": args.arch,
         "width": args.width,
         "depth": args.depth,
+        "context_cells": int(train_c.shape[-1]) if train_c is not None else 0,
         "parameters": params,
         "macs": macs,
         "epochs": args.epochs,

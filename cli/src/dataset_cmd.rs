@@ -85,6 +85,11 @@ pub struct DatasetArgs {
     /// floor keeps fewer: one per 100 m² of free floor, at least 2.
     #[arg(long, default_value_t = 32)]
     pub per_run: usize,
+    /// Also write each input's coarse surroundings (`<split>_c.npy`): this
+    /// many context cells a side, each 4 × 4 map cells (0.8 m), the window
+    /// in their middle; 0 = none. 96 reaches 76.8 m, three windows.
+    #[arg(long, default_value_t = 0)]
+    pub context: u32,
     /// Use only the first N scenes (by name) of each source, for quick runs.
     #[arg(long)]
     pub limit: Option<usize>,
@@ -109,7 +114,8 @@ enum PlanSource {
     Generated(u64),
 }
 
-type Sample = (Vec<u8>, Vec<u8>, String);
+/// Input, label, meta line and coarse context (empty without `--context`).
+type Sample = (Vec<u8>, Vec<u8>, String, Vec<u8>);
 
 /// One recorded run's windows, or why it failed.
 struct RunOut {
@@ -123,6 +129,19 @@ struct RunOut {
 pub fn run(args: &DatasetArgs) -> Result<()> {
     if args.window == 0 || args.window % 2 == 1 {
         bail!("--window must be a positive even number of cells, got {}", args.window);
+    }
+    let window_context = args.window / p2x_sim::dataset::CONTEXT_FACTOR;
+    if args.context > 0
+        && (!args.window.is_multiple_of(p2x_sim::dataset::CONTEXT_FACTOR)
+            || args.context < window_context
+            || !(args.context - window_context).is_multiple_of(2))
+    {
+        bail!(
+            "--context {} cannot hold the {}-cell window in its middle: it needs a multiple of 4 for --window and \
+             --context ≥ {window_context} with an even difference",
+            args.context,
+            args.window
+        );
     }
     let strategies = StrategyKind::parse_list(&args.strategies).context("--strategies")?;
     if let Some(k) = strategies.iter().find(|k| k.needs_model() || **k == StrategyKind::Oracle) {
@@ -210,14 +229,15 @@ pub fn run(args: &DatasetArgs) -> Result<()> {
             "test" => p == 2 && scene.source == Source::Kth,
             _ => p == 2 && scene.source != Source::Kth,
         };
-        let (mut x, mut y) = (Vec::new(), Vec::new());
+        let (mut x, mut y, mut contexts) = (Vec::new(), Vec::new(), Vec::new());
         let mut meta = String::from("source\tscene\trun\tstrategy\tdecision\trow\tcol\n");
         let mut count = 0;
         for r in runs.iter().filter(|r| keep(&scenes[r.scene], split_of[r.scene])) {
             let scene = &scenes[r.scene];
-            for (input, label, m) in &r.samples {
+            for (input, label, m, context) in &r.samples {
                 x.push(input.clone());
                 y.push(label.clone());
+                contexts.push(context.clone());
                 meta.push_str(&format!(
                     "{}\t{}\t{}\t{}\t{m}\n",
                     scene.source.label(),
@@ -230,6 +250,9 @@ pub fn run(args: &DatasetArgs) -> Result<()> {
         }
         write_npy(&args.out.join(format!("{part}_x.npy")), &x, args.window)?;
         write_npy(&args.out.join(format!("{part}_y.npy")), &y, args.window)?;
+        if args.context > 0 {
+            write_npy(&args.out.join(format!("{part}_c.npy")), &contexts, args.context)?;
+        }
         std::fs::write(args.out.join(format!("{part}_meta.tsv")), meta)?;
         println!("{part:<10} {count:>5} runs {:>7} windows", x.len());
     }
@@ -358,6 +381,9 @@ fn run_one(scene: &Scene, k: u32, strategy: StrategyKind, args: &DatasetArgs) ->
     let inner = strategy.make(&StrategyOptions::default(), None)?.context("strategy cannot record")?;
     let plan = p2x_sim::world::pad_unknown(&plan, 1);
     let mut recorder = WindowRecorder::with_strategy(&plan, args.window, inner);
+    if args.context > 0 {
+        recorder = recorder.with_context(args.context).context("--context does not hold the window in its middle")?;
+    }
     let config = p2x_sim::mission::MissionConfig { seed: start_seed, ..Default::default() };
     run_mission(&world.grid, start, &mut recorder, &config, &mut |_| {});
     let keep = spread_indices(recorder.samples.len(), per_run_cap(&world.grid, args.per_run));
@@ -366,7 +392,8 @@ fn run_one(scene: &Scene, k: u32, strategy: StrategyKind, args: &DatasetArgs) ->
         .enumerate()
         .map(|(i, j)| {
             let (x, y, c) = &recorder.samples[j];
-            (x.clone(), y.clone(), format!("{i}\t{}\t{}", c.row, c.col))
+            let context = recorder.contexts.get(j).cloned().unwrap_or_default();
+            (x.clone(), y.clone(), format!("{i}\t{}\t{}", c.row, c.col), context)
         })
         .collect())
 }
@@ -384,11 +411,12 @@ fn readme(args: &DatasetArgs, sources: &[Source]) -> String {
     format!(
         "# FPUNet data set (p2x dataset)\n\n\
          Made by `p2x dataset --data {} --sources {} --strategies {} --generated {} --seed {}{} --window {} \
-         --clutter-draws {} --per-run {}`.\n\n\
+         --clutter-draws {} --per-run {}{}`.\n\n\
          At most `--per-run` decisions per run, evenly spread, and one per 100 m² of free floor (at least 2).\n\
          - `split.json`: scene names per split (70 / 15 / 15 by scene and source, seeded shuffle).\n\
          - `<split>_x.npy`: uint8 N×{w}×{w}, the robot's partial map around the chosen frontier.\n\
          - `<split>_y.npy`: uint8 N×{w}×{w}, the clean floor plan in the same window.\n\
+         {context}\
          - splits: `train`, `val`, `test` (the `p2explore_kth` test scenes only: the comparable score), \
          `test_extra` (the other sources' test scenes).\n\
          - codes: 0 unknown (also outside the map: padding is unknown), 1 free, 2 occupied.\n\
@@ -404,7 +432,18 @@ fn readme(args: &DatasetArgs, sources: &[Source]) -> String {
         args.window,
         args.clutter_draws,
         args.per_run,
-        w = args.window
+        if args.context > 0 { format!(" --context {}", args.context) } else { String::new() },
+        w = args.window,
+        context = if args.context > 0 {
+            format!(
+                "- `<split>_c.npy`: uint8 N×{c}×{c} (`--context {c}`), the partial map's surroundings in cells of 4 × 4 \
+                 map cells, each the highest code of its cells, the window in the middle {m}×{m}.\n",
+                c = args.context,
+                m = args.window / 4
+            )
+        } else {
+            String::new()
+        }
     )
 }
 

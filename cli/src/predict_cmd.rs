@@ -113,6 +113,30 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
     }
     let n = if args.limit > 0 { args.limit.min(x.n) } else { x.n };
     let cells = (x.size * x.size) as usize;
+    // a model with a context input reads each window's surroundings too
+    let context_side = predictor.context_cells();
+    let contexts = match context_side {
+        0 => None,
+        side => {
+            let path = args.dataset.join(format!("{}_c.npy", args.split));
+            let c = read_npy(&path).map_err(|e| {
+                anyhow::anyhow!(
+                    "{e} (the model takes the windows' surroundings: make the set with `p2x dataset --context {side}`)"
+                )
+            })?;
+            if (c.n, c.size) != (x.n, side) {
+                bail!(
+                    "{}: {} contexts of {}², the model takes {side}² for each of {} windows",
+                    path.display(),
+                    c.n,
+                    c.size,
+                    x.n
+                );
+            }
+            Some(c.data)
+        }
+    };
+    let context_cells = (context_side * context_side) as usize;
     let (mut unknown, mut whole) = (WallCounts::default(), WallCounts::default());
     // calibration on the cells unknown in the input: P(occupied) against
     // walls, and the argmax's probability against its being right
@@ -124,7 +148,14 @@ pub fn eval(args: &PredictEvalArgs) -> Result<()> {
     for start in (0..n).step_by(args.batch.max(1)) {
         let k = args.batch.max(1).min(n - start);
         let input = &x.data[start * cells..(start + k) * cells];
-        let Predicted { codes: pred, probabilities } = predictor.predict_probabilities(input, k)?;
+        let Predicted { codes: pred, probabilities } = match &contexts {
+            None => predictor.predict_probabilities(input, k)?,
+            Some(c) => predictor.predict_with_context(
+                input,
+                &c[start * context_cells..(start + k) * context_cells],
+                &vec![CellPos::new(0, 0); k],
+            )?,
+        };
         checksum = fnv1a(checksum, &pred);
         let label = &y.data[start * cells..(start + k) * cells];
         match probabilities.filter(|p| p.len() == 3 * k * cells) {

@@ -168,6 +168,24 @@ pub struct OnnxPredictor {
     input: String,
     label: String,
     window: u32,
+    /// Side of the model's second input, the window's coarse surroundings
+    /// (named [`CONTEXT`]); 0 when it has none.
+    context: u32,
+}
+
+/// The name of a model's second input, a window's coarse surroundings
+/// (`p2x_core::predict::context_window`, one-hot like the window).
+pub const CONTEXT: &str = "context";
+
+/// One-hot N×3×S×S floats of `n` code planes of `cells` cells each.
+fn one_hot(codes: &[u8], cells: usize) -> Vec<f32> {
+    let mut input = vec![0f32; codes.len() * 3];
+    for (k, w) in codes.chunks(cells).enumerate() {
+        for (i, &code) in w.iter().enumerate() {
+            input[(k * 3 + usize::from(code.min(2))) * cells + i] = 1.0;
+        }
+    }
+    input
 }
 
 impl OnnxPredictor {
@@ -194,12 +212,22 @@ impl OnnxPredictor {
             .map_err(|e| model_err(format!("not a usable ONNX model: {e}")))?;
         let input = session
             .inputs()
-            .first()
+            .iter()
+            .find(|o| o.name() != CONTEXT)
             .map(|o| o.name().to_string())
             .ok_or_else(|| model_err("the model has no input".into()))?;
-        let mut p = Self { session, input, label: label.to_string(), window };
+        let context = match session.inputs().iter().find(|o| o.name() == CONTEXT) {
+            None => 0,
+            Some(o) => match o.dtype().tensor_shape().map(|s| s.to_vec()).as_deref() {
+                Some([_, 3, h, w]) if h == w && *h > 0 && *h <= 4096 => *h as u32,
+                other => return Err(model_err(format!("its {CONTEXT} input has shape {other:?}, not N×3×C×C"))),
+            },
+        };
+        let mut p = Self { session, input, label: label.to_string(), window, context };
         let probe = vec![0u8; (window * window) as usize];
-        p.predict(&probe, 1).map_err(|e| model_err(format!("does not take a 1×3×{window}×{window} window: {e}")))?;
+        let probe_context = vec![0u8; (context * context) as usize];
+        p.run_with_context(&probe, &probe_context, 1)
+            .map_err(|e| model_err(format!("does not take a 1×3×{window}×{window} window (context {context}): {e}")))?;
         Ok(p)
     }
 
@@ -211,21 +239,42 @@ impl OnnxPredictor {
     /// Logits and, when the model has the output `probabilities`
     /// (`model/probabilities.py`), the probabilities, for `n` windows
     /// (each N×3×S×S, row-major).
+    /// A model with a [`CONTEXT`] input is given unknown surroundings
+    /// ([`OnnxPredictor::run_with_context`] gives it the real ones).
     pub fn run(&mut self, windows: &[u8], n: usize) -> Result<(Vec<f32>, Option<Vec<f32>>), PredictError> {
+        let unknown = vec![0u8; n * (self.context as usize).pow(2)];
+        self.run_with_context(windows, &unknown, n)
+    }
+
+    /// [`OnnxPredictor::run`] with each window's coarse surroundings
+    /// (`context_cells()`² codes a window, end to end); ignored by a model
+    /// without a [`CONTEXT`] input.
+    pub fn run_with_context(
+        &mut self,
+        windows: &[u8],
+        contexts: &[u8],
+        n: usize,
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PredictError> {
         let s = self.window as usize;
         let cells = s * s;
         if windows.len() != n * cells {
             return Err(PredictError::Inference(format!("{} bytes for {n} windows of {s}×{s}", windows.len())));
         }
-        let mut input = vec![0f32; n * 3 * cells];
-        for (k, w) in windows.chunks(cells).enumerate() {
-            for (i, &code) in w.iter().enumerate() {
-                input[(k * 3 + usize::from(code.min(2))) * cells + i] = 1.0;
-            }
+        let c = self.context as usize;
+        if c > 0 && contexts.len() != n * c * c {
+            return Err(PredictError::Inference(format!(
+                "{} context bytes for {n} contexts of {c}×{c}",
+                contexts.len()
+            )));
         }
         let err = |e: ort::Error| PredictError::Inference(e.to_string());
-        let tensor = Tensor::from_array(([n, 3, s, s], input)).map_err(err)?;
-        let outputs = self.session.run(ort::inputs![self.input.as_str() => tensor]).map_err(err)?;
+        let tensor = Tensor::from_array(([n, 3, s, s], one_hot(windows, cells))).map_err(err)?;
+        let outputs = if c > 0 {
+            let context = Tensor::from_array(([n, 3, c, c], one_hot(contexts, c * c))).map_err(err)?;
+            self.session.run(ort::inputs![self.input.as_str() => tensor, CONTEXT => context]).map_err(err)?
+        } else {
+            self.session.run(ort::inputs![self.input.as_str() => tensor]).map_err(err)?
+        };
         let expected = [n as i64, 3, s as i64, s as i64];
         let plane = |value: &ort::value::DynValue, what: &str| -> Result<Vec<f32>, PredictError> {
             let (shape, data) = value.try_extract_tensor::<f32>().map_err(err)?;
@@ -290,6 +339,19 @@ impl Predictor for OnnxPredictor {
         centres: &[p2x_core::CellPos],
     ) -> Result<Predicted, PredictError> {
         self.predict_probabilities(windows, centres.len())
+    }
+    fn context_cells(&self) -> u32 {
+        self.context
+    }
+    fn predict_with_context(
+        &mut self,
+        windows: &[u8],
+        contexts: &[u8],
+        centres: &[p2x_core::CellPos],
+    ) -> Result<Predicted, PredictError> {
+        let cells = (self.window * self.window) as usize;
+        let (logits, probabilities) = self.run_with_context(windows, contexts, centres.len())?;
+        Ok(Predicted { codes: argmax_codes(&logits, centres.len(), cells), probabilities })
     }
 }
 

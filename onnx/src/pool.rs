@@ -41,24 +41,24 @@ impl SessionPool {
 }
 
 /// The codes (and with `probabilities` the probabilities, where the model
-/// has them) of the windows of `cells` cells in `windows`, inferred one at
-/// a time on `session`.
+/// has them) of the windows of `cells` cells in `windows`, with their
+/// contexts of `context_cells` cells each (none when 0), inferred one at a
+/// time on `session`.
 fn one_by_one(
     session: &mut OnnxPredictor,
     windows: &[u8],
     cells: usize,
+    contexts: &[u8],
+    context_cells: usize,
     probabilities: bool,
 ) -> Result<Predicted, PredictError> {
     let mut out = Predicted { codes: Vec::with_capacity(windows.len()), probabilities: None };
-    for w in windows.chunks(cells) {
-        if probabilities {
-            let one = session.predict_probabilities(w, 1)?;
-            out.codes.extend(one.codes);
-            if let Some(p) = one.probabilities {
-                out.probabilities.get_or_insert_with(Vec::new).extend(p);
-            }
-        } else {
-            out.codes.extend(session.predict(w, 1)?);
+    for (k, w) in windows.chunks(cells).enumerate() {
+        let context = contexts.get(k * context_cells..(k + 1) * context_cells).unwrap_or(&[]);
+        let (logits, p) = session.run_with_context(w, context, 1)?;
+        out.codes.extend(crate::argmax_codes(&logits, 1, cells));
+        if let Some(p) = p.filter(|_| probabilities) {
+            out.probabilities.get_or_insert_with(Vec::new).extend(p);
         }
     }
     Ok(out)
@@ -73,26 +73,54 @@ impl Predictor for SessionPool {
         self.sessions.first().map_or(p2x_core::predict::WINDOW_CELLS, Predictor::window_cells)
     }
     fn predict(&mut self, windows: &[u8], n: usize) -> Result<Vec<u8>, PredictError> {
-        self.infer(windows, n, false).map(|p| p.codes)
+        self.infer(windows, &self.unknown_contexts(n), n, false).map(|p| p.codes)
     }
     fn predict_probabilities(&mut self, windows: &[u8], n: usize) -> Result<Predicted, PredictError> {
-        self.infer(windows, n, true)
+        self.infer(windows, &self.unknown_contexts(n), n, true)
     }
     fn predict_at_probabilities(
         &mut self,
         windows: &[u8],
         centres: &[p2x_core::CellPos],
     ) -> Result<Predicted, PredictError> {
-        self.infer(windows, centres.len(), true)
+        self.infer(windows, &self.unknown_contexts(centres.len()), centres.len(), true)
+    }
+    fn context_cells(&self) -> u32 {
+        self.sessions.first().map_or(0, Predictor::context_cells)
+    }
+    fn predict_with_context(
+        &mut self,
+        windows: &[u8],
+        contexts: &[u8],
+        centres: &[p2x_core::CellPos],
+    ) -> Result<Predicted, PredictError> {
+        self.infer(windows, contexts, centres.len(), true)
     }
 }
 
 impl SessionPool {
-    /// The windows divided among the sessions, each inferring its share on a thread.
-    fn infer(&mut self, windows: &[u8], n: usize, probabilities: bool) -> Result<Predicted, PredictError> {
+    /// Unknown surroundings for `n` windows (none for a model without a context input).
+    fn unknown_contexts(&self, n: usize) -> Vec<u8> {
+        vec![0; n * (self.context_cells() as usize).pow(2)]
+    }
+
+    /// The windows (and their contexts) divided among the sessions, each
+    /// inferring its share on a thread.
+    fn infer(
+        &mut self,
+        windows: &[u8],
+        contexts: &[u8],
+        n: usize,
+        probabilities: bool,
+    ) -> Result<Predicted, PredictError> {
         let cells = (self.window_cells() as usize).pow(2);
-        if windows.len() != n * cells {
-            return Err(PredictError::Inference(format!("{} bytes for {n} windows", windows.len())));
+        let context_cells = (self.context_cells() as usize).pow(2);
+        if windows.len() != n * cells || contexts.len() != n * context_cells {
+            return Err(PredictError::Inference(format!(
+                "{} bytes for {n} windows, {} for their contexts",
+                windows.len(),
+                contexts.len()
+            )));
         }
         let mut out = Predicted { codes: Vec::with_capacity(windows.len()), probabilities: None };
         if n == 0 {
@@ -106,8 +134,14 @@ impl SessionPool {
             let running: Vec<_> = self
                 .sessions
                 .iter_mut()
+                .enumerate()
                 .zip(windows.chunks(per_session * cells))
-                .map(|(session, part)| scope.spawn(move || one_by_one(session, part, cells, probabilities)))
+                .map(|((k, session), part)| {
+                    let first = (k * per_session * context_cells).min(contexts.len());
+                    let last = ((k + 1) * per_session * context_cells).min(contexts.len());
+                    let context = &contexts[first..last];
+                    scope.spawn(move || one_by_one(session, part, cells, context, context_cells, probabilities))
+                })
                 .collect();
             let mut complete = true;
             for r in running {

@@ -13,7 +13,7 @@ use p2x_core::explore::Nbv;
 use p2x_core::plan::{Candidates, Strategy};
 use p2x_core::{CellPos, Grid};
 
-pub use p2x_core::predict::{cell_code, window};
+pub use p2x_core::predict::{cell_code, context_window, window, CONTEXT_FACTOR};
 
 /// A strategy (NBV unless told) that records, at every decision, the window
 /// of the robot's map and of the floor plan around the chosen frontier.
@@ -23,6 +23,11 @@ pub struct WindowRecorder<'a> {
     size: u32,
     /// (input, label, centre) per decision.
     pub samples: Vec<(Vec<u8>, Vec<u8>, CellPos)>,
+    /// Side of the coarse context recorded with each input (0: none).
+    context_cells: u32,
+    /// The input's coarse context ([`context_window`], cells of
+    /// [`CONTEXT_FACTOR`]) per decision, when recorded.
+    pub contexts: Vec<Vec<u8>>,
 }
 
 impl<'a> WindowRecorder<'a> {
@@ -34,7 +39,16 @@ impl<'a> WindowRecorder<'a> {
     /// A recorder following `inner`'s choices, so the windows are the partial
     /// maps that planner makes.
     pub fn with_strategy(floor_plan: &'a Grid, size: u32, inner: Box<dyn Strategy>) -> Self {
-        Self { inner, floor_plan, size, samples: Vec::new() }
+        Self { inner, floor_plan, size, samples: Vec::new(), context_cells: 0, contexts: Vec::new() }
+    }
+
+    /// Also record each input's coarse context, `cells`×`cells` context
+    /// cells; `None` when the window does not sit in the middle of it
+    /// ([`context_window`]).
+    pub fn with_context(mut self, cells: u32) -> Option<Self> {
+        context_window(self.floor_plan, CellPos::new(0, 0), self.size, cells, CONTEXT_FACTOR)?;
+        self.context_cells = cells;
+        Some(self)
     }
 }
 
@@ -46,6 +60,11 @@ impl Strategy for WindowRecorder<'_> {
         let k = self.inner.choose(c)?;
         let centre = c.clusters[k].representative;
         self.samples.push((window(c.map, centre, self.size), window(self.floor_plan, centre, self.size), centre));
+        if self.context_cells > 0 {
+            let context =
+                context_window(c.map, centre, self.size, self.context_cells, CONTEXT_FACTOR).unwrap_or_default();
+            self.contexts.push(context);
+        }
         Some(k)
     }
 }

@@ -4,7 +4,10 @@
 
 use std::collections::HashMap;
 
-use super::{code_cell, floor_centres, merged_cells, select_centres, wall_bytes, window, Predicted, Predictor};
+use super::{
+    code_cell, floor_centres, merged_cells, model_input, predict_inputs, select_centres, wall_bytes, Predicted,
+    Predictor,
+};
 use crate::grid::{CellPos, Grid};
 
 /// How the windows of one decision are chosen and batched.
@@ -55,7 +58,8 @@ pub struct Prediction {
     /// Windows whose input changed that kept their cached prediction
     /// ([`WindowPlan::max_refreshed`]), counted per call.
     pub deferred: u64,
-    /// Per window centre: its input, predicted codes and P(occupied) bytes.
+    /// Per window centre: its input (the window, then its context when the
+    /// model takes one), predicted codes and P(occupied) bytes.
     cache: HashMap<CellPos, CachedWindow>,
 }
 
@@ -154,8 +158,10 @@ impl Prediction {
     /// changed; returns each centre with its prediction.
     fn infer(&mut self, map: &Grid, centres: &[CellPos]) -> Option<Vec<WindowPrediction<'_>>> {
         let size = self.predictor.window_cells();
+        let context = self.predictor.context_cells();
         self.windows += centres.len() as u64;
-        let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| window(map, p, size)).collect();
+        // the window, then its coarse surroundings when the model takes them
+        let inputs: Vec<Vec<u8>> = centres.iter().map(|&p| model_input(map, p, size, context)).collect();
         let mut fresh: HashMap<CellPos, CachedWindow> = HashMap::with_capacity(centres.len());
         let mut todo: Vec<usize> = Vec::new();
         // windows predicted before whose input changed: (changed cells, index)
@@ -186,7 +192,7 @@ impl Prediction {
         for chunk in todo.chunks(self.plan.batch.max(1)) {
             let batch: Vec<u8> = chunk.iter().flat_map(|&k| inputs[k].iter().copied()).collect();
             let at: Vec<CellPos> = chunk.iter().map(|&k| centres[k]).collect();
-            match self.predictor.predict_at_probabilities(&batch, &at) {
+            match predict_inputs(self.predictor.as_mut(), &batch, &at) {
                 Ok(Predicted { codes, probabilities }) if codes.len() == chunk.len() * cells => {
                     self.inferred += chunk.len() as u64;
                     let walls = wall_bytes(&codes, probabilities.as_deref(), cells, confidence);
@@ -240,6 +246,54 @@ mod tests {
         fn predict_at_probabilities(&mut self, w: &[u8], at: &[CellPos]) -> Result<Predicted, PredictError> {
             self.predict_probabilities(w, at.len())
         }
+    }
+
+    /// Free everywhere; records the coarse surroundings it is given (a test
+    /// double for a model with a context input).
+    #[derive(Default)]
+    struct ContextEcho(std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>);
+    impl Predictor for ContextEcho {
+        fn describe(&self) -> String {
+            "context echo".into()
+        }
+        fn window_cells(&self) -> u32 {
+            8
+        }
+        fn context_cells(&self) -> u32 {
+            6
+        }
+        fn predict(&mut self, _w: &[u8], _n: usize) -> Result<Vec<u8>, PredictError> {
+            Err(PredictError::Inference("takes a context".into()))
+        }
+        fn predict_with_context(&mut self, w: &[u8], c: &[u8], at: &[CellPos]) -> Result<Predicted, PredictError> {
+            assert_eq!((w.len(), c.len()), (64 * at.len(), 36 * at.len()));
+            self.0.lock().unwrap().extend(c.chunks(36).map(<[u8]>::to_vec));
+            Ok(Predicted { codes: vec![1; w.len()], probabilities: None })
+        }
+    }
+
+    #[test]
+    fn a_context_model_gets_each_windows_surroundings_and_reruns_when_only_they_change() {
+        let mut seen = Grid::filled(32, 32, 0.2, Cell::Unknown).unwrap();
+        seen.set(CellPos::new(12, 12), Cell::Free);
+        seen.set(CellPos::new(1, 22), Cell::Occupied); // outside the window, inside its context
+        let echo = ContextEcho::default();
+        let got = echo.0.clone();
+        let mut p = Prediction::new(Box::new(echo));
+        let centre = CellPos::new(12, 12);
+        assert!(p.predict_around(&seen, &[centre]).is_some());
+        let expect = crate::predict::context_window(&seen, centre, 8, 6, 4).unwrap();
+        assert_eq!(expect[5], 2, "the far wall is in the context's corner");
+        assert_eq!(got.lock().unwrap().as_slice(), &[expect]);
+        // a change outside the context: the cache answers
+        seen.set(CellPos::new(28, 28), Cell::Free);
+        assert!(p.predict_around(&seen, &[centre]).is_some());
+        assert_eq!((p.inferred, got.lock().unwrap().len()), (1, 1));
+        // a change in the context alone: inferred again
+        seen.set(CellPos::new(22, 1), Cell::Occupied);
+        assert!(p.predict_around(&seen, &[centre]).is_some());
+        assert_eq!((p.inferred, got.lock().unwrap().len()), (2, 2));
+        assert_eq!(got.lock().unwrap()[1][30], 2);
     }
 
     #[test]
