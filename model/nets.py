@@ -217,6 +217,36 @@ class UNet(nn.Module):
         return [out] if self.training else out
 
 
+def init_context_from(model: "UNet", plain: dict[str, torch.Tensor]) -> str:
+    """Start a context UNet from a plain UNet's weights (`best.pt` of the
+    same width and depth): every tensor copied, the convolution that joins
+    the context widened with zero weights for its channels, so the network
+    starts as the plain one exactly (whatever the context); the context
+    branch starts fresh. Returns the widened tensor's name; raises
+    SystemExit when the weights do not fit."""
+    if model.context is None:
+        raise SystemExit("init_context_from needs a context UNet")
+    own = model.state_dict()
+    widened = None
+    for name, tensor in plain.items():
+        if name not in own:
+            raise SystemExit(f"the plain weights have {name}, which the context network lacks")
+        target = own[name]
+        if target.shape == tensor.shape:
+            target.copy_(tensor)
+        elif target.dim() == 4 and target.shape[0] == tensor.shape[0] and target.shape[1] > tensor.shape[1] and target.shape[2:] == tensor.shape[2:]:
+            target.zero_()
+            target[:, : tensor.shape[1]] = tensor  # the context's channels come last
+            widened = name
+        else:
+            raise SystemExit(f"{name}: {tuple(tensor.shape)} does not fit {tuple(target.shape)}")
+    missing = [n for n in own if n not in plain and not n.startswith("context.")]
+    if missing or widened is None:
+        raise SystemExit(f"the plain weights lack {missing[:3]} or have no layer to widen")
+    model.load_state_dict(own)
+    return widened
+
+
 def build(arch: str, width: int, depth: int = 4, context_margin: int = 0) -> nn.Module:
     """The network named `arch` ("fpunet" or "unet") at `width` and `depth`
     (FPUNet: `depth` levels; UNet: `depth` poolings, so `depth + 1` levels;

@@ -147,9 +147,10 @@ def onnx_init_round_trip(data: Path, root: Path) -> None:
 
 def context_network(data: Path, root: Path) -> None:
     """A UNet with the coarse-context input (`--context`) trains on crops
-    with their surroundings, resumes to the same weights, and exports an
-    ONNX file with the inputs `window` and `context`; a set without
-    `<split>_c.npy` is refused."""
+    with their surroundings, resumes to the same weights, starts from a
+    plain UNet's weights as that network, and exports an ONNX file with the
+    inputs `window` and `context`; a set without `<split>_c.npy` is
+    refused."""
     import onnxruntime as ort
 
     for split in ("train", "val", "test"):
@@ -168,6 +169,10 @@ def context_network(data: Path, root: Path) -> None:
     assert metrics["context_cells"] == 16 and metrics["onnx_argmax_agreement"] > 0.99, metrics
     sess = ort.InferenceSession(str(root / "ctx" / "unet.onnx"), providers=["CPUExecutionProvider"])
     assert [i.name for i in sess.get_inputs()] == ["window", "context"], [i.name for i in sess.get_inputs()]
+    # started from the plain UNet's weights it scores what they score, whatever the context
+    plain = json.loads((root / "unet" / "metrics.json").read_text())["val"]["unknown_cells"]["f1"]
+    warm = train(data, root / "ctx-warm", *common, "--epochs", "1", "--init", str(root / "unet" / "best.pt"))
+    assert "widened with zeros" in warm and f"init: val wall F1 {plain:.4f}" in warm, (plain, warm)
     (data / "val_c.npy").unlink()
     cmd = [sys.executable, str(HERE / "train.py"), "--data", str(data), "--out", str(root / "ctx-refused"), *common]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)

@@ -226,6 +226,9 @@ def main() -> None:
         picks = [torch.randint(0, len(train_x), (args.batch,), generator=cal_gen) for _ in range(CALIBRATION_BATCHES)]
         onnx_init.calibrate(model, [one_hot(augment(train_x[i], train_y[i], cal_gen, args.crop)[0]) for i in picks])
         print(f"initialised from {args.init} (BatchNorm calibrated on {CALIBRATION_BATCHES} batches)", flush=True)
+    elif args.init and args.context:
+        widened = nets.init_context_from(model, torch.load(args.init, map_location="cpu"))
+        print(f"initialised from {args.init} (a plain UNet's weights; {widened} widened with zeros for the context, which starts fresh)", flush=True)
     elif args.init:
         model.load_state_dict(torch.load(args.init, map_location="cpu"))
         print(f"initialised from {args.init}", flush=True)
