@@ -17,8 +17,12 @@ fn p2x() -> Command {
     Command::new(env!("CARGO_BIN_EXE_p2x"))
 }
 
+fn temp_path(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("p2x-predict-{}-{name}", std::process::id()))
+}
+
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("p2x-predict-{}-{name}", std::process::id()));
+    let dir = temp_path(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -41,7 +45,8 @@ fn text(out: &Output) -> String {
 }
 
 /// A small data set folder: windows of a dev scene with everything right of
-/// the centre column unknown (input) and the floor plan (label).
+/// the centre column unknown (input), the floor plan (label), and each
+/// input's coarse surroundings (96 context cells, `p2x dataset --context 96`).
 fn tiny_dataset(dir: &Path) {
     let scene = p2x_sim::load_world(&shared("p2explore_kth/cluttered/50055637.png"), 0.2, None).unwrap();
     let plan = p2x_sim::load_world(&shared("p2explore_kth/floor_plans/50055637.png"), 0.2, None).unwrap();
@@ -49,6 +54,7 @@ fn tiny_dataset(dir: &Path) {
     let centres: Vec<CellPos> = (0..6).map(|k| CellPos::new(h / 4 + k * h / 12, w / 4 + k * w / 12)).collect();
     let mut xs = Vec::new();
     let mut ys = Vec::new();
+    let mut cs = Vec::new();
     for c in centres {
         let mut partial = scene.grid.clone();
         for r in 0..h {
@@ -58,9 +64,52 @@ fn tiny_dataset(dir: &Path) {
         }
         xs.push(window(&partial, c, 128));
         ys.push(window(&plan.grid, c, 128));
+        cs.push(p2x_core::predict::context_window(&partial, c, 128, 96, 4).unwrap());
     }
     p2x_sim::dataset::write_npy(&dir.join("test_x.npy"), &xs, 128).unwrap();
     p2x_sim::dataset::write_npy(&dir.join("test_y.npy"), &ys, 128).unwrap();
+    p2x_sim::dataset::write_npy(&dir.join("test_c.npy"), &cs, 96).unwrap();
+}
+
+/// `onnx/testdata/context-tiny.onnx` (`model/make_test_models.py`): an
+/// untrained UNet with the coarse-context input.
+fn context_tiny() -> Vec<u8> {
+    std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../onnx/testdata/context-tiny.onnx")).unwrap()
+}
+
+/// A model with a `context` input gets each window's surroundings: the
+/// prediction depends on them, a call without them gives unknown
+/// surroundings, the probabilities sum to 1, a pool of sessions agrees, and
+/// contexts of the wrong size are refused.
+#[test]
+fn a_context_model_is_fed_each_windows_surroundings() {
+    use p2x_core::predict::Predicted;
+    let x = tiny_windows_on_onnxruntime("context");
+    let c = p2x_sim::dataset::read_npy(&temp_path("context").join("test_c.npy")).unwrap();
+    let bytes = context_tiny();
+    let mut one = p2x_onnx::OnnxPredictor::from_bytes(&bytes, "context-tiny", 128, 1).unwrap();
+    assert_eq!(one.context_cells(), 96);
+    let at = vec![CellPos::new(0, 0); x.n];
+    let seen = one.predict_with_context(&x.data, &c.data, &at).unwrap();
+    let unknown = one.predict_with_context(&x.data, &vec![0; c.data.len()], &at).unwrap();
+    let (p, q) = (seen.probabilities.clone().unwrap(), unknown.probabilities.clone().unwrap());
+    let gap = p.iter().zip(&q).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(gap > 1e-3, "the surroundings change nothing ({gap})");
+    assert_eq!(one.predict(&x.data, x.n).unwrap(), unknown.codes, "no context given = unknown surroundings");
+    let cells = 128 * 128;
+    for w in p.chunks(3 * cells) {
+        for i in 0..cells {
+            let sum = w[i] + w[cells + i] + w[2 * cells + i];
+            assert!((sum - 1.0).abs() < 1e-5, "cell {i} sums to {sum}");
+        }
+    }
+    let mut pool = p2x_onnx::SessionPool::from_bytes(&bytes, "context-tiny", 128, 2, 1).unwrap();
+    assert_eq!(pool.context_cells(), 96);
+    let Predicted { codes, probabilities } = pool.predict_with_context(&x.data, &c.data, &at).unwrap();
+    let pooled_gap = p.iter().zip(&probabilities.unwrap()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(codes == seen.codes && pooled_gap < 1e-5, "a pool differs by {pooled_gap}");
+    assert!(one.predict_with_context(&x.data, &c.data[1..], &at).is_err());
+    assert!(pool.predict_with_context(&x.data, &c.data[1..], &at).is_err());
 }
 
 /// The [`tiny_dataset`] input windows (in a temporary folder named after
@@ -93,9 +142,11 @@ fn eval(dir: &Path, backend: &str, extra: &[&str]) -> (Output, Option<serde_json
 fn the_models_give_the_same_argmax_and_probabilities_under_both_backends() {
     let dir = temp("backends");
     tiny_dataset(&dir);
-    // the built-in model (model/unet5.onnx) and the paper's FPUNet
+    // the built-in model (model/unet5.onnx), the paper's FPUNet, and an
+    // (untrained) model with the context input, fed the set's test_c.npy
     let fpunet = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../model/fpunet.onnx");
-    for model in ["builtin", fpunet.to_str().unwrap()] {
+    let context = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../onnx/testdata/context-tiny.onnx");
+    for model in ["builtin", fpunet.to_str().unwrap(), context.to_str().unwrap()] {
         let (out, tract) = eval(&dir, "tract", &["--model", model]);
         assert!(out.status.success(), "{}", text(&out));
         assert!(text(&out).contains("tract"), "the backend is logged: {}", text(&out));
@@ -109,8 +160,8 @@ fn the_models_give_the_same_argmax_and_probabilities_under_both_backends() {
             "{model}: argmax differs: {tract} vs {ort}"
         );
         assert_eq!(tract["whole_window"], ort["whole_window"]);
-        // the model predicts walls in what it has not seen
-        assert!(ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
+        // a trained model predicts walls in what it has not seen
+        assert!(model.contains("context-tiny") || ort["unknown_cells"]["tp"].as_u64().unwrap() > 0, "{ort}");
         // and both engines give it the same probabilities: the same calibration
         for key in ["wall_unknown_cells", "top_class_unknown_cells"] {
             let (t, o) = (&tract["calibration"][key], &ort["calibration"][key]);
