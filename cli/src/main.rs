@@ -22,6 +22,7 @@ mod report;
 mod router_cmd;
 mod segment_cmd;
 mod shell_args;
+mod shm_ring;
 mod transport_bench_cmd;
 mod tsp_cmd;
 

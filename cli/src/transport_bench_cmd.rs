@@ -3,8 +3,10 @@
 //! throughput (a burst of echoed messages, at least `--burst` of them and
 //! at least `--burst-mib` MiB) — over the iceoryx2 bus, the Zenoh bus
 //! (both through the postcard codec) and raw Zenoh puts of the same size
-//! (no codec), each against a child process that echoes; `--json` writes
-//! one record per transport and size.
+//! (no codec), and `shm-raw`, the floor the iceoryx2 bus is measured
+//! against (the same copies through a shared-memory ring with futex
+//! wake-ups, [`crate::shm_ring`]), each against a child process that
+//! echoes; `--json` writes one record per transport and size.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -18,6 +20,7 @@ use zenoh::Wait;
 
 use crate::explore_cmd::percentile;
 use crate::shell_args::TransportArgs;
+use crate::shm_ring::ShmRing;
 
 /// Arguments of `p2x bench-transport`.
 #[derive(Debug, clap::Args)]
@@ -40,8 +43,10 @@ pub struct TransportBenchArgs {
     /// milliseconds, too short to measure).
     #[arg(long, default_value_t = 16)]
     pub burst_mib: usize,
-    /// Transports to measure: iceoryx2, zenoh, zenoh-raw.
-    #[arg(long, default_value = "iceoryx2,zenoh,zenoh-raw")]
+    /// Transports to measure: iceoryx2, zenoh, zenoh-raw, shm-raw (the
+    /// same copies as the iceoryx2 bus through a plain shared-memory ring:
+    /// the machine's floor, to read iceoryx2's figures against).
+    #[arg(long, default_value = "iceoryx2,zenoh,zenoh-raw,shm-raw")]
     pub transports: String,
     /// Internal: run as the echoing child for this transport.
     #[arg(long, hide = true)]
@@ -72,10 +77,14 @@ enum Link {
         out: String,
         _sub: zenoh::pubsub::Subscriber<()>,
     },
+    /// A shared-memory ring (`shm-raw`); its methods take `&mut`.
+    Shm(std::cell::RefCell<ShmRing>),
 }
 
 impl Link {
-    fn open(transport: &str, fleet: &str, endpoint: &str, parent: bool) -> Result<Self> {
+    /// Open one end; `max_bytes` sizes a `shm-raw` ring's slots (the
+    /// parent's; the child reads them from the ring).
+    fn open(transport: &str, fleet: &str, endpoint: &str, parent: bool, max_bytes: usize) -> Result<Self> {
         let (listen, connect) = if parent { (endpoint, "") } else { ("", endpoint) };
         match transport {
             "iceoryx2" | "zenoh" => {
@@ -116,7 +125,13 @@ impl Link {
                     .map_err(e)?;
                 Ok(Link::Raw { session, inbox, out: format!("{fleet}/{out}"), _sub: sub })
             }
-            other => bail!("unknown transport `{other}` (iceoryx2, zenoh, zenoh-raw)"),
+            "shm-raw" => {
+                let name = format!("/{fleet}");
+                // a slot for every message a burst keeps in flight, and one more
+                let ring = if parent { ShmRing::create(&name, WINDOW + 1, max_bytes)? } else { ShmRing::open(&name)? };
+                Ok(Link::Shm(std::cell::RefCell::new(ring)))
+            }
+            other => bail!("unknown transport `{other}` (iceoryx2, zenoh, zenoh-raw, shm-raw)"),
         }
     }
 
@@ -125,7 +140,7 @@ impl Link {
     /// cells there), raw bytes for Zenoh.
     fn outgoing(&self, size: usize) -> Outgoing {
         match self {
-            Link::Bus { .. } => Outgoing::Built(size),
+            Link::Bus { .. } | Link::Shm(_) => Outgoing::Built(size),
             Link::Raw { .. } => Outgoing::Raw(vec![0x5au8; size]),
         }
     }
@@ -133,7 +148,7 @@ impl Link {
     /// Send `out` as message `seq`: the bus writes the tile's cells in
     /// place (the loaned sample over iceoryx2; one buffer for Zenoh), an
     /// echoed tile copied from the one received; a raw put copies the
-    /// bytes once.
+    /// bytes once; the ring writes its slot as the bus writes a sample.
     fn send(&self, out: &mut Outgoing, seq: u64) -> Result<()> {
         match (self, out) {
             (Link::Bus { bus, me, .. }, Outgoing::Built(size)) => {
@@ -151,6 +166,7 @@ impl Link {
                 .congestion_control(zenoh::qos::CongestionControl::Block)
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh put: {e}"))?,
+            (Link::Shm(ring), Outgoing::Built(size)) => ring.borrow_mut().send(*size, WAIT, |s| s.fill(0x5a))?,
             _ => bail!("a message of the other kind of link"),
         }
         Ok(())
@@ -169,6 +185,7 @@ impl Link {
                 Some((n, Some(Outgoing::Tile(e))))
             }
             Link::Raw { inbox, .. } => inbox.recv_timeout(within).ok().map(|n| (n, None)),
+            Link::Shm(ring) => ring.borrow_mut().recv(within, <[u8]>::len).map(|n| (n, None)),
         }
     }
 }
@@ -185,7 +202,7 @@ enum Outgoing {
 /// One transport at one message size.
 #[derive(Debug, serde::Serialize)]
 pub struct TransportRecord {
-    /// iceoryx2, zenoh or zenoh-raw.
+    /// iceoryx2, zenoh, zenoh-raw or shm-raw.
     pub transport: String,
     /// Payload bytes.
     pub size_bytes: usize,
@@ -250,7 +267,12 @@ fn measure(link: &Link, t: &str, size: usize, round_trips: usize, burst: usize) 
 /// Run the benchmark (or the echoing child).
 pub fn run(args: &TransportBenchArgs) -> Result<()> {
     if let Some(t) = &args.echo {
-        let link = Link::open(t, &args.fleet, &args.endpoint, false)?;
+        let link = Link::open(t, &args.fleet, &args.endpoint, false, 0)?;
+        if let Link::Shm(ring) = &link {
+            // copied from the slot that came into one going back
+            while ring.borrow_mut().echo(Duration::from_secs(30))?.is_some() {}
+            return Ok(());
+        }
         // the bus sends back the tile it got; raw Zenoh bytes of the same size
         let mut raw = Outgoing::Raw(Vec::new());
         while let Some((n, got)) = link.recv(Duration::from_secs(30)) {
@@ -274,12 +296,13 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
     let mut records = Vec::new();
     for t in args.transports.split(',').map(str::trim) {
         let fleet = format!("tb{}{}", std::process::id(), t.replace('-', ""));
-        let endpoint = if t == "iceoryx2" {
+        let endpoint = if t == "iceoryx2" || t == "shm-raw" {
             String::new()
         } else {
             format!("tcp/127.0.0.1:{}", p2x_protocol::bus::zenoh::free_loopback_port()?)
         };
-        let link = Link::open(t, &fleet, &endpoint, true)?;
+        let max_bytes = args.sizes.iter().copied().max().unwrap_or(8).max(8);
+        let link = Link::open(t, &fleet, &endpoint, true, max_bytes)?;
         let mut child = Command::new(&exe)
             .args(["bench-transport", "--echo", t, "--fleet", &fleet, "--endpoint", &endpoint])
             .stdout(Stdio::null())
@@ -308,6 +331,7 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
         let _ = child.kill();
         let _ = child.wait();
     }
+    print_ratios(&records);
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&records)?)
             .with_context(|| format!("writing {}", path.display()))?;
@@ -318,6 +342,23 @@ pub fn run(args: &TransportBenchArgs) -> Result<()> {
         args.burst, args.burst_mib
     );
     Ok(())
+}
+
+/// Each transport's round trips as ratios to `shm-raw`'s at the same size,
+/// where both ran: what the transport costs above the machine's floor.
+fn print_ratios(records: &[TransportRecord]) {
+    for r in records.iter().filter(|r| r.transport != "shm-raw") {
+        let Some(floor) = records.iter().find(|f| f.transport == "shm-raw" && f.size_bytes == r.size_bytes) else {
+            continue;
+        };
+        println!(
+            "{} ÷ shm-raw at {} B: rtt p50 {:.2} ×, p99 {:.2} ×",
+            r.transport,
+            r.size_bytes,
+            r.rtt_p50_us / floor.rtt_p50_us,
+            r.rtt_p99_us / floor.rtt_p99_us
+        );
+    }
 }
 
 #[cfg(test)]

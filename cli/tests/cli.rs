@@ -314,7 +314,7 @@ fn bench_transport_writes_one_json_record_per_transport_and_size() {
     let dir = temp("transport");
     let json = dir.join("t.json");
     let out = p2x()
-        .args(["bench-transport", "--transports", "iceoryx2,zenoh", "--sizes", "64,65536"])
+        .args(["bench-transport", "--transports", "iceoryx2,zenoh,shm-raw", "--sizes", "64,65536"])
         .args(["--round-trips", "20", "--burst", "10", "--json"])
         .arg(&json)
         .output()
@@ -322,7 +322,11 @@ fn bench_transport_writes_one_json_record_per_transport_and_size() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let rows = r.as_array().unwrap();
-    assert_eq!(rows.len(), 4);
+    assert_eq!(rows.len(), 6);
+    let names: Vec<_> = rows.iter().map(|r| r["transport"].as_str().unwrap()).collect();
+    assert_eq!(names, ["iceoryx2", "iceoryx2", "zenoh", "zenoh", "shm-raw", "shm-raw"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("iceoryx2 ÷ shm-raw"), "the ratio to the floor: {stdout}");
     for row in rows {
         for field in ["rtt_p50_us", "rtt_p99_us", "mib_per_s"] {
             assert!(row[field].as_f64().unwrap() > 0.0, "{row}");
