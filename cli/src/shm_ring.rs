@@ -2,9 +2,9 @@
 //! bus against: the same bytes moved between two processes the plainest
 //! way. One POSIX shared-memory file holds, each way, a pool of slots and a
 //! ring of messages naming them; the sender writes the payload in a free
-//! slot, the receiver copies it out (as the bus decodes a tile into a
-//! message of its own), and a futex wakes a waiting receiver, one system
-//! call a message, as an iceoryx2 event does. The sender takes the slot
+//! slot, the receiver reads it in place and hands the slot back (as the bus
+//! holds a received iceoryx2 sample), and a futex wakes a waiting receiver,
+//! one system call a message, as an iceoryx2 event does. The sender takes the slot
 //! freed last, so a message goes out through memory still in the caches
 //! when one is in flight at a time. No codec, no iceoryx2: what the
 //! machine's memory and scheduler cost.
@@ -62,8 +62,12 @@ impl ShmRing {
         let len = layout(slots, slot_bytes).1;
         let fd = rustix::shm::open(name, OFlags::CREATE | OFlags::EXCL | OFlags::RDWR, Mode::from_raw_mode(0o600))
             .with_context(|| format!("shm-raw: creating {name}"))?;
-        rustix::fs::ftruncate(&fd, len as u64).with_context(|| format!("shm-raw: sizing {name}"))?;
-        let mut ring = Self::map(fd, len, 0)?;
+        let mapped = rustix::fs::ftruncate(&fd, len as u64)
+            .with_context(|| format!("shm-raw: sizing {name}"))
+            .and_then(|()| Self::map(fd, len, 0));
+        let mut ring = mapped.inspect_err(|_| {
+            let _ = rustix::shm::unlink(name);
+        })?;
         ring.owned_name = Some(name.to_string());
         ring.set_shape(slots, slot_bytes);
         ring.write_u64(8, slots as u64);
