@@ -142,6 +142,11 @@ impl<'a> Agent<'a> {
         }
     }
 
+    /// The robot's path so far (m).
+    pub fn path_m(&self) -> f64 {
+        path_length_m(&self.path, self.map.resolution_m())
+    }
+
     /// Whether the run is over: the coordinator declared exploration
     /// finished, or the robot is alone with nothing left to explore.
     pub fn is_done(&self) -> bool {

@@ -110,6 +110,28 @@ pub struct FleetRun {
     /// How the robots' goals ended (the coordinator engine).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replans: Option<p2x_daemon::coord::Replans>,
+    /// The longest robot path (m) when the merged map first covered 50,
+    /// 90 and 99 % of the reachable free area (the coordinator engine).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coverage_at_m: Option<CoverageAt>,
+}
+
+/// The longest robot path (m) when the fleet's merged map first covered a
+/// share of the reachable free area (`None`: it never did).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CoverageAt {
+    /// At 50 %.
+    pub p50: Option<f64>,
+    /// At 90 %.
+    pub p90: Option<f64>,
+    /// At 99 %.
+    pub p99: Option<f64>,
+}
+
+/// [`CoverageAt`] from the lockstep engine's milestones ([`p2x_daemon::lockstep::MILESTONES`]).
+fn milestones(m: Vec<Option<f64>>) -> CoverageAt {
+    let at = |k: usize| m.get(k).copied().flatten();
+    CoverageAt { p50: at(0), p90: at(1), p99: at(2) }
 }
 
 /// Run the fleet benchmark.
@@ -188,6 +210,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                         coverage: r.coverage,
                         complete: r.complete,
                         replans: r.replans,
+                        coverage_at_m: r.milestones_m.map(milestones),
                     };
                     if let Ok(mut o) = out.lock() {
                         o.push((si, run));
@@ -258,6 +281,7 @@ struct Mission {
     coverage: f64,
     complete: bool,
     replans: Option<p2x_daemon::coord::Replans>,
+    milestones_m: Option<Vec<Option<f64>>>,
 }
 
 /// A mission through the daemon's coordinator and agents on a fake clock.
@@ -285,7 +309,15 @@ fn by_coordinator(
     let max_time_s = (truth.count(p2x_core::Cell::Free) as f64 * 20.0).max(600.0) * TICK_S;
     let r = run_lockstep(truth, starts, config, Lockstep { tick_s: TICK_S, max_time_s })?;
     let replans = Some(r.report.replans);
-    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete: r.finished, replans })
+    let milestones_m = Some(r.milestones_m);
+    Ok(Mission {
+        makespan_m: r.makespan_m,
+        path_m: r.path_m,
+        coverage: r.coverage,
+        complete: r.finished,
+        replans,
+        milestones_m,
+    })
 }
 
 /// Fake time per move of the lockstep missions (s): 0.2 m cells at 4 m/s.
@@ -313,7 +345,14 @@ fn in_process(
     let shared = prediction.as_mut().map(|prediction| FleetPrediction { prediction, spec });
     let r = run_fleet(truth, starts, &mut strategies, config, &rules, shared);
     let complete = r.outcome == p2x_sim::mission::Outcome::Complete;
-    Ok(Mission { makespan_m: r.makespan_m, path_m: r.path_m, coverage: r.coverage, complete, replans: None })
+    Ok(Mission {
+        makespan_m: r.makespan_m,
+        path_m: r.path_m,
+        coverage: r.coverage,
+        complete,
+        replans: None,
+        milestones_m: None,
+    })
 }
 
 /// Per-scene makespans and the gain of each fleet size over the first.
@@ -352,5 +391,24 @@ fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
     for g in gains.iter().skip(1) {
         out += &format!("{:>9.2}x", g.iter().sum::<f64>() / g.len().max(1) as f64);
     }
-    out + "\n"
+    out += "\n";
+    // how fast the fleet explores: the mean longest path when 50 / 90 / 99 %
+    // was covered (runs that never got there left out)
+    let shares: [(&str, fn(&CoverageAt) -> Option<f64>); 3] =
+        [("50 %", |c| c.p50), ("90 %", |c| c.p90), ("99 %", |c| c.p99)];
+    for (name, at) in shares {
+        let mut line = format!("{:<32}", format!("mean m to {name} covered"));
+        let mut any = false;
+        for n in sizes {
+            let v: Vec<f64> =
+                runs.iter().filter(|r| r.robots == *n).filter_map(|r| r.coverage_at_m.as_ref().and_then(at)).collect();
+            any |= !v.is_empty();
+            line += &format!("{:>12.1}", v.iter().sum::<f64>() / v.len().max(1) as f64);
+        }
+        if any {
+            out += &line;
+            out += "\n";
+        }
+    }
+    out
 }

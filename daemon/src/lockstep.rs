@@ -43,7 +43,19 @@ pub struct LockstepResult {
     pub mission_s: f64,
     /// What the coordinator measured (its stage times on the wall clock).
     pub report: CoordinatorReport,
+    /// The longest path so far (m) when the merged map first covered each
+    /// share of [`MILESTONES`] of the reachable free ground truth (`None`
+    /// where it never did), sampled every 10 m of a robot's travel: how fast
+    /// the fleet explores, not only when it ends.
+    pub milestones_m: Vec<Option<f64>>,
 }
+
+/// The coverage shares [`LockstepResult::milestones_m`] is measured at.
+pub const MILESTONES: [f64; 3] = [0.5, 0.9, 0.99];
+
+/// Ticks between two coverage samples of the milestones (one robot cell a
+/// tick: 10 m at 0.2 m cells).
+const SAMPLE_TICKS: u64 = 50;
 
 /// Run robots from `starts` on `truth` under a coordinator with `config`
 /// (its `expect_robots` is set to the fleet size, so the first plan sees
@@ -80,6 +92,9 @@ pub fn run_lockstep(
     let mut uplink: Vec<Envelope> = Vec::new();
     let mut now = t0;
     let mut stopped = false;
+    let reachable = reachable_mask(truth, starts[0]);
+    let mut milestones_m: Vec<Option<f64>> = vec![None; MILESTONES.len()];
+    let mut ticks = 0u64;
     while !stopped && agents.iter().any(Option::is_some) && now - t0 < Duration::from_secs_f64(clock.max_time_s) {
         now += tick;
         for (k, slot) in agents.iter_mut().enumerate() {
@@ -101,6 +116,16 @@ pub fn run_lockstep(
         let out = c.step(Event::Tick, now)?;
         stopped = out.stop;
         deliver(out, &mut inbox);
+        ticks += 1;
+        if ticks % SAMPLE_TICKS == 0 && milestones_m.iter().any(Option::is_none) {
+            let seen = c.merged().map_or(0.0, |m| coverage(truth, m, &reachable));
+            let longest = agents.iter().flatten().map(Agent::path_m).chain(paths.iter().copied()).fold(0.0, f64::max);
+            for (slot, &share) in milestones_m.iter_mut().zip(&MILESTONES) {
+                if slot.is_none() && seen >= share {
+                    *slot = Some(longest);
+                }
+            }
+        }
     }
     for (k, slot) in agents.iter_mut().enumerate() {
         if let Some(agent) = slot.take() {
@@ -108,16 +133,23 @@ pub fn run_lockstep(
         }
     }
     let report = c.into_report();
-    let reachable = reachable_mask(truth, starts[0]);
     let seen = report.merged.as_ref().map_or(0.0, |m| coverage(truth, m, &reachable));
+    let makespan_m = paths.iter().copied().fold(0.0, f64::max);
+    // a share first reached after the last sample is reached at the end
+    for (slot, &share) in milestones_m.iter_mut().zip(&MILESTONES) {
+        if slot.is_none() && seen >= share {
+            *slot = Some(makespan_m);
+        }
+    }
     Ok(LockstepResult {
         finished: report.finished,
-        makespan_m: paths.iter().copied().fold(0.0, f64::max),
+        makespan_m,
         path_m: paths,
         coverage: seen,
         decisions: report.decision_ms.len(),
         mission_s: (now - t0).as_secs_f64(),
         report,
+        milestones_m,
     })
 }
 
@@ -150,8 +182,11 @@ mod tests {
         assert!(a.finished, "{a:?}");
         assert!(a.coverage > 0.999, "{a:?}");
         assert!(a.decisions >= 2 && a.path_m.iter().all(|&p| p > 0.0), "both robots worked: {a:?}");
+        let at: Vec<f64> = a.milestones_m.iter().map(|m| m.expect("every share was covered")).collect();
+        assert!(at.windows(2).all(|w| w[0] <= w[1]) && at[2] <= a.makespan_m + 1e-9, "{at:?} within {}", a.makespan_m);
         let b = run_lockstep(&truth, &starts, CoordinatorConfig::default(), clock).unwrap();
         assert_eq!(format!("{:?}", a.path_m), format!("{:?}", b.path_m), "the fake clock makes it repeatable");
+        assert_eq!(a.milestones_m, b.milestones_m);
     }
 
     #[test]

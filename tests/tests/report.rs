@@ -174,6 +174,13 @@ fn the_fleet_report_shows_the_json_gains() {
         })
         .collect();
     assert_eq!(gains, expected);
+    // how fast each fleet covered its floor: 50, 90 and 99 % in order, within the makespan
+    for r in runs {
+        let at = &r["coverage_at_m"];
+        let m: Vec<f64> = ["p50", "p90", "p99"].iter().map(|k| at[k].as_f64().unwrap()).collect();
+        assert!(m[0] > 0.0 && m.windows(2).all(|w| w[0] <= w[1]), "{r}");
+        assert!(m[2] <= r["makespan_m"].as_f64().unwrap() + 1e-9, "{r}");
+    }
 }
 
 /// Every `<svg>` of `html` parses as XML; how many there are.

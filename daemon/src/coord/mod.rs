@@ -150,6 +150,11 @@ fn ms(d: Duration) -> f64 {
 }
 
 impl Coordinator {
+    /// The merged map so far (`None` before the first tile).
+    pub fn merged(&self) -> Option<&Grid> {
+        self.merged.as_ref()
+    }
+
     /// A coordinator with no robots yet, started at `now`; `instance` tells
     /// restarts apart.
     pub fn new(config: CoordinatorConfig, instance: u64, now: Instant) -> Self {
