@@ -117,7 +117,7 @@ pub fn run_lockstep(
         stopped = out.stop;
         deliver(out, &mut inbox);
         ticks += 1;
-        if ticks % SAMPLE_TICKS == 0 && milestones_m.iter().any(Option::is_none) {
+        if ticks.is_multiple_of(SAMPLE_TICKS) && milestones_m.iter().any(Option::is_none) {
             let seen = c.merged().map_or(0.0, |m| coverage(truth, m, &reachable));
             let longest = agents.iter().flatten().map(Agent::path_m).chain(paths.iter().copied()).fold(0.0, f64::max);
             for (slot, &share) in milestones_m.iter_mut().zip(&MILESTONES) {
