@@ -128,6 +128,13 @@ pub struct CoverageAt {
     pub p99: Option<f64>,
 }
 
+impl CoverageAt {
+    /// At 50, 90 and 99 %.
+    pub fn shares(&self) -> [Option<f64>; 3] {
+        [self.p50, self.p90, self.p99]
+    }
+}
+
 /// [`CoverageAt`] from the lockstep engine's milestones ([`p2x_daemon::lockstep::MILESTONES`]).
 fn milestones(m: Vec<Option<f64>>) -> CoverageAt {
     let at = |k: usize| m.get(k).copied().flatten();
@@ -394,14 +401,15 @@ fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
     out += "\n";
     // how fast the fleet explores: the mean longest path when 50 / 90 / 99 %
     // was covered (runs that never got there left out)
-    let shares: [(&str, fn(&CoverageAt) -> Option<f64>); 3] =
-        [("50 %", |c| c.p50), ("90 %", |c| c.p90), ("99 %", |c| c.p99)];
-    for (name, at) in shares {
+    for (k, name) in ["50 %", "90 %", "99 %"].into_iter().enumerate() {
         let mut line = format!("{:<32}", format!("mean m to {name} covered"));
         let mut any = false;
         for n in sizes {
-            let v: Vec<f64> =
-                runs.iter().filter(|r| r.robots == *n).filter_map(|r| r.coverage_at_m.as_ref().and_then(at)).collect();
+            let v: Vec<f64> = runs
+                .iter()
+                .filter(|r| r.robots == *n)
+                .filter_map(|r| r.coverage_at_m.and_then(|c| c.shares()[k]))
+                .collect();
             any |= !v.is_empty();
             line += &format!("{:>12.1}", v.iter().sum::<f64>() / v.len().max(1) as f64);
         }

@@ -173,6 +173,7 @@ mod tests {
             coverage: 1.0,
             complete: true,
             replans: None,
+            coverage_at_m: None,
         }
     }
 
