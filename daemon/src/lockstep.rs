@@ -120,11 +120,7 @@ pub fn run_lockstep(
         if ticks.is_multiple_of(SAMPLE_TICKS) && milestones_m.iter().any(Option::is_none) {
             let seen = c.merged().map_or(0.0, |m| coverage(truth, m, &reachable));
             let longest = agents.iter().flatten().map(Agent::path_m).chain(paths.iter().copied()).fold(0.0, f64::max);
-            for (slot, &share) in milestones_m.iter_mut().zip(&MILESTONES) {
-                if slot.is_none() && seen >= share {
-                    *slot = Some(longest);
-                }
-            }
+            mark_milestones(&mut milestones_m, seen, longest);
         }
     }
     for (k, slot) in agents.iter_mut().enumerate() {
@@ -136,11 +132,7 @@ pub fn run_lockstep(
     let seen = report.merged.as_ref().map_or(0.0, |m| coverage(truth, m, &reachable));
     let makespan_m = paths.iter().copied().fold(0.0, f64::max);
     // a share first reached after the last sample is reached at the end
-    for (slot, &share) in milestones_m.iter_mut().zip(&MILESTONES) {
-        if slot.is_none() && seen >= share {
-            *slot = Some(makespan_m);
-        }
-    }
+    mark_milestones(&mut milestones_m, seen, makespan_m);
     Ok(LockstepResult {
         finished: report.finished,
         makespan_m,
@@ -151,6 +143,16 @@ pub fn run_lockstep(
         report,
         milestones_m,
     })
+}
+
+/// Each share of [`MILESTONES`] that `seen` covers and no earlier sample
+/// did is reached at `longest_m`.
+fn mark_milestones(milestones_m: &mut [Option<f64>], seen: f64, longest_m: f64) {
+    for (slot, &share) in milestones_m.iter_mut().zip(&MILESTONES) {
+        if slot.is_none() && seen >= share {
+            *slot = Some(longest_m);
+        }
+    }
 }
 
 /// Hand the coordinator's messages to the agents: a downlink to its robot,
