@@ -135,10 +135,11 @@ impl CoverageAt {
     }
 }
 
-/// [`CoverageAt`] from the lockstep engine's milestones ([`p2x_daemon::lockstep::MILESTONES`]).
-fn milestones(m: Vec<Option<f64>>) -> CoverageAt {
-    let at = |k: usize| m.get(k).copied().flatten();
-    CoverageAt { p50: at(0), p90: at(1), p99: at(2) }
+impl From<[Option<f64>; p2x_daemon::lockstep::MILESTONES.len()]> for CoverageAt {
+    /// The lockstep engine's milestones ([`p2x_daemon::lockstep::MILESTONES`]).
+    fn from([p50, p90, p99]: [Option<f64>; p2x_daemon::lockstep::MILESTONES.len()]) -> Self {
+        Self { p50, p90, p99 }
+    }
 }
 
 /// Run the fleet benchmark.
@@ -217,7 +218,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                         coverage: r.coverage,
                         complete: r.complete,
                         replans: r.replans,
-                        coverage_at_m: r.milestones_m.map(milestones),
+                        coverage_at_m: r.coverage_at_m,
                     };
                     if let Ok(mut o) = out.lock() {
                         o.push((si, run));
@@ -288,7 +289,7 @@ struct Mission {
     coverage: f64,
     complete: bool,
     replans: Option<p2x_daemon::coord::Replans>,
-    milestones_m: Option<Vec<Option<f64>>>,
+    coverage_at_m: Option<CoverageAt>,
 }
 
 /// A mission through the daemon's coordinator and agents on a fake clock.
@@ -316,14 +317,13 @@ fn by_coordinator(
     let max_time_s = (truth.count(p2x_core::Cell::Free) as f64 * 20.0).max(600.0) * TICK_S;
     let r = run_lockstep(truth, starts, config, Lockstep { tick_s: TICK_S, max_time_s })?;
     let replans = Some(r.report.replans);
-    let milestones_m = Some(r.milestones_m);
     Ok(Mission {
         makespan_m: r.makespan_m,
         path_m: r.path_m,
         coverage: r.coverage,
         complete: r.finished,
         replans,
-        milestones_m,
+        coverage_at_m: Some(r.milestones_m.into()),
     })
 }
 
@@ -358,7 +358,7 @@ fn in_process(
         coverage: r.coverage,
         complete,
         replans: None,
-        milestones_m: None,
+        coverage_at_m: None,
     })
 }
 

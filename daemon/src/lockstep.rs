@@ -47,7 +47,7 @@ pub struct LockstepResult {
     /// share of [`MILESTONES`] of the reachable free ground truth (`None`
     /// where it never did), sampled every 10 m of a robot's travel: how fast
     /// the fleet explores, not only when it ends.
-    pub milestones_m: Vec<Option<f64>>,
+    pub milestones_m: [Option<f64>; MILESTONES.len()],
 }
 
 /// The coverage shares [`LockstepResult::milestones_m`] is measured at.
@@ -93,7 +93,7 @@ pub fn run_lockstep(
     let mut now = t0;
     let mut stopped = false;
     let reachable = reachable_mask(truth, starts[0]);
-    let mut milestones_m: Vec<Option<f64>> = vec![None; MILESTONES.len()];
+    let mut milestones_m = [None; MILESTONES.len()];
     let mut ticks = 0u64;
     while !stopped && agents.iter().any(Option::is_some) && now - t0 < Duration::from_secs_f64(clock.max_time_s) {
         now += tick;
