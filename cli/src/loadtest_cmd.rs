@@ -62,6 +62,13 @@ pub struct LoadtestArgs {
     /// daemon under test instead of starving it (0: equal shares).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(i32).range(0..=19))]
     pub agent_nice: i32,
+    /// How the agents' threads yield the CPU to the daemon: `idle` (the
+    /// default; Linux `SCHED_IDLE`: they run only on time the daemon and
+    /// the transports leave, however many there are) or `nice` (at
+    /// `--agent-nice` only: a thousand threads at nice 10 together still
+    /// outweigh the daemon's ~100 to 1).
+    #[arg(long, default_value = "idle", value_parser = ["idle", "nice"])]
+    pub agent_sched: String,
     /// Run the daemon on these CPUs alone (e.g. `0`; Linux), and the
     /// agents with their transport on the others, as a coordinator host
     /// apart from its robots; by default every process shares every CPU.
@@ -83,6 +90,8 @@ struct LoadReport {
     agents: usize,
     /// The agents' threads' nice value (`--agent-nice`).
     agent_nice: i32,
+    /// How the agents' threads yield to the daemon (`--agent-sched`).
+    agent_sched: String,
     /// The CPUs the daemon ran on alone (`--daemon-cpus`; empty: shared).
     daemon_cpus: Vec<usize>,
     duration_s: f64,
@@ -134,17 +143,47 @@ fn proc_usage(pid: u32) -> Option<(f64, f64)> {
 }
 
 /// Give the calling thread the nice value `nice` (Linux: a thread's own
-/// priority); a failure is logged once and the agent runs as it is.
-fn lower_priority(nice: i32) {
+/// priority), and with `idle` the `SCHED_IDLE` policy as well; a failure is
+/// logged once and the agent runs as it is.
+fn lower_priority(nice: i32, idle: bool) {
     static WARNED: AtomicBool = AtomicBool::new(false);
-    if nice == 0 {
-        return;
-    }
-    if let Err(e) = rustix::process::setpriority_process(Some(rustix::thread::gettid()), nice) {
+    let warn = |what: String| {
         if !WARNED.swap(true, Ordering::Relaxed) {
-            tracing::warn!("could not lower the agents' priority to nice {nice}: {e}");
+            tracing::warn!("could not lower the agents' priority ({what})");
+        }
+    };
+    if nice != 0 {
+        if let Err(e) = rustix::process::setpriority_process(Some(rustix::thread::gettid()), nice) {
+            warn(format!("nice {nice}: {e}"));
         }
     }
+    if idle {
+        if let Err(e) = sched_idle() {
+            warn(format!("SCHED_IDLE: {e}"));
+        }
+    }
+}
+
+/// Put the calling thread under `SCHED_IDLE` (Linux: a thread may always
+/// lower its own policy).
+#[cfg(target_os = "linux")]
+#[allow(unsafe_code)]
+fn sched_idle() -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: `param` is a valid sched_param for the call; pid 0 is the
+    // calling thread, and the call reads nothing else
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// No `SCHED_IDLE` off Linux: the nice value alone.
+#[cfg(not(target_os = "linux"))]
+fn sched_idle() -> std::io::Result<()> {
+    Err(std::io::Error::new(std::io::ErrorKind::Unsupported, "SCHED_IDLE is Linux only"))
 }
 
 /// The CPUs `cpus` as a set, and the other CPUs of this machine's `cores`
@@ -245,10 +284,11 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let starts: Vec<_> = (0..args.agents)
         .filter_map(|k| p2x_sim::bench::random_start(&world, p2x_core::rng::mix_seed(&[args.world.seed, k as u64])))
         .collect();
+    let idle = args.agent_sched == "idle";
     eprintln!(
-        "load test: {} agents (nice {}{}) at {} Hz on {} ({}x{} cells) over {} for {} s",
+        "load test: {} agents ({}{}) at {} Hz on {} ({}x{} cells) over {} for {} s",
         args.agents,
-        args.agent_nice,
+        if idle { "SCHED_IDLE".to_string() } else { format!("nice {}", args.agent_nice) },
         if args.daemon_cpus.is_empty() {
             String::new()
         } else {
@@ -280,7 +320,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
         for (k, &start) in starts.iter().enumerate() {
             let (bus, shutdown, sent, world) = (bus.as_ref(), &shutdown, &sent, &world);
             s.spawn(move || {
-                lower_priority(args.agent_nice);
+                lower_priority(args.agent_nice, idle);
                 let config = AgentConfig {
                     id: k as u32 + 1,
                     name: format!("load-{}", k + 1),
@@ -341,6 +381,7 @@ pub fn run(args: &LoadtestArgs) -> Result<()> {
     let report = LoadReport {
         agents: args.agents,
         agent_nice: args.agent_nice,
+        agent_sched: args.agent_sched.clone(),
         daemon_cpus: args.daemon_cpus.clone(),
         duration_s: args.duration,
         transport: args.transport.clone(),
@@ -414,5 +455,24 @@ mod tests {
         assert!(all.contains("no CPU for the agents"), "{all}");
         let absent = split_cpus(&[5], 2).unwrap_err().to_string();
         assert!(absent.contains("CPU 5 is not one of"), "{absent}");
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn an_idle_agent_thread_runs_under_sched_idle_and_a_nice_one_does_not() {
+        let policy = |idle: bool| {
+            std::thread::spawn(move || {
+                lower_priority(0, idle);
+                // SAFETY: reads the calling thread's policy, nothing else
+                #[allow(unsafe_code)]
+                unsafe {
+                    libc::sched_getscheduler(0)
+                }
+            })
+            .join()
+            .unwrap()
+        };
+        assert_eq!(policy(true), libc::SCHED_IDLE);
+        assert_eq!(policy(false), libc::SCHED_OTHER);
     }
 }
