@@ -1,7 +1,9 @@
 //! Hot-path benchmark (`cargo bench -p p2x-sim`): ray casting, the Dijkstra
 //! distance field, frontier extraction and one `tsp` planning decision on the
-//! largest dev scene, each reported in µs and as a ratio to baselines measured
-//! in the same run (one linear pass over the grid; a binary-heap Dijkstra).
+//! largest dev scene, and the pair-cost cache after four robots' worth of
+//! the map revealed, each reported in µs and as a ratio to baselines measured
+//! in the same run (one linear pass over the grid; a binary-heap Dijkstra;
+//! the pair costs searched from scratch).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -10,6 +12,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use p2x_core::explore::{FrontierTsp, Nearest};
+use p2x_core::nav::paircost::PathCostCache;
 use p2x_core::nav::{distance_field, distance_field_nearest, source_field, COST_DIAGONAL, COST_STRAIGHT};
 use p2x_core::plan::{Candidates, FrontierParams, Strategy};
 use p2x_core::rng::SplitMix64;
@@ -126,6 +129,35 @@ fn main() {
     let tsp = time_us(5, || {
         black_box(FrontierTsp::default().choose(&cand));
     });
+    // pair costs between 100 known cells once four places of the map (as
+    // four robots apart reveal it) turn from unknown to what they are: a
+    // kept cache refreshed (the pairs a new place may have shortened
+    // searched again), against the same costs searched from scratch
+    let known: Vec<usize> = half.cells().iter().enumerate().filter(|(_, &c)| c == Cell::Free).map(|(i, _)| i).collect();
+    let cells: Vec<CellPos> = (0..100).map(|_| half.pos(known[rng.below(known.len() as u64) as usize])).collect();
+    let mut before = half.clone();
+    for _ in 0..4 {
+        let centre = half.pos(known[rng.below(known.len() as u64) as usize]);
+        for r in centre.row.saturating_sub(15)..(centre.row + 15).min(half.height()) {
+            for c in centre.col.saturating_sub(15)..(centre.col + 15).min(half.width()) {
+                let p = CellPos::new(r, c);
+                if !cells.contains(&p) {
+                    before.set(p, Cell::Unknown);
+                }
+            }
+        }
+    }
+    let mut warm = PathCostCache::default();
+    warm.refresh(&before, None);
+    black_box(warm.pairwise(&before, &cells));
+    let scratch_pairs = time_us(5, || {
+        black_box(PathCostCache::default().pairwise(&half, &cells));
+    });
+    let kept_pairs = time_us(5, || {
+        let mut cache = warm.clone();
+        cache.refresh(&half, None);
+        black_box(cache.pairwise(&half, &cells));
+    });
     println!("{} frontier clusters on the half-explored map", cand.clusters.len());
     println!("{:<44} {:>12} {:>14}", "operation", "median µs", "x baseline");
     let row = |what: &str, us: f64, base: f64, base_name: &str| {
@@ -139,4 +171,6 @@ fn main() {
     row("field from 400 sources, each cell's nearest", crowd, bucket, "bucket field");
     row("frontiers + clusters + robot field", prepare, baseline_pass, "pass");
     row("tsp decision (costs + open tour)", tsp, baseline_pass, "pass");
+    row("baseline: 100 cells' pair costs from scratch", scratch_pairs, baseline_pass, "pass");
+    row("the same kept, four places revealed", kept_pairs, scratch_pairs, "from scratch");
 }

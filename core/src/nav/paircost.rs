@@ -24,11 +24,12 @@ const MAX_CACHED_PAIRS: usize = 1 << 20;
 ///
 /// Refreshing: a cost found on an earlier map stays exact unless a shorter
 /// path now exists, and any such path passes through a cell that became
-/// free or takes a diagonal step that one of those cells opened. With `d_X`
-/// the cost to the nearest new free cell, such a path from `a` to `b` costs
-/// at least `d_X(a) + d_X(b) − (2 · COST_STRAIGHT − COST_DIAGONAL)`; a kept
-/// cost no larger than that is still exact, and every other pair is
-/// searched again. A free cell that stops being free (a merged map) clears
+/// free or takes a diagonal step that one of those cells opened. The new
+/// cells are grouped by the parts of the map they lie in (regions); with
+/// `d_R` the cost to the nearest new free cell of region `R`, such a path
+/// from `a` to `b` through `R` costs at least `d_R(a) + d_R(b) − (2 ·
+/// COST_STRAIGHT − COST_DIAGONAL)`; a kept cost no larger than that for
+/// every region is still exact, and every other pair is searched again. A free cell that stops being free (a merged map) clears
 /// the cache, as does a map of another size.
 #[derive(Debug, Default)]
 pub struct PathCostCache {
@@ -149,6 +150,13 @@ impl PathCostCache {
 
 /// Drop from `pairs` every cost that a path through the cells of `gained`
 /// (linear indices, now free) may have shortened on `grid`.
+///
+/// Such a path passes through one region of new cells (or a diagonal one
+/// of them opened) and costs at least `d_R(a) + d_R(b) − slack` with `d_R`
+/// the cost to the nearest cell of that region `R`. One region per part of
+/// the map that changed ([`gained_regions`]): robots revealing the map in
+/// four places drop only the pairs a shorter path through one of those
+/// places could join, not every pair with one end near each of two.
 fn forget_shortened(
     pairs: &mut HashMap<(usize, usize), u32>,
     padded: &PaddedFree,
@@ -163,21 +171,81 @@ fn forget_shortened(
     let bound = pairs.values().max().map_or(0, |&d| d.saturating_add(slack));
     let w = grid.width() as usize;
     let to_pad = |i: usize| padded.index(CellPos::new((i / w) as u32, (i % w) as u32));
-    let sources: Vec<usize> = gained.iter().map(|&i| to_pad(i)).collect();
-    let ends: HashSet<usize> = pairs.keys().flat_map(|&(a, b)| [a, b]).collect();
-    let targets: Vec<usize> = ends.into_iter().map(to_pad).collect();
-    // the search ends when every end is settled or beyond `bound`
-    search.run_from(padded, &sources, &targets, bound);
-    // settled costs up to `bound` are exact; beyond it, far enough
-    let near_new = |i: usize| {
-        let d = search.cost[to_pad(i)];
-        if d <= bound {
-            u64::from(d)
-        } else {
-            u64::MAX / 4
+    let mut ends: Vec<usize> = pairs.keys().flat_map(|&(a, b)| [a, b]).collect();
+    ends.sort_unstable();
+    ends.dedup();
+    let slot = |i: usize| ends.binary_search(&i).unwrap_or(0);
+    let targets: Vec<usize> = ends.iter().map(|&i| to_pad(i)).collect();
+    for region in gained_regions(gained, w) {
+        let sources: Vec<usize> = region.iter().map(|&i| to_pad(i)).collect();
+        // the search ends when every end is settled or beyond `bound`
+        search.run_from(padded, &sources, &targets, bound);
+        // settled costs up to `bound` are exact; beyond it, far enough
+        let near: Vec<u64> = targets
+            .iter()
+            .map(|&t| match search.cost[t] {
+                d if d <= bound => u64::from(d),
+                _ => u64::MAX / 4,
+            })
+            .collect();
+        pairs.retain(|&(a, b), d| u64::from(*d) + u64::from(slack) <= near[slot(a)] + near[slot(b)]);
+        if pairs.is_empty() {
+            break;
         }
-    };
-    pairs.retain(|&(a, b), d| u64::from(*d) + u64::from(slack) <= near_new(a) + near_new(b));
+    }
+}
+
+/// Side (cells) of the blocks that [`gained_regions`] groups new cells by.
+const REGION_BLOCK: usize = 32;
+
+/// More regions than this and the new cells are taken as one.
+const MAX_REGIONS: usize = 6;
+
+/// The cells of `gained` (linear indices on a map `width` cells wide)
+/// grouped by the parts of the map that changed: the cells of
+/// [`REGION_BLOCK`]-cell blocks that touch (side or corner) are one region.
+/// Every cell is in exactly one region; all of them in one when there are
+/// more than [`MAX_REGIONS`].
+fn gained_regions(gained: &[usize], width: usize) -> Vec<Vec<usize>> {
+    let width = width.max(1);
+    let block = |i: usize| ((i / width) / REGION_BLOCK, (i % width) / REGION_BLOCK);
+    let mut blocks: Vec<(usize, usize)> = gained.iter().map(|&i| block(i)).collect();
+    blocks.sort_unstable();
+    blocks.dedup();
+    // each block's region: a flood over touching blocks
+    let mut region = vec![usize::MAX; blocks.len()];
+    let mut count = 0;
+    for start in 0..blocks.len() {
+        if region[start] != usize::MAX {
+            continue;
+        }
+        region[start] = count;
+        let mut stack = vec![start];
+        while let Some(k) = stack.pop() {
+            let (r, c) = blocks[k];
+            for (nr, nc) in
+                (r.saturating_sub(1)..=r + 1).flat_map(|nr| (c.saturating_sub(1)..=c + 1).map(move |nc| (nr, nc)))
+            {
+                if let Ok(j) = blocks.binary_search(&(nr, nc)) {
+                    if region[j] == usize::MAX {
+                        region[j] = count;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        count += 1;
+    }
+    if count > MAX_REGIONS {
+        return vec![gained.to_vec()];
+    }
+    let mut out = vec![Vec::new(); count];
+    for &i in gained {
+        if let Ok(k) = blocks.binary_search(&block(i)) {
+            out[region[k]].push(i);
+        }
+    }
+    out
 }
 
 /// The `n × n` costs of `cells` from `pairs`, searching the pairs it lacks
@@ -441,151 +509,5 @@ impl PaddedSearch {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::nav::pairwise_costs;
-
-    /// A static world revealed step by step (cells only turn from unknown to
-    /// their true state), and sometimes a free cell walled in (as a merged
-    /// map may): the incremental costs equal a fresh search at every step.
-    /// A `w`×`h` world whose cells are occupied one time in `one_in`, else free.
-    fn random_world(rng: &mut crate::rng::SplitMix64, w: u32, h: u32, one_in: u64) -> Vec<Cell> {
-        (0..w * h).map(|_| if rng.below(one_in) == 0 { Cell::Occupied } else { Cell::Free }).collect()
-    }
-
-    /// `n` random cells of a `w`×`h` map.
-    fn random_cells(rng: &mut crate::rng::SplitMix64, n: usize, w: u32, h: u32) -> Vec<CellPos> {
-        (0..n).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect()
-    }
-
-    /// Copy a `side`×`side` block at a random corner from `truth` into `seen`.
-    fn reveal_block(rng: &mut crate::rng::SplitMix64, seen: &mut [Cell], truth: &[Cell], w: u32, h: u32, side: u32) {
-        let corner = random_cells(rng, 1, w, h)[0];
-        for r in corner.row..(corner.row + side).min(h) {
-            for c in corner.col..(corner.col + side).min(w) {
-                let i = (r * w + c) as usize;
-                seen[i] = truth[i];
-            }
-        }
-    }
-
-    #[test]
-    fn incremental_costs_equal_fresh_ones_while_the_map_is_revealed() {
-        let mut rng = crate::rng::SplitMix64::new(11);
-        for round in 0..300 {
-            let (w, h) = (6 + round % 11, 5 + round % 8);
-            let truth = random_world(&mut rng, w, h, 3);
-            let mut seen = vec![Cell::Unknown; (w * h) as usize];
-            let mut costs = PathCostCache::default();
-            // the same cells asked for at every step (frontier representatives
-            // persist), plus one that changes
-            let pool = random_cells(&mut rng, 8, w, h);
-            for step in 0..12 {
-                // reveal a random block; now and then wall in a free cell
-                reveal_block(&mut rng, &mut seen, &truth, w, h, 2);
-                if round % 5 == 0 && step == 6 {
-                    if let Some(i) = seen.iter().position(|&c| c == Cell::Free) {
-                        seen[i] = Cell::Occupied;
-                    }
-                }
-                let g = Grid::from_cells(w, h, 0.2, seen.clone()).unwrap();
-                let mut pick = pool.clone();
-                pick.extend(random_cells(&mut rng, 1, w, h));
-                pick.sort_by_key(|p| (p.row, p.col));
-                pick.dedup();
-                if step % 2 == 0 {
-                    costs.refresh(&g, Some(&pick));
-                } else {
-                    costs.refresh(&g, None);
-                }
-                assert_eq!(costs.pairwise(&g, &pick), pairwise_costs(&g, &pick), "round {round} step {step}");
-            }
-        }
-    }
-
-    /// The same on a map of several comparison blocks, each step changing
-    /// cells in only some of them.
-    #[test]
-    fn incremental_costs_equal_fresh_ones_on_a_map_of_many_blocks() {
-        let mut rng = crate::rng::SplitMix64::new(23);
-        let (w, h) = (97u32, 88u32);
-        assert!((w * h) as usize > 2 * DIFF_BLOCK);
-        for round in 0..6 {
-            let truth = random_world(&mut rng, w, h, 5);
-            let mut seen = vec![Cell::Unknown; (w * h) as usize];
-            let mut costs = PathCostCache::default();
-            let pool = random_cells(&mut rng, 6, w, h);
-            for step in 0..25 {
-                reveal_block(&mut rng, &mut seen, &truth, w, h, 30);
-                let g = Grid::from_cells(w, h, 0.2, seen.clone()).unwrap();
-                costs.refresh(&g, None);
-                assert_eq!(costs.pairwise(&g, &pool), pairwise_costs(&g, &pool), "round {round} step {step}");
-            }
-        }
-    }
-
-    /// The plan searches every missing pair once, from one of its ends, and
-    /// with `k` cells new among known ones (every pair of two known cells
-    /// known, no other) it needs at most `k` searches.
-    #[test]
-    fn the_search_plan_covers_each_missing_pair_once_from_few_sources() {
-        let mut rng = crate::rng::SplitMix64::new(5);
-        for round in 0..200 {
-            let n = 1 + round % 23;
-            let new: Vec<bool> = (0..n).map(|_| rng.below(4) == 0).collect();
-            let k = new.iter().filter(|&&x| x).count();
-            // pairs between two known cells are known, and in odd rounds some others
-            let extra = if round % 2 == 1 { rng.next_u64() } else { 0 };
-            let known = |i: usize, j: usize| (!new[i] && !new[j]) || (extra >> ((i * 7 + j) % 64)) & 1 == 1;
-            let plan = search_plan(n, known);
-            let mut seen = std::collections::BTreeSet::new();
-            for (i, partners) in &plan {
-                for &j in partners {
-                    assert!(j != *i && !known(*i.min(&j), *i.max(&j)), "round {round}: ({i}, {j}) known");
-                    assert!(seen.insert((*i.min(&j), *i.max(&j))), "round {round}: ({i}, {j}) twice");
-                }
-            }
-            let wanted = (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).filter(|&(i, j)| !known(i, j)).count();
-            assert_eq!(seen.len(), wanted, "round {round}");
-            if extra == 0 {
-                assert!(plan.len() <= k, "round {round}: {} searches for {k} new cells", plan.len());
-            }
-        }
-    }
-
-    /// Searches on several threads give the costs of one search per cell.
-    #[test]
-    fn searches_on_threads_give_the_same_costs() {
-        let mut rng = crate::rng::SplitMix64::new(9);
-        for round in 0..40 {
-            let (w, h) = (10 + round % 13, 8 + round % 9);
-            let g = Grid::from_cells(w, h, 0.2, random_world(&mut rng, w, h, 4)).unwrap();
-            let pool = random_cells(&mut rng, 14, w, h);
-            let mut cache = PathCostCache::with_threads(1 + round as usize % 4);
-            cache.refresh(&g, None);
-            for take in [6, 14] {
-                assert_eq!(cache.pairwise(&g, &pool[..take]), pairwise_costs(&g, &pool[..take]), "round {round}");
-            }
-        }
-    }
-
-    #[test]
-    fn a_shared_cache_gives_the_pairwise_costs_of_every_subset() {
-        let mut rng = crate::rng::SplitMix64::new(3);
-        for round in 0..30 {
-            let (w, h) = (8 + round % 9, 6 + round % 7);
-            let g = Grid::from_cells(w, h, 0.2, random_world(&mut rng, w, h, 4)).unwrap();
-            let pool = random_cells(&mut rng, 10, w, h);
-            let cache = PathCostCache::default();
-            for _ in 0..4 {
-                // overlapping subsets in any order, as robots' clusters are
-                let mut pick: Vec<CellPos> = pool.iter().copied().filter(|_| rng.below(3) > 0).collect();
-                pick.dedup();
-                if rng.below(2) == 0 {
-                    pick.reverse();
-                }
-                assert_eq!(cache.pairwise(&g, &pick), pairwise_costs(&g, &pick), "round {round}");
-            }
-        }
-    }
-}
+#[path = "paircost_tests.rs"]
+mod tests;
