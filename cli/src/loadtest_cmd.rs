@@ -65,8 +65,8 @@ pub struct LoadtestArgs {
     /// How the agents' threads yield the CPU to the daemon: `idle` (the
     /// default; Linux `SCHED_IDLE`: they run only on time the daemon and
     /// the transports leave, however many there are) or `nice` (at
-    /// `--agent-nice` only: a thousand threads at nice 10 together still
-    /// outweigh the daemon's ~100 to 1).
+    /// `--agent-nice` only: a thousand runnable threads at nice 10 together
+    /// still outweigh the daemon's ~100 to 1).
     #[arg(long, default_value = "idle", value_parser = ["idle", "nice"])]
     pub agent_sched: String,
     /// Run the daemon on these CPUs alone (e.g. `0`; Linux), and the

@@ -29,8 +29,9 @@ const MAX_CACHED_PAIRS: usize = 1 << 20;
 /// `d_R` the cost to the nearest new free cell of region `R`, such a path
 /// from `a` to `b` through `R` costs at least `d_R(a) + d_R(b) − (2 ·
 /// COST_STRAIGHT − COST_DIAGONAL)`; a kept cost no larger than that for
-/// every region is still exact, and every other pair is searched again. A free cell that stops being free (a merged map) clears
-/// the cache, as does a map of another size.
+/// every region is still exact, and every other pair is searched again. A
+/// free cell that stops being free (a merged map) clears the cache, as does
+/// a map of another size.
 #[derive(Debug, Default)]
 pub struct PathCostCache {
     pairs: RefCell<HashMap<(usize, usize), u32>>,
@@ -174,6 +175,7 @@ fn forget_shortened(
     let mut ends: Vec<usize> = pairs.keys().flat_map(|&(a, b)| [a, b]).collect();
     ends.sort_unstable();
     ends.dedup();
+    // every pair's two ends are in `ends`
     let slot = |i: usize| ends.binary_search(&i).unwrap_or(0);
     let targets: Vec<usize> = ends.iter().map(|&i| to_pad(i)).collect();
     for region in gained_regions(gained, w) {

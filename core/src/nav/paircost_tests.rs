@@ -3,9 +3,6 @@
 use super::*;
 use crate::nav::pairwise_costs;
 
-/// A static world revealed step by step (cells only turn from unknown to
-/// their true state), and sometimes a free cell walled in (as a merged
-/// map may): the incremental costs equal a fresh search at every step.
 /// A `w`×`h` world whose cells are occupied one time in `one_in`, else free.
 fn random_world(rng: &mut crate::rng::SplitMix64, w: u32, h: u32, one_in: u64) -> Vec<Cell> {
     (0..w * h).map(|_| if rng.below(one_in) == 0 { Cell::Occupied } else { Cell::Free }).collect()
@@ -27,6 +24,9 @@ fn reveal_block(rng: &mut crate::rng::SplitMix64, seen: &mut [Cell], truth: &[Ce
     }
 }
 
+/// A static world revealed step by step (cells only turn from unknown to
+/// their true state), and sometimes a free cell walled in (as a merged
+/// map may): the incremental costs equal a fresh search at every step.
 #[test]
 fn incremental_costs_equal_fresh_ones_while_the_map_is_revealed() {
     let mut rng = crate::rng::SplitMix64::new(11);
