@@ -66,7 +66,8 @@ pub struct LoadtestArgs {
     /// default; Linux `SCHED_IDLE`: they run only on time the daemon and
     /// the transports leave, however many there are) or `nice` (at
     /// `--agent-nice` only: a thousand runnable threads at nice 10 together
-    /// still outweigh the daemon's ~100 to 1).
+    /// still outweigh the daemon's ~100 to 1). `idle` yields to every other
+    /// process too: on a machine busy with other work, use `nice`.
     #[arg(long, default_value = "idle", value_parser = ["idle", "nice"])]
     pub agent_sched: String,
     /// Run the daemon on these CPUs alone (e.g. `0`; Linux), and the
