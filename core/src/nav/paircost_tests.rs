@@ -13,14 +13,18 @@ fn random_cells(rng: &mut crate::rng::SplitMix64, n: usize, w: u32, h: u32) -> V
     (0..n).map(|_| CellPos::new(rng.below(h as u64) as u32, rng.below(w as u64) as u32)).collect()
 }
 
+/// The linear indices of the `side`×`side` block at `corner` of a `w`×`h`
+/// map (cut at its edges).
+fn block(corner: CellPos, side: u32, w: u32, h: u32) -> impl Iterator<Item = usize> {
+    (corner.row..(corner.row + side).min(h))
+        .flat_map(move |r| (corner.col..(corner.col + side).min(w)).map(move |c| (r * w + c) as usize))
+}
+
 /// Copy a `side`×`side` block at a random corner from `truth` into `seen`.
 fn reveal_block(rng: &mut crate::rng::SplitMix64, seen: &mut [Cell], truth: &[Cell], w: u32, h: u32, side: u32) {
     let corner = random_cells(rng, 1, w, h)[0];
-    for r in corner.row..(corner.row + side).min(h) {
-        for c in corner.col..(corner.col + side).min(w) {
-            let i = (r * w + c) as usize;
-            seen[i] = truth[i];
-        }
+    for i in block(corner, side, w, h) {
+        seen[i] = truth[i];
     }
 }
 
@@ -98,10 +102,8 @@ fn incremental_costs_equal_fresh_ones_when_the_map_changes_in_several_places() {
             let corner = random_cells(&mut rng, 1, w, h)[0];
             let side = 8 + rng.below(30) as u32;
             holes.push((corner, side));
-            for r in corner.row..(corner.row + side).min(h) {
-                for c in corner.col..(corner.col + side).min(w) {
-                    seen[(r * w + c) as usize] = Cell::Unknown;
-                }
+            for i in block(corner, side, w, h) {
+                seen[i] = Cell::Unknown;
             }
         }
         let pool: Vec<CellPos> = random_cells(&mut rng, 40, w, h)
@@ -118,11 +120,8 @@ fn incremental_costs_equal_fresh_ones_when_the_map_changes_in_several_places() {
             // 1–8 holes filled at once, apart or touching
             for _ in 0..(1 + (round + step) % 8).min(holes.len()) {
                 let (corner, side) = holes.swap_remove(rng.below(holes.len() as u64) as usize);
-                for r in corner.row..(corner.row + side).min(h) {
-                    for c in corner.col..(corner.col + side).min(w) {
-                        let i = (r * w + c) as usize;
-                        seen[i] = truth[i];
-                    }
+                for i in block(corner, side, w, h) {
+                    seen[i] = truth[i];
                 }
             }
             step += 1;
