@@ -128,6 +128,7 @@ fn bad_input_gives_clear_errors() {
         ("agent", "--solo-after", "inf"),
         ("explore", "--timeout", "-5"),
         ("loadtest", "--rate-hz", "nan"),
+        ("loadtest", "--agent-sched", "bogus"),
     ] {
         let out = p2x().args([cmd, &format!("{flag}={value}")]).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
