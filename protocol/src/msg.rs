@@ -41,10 +41,11 @@ impl MapFrame {
     pub fn tiles(&self) -> (u32, u32) {
         (self.width.div_ceil(TILE_CELLS), self.height.div_ceil(TILE_CELLS))
     }
-    /// Cells (columns, rows) of tile (`tx`, `ty`); edge tiles are cut at the map border.
+    /// Cells (columns, rows) of tile (`tx`, `ty`); edge tiles are cut at the
+    /// map border, and a tile beyond it (any index from the wire) has none.
     pub fn tile_size(&self, tx: u32, ty: u32) -> (u32, u32) {
-        let w = TILE_CELLS.min(self.width.saturating_sub(tx * TILE_CELLS));
-        let h = TILE_CELLS.min(self.height.saturating_sub(ty * TILE_CELLS));
+        let w = TILE_CELLS.min(self.width.saturating_sub(tx.saturating_mul(TILE_CELLS)));
+        let h = TILE_CELLS.min(self.height.saturating_sub(ty.saturating_mul(TILE_CELLS)));
         (w, h)
     }
 }

@@ -185,6 +185,15 @@ mod tests {
         MapFrame { width: 100, height: 70, resolution_m: 0.2, origin_x_m: 0.0, origin_y_m: 0.0 }
     }
 
+    /// A tile index from the wire far beyond the map has no cells (its
+    /// first cell's column would overflow).
+    #[test]
+    fn a_tile_beyond_the_map_has_no_cells() {
+        assert_eq!(frame().tile_size(1, 1), (36, 6));
+        assert_eq!(frame().tile_size(1 << 26, 0), (0, 64));
+        assert_eq!(frame().tile_size(0, u32::MAX), (64, 0));
+    }
+
     #[test]
     fn frames_out_of_bounds_are_refused() {
         assert!(check_frame(&frame()).is_ok());

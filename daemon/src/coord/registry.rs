@@ -256,7 +256,8 @@ impl RobotEntry {
         let lived_on = map_seq >= self.contiguous;
         let top = if lived_on { map_seq } else { self.highest_seq() };
         let arrived = self.ahead.iter().filter(|&&q| q <= top).count() as u64;
-        self.unrecovered += top.saturating_sub(self.contiguous.saturating_add(arrived));
+        // saturating: `map_seq` comes from the wire
+        self.unrecovered = self.unrecovered.saturating_add(top.saturating_sub(self.contiguous.saturating_add(arrived)));
         if lived_on {
             self.ahead.retain(|&q| q > map_seq);
         } else {

@@ -338,6 +338,18 @@ fn sequence_numbers_at_the_top_of_the_range_do_not_overflow() {
     assert_eq!(r.stale_gap(t0 + Duration::from_secs(9)), None);
 }
 
+/// Hellos from the wire that jump to the top of the range and back again
+/// count the skipped tiles up to the top, never past it.
+#[test]
+fn skipped_tiles_counted_by_hellos_stop_at_the_top_of_the_range() {
+    let t0 = std::time::Instant::now();
+    let mut r = entry();
+    r.restart_sequence(u64::MAX, t0);
+    r.restart_sequence(0, t0);
+    r.restart_sequence(u64::MAX, t0);
+    assert_eq!(r.unrecovered(), u64::MAX);
+}
+
 #[test]
 fn a_rejoining_robot_continues_its_path_and_counters() {
     let mut before = entry();
