@@ -19,7 +19,9 @@ use p2x_core::fleet::PlanParams;
 use p2x_daemon::coord::CoordinatorConfig;
 use p2x_daemon::lockstep::{run_lockstep, Lockstep};
 use p2x_sim::bench::{parse_manifest, prepare_scene};
+use p2x_sim::bound::ReachBound;
 use p2x_sim::fleet::{run_fleet, spread_starts, FleetPrediction, FleetRules};
+use p2x_sim::lidar::Lidar;
 use serde::Serialize;
 
 use crate::progress::{fmt_duration, ProgressBar};
@@ -114,6 +116,13 @@ pub struct FleetRun {
     /// 90 and 99 % of the reachable free area (the coordinator engine).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coverage_at_m: Option<CoverageAt>,
+    /// The least makespan (m) with which any fleet released at these
+    /// starts can see the whole reachable free area
+    /// ([`p2x_sim::bound::ReachBound`]): a robot must drive to where a scan
+    /// sees a cell before it is seen.
+    pub bound_m: f64,
+    /// The same bound at 50, 90 and 99 % of the area.
+    pub bound_at_m: CoverageAt,
 }
 
 /// The longest robot path (m) when the fleet's merged map first covered a
@@ -181,6 +190,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
     options.for_fleet(Some(&first.world.grid))?; // a model that fails fails here, before anything runs
     let engine = args.engine.unwrap_or(Engine::Coordinator);
     let config = crate::mission_config(args.seed, 0.0)?;
+    let lidar = Lidar::new(config.lidar, args.resolution);
     let mut jobs: Vec<(usize, StrategyKind, usize)> = Vec::new();
     for si in 0..scenes.len() {
         for &k in &kinds {
@@ -197,6 +207,7 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                 while let Some(&(si, kind, n)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let scene = &scenes[si];
                     let starts = spread_starts(&scene.world.grid, scene.start, n);
+                    let bound = ReachBound::new(&scene.world.grid, &starts, &lidar);
                     let r = match engine {
                         Engine::Coordinator => by_coordinator(args, kind, &options, &scene.world.grid, &starts),
                         Engine::InProcess => in_process(args, kind, &options, &scene.world.grid, &starts, &config),
@@ -219,6 +230,12 @@ pub fn run(args: &FleetBenchArgs) -> Result<()> {
                         complete: r.complete,
                         replans: r.replans,
                         coverage_at_m: r.coverage_at_m,
+                        bound_m: bound.to_see_all_m(),
+                        bound_at_m: CoverageAt {
+                            p50: Some(bound.to_see_m(0.5)),
+                            p90: Some(bound.to_see_m(0.9)),
+                            p99: Some(bound.to_see_m(0.99)),
+                        },
                     };
                     if let Ok(mut o) = out.lock() {
                         o.push((si, run));
@@ -418,5 +435,23 @@ fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
             out += "\n";
         }
     }
+    // the floor's own limit: no fleet released at these starts can see it
+    // all on a shorter makespan, so one robot's makespan over that caps
+    // the gain
+    let bound = |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n).map(|r| r.bound_m);
+    out += &format!("{:<32}", "bound m, gain ceiling");
+    for n in sizes {
+        let v: Vec<f64> = scenes.iter().filter_map(|s| bound(s, *n)).collect();
+        out += &format!("{:>12.1}", v.iter().sum::<f64>() / v.len().max(1) as f64);
+    }
+    for n in &sizes[1..] {
+        let v: Vec<f64> = scenes
+            .iter()
+            .filter_map(|s| Some(makespan(s, sizes[0])? / bound(s, *n)?))
+            .filter(|g| g.is_finite())
+            .collect();
+        out += &format!("{:>9.2}x", v.iter().sum::<f64>() / v.len().max(1) as f64);
+    }
+    out += "\n";
     out
 }

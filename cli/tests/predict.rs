@@ -422,7 +422,16 @@ fn fleet_bench_at_1_and_2(manifest: &Path, json: &Path, args: &[&str]) -> String
     assert_eq!(runs.len(), 2, "{runs:?}");
     let done = |r: &serde_json::Value| r["complete"] == true && r["coverage"].as_f64().unwrap() > 0.95;
     assert!(runs.iter().all(done), "{args:?}: {runs:?}");
-    text(&out)
+    // no fleet beats the floor's reach bound, and the bound is not zero
+    for r in runs {
+        let (makespan, bound) = (r["makespan_m"].as_f64().unwrap(), r["bound_m"].as_f64().unwrap());
+        assert!(bound > 0.0 && makespan >= bound, "{args:?}: {r}");
+        let at = |share: &str| r["bound_at_m"][share].as_f64().unwrap();
+        assert!(at("p50") <= at("p90") && at("p90") <= at("p99") && at("p99") <= bound, "{r}");
+    }
+    let text = text(&out);
+    assert!(text.contains("bound m, gain ceiling"), "{text}");
+    text
 }
 
 #[test]

@@ -8,6 +8,7 @@ pub mod world;
 pub use load::{load_world, LoadError};
 pub use world::{World, WorldFormat};
 pub mod bench;
+pub mod bound;
 pub mod clutter;
 pub mod dataset;
 pub mod fleet;

@@ -174,6 +174,8 @@ mod tests {
             complete: true,
             replans: None,
             coverage_at_m: None,
+            bound_m: makespan_m / 4.0,
+            bound_at_m: crate::fleet_cmd::CoverageAt { p50: None, p90: None, p99: None },
         }
     }
 
