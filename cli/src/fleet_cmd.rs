@@ -391,8 +391,8 @@ fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
     out += "\n";
     let mut scenes: Vec<&str> = runs.iter().map(|r| r.scene.as_str()).collect();
     scenes.dedup();
-    let makespan =
-        |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n).map(|r| r.makespan_m);
+    let run_of = |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n);
+    let makespan = |scene: &str, n: usize| run_of(scene, n).map(|r| r.makespan_m);
     let mut gains: Vec<Vec<f64>> = vec![Vec::new(); sizes.len()];
     for scene in &scenes {
         out += &format!("{:<32}", scene.chars().take(31).collect::<String>());
@@ -438,7 +438,7 @@ fn table(runs: &[FleetRun], sizes: &[usize]) -> String {
     // the floor's own limit: no fleet released at these starts can see it
     // all on a shorter makespan, so one robot's makespan over that caps
     // the gain
-    let bound = |scene: &str, n: usize| runs.iter().find(|r| r.scene == scene && r.robots == n).map(|r| r.bound_m);
+    let bound = |scene: &str, n: usize| run_of(scene, n).map(|r| r.bound_m);
     out += &format!("{:<32}", "bound m, gain ceiling");
     for n in sizes {
         let v: Vec<f64> = scenes.iter().filter_map(|s| bound(s, *n)).collect();
